@@ -1,0 +1,99 @@
+"""The ``shiwa`` command. Each subcommand's work lives in the module named beside it; this
+file only parses arguments (heavy imports happen inside the subcommand)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .errors import ShiwaError
+
+
+def _rig_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--mesh", help="a head mesh (OBJ, PLY, GLB/glTF, STL); default: the built-in head")
+    p.add_argument("--landmarks", help="landmarks JSON for --mesh (the format of docs/formats.md)")
+
+
+def _view_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--view", choices=("front", "three-quarter", "side"), default="front")
+    p.add_argument("--size", default="768x768", help="WIDTHxHEIGHT or one number (default 768x768)")
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="shiwa", description="Facial expressions with wrinkles, by time-varying homotopy.")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("figures", help="write the paper's figures as PNGs")
+    p.add_argument("--out", default="out/figures", help="output folder (default out/figures)")
+    p.add_argument("--only", nargs="*", help="figure names, e.g. fig6 fig7 (default: all)")
+
+    p = sub.add_parser("render", help="render one expression to a PNG")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--expression", help="an emotion preset: happiness, sadness, surprise, anger, fear, disgust")
+    g.add_argument("--controls", help="NAME=VALUE,... (muscles, AUs, ARKit names, presets)")
+    p.add_argument("--out", required=True, help="output PNG")
+    _rig_args(p)
+    _view_args(p)
+
+    p = sub.add_parser("animate", help="render a timeline or captured performance to MP4 or GIF")
+    p.add_argument("source", help="a shiwa timeline (.json) or a capture (Live Link Face CSV, ARKit CSV/JSON)")
+    p.add_argument("--out", required=True, help="output .mp4 or .gif")
+    p.add_argument("--fps", type=float, default=30.0)
+    _rig_args(p)
+    _view_args(p)
+
+    p = sub.add_parser("export", help="export the rig (and an animation) as glTF .glb, or OBJ/PLY frames")
+    p.add_argument("--out", required=True, help="output .glb, or a folder for --frames")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--timeline", help="a shiwa timeline JSON to bake")
+    g.add_argument("--capture", help="a captured performance to bake")
+    p.add_argument("--fps", type=float, default=30.0, help="sampling rate of the baked animation")
+    p.add_argument("--frames", choices=("obj", "ply"), help="write a frame sequence instead of a .glb")
+    _rig_args(p)
+
+    p = sub.add_parser("serve", help="serve the real-time web viewer")
+    p.add_argument("--host", default="127.0.0.1", help="bind address (default loopback)")
+    p.add_argument("--port", type=int, default=8765)
+    _rig_args(p)
+
+    p = sub.add_parser("bench", help="run the benchmarks (speed as ratios to same-process baselines)")
+    p.add_argument("which", nargs="*", help="homotopy, face, animation (default: all)")
+    p.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
+
+    p = sub.add_parser("demo", help="the main job: the demo sequence as MP4, GIF and .glb, with the figures")
+    p.add_argument("--out", default="out", help="output folder (default out)")
+
+    p = sub.add_parser("testvectors", help="write the Python/TypeScript shared test vectors")
+    p.add_argument("--out", required=True)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        if args.command == "figures":
+            from .figures import cli_figures as run
+        elif args.command == "render":
+            from .render.cli import cli_render as run
+        elif args.command == "animate":
+            from .render.cli import cli_animate as run
+        elif args.command == "export":
+            from .export.cli import cli_export as run
+        elif args.command == "serve":
+            from .serve.server import cli_serve as run
+        elif args.command == "bench":
+            from .benchmarks import cli_bench as run
+        elif args.command == "demo":
+            from .demo import cli_demo as run
+        elif args.command == "testvectors":
+            from .export.testvectors import cli_testvectors as run
+        else:  # pragma: no cover - argparse rejects unknown commands
+            raise AssertionError(args.command)
+        return int(run(args) or 0)
+    except ShiwaError as exc:
+        print(f"shiwa {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,72 @@
+"""The rig's actuators: the muscle-level channels every control name resolves to.
+
+Every control accepted by ``FaceRig.evaluate`` (muscle names, FACS action units, ARKit /
+MediaPipe blendshape names, emotion presets) is turned into activations of these actuators,
+each in [0, 1] (``shiwa.face.controls.resolve``). Left and right are the subject's own.
+
+- Linear and sphincter muscles (Waters) drive sparse displacement fields (morph targets).
+- ``jaw`` (opening), ``eyelid_*`` (closure) and the ``eye_look_*`` gaze channels drive joint
+  rotations (skinning), because rotations are not linear morphs.
+- Wrinkle regions are driven by weighted sums of muscle activations (``WrinkleField.drivers``).
+"""
+
+from __future__ import annotations
+
+MUSCLES: tuple[str, ...] = (
+    "frontalis_inner_left",
+    "frontalis_inner_right",
+    "frontalis_outer_left",
+    "frontalis_outer_right",
+    "corrugator_left",
+    "corrugator_right",
+    "procerus",
+    "orbicularis_oculi_left",
+    "orbicularis_oculi_right",
+    "levator_labii_superioris_left",
+    "levator_labii_superioris_right",
+    "zygomaticus_major_left",
+    "zygomaticus_major_right",
+    "risorius_left",
+    "risorius_right",
+    "depressor_anguli_oris_left",
+    "depressor_anguli_oris_right",
+    "orbicularis_oris",
+    "mentalis",
+)
+"""Muscles that drive displacement fields (one morph target each)."""
+
+JOINT_ACTUATORS: tuple[str, ...] = (
+    "jaw",
+    "eyelid_left",
+    "eyelid_right",
+    "eye_look_in_left",
+    "eye_look_out_left",
+    "eye_look_up_left",
+    "eye_look_down_left",
+    "eye_look_in_right",
+    "eye_look_out_right",
+    "eye_look_up_right",
+    "eye_look_down_right",
+)
+"""Actuators that rotate joints: jaw opening, eyelid closure, gaze."""
+
+ACTUATORS: tuple[str, ...] = MUSCLES + JOINT_ACTUATORS
+
+JOINTS: tuple[str, ...] = (
+    "head",
+    "jaw",
+    "eye_left",
+    "eye_right",
+    "lid_upper_left",
+    "lid_upper_right",
+)
+"""Skeleton joints; ``head`` is the root, the others are its children."""
+
+
+def mirror_name(name: str) -> str:
+    """The subject's-other-side name (``..._left`` <-> ``..._right``); unchanged if unsided."""
+    if name.endswith("_left"):
+        return name[: -len("_left")] + "_right"
+    if name.endswith("_right"):
+        return name[: -len("_right")] + "_left"
+    return name
