@@ -29,3 +29,32 @@ __all__ = [
     "TimelineError",
     "ExportError",
 ]
+
+# Heavier parts of the API load on first use, so `import shiwa` stays light.
+_LAZY = {
+    "cylinder_model": ("shiwa.cylinder", "cylinder_model"),
+    "forehead_cylinder": ("shiwa.cylinder", "forehead_cylinder"),
+    "Homotopy": ("shiwa.homotopy", "Homotopy"),
+    "build_rig": ("shiwa.face.rig", "build_rig"),
+    "default_rig": ("shiwa.face.rig", "default_rig"),
+    "FaceRig": ("shiwa.face.rig", "FaceRig"),
+    "builtin_head": ("shiwa.face.head", "builtin_head"),
+    "Timeline": ("shiwa.anim.timeline", "Timeline"),
+    "load_timeline": ("shiwa.anim.timeline", "load_timeline"),
+    "load_capture": ("shiwa.anim.capture", "load_capture"),
+    "export_gltf": ("shiwa.export.gltf", "export_gltf"),
+    "render": ("shiwa.render.offscreen", "render"),
+}
+__all__ += sorted(_LAZY)
+
+
+def __getattr__(name: str):
+    try:
+        module, attr = _LAZY[name]
+    except KeyError:
+        raise AttributeError(f"module 'shiwa' has no attribute {name!r}") from None
+    import importlib
+
+    value = getattr(importlib.import_module(module), attr)
+    globals()[name] = value
+    return value
