@@ -1,0 +1,373 @@
+"""Control names and how they drive the rig's actuators.
+
+Every name a frame may carry is a LINEAR map onto the actuators of
+``shiwa.face.actuators.ACTUATORS`` (muscles, jaw, eyelids, gaze)::
+
+    activation[actuator] = clip(sum_name coefficient[name][actuator] * value[name], 0, 1)
+
+``CONTROL_MAP`` is that table. The viewer and the glTF export reuse it as it is, so every kind
+of name here (actuators, FACS action units, ARKit / MediaPipe blendshapes, emotion presets) is
+expanded to actuators once, at import time; nothing downstream needs to know the kinds.
+
+Left and right are the subject's own: ``AU12L``, ARKit ``mouthSmileLeft`` and
+``zygomaticus_major_left`` all act on the subject's left side (+X in the rig's frame).
+
+A few names have no actuator to drive (``IGNORED_CONTROLS``, each with the reason); they are
+accepted, so that a whole ARKit or MediaPipe frame can be passed as it comes, and they do
+nothing.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Mapping
+from types import MappingProxyType
+
+from ..errors import ControlError
+from .actuators import ACTUATORS, JOINT_ACTUATORS, MUSCLES
+
+__all__ = [
+    "ACTION_UNITS",
+    "ALL_CONTROLS",
+    "ARKIT_BLENDSHAPES",
+    "CONTROL_MAP",
+    "IGNORED_CONTROLS",
+    "MEDIAPIPE_BLENDSHAPES",
+    "PRESETS",
+    "PRESET_ACTION_UNITS",
+    "control_kind",
+    "resolve",
+]
+
+_Map = dict[str, float]
+
+
+def _both(stem: str, c: float = 1.0) -> _Map:
+    return {f"{stem}_left": c, f"{stem}_right": c}
+
+
+def _side(m: _Map, side: str, unsided_share: float = 0.5) -> _Map:
+    """The one-sided half of a bilateral map: keep ``*_<side>`` actuators, scale unsided ones
+    (procerus, orbicularis oris, mentalis, jaw) by ``unsided_share`` so that left + right at 1
+    give the bilateral map exactly."""
+    other = "_right" if side == "left" else "_left"
+    out: _Map = {}
+    for a, c in m.items():
+        if a.endswith(other):
+            continue
+        out[a] = c if a.endswith("_" + side) else c * unsided_share
+    return out
+
+
+def _combine(*terms: tuple[float, Mapping[str, float]]) -> _Map:
+    out: _Map = {}
+    for w, m in terms:
+        for a, c in m.items():
+            out[a] = out.get(a, 0.0) + w * c
+    return {a: round(c, 12) for a, c in out.items() if c != 0.0}
+
+
+# -- FACS action units (Ekman & Friesen) -------------------------------------------------------
+# Each AU is mapped to the muscle(s) FACS attributes it to, as far as the rig has them.
+_AU_BILATERAL: dict[str, _Map] = {
+    # inner brow raiser: frontalis, pars medialis
+    "AU1": _both("frontalis_inner"),
+    # outer brow raiser: frontalis, pars lateralis
+    "AU2": _both("frontalis_outer"),
+    # brow lowerer: corrugator supercilii + procerus (depressor supercilii acts with the
+    # procerus; the rig folds it into the procerus)
+    "AU4": {**_both("corrugator"), "procerus": 0.6},
+    # upper lid raiser (levator palpebrae superioris): the lids cannot open past rest, since
+    # the eyelid actuator is closure in [0, 1]; accepted, no effect (IGNORED_CONTROLS)
+    "AU5": {},
+    # cheek raiser: orbicularis oculi, pars orbitalis
+    "AU6": _both("orbicularis_oculi"),
+    # lid tightener: orbicularis oculi, pars palpebralis: narrows the aperture
+    "AU7": {**_both("eyelid", 0.3), **_both("orbicularis_oculi", 0.35)},
+    # nose wrinkler: levator labii superioris alaeque nasi -> the levator's nasal slip and the
+    # procerus (the bunny lines on the nose root)
+    "AU9": {**_both("levator_labii_superioris", 0.8), "procerus": 0.7},
+    # upper lip raiser: levator labii superioris
+    "AU10": _both("levator_labii_superioris"),
+    # lip corner puller: zygomaticus major
+    "AU12": _both("zygomaticus_major"),
+    # dimpler (buccinator): pulls the corners back; the rig's nearest is the risorius
+    "AU14": _both("risorius", 0.5),
+    # lip corner depressor: depressor anguli oris (triangularis)
+    "AU15": _both("depressor_anguli_oris"),
+    # lower lip depressor (depressor labii inferioris, no actuator of its own): approximated
+    # by a slight corner depression and a slight jaw opening
+    "AU16": {**_both("depressor_anguli_oris", 0.3), "jaw": 0.08},
+    # chin raiser: mentalis
+    "AU17": {"mentalis": 1.0},
+    # lip pucker (incisivii labii): orbicularis oris
+    "AU18": {"orbicularis_oris": 0.8},
+    # lip stretcher: risorius (with platysma)
+    "AU20": _both("risorius"),
+    # lip funneler: orbicularis oris, lips slightly apart
+    "AU22": {"orbicularis_oris": 0.7, "jaw": 0.1},
+    # lip tightener: orbicularis oris
+    "AU23": {"orbicularis_oris": 1.0},
+    # lip pressor: orbicularis oris with a little mentalis
+    "AU24": {"orbicularis_oris": 0.8, "mentalis": 0.3},
+    # lips part: a small jaw opening
+    "AU25": {"jaw": 0.15},
+    # jaw drop: masseter relaxed, jaw half open
+    "AU26": {"jaw": 0.5},
+    # lip suck: orbicularis oris
+    "AU28": {"orbicularis_oris": 0.6},
+    # mouth stretch: pterygoids / digastric, jaw fully open
+    "AU27": {"jaw": 1.0},
+    # eyes closed (levator relaxed) and blink: full lid closure; a blink is a brief AU43
+    "AU43": _both("eyelid"),
+    "AU45": _both("eyelid"),
+    # eyes up / down (gaze)
+    "AU63": {**_both("eye_look_up")},
+    "AU64": {**_both("eye_look_down")},
+}
+_UNSIDED_AUS = {"AU17", "AU18", "AU22", "AU23", "AU24", "AU25", "AU26", "AU27", "AU28"}
+
+_AU: dict[str, _Map] = dict(_AU_BILATERAL)
+for _name, _m in _AU_BILATERAL.items():
+    if _name in _UNSIDED_AUS:
+        continue
+    _AU[_name + "L"] = _side(_m, "left")
+    _AU[_name + "R"] = _side(_m, "right")
+# wink: one lid closed
+_AU["AU46L"] = {"eyelid_left": 1.0}
+_AU["AU46R"] = {"eyelid_right": 1.0}
+
+ACTION_UNITS: tuple[str, ...] = tuple(sorted(_AU, key=lambda s: (int(s[2:].rstrip("LR")), s)))
+"""The FACS action units accepted, with ``L`` / ``R`` (subject's side) variants."""
+
+
+# -- ARKit blendshapes (ARFaceAnchor.BlendShapeLocation), as ARKit spells them -----------------
+ARKIT_BLENDSHAPES: tuple[str, ...] = (
+    "eyeBlinkLeft", "eyeLookDownLeft", "eyeLookInLeft", "eyeLookOutLeft", "eyeLookUpLeft",
+    "eyeSquintLeft", "eyeWideLeft",
+    "eyeBlinkRight", "eyeLookDownRight", "eyeLookInRight", "eyeLookOutRight", "eyeLookUpRight",
+    "eyeSquintRight", "eyeWideRight",
+    "jawForward", "jawLeft", "jawRight", "jawOpen",
+    "mouthClose", "mouthFunnel", "mouthPucker", "mouthLeft", "mouthRight",
+    "mouthSmileLeft", "mouthSmileRight", "mouthFrownLeft", "mouthFrownRight",
+    "mouthDimpleLeft", "mouthDimpleRight", "mouthStretchLeft", "mouthStretchRight",
+    "mouthRollLower", "mouthRollUpper", "mouthShrugLower", "mouthShrugUpper",
+    "mouthPressLeft", "mouthPressRight", "mouthLowerDownLeft", "mouthLowerDownRight",
+    "mouthUpperUpLeft", "mouthUpperUpRight",
+    "browDownLeft", "browDownRight", "browInnerUp", "browOuterUpLeft", "browOuterUpRight",
+    "cheekPuff", "cheekSquintLeft", "cheekSquintRight",
+    "noseSneerLeft", "noseSneerRight",
+    "tongueOut",
+)  # fmt: skip
+"""The 52 ARKit blendshape names (Left = the subject's left)."""
+
+MEDIAPIPE_BLENDSHAPES: tuple[str, ...] = ("_neutral",) + tuple(
+    sorted(n for n in ARKIT_BLENDSHAPES if n != "tongueOut")
+)
+"""MediaPipe Face Landmarker's 52 blendshape categories: ``_neutral`` + 51 ARKit names."""
+
+
+def _sided(side: str) -> dict[str, _Map]:
+    s = side.capitalize()
+    one = lambda au: _AU[f"{au}{s[0]}"]  # noqa: E731  (the AU's one-sided map)
+    return {
+        f"eyeBlink{s}": {f"eyelid_{side}": 1.0},
+        f"eyeLookDown{s}": {f"eye_look_down_{side}": 1.0},
+        f"eyeLookIn{s}": {f"eye_look_in_{side}": 1.0},
+        f"eyeLookOut{s}": {f"eye_look_out_{side}": 1.0},
+        f"eyeLookUp{s}": {f"eye_look_up_{side}": 1.0},
+        f"eyeSquint{s}": one("AU7"),
+        f"eyeWide{s}": {},
+        f"mouthSmile{s}": one("AU12"),
+        f"mouthFrown{s}": one("AU15"),
+        f"mouthDimple{s}": one("AU14"),
+        f"mouthStretch{s}": one("AU20"),
+        # pressing one side: half of the (unsided) orbicularis oris, so both sides give AU24
+        f"mouthPress{s}": {"orbicularis_oris": 0.4, "mentalis": 0.15},
+        f"mouthLowerDown{s}": one("AU16"),
+        f"mouthUpperUp{s}": one("AU10"),
+        f"browDown{s}": one("AU4"),
+        f"browOuterUp{s}": one("AU2"),
+        f"cheekSquint{s}": one("AU6"),
+        f"noseSneer{s}": one("AU9"),
+        # the whole mouth pulled toward one side: that side's corner stretched
+        f"mouth{s}": {f"risorius_{side}": 0.4},
+    }
+
+
+_ARKIT: dict[str, _Map] = {
+    **_sided("left"),
+    **_sided("right"),
+    "browInnerUp": _AU["AU1"],
+    "jawOpen": {"jaw": 1.0},
+    "jawForward": {},
+    "jawLeft": {},
+    "jawRight": {},
+    # lips closed over an open jaw: the rig's lips follow the jaw, so only a tightening
+    "mouthClose": {"orbicularis_oris": 0.4},
+    "mouthFunnel": _AU["AU22"],
+    "mouthPucker": {"orbicularis_oris": 1.0},
+    "mouthRollLower": {"orbicularis_oris": 0.5},
+    "mouthRollUpper": {"orbicularis_oris": 0.5},
+    "mouthShrugLower": _AU["AU17"],
+    "mouthShrugUpper": {"mentalis": 0.3, "orbicularis_oris": 0.3},
+    "cheekPuff": {},
+    "tongueOut": {},
+    "_neutral": {},
+}
+assert set(_ARKIT) == set(ARKIT_BLENDSHAPES) | {"_neutral"}
+
+IGNORED_CONTROLS: Mapping[str, str] = MappingProxyType(
+    {
+        "AU5": "upper lid raiser: eyelids cannot open past rest (eyelid actuators are closure in [0, 1])",
+        "AU5L": "upper lid raiser: eyelids cannot open past rest",
+        "AU5R": "upper lid raiser: eyelids cannot open past rest",
+        "eyeWideLeft": "as AU5: eyelids cannot open past rest",
+        "eyeWideRight": "as AU5: eyelids cannot open past rest",
+        "jawForward": "no actuator for jaw protrusion (the jaw joint only opens)",
+        "jawLeft": "no actuator for lateral jaw motion (the jaw joint only opens)",
+        "jawRight": "no actuator for lateral jaw motion (the jaw joint only opens)",
+        "cheekPuff": "no buccinator / air pressure actuator",
+        "tongueOut": "the head has no tongue",
+        "_neutral": "MediaPipe's neutral score: the rest face, nothing to drive",
+    }
+)
+"""Names accepted but without effect -> why."""
+
+
+# -- emotion presets: Ekman's EMFACS prototypes, as AU intensities ------------------------------
+# FACS intensity letters A..E read as 0.2, 0.4, 0.6, 0.8, 1.0 ("5B" = AU5 at 0.4).
+PRESET_ACTION_UNITS: Mapping[str, Mapping[str, float]] = MappingProxyType(
+    {
+        "happiness": {"AU6": 0.8, "AU12": 1.0},
+        "sadness": {"AU1": 1.0, "AU4": 0.6, "AU15": 0.8},
+        "surprise": {"AU1": 1.0, "AU2": 1.0, "AU5": 0.4, "AU26": 0.6},
+        "fear": {"AU1": 1.0, "AU2": 0.6, "AU4": 0.6, "AU5": 0.8, "AU7": 0.4, "AU20": 0.8, "AU26": 0.4},
+        "anger": {"AU4": 1.0, "AU5": 0.6, "AU7": 0.8, "AU23": 0.8},
+        "disgust": {"AU9": 1.0, "AU15": 0.6, "AU16": 0.6},
+    }
+)
+"""Each basic emotion as FACS action units -> intensity (EMFACS prototypes)."""
+
+PRESETS: tuple[str, ...] = tuple(PRESET_ACTION_UNITS)
+"""The six emotion preset names."""
+
+_PRESET: dict[str, _Map] = {
+    name: _combine(*((v, _AU[au]) for au, v in aus.items())) for name, aus in PRESET_ACTION_UNITS.items()
+}
+
+
+# -- the table ----------------------------------------------------------------------------------
+def _build() -> dict[str, _Map]:
+    table: dict[str, _Map] = {a: {a: 1.0} for a in ACTUATORS}
+    for group in (_AU, _ARKIT, _PRESET):
+        for name, m in group.items():
+            if name in table:
+                raise RuntimeError(f"control name {name!r} defined twice")
+            bad = set(m) - set(ACTUATORS)
+            if bad:
+                raise RuntimeError(f"control {name!r} maps onto unknown actuators {sorted(bad)}")
+            table[name] = dict(m)
+    return table
+
+
+CONTROL_MAP: dict[str, dict[str, float]] = _build()
+"""Every accepted control name -> {actuator: coefficient} (a linear map; see module doc)."""
+
+ALL_CONTROLS: tuple[str, ...] = tuple(sorted(CONTROL_MAP))
+"""Every accepted control name, sorted."""
+
+_LOWER: dict[str, list[str]] = {}
+for _n in ALL_CONTROLS:
+    _LOWER.setdefault(_n.lower(), []).append(_n)
+
+
+def control_kind(name: str) -> str:
+    """``"muscle"``, ``"joint"``, ``"action_unit"``, ``"arkit"``, ``"mediapipe"`` or ``"preset"``."""
+    if name in MUSCLES:
+        return "muscle"
+    if name in JOINT_ACTUATORS:
+        return "joint"
+    if name in _AU:
+        return "action_unit"
+    if name in ARKIT_BLENDSHAPES:
+        return "arkit"
+    if name == "_neutral":
+        return "mediapipe"
+    if name in _PRESET:
+        return "preset"
+    raise _unknown(name)
+
+
+def closest_controls(name: str, n: int = 3) -> list[str]:
+    """Up to ``n`` accepted names closest to ``name`` (case-insensitive first, then difflib)."""
+    key = str(name).lower()
+    exact = list(_LOWER.get(key, ()))
+    near = difflib.get_close_matches(key, list(_LOWER), n=n, cutoff=0.6)
+    out = exact + [c for k in near for c in _LOWER[k] if c not in exact]
+    return out[:n]
+
+
+def _unknown(name) -> ControlError:
+    near = closest_controls(name)
+    hint = f"; closest known: {', '.join(near)}" if near else ""
+    return ControlError(
+        f"unknown control {name!r}{hint} (accepted: actuators, FACS AUs, ARKit names, presets; "
+        "see shiwa.face.controls.ALL_CONTROLS)"
+    )
+
+
+def check_control_value(name: str, value) -> float:
+    """``value`` as a float in [0, 1], or ControlError naming the control and the value."""
+    if isinstance(value, (bool, str, bytes)) or not hasattr(value, "__float__"):
+        raise ControlError(f"control {name!r}: expected a number in [0, 1], got {value!r}")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ControlError(f"control {name!r}: expected a number in [0, 1], got {value!r}") from None
+    if not math.isfinite(x) or x < 0.0 or x > 1.0:
+        raise ControlError(f"control {name!r}: expected a value in [0, 1], got {x!r}")
+    return x
+
+
+def check_controls(controls) -> dict[str, float]:
+    """Validate a controls mapping (known names, values in [0, 1]); return name -> float."""
+    if not isinstance(controls, Mapping):
+        raise ControlError(
+            f"expected a mapping of control names to values in [0, 1], got {type(controls).__name__}"
+        )
+    out: dict[str, float] = {}
+    for name, value in controls.items():
+        if not isinstance(name, str):
+            raise ControlError(f"expected control names as strings, got {name!r}")
+        if name not in CONTROL_MAP:
+            raise _unknown(name)
+        out[name] = check_control_value(name, value)
+    return out
+
+
+def resolve(controls: Mapping[str, float]) -> dict[str, float]:
+    """Actuator activations for named control values.
+
+    Parameters
+    ----------
+    controls : mapping name -> value in [0, 1]; any name of ``ALL_CONTROLS``
+
+    Returns
+    -------
+    dict actuator -> activation in (0, 1]: ``clip(sum coefficient * value, 0, 1)`` over the
+    names given (``CONTROL_MAP``); actuators that end at 0 are left out.
+
+    Raises
+    ------
+    ControlError : not a mapping, an unknown name (with the closest known names), or a value
+        that is not a finite number in [0, 1].
+    """
+    acc: dict[str, float] = {}
+    for name, value in check_controls(controls).items():
+        if value == 0.0:
+            continue
+        for a, c in CONTROL_MAP[name].items():
+            acc[a] = acc.get(a, 0.0) + c * value
+    return {a: min(1.0, x) for a, x in acc.items() if x > 0.0}
