@@ -5,9 +5,10 @@ The family is ``R_k(v) = a v^k / (a v^k + (1 - v)^k)`` with ``a = 1 + n``:
 ends (eq. 9), so homotopy segments that share a contour meet tangent-continuously.
 
 At ``n = -1`` (``a = 0``) the family collapses to ``R = 0`` on ``[0, 1)``; shiwa defines
-``R(1) = 1`` there so that the end points always hold (METHOD.md). The derivative at
-``n = -1`` is 0 on ``[0, 1)``; at ``v = 1`` it is the one-sided limit ``0`` as well for
-``order >= 2`` and undefined (infinite) for ``order = 1``, where shiwa returns ``inf``.
+``R(1) = 1`` there so that the end points always hold (METHOD.md), rather than rejecting
+``n = -1``. The derivative at ``n = -1`` is 0 on ``[0, 1)``; at ``v = 1`` shiwa returns the
+limit of ``R'(1)`` as ``n -> -1``: ``0`` for ``order >= 2`` (eq. 9 holds for every ``n``) and
+``inf`` for ``order = 1`` (``R'(1) = 1 / (1 + n)``).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 
 from .errors import BlendError
 
-__all__ = ["blend", "blend_derivative", "check_blend_params"]
+__all__ = ["blend", "blend_derivative", "blend_scalar", "check_blend_params"]
 
 
 def check_blend_params(n: float, order: int) -> tuple[float, int]:
@@ -34,6 +35,29 @@ def check_blend_params(n: float, order: int) -> tuple[float, int]:
     if n < -1.0:
         raise BlendError(f"expected n >= -1 (a = 1 + n >= 0), got n = {n}")
     return n, int(order)
+
+
+def _as_v(v) -> np.ndarray:
+    try:
+        arr = np.asarray(v)
+    except (TypeError, ValueError):
+        raise BlendError(f"expected real v in [0, 1], got {v!r}") from None
+    if arr.dtype.kind not in "biuf":
+        raise BlendError(f"expected real v in [0, 1], got an array of dtype {arr.dtype}")
+    return arr.astype(np.float64, copy=False)
+
+
+def blend_scalar(v: float, n: float = 0.0, order: int = 2) -> float:
+    """``R_k(v; n)`` for one Python float, with no array allocation (per-frame time weights).
+
+    The caller guarantees ``0 <= v <= 1``, ``n >= -1`` and an integer ``order >= 1``
+    (validated once, e.g. by ``check_blend_params``).
+    """
+    a = 1.0 + n
+    if a == 0.0:
+        return 1.0 if v == 1.0 else 0.0
+    p = a * v**order
+    return p / (p + (1.0 - v) ** order)
 
 
 def _check_v(v: np.ndarray) -> None:
@@ -60,24 +84,27 @@ def blend(v, n: float = 0.0, *, order: int = 2, out: np.ndarray | None = None, c
     """
     n, order = check_blend_params(n, order)
     scalar = np.ndim(v) == 0 and out is None
-    v = np.asarray(v, dtype=np.float64)
+    v = _as_v(v)
     if check:
         _check_v(v)
     a = 1.0 + n
     if out is None:
         out = np.empty(v.shape, dtype=np.float64)
+    elif not isinstance(out, np.ndarray) or out.dtype.kind != "f":
+        raise BlendError(f"expected out to be a float numpy array, got {type(out).__name__}")
     elif out.shape != v.shape:
         raise BlendError(f"expected out of shape {v.shape}, got {out.shape}")
     # a v^k / (a v^k + (1 - v)^k); the denominator is > 0 on [0, 1] whenever a > 0.
     if a == 0.0:
         out[...] = v == 1.0  # R = 0 on [0, 1), R(1) = 1 by definition
         return float(out) if scalar else out
-    num = np.power(v, order, out=np.empty(v.shape))
-    num *= a
+    # (1 - v)^k first, so that ``out`` may be ``v`` itself (in-place evaluation).
     den = np.subtract(1.0, v, out=np.empty(v.shape))
     np.power(den, order, out=den)
-    den += num
-    np.divide(num, den, out=out)
+    np.power(v, order, out=out)
+    out *= a
+    den += out
+    np.divide(out, den, out=out)
     return float(out) if scalar else out
 
 
@@ -92,7 +119,7 @@ def blend_derivative(v, n: float = 0.0, *, order: int = 2):
     """
     n, order = check_blend_params(n, order)
     scalar = np.ndim(v) == 0
-    v = np.asarray(v, dtype=np.float64)
+    v = _as_v(v)
     _check_v(v)
     a = 1.0 + n
     k = order
