@@ -1,0 +1,278 @@
+"""Offscreen rendering: grooves show in the pixels, views are oriented as documented, the
+matplotlib fallback frames the same picture, bad input is refused."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from shiwa.errors import MeshError, ShiwaError
+from shiwa.render import offscreen
+from shiwa.render.camera import Camera, frame_mesh
+from shiwa.render.offscreen import render, save_png
+
+BG = (0.0, 0.0, 0.0)
+
+
+def uv_sphere(n_lat=120, n_lon=120, r=0.1, groove_depth=0.0, spacing=0.01, centre=(0.0, 0.0, 0.0)):
+    """A sphere (metres), optionally with horizontal grooves cut into its upper front (like
+    forehead furrows): depth ``groove_depth`` metres, ``spacing`` metres apart."""
+    th = np.linspace(0.0, np.pi, n_lat)
+    ph = np.linspace(-np.pi, np.pi, n_lon, endpoint=False)
+    t, p = np.meshgrid(th, ph, indexing="ij")
+    d = np.stack([np.sin(t) * np.sin(p), np.cos(t), np.sin(t) * np.cos(p)], -1)
+    y = r * np.cos(t)
+    front = (d[..., 2] > 0.3) & (y > 0.0)
+    rad = r - np.where(front, groove_depth * 0.5 * (1 - np.cos(2 * np.pi * y / spacing)), 0.0)
+    v = (d * rad[..., None]).reshape(-1, 3) + np.asarray(centre)
+    idx = np.arange(n_lat * n_lon).reshape(n_lat, n_lon)
+    a, b = idx[:-1], idx[1:]
+    a1, b1 = np.roll(a, -1, 1), np.roll(b, -1, 1)
+    f = np.concatenate([np.stack([a, b, b1], -1).reshape(-1, 3), np.stack([a, b1, a1], -1).reshape(-1, 3)])
+    return v, f
+
+
+def with_marker(direction):
+    """A sphere of radius 0.1 m with a small sphere stuck out along ``direction``."""
+    v0, f0 = uv_sphere(40, 40)
+    v1, f1 = uv_sphere(20, 20, r=0.025, centre=0.13 * np.asarray(direction, dtype=float))
+    return np.concatenate([v0, v1]), np.concatenate([f0, f1 + len(v0)])
+
+
+@pytest.fixture(scope="module")
+def egl():
+    try:
+        offscreen._gl_renderer()
+    except offscreen.GLUnavailable as exc:
+        pytest.skip(f"no EGL context on this machine: {exc}")
+
+
+def mask(img):
+    return img.max(axis=2) > 8
+
+
+def centroid(m):
+    ys, xs = np.nonzero(m)
+    return xs.mean(), ys.mean()
+
+
+def detrended_column(img, x, rows):
+    col = img[rows, x].astype(float).mean(axis=1)
+    t = np.arange(col.size)
+    return col - np.polyval(np.polyfit(t, col, 3), t)
+
+
+def test_render_returns_an_rgb_image_of_the_asked_size(egl):
+    v, f = uv_sphere(40, 40)
+    img = render(v, f, size=(160, 96), background=BG)
+    assert img.shape == (96, 160, 3) and img.dtype == np.uint8
+    m = mask(img)
+    assert 0.1 < m.mean() < 0.9  # the sphere is in frame, the background around it
+    assert not m[0].any() and not m[-1].any()
+
+
+def test_one_millimetre_grooves_are_plainly_visible(egl):
+    size = (256, 256)
+    smooth = render(*uv_sphere(200, 200), size=size, background=BG)
+    grooved = render(*uv_sphere(200, 200, groove_depth=0.001), size=size, background=BG)
+    cam = frame_mesh(uv_sphere(200, 200)[0], size=size)
+    # the column through the sphere's centre, over the grooved band (y in 0.02..0.07 m)
+    band = np.array([[0.0, y, np.sqrt(0.1**2 - y**2)] for y in (0.07, 0.02)])
+    (_, top), (_, bottom) = cam.project(band, size)[0]
+    rows = np.arange(int(top), int(bottom))
+    x = size[0] // 2
+    g = detrended_column(grooved, x, rows)
+    s = detrended_column(smooth, x, rows)
+    assert g.std() > 6.0 * max(s.std(), 0.5), (g.std(), s.std())
+    assert np.ptp(g) > 25  # grey levels out of 255: plainly visible
+    # periodic: five grooves in the band -> about ten sign changes of the detrended profile
+    crossings = np.count_nonzero(np.diff(np.sign(g)) != 0)
+    assert 6 <= crossings <= 14, crossings
+
+
+@pytest.mark.parametrize(
+    ("direction", "view", "where"),
+    [
+        ((1, 0, 0), "front", "right"),  # the subject's left is on the viewer's right
+        ((-1, 0, 0), "front", "left"),
+        ((0, 1, 0), "front", "top"),
+        ((0, 0, 1), "side", "left"),  # the left profile: the face looks toward image left
+        ((0, 0, -1), "side", "right"),
+        ((1, 0, 0), "three-quarter", "right"),
+    ],
+)
+def test_views_are_oriented_as_documented(egl, direction, view, where):
+    v, f = with_marker(direction)
+    img = render(v, f, view=view, size=(200, 200), background=BG)
+    plain = render(*uv_sphere(40, 40), view=view, size=(200, 200), background=BG, camera=frame_mesh(v, view=view, size=(200, 200)))
+    extra = mask(img) & ~mask(plain)  # the marker's pixels
+    assert extra.sum() > 30
+    x, y = centroid(extra)
+    cx, cy = centroid(mask(plain))
+    offset = {"right": x - cx, "left": cx - x, "top": cy - y}[where]
+    assert offset > 20, (x, y, cx, cy)
+
+
+def test_three_quarter_sees_the_subjects_left_cheek(egl):
+    # rotated toward the subject's left: the +X side shows more of its surface than -X
+    v, f = uv_sphere(60, 60)
+    cam = frame_mesh(v, view="three-quarter", size=(100, 100))
+    right, _, back = cam.basis
+    assert back[0] > 0.5 and back[2] > 0.7  # camera between +Z and +X, about 35 degrees
+    np.testing.assert_allclose(np.degrees(np.arctan2(back[0], back[2])), 35.0, atol=1e-9)
+    assert right[2] < 0
+
+
+def test_camera_projection_matches_the_gl_image(egl):
+    v, f = uv_sphere(60, 60)
+    size = (120, 90)
+    cam = frame_mesh(v, view="front", size=size)
+    img = render(v, f, size=size, camera=cam, background=BG)
+    xy, depth = cam.project(v, size)
+    assert (depth > 0).all()
+    m = mask(img)
+    ys, xs = np.nonzero(m)
+    np.testing.assert_allclose([xs.min(), xs.max() + 1], [xy[:, 0].min(), xy[:, 0].max()], atol=1.5)
+    np.testing.assert_allclose([ys.min(), ys.max() + 1], [xy[:, 1].min(), xy[:, 1].max()], atol=1.5)
+
+
+def test_antialiased_silhouette(egl):
+    v, f = uv_sphere(60, 60)
+    img = render(v, f, size=(128, 128), background=BG)
+    grey = img.max(axis=2)
+    edge_values = grey[(grey > 0) & (grey < 40)]
+    assert edge_values.size > 20  # partially covered pixels along the silhouette (MSAA)
+
+
+def test_matplotlib_fallback_frames_the_same_picture(egl):
+    v, f = uv_sphere(50, 50, groove_depth=0.001)
+    a = mask(render(v, f, view="three-quarter", size=(128, 128), background=BG))
+    b = mask(render(v, f, view="three-quarter", size=(128, 128), background=BG, backend="matplotlib"))
+    iou = (a & b).sum() / (a | b).sum()
+    assert iou > 0.95, iou
+
+
+def test_fallback_forced_by_environment(monkeypatch):
+    v, f = uv_sphere(30, 30)
+    called = []
+    import shiwa.render.fallback as fallback
+
+    real = fallback.draw
+    monkeypatch.setattr(fallback, "draw", lambda *a: called.append(1) or real(*a))
+    monkeypatch.setenv(offscreen.BACKEND_ENV, "matplotlib")
+    img = render(v, f, size=(64, 48), background=BG)
+    assert called and img.shape == (48, 64, 3) and mask(img).any()
+
+
+def test_fallback_used_with_a_warning_when_egl_fails(monkeypatch):
+    v, f = uv_sphere(30, 30)
+
+    def broken():
+        raise offscreen.GLUnavailable("no EGL display")
+
+    monkeypatch.setattr(offscreen, "_gl_renderer", broken)
+    monkeypatch.delenv(offscreen.BACKEND_ENV, raising=False)
+    with pytest.warns(RuntimeWarning, match="no EGL display"):
+        img = render(v, f, size=(64, 64), background=BG)
+    assert img.shape == (64, 64, 3) and mask(img).any()
+    with pytest.raises(offscreen.GLUnavailable):
+        render(v, f, size=(64, 64), backend="egl")
+
+
+def test_no_warning_on_the_egl_path(egl):
+    v, f = uv_sphere(20, 20)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        render(v, f, size=(32, 32))
+
+
+def test_repeated_renders_reuse_the_context_and_change_with_the_mesh(egl):
+    v, f = uv_sphere(40, 40)
+
+    a = render(v, f, size=(64, 64), background=BG)
+    b = render(v * 0.5, f, size=(64, 64), background=BG, camera=frame_mesh(v, size=(64, 64)))
+    v2, f2 = uv_sphere(30, 30)
+    c = render(v2, f2, size=(64, 64))
+    assert offscreen._gl_renderer() is offscreen._gl_renderer()
+    assert mask(b).sum() < 0.5 * mask(a).sum()
+    np.testing.assert_array_equal(render(v, f, size=(64, 64), background=BG), a)
+    assert c.shape == a.shape
+
+
+def test_zero_normals_do_not_give_nan_pixels(egl):
+    v, f = uv_sphere(30, 30)
+    n = np.zeros_like(v)
+    img = render(v, f, n, size=(64, 64), background=BG)
+    ref = render(v, f, size=(64, 64), background=BG)
+    np.testing.assert_array_equal(img, ref)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "match"),
+    [
+        ({"vertices": np.zeros((5, 2))}, MeshError, r"\(n, 3\) vertices"),
+        ({"vertices": np.full((5, 3), np.nan)}, MeshError, "finite"),
+        ({"faces": np.array([[0, 1, 99]])}, MeshError, "face indices"),
+        ({"faces": np.zeros((3, 4), int)}, MeshError, "triangle faces"),
+        ({"normals": np.zeros((2, 3))}, MeshError, "normals of shape"),
+        ({"normals": np.full((5, 3), np.inf)}, MeshError, "finite normals"),
+        ({"view": "top"}, ShiwaError, "view"),
+        ({"size": (0, 10)}, ShiwaError, "size"),
+        ({"size": (10.5, 10)}, ShiwaError, "size"),
+        ({"size": "big"}, ShiwaError, "size"),
+        ({"background": (2, 0, 0)}, ShiwaError, "background"),
+        ({"backend": "vulkan"}, ShiwaError, "backend"),
+        ({"samples": 0}, ShiwaError, "samples"),
+        ({"camera": "front"}, ShiwaError, "Camera"),
+    ],
+)
+def test_bad_input_is_refused(kwargs, error, match):
+    args = {
+        "vertices": np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 0, 1]], float),
+        "faces": np.array([[0, 1, 2], [1, 3, 2]]),
+        "normals": None,
+    }
+    args.update(kwargs)
+    v, f, n = args.pop("vertices"), args.pop("faces"), args.pop("normals")
+    with pytest.raises(error, match=match):
+        render(v, f, n, **args)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"eye": (0, 0, 0)}, "distinct"),
+        ({"up": (0, 0, 1)}, "parallel"),
+        ({"fov_y": 0.0}, "fov_y"),
+        ({"near": 2.0, "far": 1.0}, "near"),
+        ({"eye": (0, np.nan, 1)}, "finite"),
+    ],
+)
+def test_bad_camera_is_refused(kwargs, match):
+    args = {"eye": (0, 0, 1), "target": (0, 0, 0), "up": (0, 1, 0)} | kwargs
+    with pytest.raises(ShiwaError, match=match):
+        Camera(**args)
+
+
+def test_frame_mesh_refuses_a_point_and_an_unknown_view():
+    with pytest.raises(ShiwaError, match="view"):
+        frame_mesh(np.eye(3), view="below")
+    with pytest.raises(ShiwaError, match="single point"):
+        frame_mesh(np.zeros((4, 3)))
+
+
+def test_save_png_round_trips_and_is_atomic(tmp_path):
+    from PIL import Image
+
+    img = np.random.default_rng(0).integers(0, 256, (20, 30, 3), dtype=np.uint8)
+    path = save_png(img, tmp_path / "a" / "x.png")
+    np.testing.assert_array_equal(np.asarray(Image.open(path)), img)
+    before = path.read_bytes()
+    with pytest.raises(ShiwaError, match=r"\(H, W, 3\)"):
+        save_png(np.zeros((4, 4)), path)
+    with pytest.raises(ShiwaError, match="uint8"):
+        save_png(np.zeros((4, 4, 3)), path)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in path.parent.iterdir()) == ["x.png"]
