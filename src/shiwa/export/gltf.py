@@ -1,0 +1,395 @@
+"""The rig (and an animation) as a binary glTF 2.0 file (.glb) that any glTF player shows.
+
+Layout (docs/export.md): one mesh node ``face`` whose primitive carries POSITION, NORMAL,
+JOINTS_0, WEIGHTS_0 and indices; one morph target per muscle field (POSITION deltas at
+activation 1) and per wrinkle region (its ``D(n_s)``, eq. 4-5), as sparse accessors; a skin
+with one joint node per skeleton joint; an optional animation ``performance`` of sampled
+morph weights (a muscle's activation, a region's time weight ``R(t; n_t)``, eq. 6) and joint
+rotations, LINEAR. glTF evaluates morphs in the bind pose and then skins, which is
+``RigRuntime.evaluate``'s order, so a player reproduces shiwa's frames at the sample times.
+
+The ``SHIWA_rig`` root extension carries what a player does not need but shiwa's viewer
+does to rebuild the run time (controls, drivers, per-vertex wrinkle data for live ``n_s``).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..atomic import write_atomic
+from ..errors import ExportError
+from ..face.runtime import RigRuntime, WrinkleField, _pick
+from ..mesh import vertex_normals
+from .samples import Sample, as_runtime, samples_from
+
+__all__ = ["export_gltf", "bake_animation", "rotation_quaternions", "EXTENSION", "MESH_NODE"]
+
+EXTENSION = "SHIWA_rig"
+EXTENSION_VERSION = 1
+MESH_NODE = "face"
+ANIMATION = "performance"
+
+# glTF enums
+_FLOAT, _UINT, _USHORT, _UBYTE = 5126, 5125, 5123, 5121
+_ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
+_NCOMP = {"SCALAR": 1, "VEC3": 3, "VEC4": 4, "MAT4": 16}
+
+
+class _Buffer:
+    """The binary chunk being assembled: bufferViews and accessors as plain glTF dicts."""
+
+    def __init__(self) -> None:
+        self.chunks: list[bytes] = []
+        self.size = 0
+        self.views: list[dict] = []
+        self.accessors: list[dict] = []
+
+    def view(self, data: np.ndarray, *, target: int | None = None) -> int:
+        raw = np.ascontiguousarray(data).tobytes()
+        pad = -self.size % 4
+        if pad:
+            self.chunks.append(b"\0" * pad)
+            self.size += pad
+        view = {"buffer": 0, "byteOffset": self.size, "byteLength": len(raw)}
+        if target is not None:
+            view["target"] = target
+        self.chunks.append(raw)
+        self.size += len(raw)
+        self.views.append(view)
+        return len(self.views) - 1
+
+    def accessor(self, data: np.ndarray, kind: str, *, target: int | None = None, bounds: bool = False,
+                 name: str | None = None) -> int:
+        ctype = {np.float32: _FLOAT, np.uint32: _UINT, np.uint16: _USHORT, np.uint8: _UBYTE}[data.dtype.type]
+        acc = {
+            "bufferView": self.view(data, target=target),
+            "componentType": ctype,
+            "count": int(data.shape[0]),
+            "type": kind,
+        }
+        if bounds:
+            flat = data.reshape(data.shape[0], -1)
+            acc["min"] = [_num(x) for x in flat.min(axis=0)]
+            acc["max"] = [_num(x) for x in flat.max(axis=0)]
+        if name:
+            acc["name"] = name
+        self.accessors.append(acc)
+        return len(self.accessors) - 1
+
+    def sparse_vec3(self, count: int, indices: np.ndarray, values: np.ndarray, *, name: str) -> int:
+        """A VEC3 float accessor of ``count`` elements, zero except ``values`` at ``indices``
+        (sorted, unique); min/max as glTF requires for POSITION (over all elements)."""
+        values = np.asarray(values, dtype=np.float32).reshape(-1, 3)
+        acc: dict = {"componentType": _FLOAT, "count": int(count), "type": "VEC3", "name": name}
+        if indices.size == 0:
+            lo = hi = np.zeros(3, np.float32)
+        else:
+            lo, hi = values.min(axis=0), values.max(axis=0)
+            if indices.size < count:
+                lo, hi = np.minimum(lo, 0.0), np.maximum(hi, 0.0)
+            itype = np.uint16 if count <= 0xFFFF else np.uint32
+            acc["sparse"] = {
+                "count": int(indices.size),
+                "indices": {"bufferView": self.view(indices.astype(itype)),
+                            "componentType": _USHORT if itype is np.uint16 else _UINT},
+                "values": {"bufferView": self.view(values)},
+            }
+        acc["min"] = [_num(x) for x in lo]
+        acc["max"] = [_num(x) for x in hi]
+        self.accessors.append(acc)
+        return len(self.accessors) - 1
+
+    def blob(self) -> bytes:
+        pad = -self.size % 4
+        return b"".join(self.chunks) + b"\0" * pad
+
+
+def _num(x) -> float | int:
+    x = x.item() if hasattr(x, "item") else x
+    return x if isinstance(x, int) else float(x)
+
+
+# -- joints ------------------------------------------------------------------------------------
+def rotation_quaternions(rotations: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(..., 4)`` as glTF stores them (x, y, z, w) from rotation matrices
+    ``(..., 3, 3)``, with ``w >= 0``."""
+    m = np.asarray(rotations, dtype=np.float64)
+    shape = m.shape[:-2]
+    m = m.reshape(-1, 3, 3)
+    q = np.empty((m.shape[0], 4))
+    tr = np.trace(m, axis1=1, axis2=2)
+    for i, r in enumerate(m):
+        # pick the largest of w, x, y, z to divide by (numerically stable, Shepperd)
+        cand = (tr[i], r[0, 0], r[1, 1], r[2, 2])
+        k = int(np.argmax(cand))
+        if k == 0:
+            s = 2.0 * np.sqrt(1.0 + tr[i])
+            q[i] = ((r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, s / 4)
+        elif k == 1:
+            s = 2.0 * np.sqrt(max(1.0 + r[0, 0] - r[1, 1] - r[2, 2], 0.0))
+            q[i] = (s / 4, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s, (r[2, 1] - r[1, 2]) / s)
+        elif k == 2:
+            s = 2.0 * np.sqrt(max(1.0 + r[1, 1] - r[0, 0] - r[2, 2], 0.0))
+            q[i] = ((r[0, 1] + r[1, 0]) / s, s / 4, (r[1, 2] + r[2, 1]) / s, (r[0, 2] - r[2, 0]) / s)
+        else:
+            s = 2.0 * np.sqrt(max(1.0 + r[2, 2] - r[0, 0] - r[1, 1], 0.0))
+            q[i] = ((r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, s / 4, (r[1, 0] - r[0, 1]) / s)
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q[q[:, 3] < 0] *= -1.0
+    return q.reshape(*shape, 4)
+
+
+def _skin_attributes(runtime: RigRuntime) -> tuple[np.ndarray, np.ndarray]:
+    """JOINTS_0 (V, 4) and WEIGHTS_0 (V, 4) float32: duplicate joints merged (LBS is linear in
+    the weights), unused slots on joint 0 with weight 0, each row's float32 sum 1."""
+    sk = runtime.skeleton
+    n_v, n_j = runtime.rest_vertices.shape[0], len(sk.names)
+    joints = np.asarray(sk.joints)
+    weights = np.asarray(sk.weights, dtype=np.float64)
+    if joints.shape != (n_v, 4) or weights.shape != (n_v, 4):
+        raise ExportError(f"expected (V, 4) skin joints and weights with V = {n_v}, got {joints.shape} and {weights.shape}")
+    if joints.size and (joints.min() < 0 or joints.max() >= n_j):
+        raise ExportError(f"expected skin joint indices in [0, {n_j}), got [{joints.min()}, {joints.max()}]")
+    if not np.all(np.isfinite(weights)) or weights.min() < 0:
+        raise ExportError("expected finite, non-negative skin weights")
+    dense = np.zeros((n_v, max(n_j, 4)))  # at least 4 columns: four slots per vertex
+    np.add.at(dense, (np.repeat(np.arange(n_v), 4), joints.ravel()), weights.ravel())
+    total = dense.sum(axis=1)
+    if np.any(np.abs(total - 1.0) > 1e-6):
+        i = int(np.argmax(np.abs(total - 1.0)))
+        raise ExportError(f"expected skin weights summing to 1 per vertex, got {total[i]} at vertex {i}")
+    order = np.argsort(-dense, axis=1, kind="stable")[:, :4]
+    w = np.take_along_axis(dense, order, axis=1) / total[:, None]
+    j = np.where(w > 0, order, 0)
+    w32 = w.astype(np.float32)
+    w32[:, 0] += np.float32(1.0) - w32.sum(axis=1, dtype=np.float32)  # exact float32 sum
+    jtype = np.uint8 if n_j <= 255 else np.uint16
+    return j.astype(jtype), w32
+
+
+# -- animation ---------------------------------------------------------------------------------
+def _baked_n_s(runtime: RigRuntime, samples: list[Sample]) -> dict[str, float]:
+    """Each region's n_s for its morph target: its default, or the one value the animation
+    uses. A morph target is one fixed shape, so an n_s changing over time cannot be baked."""
+    out = {}
+    for w in runtime.wrinkles:
+        values = {w.n_s if v is None else float(v) for v in (_pick(s.n_s, w.name) for s in samples)}
+        if len(values) > 1:
+            raise ExportError(
+                f"expected one n_s per wrinkle region over the animation (a glTF morph target is one "
+                f"fixed shape), got region {w.name!r} with n_s in [{min(values)}, {max(values)}]"
+            )
+        out[w.name] = values.pop() if values else w.n_s
+    return out
+
+
+def bake_animation(runtime: RigRuntime, samples: list[Sample]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sampled glTF animation values.
+
+    Returns ``times (T,)`` s, ``weights (T, M + W)`` (muscle activations, then each wrinkle
+    region's time weight ``R(t_r; n_t)``, eq. 6) and ``rotations (T, J, 4)`` joint quaternions
+    (x, y, z, w), hemisphere-continuous so that LINEAR (slerp) keeps the short way.
+    """
+    times = np.array([s.time for s in samples])
+    weights = np.zeros((len(samples), len(runtime.muscles) + len(runtime.wrinkles)))
+    rot = np.empty((len(samples), len(runtime.skeleton.names), 3, 3))
+    for i, s in enumerate(samples):
+        a = s.activations
+        for k, m in enumerate(runtime.muscles):
+            weights[i, k] = a.get(m.name, 0.0)
+        for k, w in enumerate(runtime.wrinkles, start=len(runtime.muscles)):
+            t = w.activation(a)
+            weights[i, k] = w.time_weight(t, _pick(s.n_t, w.name)) if t > 0.0 else 0.0
+        rot[i] = runtime.local_rotations(a, s.head)
+    quat = rotation_quaternions(rot)
+    for i in range(1, len(samples)):
+        flip = np.einsum("jc,jc->j", quat[i], quat[i - 1]) < 0
+        quat[i, flip] *= -1.0
+    if not np.all(np.isfinite(weights)):
+        raise ExportError("expected finite morph weights, got non-finite values (check the activations)")
+    return times, weights, quat
+
+
+# -- the file ----------------------------------------------------------------------------------
+def _controls_metadata() -> tuple[dict, list]:
+    try:
+        from ..face import controls
+    except ImportError:  # the controls table is not installed: the file still plays
+        return {}, []
+    table = {name: {a: float(c) for a, c in row.items()} for name, row in controls.CONTROL_MAP.items()}
+    presets = getattr(controls, "PRESETS", None) or getattr(controls, "EMOTIONS", None) or ()
+    return table, list(presets.keys() if isinstance(presets, dict) else presets)
+
+
+def _wrinkle_accessors(buf: _Buffer, w: WrinkleField) -> dict[str, int]:
+    f32 = lambda x: np.asarray(x, dtype=np.float32)  # noqa: E731
+    idx = np.asarray(w.indices).astype(np.uint32)
+    names = {"indices": (idx, "SCALAR")}
+    for key in ("v", "rest_offset", "target_lo", "target_hi", "weight"):
+        names[key] = (f32(getattr(w, key)), "SCALAR")
+    names["normal"] = (f32(w.normal).reshape(-1, 3), "VEC3")
+    names["shift"] = (f32(w.shift).reshape(-1, 3), "VEC3")
+    return {k: buf.accessor(a, kind, name=f"{w.name}.{k}") for k, (a, kind) in names.items()}
+
+
+def _check_runtime(rt: RigRuntime) -> None:
+    n_v = rt.rest_vertices.shape[0]
+    if rt.rest_vertices.ndim != 2 or rt.rest_vertices.shape[1] != 3 or n_v == 0:
+        raise ExportError(f"expected (V, 3) rest vertices, got {rt.rest_vertices.shape}")
+    if not np.all(np.isfinite(rt.rest_vertices)):
+        raise ExportError("expected finite rest vertices, got non-finite values")
+    faces = np.asarray(rt.faces)
+    if faces.ndim != 2 or faces.shape[1] != 3 or faces.size == 0 or faces.min() < 0 or faces.max() >= n_v:
+        raise ExportError(f"expected (F, 3) faces indexing {n_v} vertices, got shape {faces.shape}")
+    for field in (*rt.muscles, *rt.wrinkles):
+        idx = np.asarray(field.indices)
+        if idx.size and (np.any(np.diff(idx) <= 0) or idx[0] < 0 or idx[-1] >= n_v):
+            raise ExportError(f"expected sorted unique vertex indices in [0, {n_v}) for {field.name!r}")
+    sk = rt.skeleton
+    if "head" not in sk.names or sk.parents[sk.index("head")] != -1:
+        raise ExportError(f"expected a skeleton whose root is 'head', got joints {sk.names}")
+    names = [m.name for m in rt.muscles] + [f"wrinkle_{w.name}" for w in rt.wrinkles]
+    if len(set(names)) != len(names):
+        raise ExportError(f"expected unique muscle and wrinkle region names, got {names}")
+
+
+def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name: str = MESH_NODE) -> Path:
+    """Write the rig (a ``FaceRig`` or ``RigRuntime``) as a .glb at ``path``; return the path.
+
+    animation : None, a Timeline (sampled at ``fps``), a Capture, or a list of Frames (or of
+        ``Sample``) baked as the clip ``performance``.
+    name : the mesh node's name (the viewer looks for ``face``).
+
+    Units metres, glTF frame. Written atomically.
+    """
+    rt = as_runtime(rig_or_runtime)
+    _check_runtime(rt)
+    samples = None if animation is None else samples_from(animation, fps=fps)
+    n_s = {w.name: w.n_s for w in rt.wrinkles} if samples is None else _baked_n_s(rt, samples)
+
+    buf = _Buffer()
+    rest = np.asarray(rt.rest_vertices, dtype=np.float64)
+    n_v = rest.shape[0]
+    faces = np.asarray(rt.faces)
+    normals = vertex_normals(rest, faces.astype(np.int64)).astype(np.float32)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    joints, weights = _skin_attributes(rt)
+    attributes = {
+        "POSITION": buf.accessor(rest.astype(np.float32), "VEC3", target=_ARRAY_BUFFER, bounds=True),
+        "NORMAL": buf.accessor(normals, "VEC3", target=_ARRAY_BUFFER),
+        "JOINTS_0": buf.accessor(joints, "VEC4", target=_ARRAY_BUFFER),
+        "WEIGHTS_0": buf.accessor(weights, "VEC4", target=_ARRAY_BUFFER),
+    }
+    itype = np.uint16 if n_v <= 0xFFFF else np.uint32
+    indices = buf.accessor(faces.astype(itype).ravel(), "SCALAR", target=_ELEMENT_ARRAY_BUFFER)
+
+    targets, target_names = [], []
+    for m in rt.muscles:
+        targets.append({"POSITION": buf.sparse_vec3(n_v, np.asarray(m.indices), m.displacement, name=m.name)})
+        target_names.append(m.name)
+    for w in rt.wrinkles:
+        tname = f"wrinkle_{w.name}"
+        d = w.displacement(n_s[w.name])
+        targets.append({"POSITION": buf.sparse_vec3(n_v, np.asarray(w.indices), d, name=tname)})
+        target_names.append(tname)
+
+    primitive = {"attributes": attributes, "indices": indices, "mode": 4}
+    mesh = {"name": name, "primitives": [primitive]}
+    if targets:
+        primitive["targets"] = targets
+        mesh["weights"] = [0.0] * len(targets)
+        mesh["extras"] = {"targetNames": target_names}
+
+    # joints: node 0 is the mesh, nodes 1 + j the joints; translation = pivot - parent pivot
+    sk = rt.skeleton
+    pivots = np.asarray(sk.pivots, dtype=np.float64)
+    nodes = [{"name": name, "mesh": 0, "skin": 0}]
+    for j, (jname, parent) in enumerate(zip(sk.names, sk.parents)):
+        rel = pivots[j] - (pivots[parent] if parent >= 0 else 0.0)
+        node = {"name": jname, "translation": [float(x) for x in rel]}
+        children = [1 + c for c, p in enumerate(sk.parents) if p == j]
+        if children:
+            node["children"] = children
+        nodes.append(node)
+    ibm = np.repeat(np.eye(4)[None], len(sk.names), axis=0)
+    ibm[:, :3, 3] = -pivots  # inverse bind = T(-pivot): the joints are unrotated at bind
+    ibm_acc = buf.accessor(ibm.transpose(0, 2, 1).reshape(-1, 16).astype(np.float32), "MAT4")
+    skin = {"joints": [1 + j for j in range(len(sk.names))], "inverseBindMatrices": ibm_acc,
+            "skeleton": 1 + sk.index("head"), "name": "skeleton"}
+    roots = [1 + j for j, p in enumerate(sk.parents) if p < 0]
+
+    doc: dict = {
+        "asset": {"version": "2.0", "generator": "shiwa"},
+        "scene": 0,
+        "scenes": [{"name": "shiwa", "nodes": [0, *roots]}],
+        "nodes": nodes,
+        "meshes": [mesh],
+        "skins": [skin],
+        "materials": [{"name": "skin", "pbrMetallicRoughness": {
+            "baseColorFactor": [0.80, 0.62, 0.52, 1.0], "metallicFactor": 0.0, "roughnessFactor": 0.6}}],
+    }
+    primitive["material"] = 0
+
+    if samples is not None:
+        times, w_t, quat = bake_animation(rt, samples)
+        t_acc = buf.accessor(times.astype(np.float32), "SCALAR", bounds=True, name="time")
+        samplers, channels = [], []
+        if targets:
+            samplers.append({"input": t_acc, "interpolation": "LINEAR",
+                             "output": buf.accessor(w_t.astype(np.float32).ravel(), "SCALAR", name="weights")})
+            channels.append({"sampler": 0, "target": {"node": 0, "path": "weights"}})
+        for j, jname in enumerate(sk.names):
+            samplers.append({"input": t_acc, "interpolation": "LINEAR",
+                             "output": buf.accessor(quat[:, j].astype(np.float32), "VEC4", name=f"{jname}.rotation")})
+            channels.append({"sampler": len(samplers) - 1, "target": {"node": 1 + j, "path": "rotation"}})
+        doc["animations"] = [{"name": ANIMATION, "samplers": samplers, "channels": channels}]
+
+    controls, presets = _controls_metadata()
+    doc["extensionsUsed"] = [EXTENSION]
+    doc["extensions"] = {EXTENSION: {
+        "version": EXTENSION_VERSION,
+        "actuators": _actuators(rt),
+        "controls": controls,
+        "presets": presets,
+        "muscles": [{"name": m.name, "target": k} for k, m in enumerate(rt.muscles)],
+        "wrinkles": [{
+            "name": w.name,
+            "target": len(rt.muscles) + k,
+            "drivers": {m: float(c) for m, c in w.drivers.items()},
+            "order": int(w.order), "n_s": float(n_s[w.name]),
+            "order_t": int(w.order_t), "n_t": float(w.n_t),
+            "accessors": _wrinkle_accessors(buf, w),
+        } for k, w in enumerate(rt.wrinkles)],
+        "drives": [{"actuator": d.actuator, "joint": d.joint,
+                    "axis": [float(x) for x in np.asarray(d.axis)], "angle": float(d.angle)} for d in rt.drives],
+        "joints": [{"name": jn, "parent": None if p < 0 else sk.names[p], "node": 1 + j,
+                    "pivot": [float(x) for x in pivots[j]]} for j, (jn, p) in enumerate(zip(sk.names, sk.parents))],
+    }}
+
+    blob = buf.blob()
+    doc["buffers"] = [{"byteLength": len(blob)}]
+    doc["bufferViews"] = buf.views
+    doc["accessors"] = buf.accessors
+    return write_atomic(path, _glb(doc, blob))
+
+
+def _actuators(rt: RigRuntime) -> list[str]:
+    from ..face.actuators import ACTUATORS
+
+    return list(ACTUATORS)
+
+
+def _glb(doc: dict, blob: bytes) -> bytes:
+    """The GLB container: 12-byte header, JSON chunk (space-padded), BIN chunk (zero-padded)."""
+    text = json.dumps(doc, separators=(",", ":"), allow_nan=False).encode("utf-8")
+    text += b" " * (-len(text) % 4)
+    blob += b"\0" * (-len(blob) % 4)
+    total = 12 + 8 + len(text) + 8 + len(blob)
+    out = bytearray()
+    out += np.array([0x46546C67, 2, total], dtype="<u4").tobytes()
+    out += np.array([len(text), 0x4E4F534A], dtype="<u4").tobytes() + text
+    out += np.array([len(blob), 0x004E4942], dtype="<u4").tobytes() + blob
+    return bytes(out)

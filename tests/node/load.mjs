@@ -1,0 +1,99 @@
+// Load a .glb with three.js' GLTFLoader (as a standard glTF player would) and evaluate the
+// morphed and skinned vertex positions on the CPU at given times of the first clip.
+//
+// Usage: node load.mjs FILE.glb [--times all|T1,T2,...] [--out RESULT.json]
+// Prints (or writes) JSON: {targetNames, meshName, clips: [{name, duration, tracks}],
+// times, positions: [[x0,y0,z0,x1,...] per time]}. Without a clip, positions holds the bind
+// pose once (times = [0]).
+import { readFile, writeFile } from "node:fs/promises";
+import * as THREE from "three";
+import { GLTFLoader } from "three/examples/jsm/loaders/GLTFLoader.js";
+
+function parseArgs(argv) {
+  const args = { file: null, times: "all", out: null };
+  for (let i = 0; i < argv.length; i++) {
+    if (argv[i] === "--times") args.times = argv[++i];
+    else if (argv[i] === "--out") args.out = argv[++i];
+    else args.file = argv[i];
+  }
+  if (!args.file) {
+    console.error("usage: node load.mjs FILE.glb [--times all|T1,T2,...] [--out RESULT.json]");
+    process.exit(2);
+  }
+  return args;
+}
+
+const args = parseArgs(process.argv.slice(2));
+const buf = await readFile(args.file);
+const data = buf.buffer.slice(buf.byteOffset, buf.byteOffset + buf.byteLength);
+const gltf = await new Promise((resolve, reject) =>
+  new GLTFLoader().parse(data, "", resolve, reject),
+);
+
+let mesh = null;
+gltf.scene.traverse((o) => {
+  if (o.isMesh && mesh === null) mesh = o;
+});
+if (mesh === null) {
+  console.error("no mesh in " + args.file);
+  process.exit(1);
+}
+const dict = mesh.morphTargetDictionary ?? {};
+const targetNames = Object.keys(dict).sort((a, b) => dict[a] - dict[b]);
+const clips = gltf.animations.map((c) => ({
+  name: c.name,
+  duration: c.duration,
+  tracks: c.tracks.map((t) => t.name),
+}));
+
+const count = mesh.geometry.getAttribute("position").count;
+const v = new THREE.Vector3();
+function positionsNow() {
+  gltf.scene.updateMatrixWorld(true);
+  const out = new Array(count * 3);
+  for (let i = 0; i < count; i++) {
+    mesh.getVertexPosition(i, v); // morph targets, then the skin (SkinnedMesh)
+    out[3 * i] = v.x;
+    out[3 * i + 1] = v.y;
+    out[3 * i + 2] = v.z;
+  }
+  return out;
+}
+
+let times = [];
+const positions = [];
+if (gltf.animations.length > 0) {
+  const clip = gltf.animations[0];
+  if (args.times === "all") {
+    const keys = new Set();
+    for (const t of clip.tracks) for (const k of t.times) keys.add(k);
+    times = [...keys].sort((a, b) => a - b);
+  } else {
+    times = args.times.split(",").map(Number);
+  }
+  const mixer = new THREE.AnimationMixer(gltf.scene);
+  const action = mixer.clipAction(clip);
+  action.setLoop(THREE.LoopOnce, 1);
+  action.clampWhenFinished = true;
+  action.play();
+  for (const t of times) {
+    mixer.setTime(t);
+    positions.push(positionsNow());
+  }
+} else {
+  times = [0];
+  positions.push(positionsNow());
+}
+
+const result = {
+  meshName: mesh.name,
+  isSkinned: Boolean(mesh.isSkinnedMesh),
+  targetNames,
+  extrasTargetNames: mesh.geometry.userData?.targetNames ?? mesh.userData?.targetNames ?? null,
+  clips,
+  times,
+  positions,
+};
+const text = JSON.stringify(result);
+if (args.out) await writeFile(args.out, text);
+else process.stdout.write(text + "\n");

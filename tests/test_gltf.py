@@ -1,0 +1,287 @@
+"""glTF export: the Khronos validator, three.js loading and evaluation, and the SHIWA_rig
+extension, on a tiny hand-built rig and (when it exists) the real face rig."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from gltf_rig import tiny_runtime, tiny_samples
+
+from shiwa.errors import ExportError
+from shiwa.export.gltf import EXTENSION, export_gltf, rotation_quaternions
+from shiwa.export.samples import Sample, evaluate_sample, samples_from
+from shiwa.face.runtime import axis_angle_matrix
+
+NODE_DIR = Path(__file__).resolve().parent / "node"
+TOLERANCE_M = 1e-4  # 0.1 mm: a standard glTF player must reproduce shiwa's frames this closely
+
+
+# -- node tools ----------------------------------------------------------------------------------
+@pytest.fixture(scope="session")
+def node_dir() -> Path:
+    """tests/node with its npm packages installed (``npm ci`` on first use)."""
+    if shutil.which("node") is None or shutil.which("npm") is None:
+        pytest.skip("node and npm are needed for the glTF validator and three.js checks; not found on PATH")
+    if not (NODE_DIR / "node_modules" / "three").is_dir() or not (NODE_DIR / "node_modules" / "gltf-validator").is_dir():
+        run = subprocess.run(["npm", "ci", "--no-audit", "--no-fund"], cwd=NODE_DIR, capture_output=True, text=True)
+        if run.returncode != 0:
+            pytest.fail(f"npm ci in {NODE_DIR} failed:\n{run.stderr[-2000:]}")
+    return NODE_DIR
+
+
+def validate(node_dir: Path, path: Path) -> dict:
+    run = subprocess.run(["node", str(node_dir / "validate.mjs"), str(path)], capture_output=True, text=True, check=True)
+    return json.loads(run.stdout)
+
+
+def three_load(node_dir: Path, path: Path, times: str = "all") -> dict:
+    out = path.with_suffix(".three.json")
+    subprocess.run(["node", str(node_dir / "load.mjs"), str(path), "--times", times, "--out", str(out)],
+                   capture_output=True, text=True, check=True)
+    return json.loads(out.read_text())
+
+
+def errors_of(report: dict) -> list[dict]:
+    return [m for m in report["issues"]["messages"] if m["severity"] == 0]
+
+
+# -- the tiny rig ---------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("gltf")
+    rt = tiny_runtime()
+    samples = tiny_samples()
+    static = export_gltf(rt, folder / "static.glb")
+    animated = export_gltf(rt, folder / "animated.glb", animation=samples, fps=10)
+    return rt, samples, static, animated
+
+
+def test_validator_reports_no_errors_or_warnings(tiny, node_dir):
+    _, _, static, animated = tiny
+    for path in (static, animated):
+        report = validate(node_dir, path)
+        assert errors_of(report) == []
+        assert report["issues"]["numErrors"] == 0
+        assert report["issues"]["numWarnings"] == 0, report["issues"]["messages"]
+    info = validate(node_dir, animated)["info"]
+    assert info["animationCount"] == 1
+    assert info["hasMorphTargets"] is True and info["hasSkins"] is True
+    assert info["totalVertexCount"] == 81 and info["totalTriangleCount"] == 128
+
+
+def test_three_loads_targets_and_clip(tiny, node_dir):
+    rt, samples, _, animated = tiny
+    r = three_load(node_dir, animated, times="0")
+    assert r["meshName"] == "face"
+    assert r["isSkinned"] is True
+    assert r["targetNames"] == ["zygomaticus_major_left", "wrinkle_forehead"]
+    assert r["extrasTargetNames"] == r["targetNames"]
+    assert [c["name"] for c in r["clips"]] == ["performance"]
+    assert r["clips"][0]["duration"] == pytest.approx(samples[-1].time, abs=1e-6)
+
+
+def test_three_evaluation_matches_shiwa_at_every_sample(tiny, node_dir):
+    rt, samples, _, animated = tiny
+    r = three_load(node_dir, animated)
+    assert len(r["times"]) == len(samples)
+    np.testing.assert_allclose(r["times"], [s.time for s in samples], atol=1e-6)
+    worst, moved = 0.0, 0.0
+    for pos, s in zip(r["positions"], samples):
+        ref = evaluate_sample(rt, s)
+        got = np.asarray(pos).reshape(-1, 3)
+        worst = max(worst, float(np.abs(got - ref).max()))
+        moved = max(moved, float(np.abs(ref - rt.rest_vertices).max()))
+    assert moved > 5e-3  # the animation really moves the mesh (muscle, wrinkle, jaw, head)
+    assert worst < TOLERANCE_M
+
+
+def test_three_static_file_is_the_rest_mesh(tiny, node_dir):
+    rt, _, static, _ = tiny
+    r = three_load(node_dir, static)
+    assert r["clips"] == []
+    np.testing.assert_allclose(np.asarray(r["positions"][0]).reshape(-1, 3), rt.rest_vertices, atol=1e-7)
+
+
+def test_sample_times_between_keys_interpolate(tiny, node_dir):
+    """Between samples a player interpolates linearly: the midpoint lies between neighbours."""
+    rt, samples, _, animated = tiny
+    r = three_load(node_dir, animated, times="0.05,0.1")
+    mid, key = (np.asarray(p).reshape(-1, 3) for p in r["positions"])
+    a, b = evaluate_sample(rt, samples[0]), evaluate_sample(rt, samples[1])
+    np.testing.assert_allclose(key, b, atol=TOLERANCE_M)
+    lo, hi = np.minimum(a, b) - 2e-4, np.maximum(a, b) + 2e-4
+    assert np.all((mid >= lo) & (mid <= hi))
+
+
+# -- the extension, read back with pygltflib --------------------------------------------------------
+def _accessor(gltf, blob: bytes, index: int) -> np.ndarray:
+    acc = gltf.accessors[index]
+    view = gltf.bufferViews[acc.bufferView]
+    dtype = {5126: np.float32, 5125: np.uint32, 5123: np.uint16, 5121: np.uint8}[acc.componentType]
+    n = {"SCALAR": 1, "VEC3": 3, "VEC4": 4, "MAT4": 16}[acc.type]
+    start = (view.byteOffset or 0) + (acc.byteOffset or 0)
+    return np.frombuffer(blob, dtype=dtype, count=acc.count * n, offset=start).reshape(acc.count, n).squeeze(-1 if n == 1 else None)
+
+
+def test_pygltflib_round_trip_of_the_extension(tiny):
+    import pygltflib
+
+    rt, _, _, animated = tiny
+    gltf = pygltflib.GLTF2().load(str(animated))
+    blob = gltf.binary_blob()
+    assert gltf.extensionsUsed == [EXTENSION]
+    ext = gltf.extensions[EXTENSION]
+    assert ext["version"] == 1
+    assert ext["muscles"] == [{"name": "zygomaticus_major_left", "target": 0}]
+    assert gltf.meshes[0].extras["targetNames"] == ["zygomaticus_major_left", "wrinkle_forehead"]
+    from shiwa.face import controls
+    from shiwa.face.actuators import ACTUATORS
+
+    assert ext["actuators"] == list(ACTUATORS)
+    assert ext["controls"] == controls.CONTROL_MAP
+    assert ext["presets"] == list(controls.PRESETS)
+    assert [j["name"] for j in ext["joints"]] == ["head", "jaw"]
+    assert ext["joints"][1]["parent"] == "head" and ext["joints"][0]["parent"] is None
+    np.testing.assert_allclose([j["pivot"] for j in ext["joints"]], rt.skeleton.pivots)
+    (drive,) = ext["drives"]
+    assert drive == {"actuator": "jaw", "joint": "jaw", "axis": [1.0, 0.0, 0.0], "angle": 0.35}
+
+    (wr,) = ext["wrinkles"]
+    w = rt.wrinkles[0]
+    assert (wr["name"], wr["target"], wr["order"], wr["n_s"], wr["order_t"], wr["n_t"]) == ("forehead", 1, 2, 1.5, 2, 3.0)
+    assert wr["drivers"] == dict(w.drivers)
+    data = {k: _accessor(gltf, blob, i) for k, i in wr["accessors"].items()}
+    np.testing.assert_array_equal(data["indices"], w.indices)
+    for key in ("v", "rest_offset", "target_lo", "target_hi", "weight", "normal", "shift"):
+        np.testing.assert_allclose(data[key], getattr(w, key), atol=1e-6, err_msg=key)
+    # the viewer's live n_s: D(n_s) rebuilt from the file's per-vertex data (eq. 4-5)
+    from shiwa.face.runtime import WrinkleField
+
+    rebuilt = WrinkleField(name=wr["name"], drivers=wr["drivers"], order=wr["order"], n_s=wr["n_s"],
+                           order_t=wr["order_t"], n_t=wr["n_t"],
+                           **{k: data[k].astype(np.float64) for k in data})
+    for n_s in (0.0, 1.5, 4.0):
+        np.testing.assert_allclose(rebuilt.displacement(n_s), w.compute_displacement(n_s), atol=1e-7)
+
+    # the wrinkle morph target is D at the region's n_s, sparse over the region's vertices
+    target = gltf.accessors[gltf.meshes[0].primitives[0].targets[1]["POSITION"]]
+    assert target.bufferView is None and target.sparse.count == w.indices.size
+    idx = np.frombuffer(blob, np.uint16, target.sparse.count, gltf.bufferViews[target.sparse.indices.bufferView].byteOffset)
+    val = np.frombuffer(blob, np.float32, 3 * target.sparse.count,
+                        gltf.bufferViews[target.sparse.values.bufferView].byteOffset).reshape(-1, 3)
+    np.testing.assert_array_equal(idx, w.indices)
+    np.testing.assert_allclose(val, w.displacement(), atol=1e-7)
+
+
+def test_baked_weights_are_activations_and_time_weights(tiny):
+    import pygltflib
+
+    rt, samples, _, animated = tiny
+    gltf = pygltflib.GLTF2().load(str(animated))
+    blob = gltf.binary_blob()
+    (anim,) = gltf.animations
+    assert anim.name == "performance"
+    ch = next(c for c in anim.channels if c.target.path == "weights")
+    sampler = anim.samplers[ch.sampler]
+    assert sampler.interpolation == "LINEAR"
+    w = _accessor(gltf, blob, sampler.output).reshape(len(samples), 2)
+    wf = rt.wrinkles[0]
+    for i, s in enumerate(samples):
+        assert w[i, 0] == pytest.approx(s.activations["zygomaticus_major_left"], abs=1e-6)
+        n_t = wf.n_t if s.n_t is None else s.n_t
+        assert w[i, 1] == pytest.approx(wf.time_weight(wf.activation(s.activations), n_t), abs=1e-6)
+
+
+def test_rotation_quaternions_round_trip():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        angle = rng.uniform(-3.1, 3.1)
+        x, y, z, w = rotation_quaternions(axis_angle_matrix(axis, angle))
+        np.testing.assert_allclose(abs(w), abs(np.cos(angle / 2)), atol=1e-12)
+        np.testing.assert_allclose(np.array([x, y, z]) * np.sign(np.sin(angle / 2)), axis * abs(np.sin(angle / 2)), atol=1e-9)
+
+
+# -- frames and bad input --------------------------------------------------------------------------
+def test_frames_are_resolved_through_the_control_table(tmp_path):
+    from shiwa.frame import Frame
+
+    frames = [Frame({"zygomaticus_major_left": 0.0}), Frame({"zygomaticus_major_left": 0.5, "jaw": 0.2})]
+    s = samples_from(frames, fps=4)
+    assert [x.time for x in s] == [0.0, 0.25]
+    assert s[1].activations["zygomaticus_major_left"] == pytest.approx(0.5)
+    assert s[1].activations["jaw"] == pytest.approx(0.2)
+    export_gltf(tiny_runtime(), tmp_path / "f.glb", animation=frames, fps=4)
+
+
+def test_bad_input_raises(tmp_path):
+    rt = tiny_runtime()
+    with pytest.raises(ExportError, match="FaceRig or a RigRuntime"):
+        export_gltf(object(), tmp_path / "x.glb")
+    with pytest.raises(ExportError, match="at least one frame"):
+        export_gltf(rt, tmp_path / "x.glb", animation=[])
+    with pytest.raises(ExportError, match="positive frame rate"):
+        export_gltf(rt, tmp_path / "x.glb", animation=tiny_samples(), fps=0)
+    with pytest.raises(ExportError, match="expected an animation"):
+        export_gltf(rt, tmp_path / "x.glb", animation=42)
+    back = [Sample(0.0, {}), Sample(0.5, {}), Sample(0.4, {})]
+    with pytest.raises(ExportError, match="strictly increasing.*frame 2"):
+        export_gltf(rt, tmp_path / "x.glb", animation=back)
+    varying = [Sample(0.0, {}, n_s=0.0), Sample(0.1, {}, n_s=2.0)]
+    with pytest.raises(ExportError, match="one n_s per wrinkle region.*forehead"):
+        export_gltf(rt, tmp_path / "x.glb", animation=varying)
+    with pytest.raises(ExportError, match="yaw, pitch, roll"):
+        export_gltf(rt, tmp_path / "x.glb", animation=[Sample(0.0, {}, head=(0.1, 0.2))])
+    from dataclasses import replace
+
+    sk = replace(rt.skeleton, weights=rt.skeleton.weights * 0.5)
+    with pytest.raises(ExportError, match="summing to 1"):
+        export_gltf(replace(rt, skeleton=sk), tmp_path / "x.glb")
+    assert not (tmp_path / "x.glb").exists()  # nothing half-written
+
+
+def test_constant_n_s_override_is_baked_into_the_target(tmp_path, node_dir):
+    rt = tiny_runtime()
+    samples = [Sample(i * 0.1, {"frontalis_inner_left": i / 3}, n_s=0.25) for i in range(4)]
+    path = export_gltf(rt, tmp_path / "ns.glb", animation=samples)
+    r = three_load(node_dir, path)
+    for pos, s in zip(r["positions"], samples):
+        np.testing.assert_allclose(np.asarray(pos).reshape(-1, 3), evaluate_sample(rt, s), atol=TOLERANCE_M)
+
+
+# -- the real rig ----------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def real_rig():
+    try:
+        from shiwa.face.rig import default_rig
+    except ImportError as exc:
+        pytest.skip(f"the face rig is not available yet: {exc}")
+    return default_rig()
+
+
+def test_real_rig_exports_valid_and_matches(real_rig, node_dir, tmp_path):
+    from shiwa.frame import Frame
+
+    frames = [
+        Frame({}, time=0.0),
+        Frame({"surprise": 1.0}, time=0.5),
+        Frame({"anger": 0.7, "jawOpen": 0.5}, time=1.0, head=(0.2, -0.1, 0.05)),
+        Frame({"happiness": 1.0, "eyeBlinkLeft": 1.0, "eyeLookOutRight": 0.6}, time=1.5),
+    ]
+    path = export_gltf(real_rig, tmp_path / "face.glb", animation=frames)
+    report = validate(node_dir, path)
+    assert errors_of(report) == []
+    r = three_load(node_dir, path)
+    rt = real_rig.runtime
+    names = [m.name for m in rt.muscles] + [f"wrinkle_{w.name}" for w in rt.wrinkles]
+    assert r["targetNames"] == names
+    worst = 0.0
+    for pos, s in zip(r["positions"], samples_from(frames)):
+        worst = max(worst, float(np.abs(np.asarray(pos).reshape(-1, 3) - evaluate_sample(rt, s)).max()))
+    assert worst < TOLERANCE_M
