@@ -285,3 +285,30 @@ def test_real_rig_exports_valid_and_matches(real_rig, node_dir, tmp_path):
     for pos, s in zip(r["positions"], samples_from(frames)):
         worst = max(worst, float(np.abs(np.asarray(pos).reshape(-1, 3) - evaluate_sample(rt, s)).max()))
     assert worst < TOLERANCE_M
+
+
+# -- the command ---------------------------------------------------------------------------------
+def test_cli_export_glb_and_frames(tmp_path, monkeypatch, capsys):
+    from shiwa import cli
+    from shiwa.export import cli as export_cli
+
+    monkeypatch.setattr(export_cli, "rig_from_args", lambda mesh, landmarks: tiny_runtime())
+    assert cli.main(["export", "--out", str(tmp_path / "a.glb")]) == 0
+    assert (tmp_path / "a.glb").read_bytes()[:4] == b"glTF"
+    assert "a.glb" in capsys.readouterr().out
+    assert cli.main(["export", "--out", str(tmp_path / "seq"), "--frames", "ply"]) == 0
+    assert sorted(p.name for p in (tmp_path / "seq").iterdir()) == ["frame_00000.ply"]
+
+
+def test_cli_export_bad_arguments(tmp_path, capsys):
+    from shiwa import cli
+    from shiwa.export.cli import cli_export, rig_from_args
+
+    assert cli.main(["export", "--out", str(tmp_path / "a.obj")]) == 2
+    assert "expected --out to name a .glb" in capsys.readouterr().err
+    with pytest.raises(ExportError, match="--mesh and --landmarks together"):
+        rig_from_args("head.obj", None)
+    import argparse
+
+    with pytest.raises(ExportError, match=".glb"):
+        cli_export(argparse.Namespace(out=str(tmp_path / "x.gltf"), frames=None))

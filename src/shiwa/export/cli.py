@@ -1,0 +1,61 @@
+"""``shiwa export``: the rig (and a timeline or captured performance) as a .glb, or as an
+OBJ/PLY frame sequence."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..errors import ExportError
+
+__all__ = ["cli_export", "rig_from_args"]
+
+
+def rig_from_args(mesh: str | None, landmarks: str | None):
+    """The built-in head's rig, or one built from ``--mesh`` and ``--landmarks`` (both needed)."""
+    if (mesh is None) != (landmarks is None):
+        raise ExportError("expected --mesh and --landmarks together (a rig needs both), got only one")
+    if mesh is None:
+        from ..face.rig import default_rig
+
+        return default_rig()
+    from ..face.landmarks import load_landmarks
+    from ..face.rig import build_rig
+    from ..mesh import load_mesh
+
+    m = load_mesh(mesh)
+    return build_rig(m, load_landmarks(landmarks, m.vertices))
+
+
+def _animation(args):
+    if getattr(args, "timeline", None):
+        from ..anim.timeline import load_timeline
+
+        return load_timeline(args.timeline)
+    if getattr(args, "capture", None):
+        from ..anim.capture import load_capture
+
+        return load_capture(args.capture)
+    return None
+
+
+def cli_export(args) -> int:
+    """Write ``args.out``: a .glb (default) or, with ``--frames obj|ply``, a folder of frames."""
+    out = Path(args.out)
+    fmt = getattr(args, "frames", None)
+    if fmt is None and out.suffix.lower() != ".glb":
+        raise ExportError(f"expected --out to name a .glb file (or pass --frames obj|ply), got {out}")
+    animation = _animation(args)
+    rig = rig_from_args(getattr(args, "mesh", None), getattr(args, "landmarks", None))
+    fps = float(getattr(args, "fps", 30.0))
+    if fmt is not None:
+        from ..frame import Frame
+        from .frames import write_frames
+
+        paths = write_frames(rig, [Frame({})] if animation is None else animation, out, fmt=fmt, fps=fps)
+        print(f"wrote {len(paths)} {fmt.upper()} frames to {out}")
+        return 0
+    from .gltf import export_gltf
+
+    path = export_gltf(rig, out, animation=animation, fps=fps)
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
+    return 0

@@ -1,0 +1,59 @@
+"""OBJ / PLY frame sequences: read back with trimesh, they hold shiwa's evaluation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from gltf_rig import tiny_runtime, tiny_samples
+
+from shiwa.errors import ExportError
+from shiwa.export.frames import write_frames
+from shiwa.export.samples import evaluate_sample
+from shiwa.mesh import vertex_normals
+
+
+def _stored_normals(path, n_v: int) -> np.ndarray:
+    """The normals as written in the file (trimesh may recompute its own)."""
+    data = path.read_bytes()
+    if path.suffix == ".obj":
+        rows = [line.split()[1:] for line in data.decode().splitlines() if line.startswith("vn ")]
+        return np.array(rows, dtype=np.float64)
+    body = data[data.index(b"end_header\n") + len(b"end_header\n"):]
+    return np.frombuffer(body, "<f4", n_v * 6).reshape(n_v, 6)[:, 3:].astype(np.float64)
+
+
+@pytest.mark.parametrize("fmt", ["obj", "ply"])
+def test_frames_read_back_match_evaluate(tmp_path, fmt):
+    rt = tiny_runtime()
+    samples = tiny_samples(count=5)
+    paths = write_frames(rt, samples, tmp_path / "seq", fmt=fmt, progress=False)
+    assert [p.name for p in paths] == [f"frame_{i:05d}.{fmt}" for i in range(5)]
+    for p, s in zip(paths, samples):
+        mesh = trimesh.load(p, process=False, force="mesh")
+        ref = evaluate_sample(rt, s)
+        tol = 1e-7 if fmt == "ply" else 1e-8  # float32 vs 9 significant digits
+        np.testing.assert_allclose(mesh.vertices, ref, atol=tol)
+        np.testing.assert_array_equal(mesh.faces, rt.faces)
+        np.testing.assert_allclose(_stored_normals(p, len(ref)), vertex_normals(ref, rt.faces), atol=2e-6)
+    assert np.abs(evaluate_sample(rt, samples[2]) - rt.rest_vertices).max() > 5e-3  # frames differ
+
+
+def test_frames_without_normals(tmp_path):
+    rt = tiny_runtime()
+    (p,) = write_frames(rt, tiny_samples(count=2)[:1], tmp_path, fmt="obj", normals=False, progress=False)
+    text = p.read_text()
+    assert "vn " not in text and "\nf 1 2 " in text
+
+
+def test_frames_bad_input(tmp_path):
+    rt = tiny_runtime()
+    with pytest.raises(ExportError, match="frame format"):
+        write_frames(rt, tiny_samples(), tmp_path, fmt="stl")
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(ExportError, match="expected a folder"):
+        write_frames(rt, tiny_samples(), tmp_path / "file", progress=False)
+    with pytest.raises(ExportError, match="at least one frame"):
+        write_frames(rt, [], tmp_path, progress=False)
+    with pytest.raises(ExportError, match="FaceRig or a RigRuntime"):
+        write_frames("rig", tiny_samples(), tmp_path, progress=False)
