@@ -276,3 +276,112 @@ def test_save_png_round_trips_and_is_atomic(tmp_path):
         save_png(np.zeros((4, 4, 3)), path)
     assert path.read_bytes() == before
     assert sorted(p.name for p in path.parent.iterdir()) == ["x.png"]
+
+
+# --- shiwa render (CLI) ---------------------------------------------------------------
+
+
+class FakeRig:
+    """Stands in for a FaceRig: a sphere whose size follows the sum of its controls."""
+
+    def __init__(self):
+        self.rest_vertices, self.faces = uv_sphere(40, 40)
+        self.calls = []
+
+    def evaluate_with_normals(self, controls, *, n_s=None, n_t=None, head=None):
+        from shiwa.mesh import vertex_normals
+
+        self.calls.append((dict(controls), n_s, n_t, head))
+        v = self.rest_vertices * (1.0 - 0.3 * min(1.0, sum(controls.values())))
+        return v, vertex_normals(v, self.faces)
+
+
+def render_args(**kw):
+    import argparse
+
+    base = {"expression": None, "controls": None, "out": "x.png", "mesh": None, "landmarks": None, "view": "front", "size": "96"}
+    return argparse.Namespace(**(base | kw))
+
+
+def test_parse_size_and_controls():
+    from shiwa.render.cli import parse_controls, parse_size
+
+    assert parse_size("768x512") == (768, 512)
+    assert parse_size(" 512 ") == (512, 512)
+    assert parse_controls("AU1=1, AU4=0.5") == {"AU1": 1.0, "AU4": 0.5}
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("AU1", r"NAME=VALUE, got 'AU1'"),
+        ("AU1=1,AU4=lots", r"number after '=' in 'AU4=lots'"),
+        ("AU1=1,=0.5", r"NAME=VALUE, got '=0.5'"),
+        ("AU1=nan", "finite"),
+        ("AU1=1,AU1=0.5", "twice"),
+        ("", "at least one"),
+        ("AU1=2", r"\[0, 1\]"),
+        ("browInnerUpp=1", "closest known: browInnerUp"),
+    ],
+)
+def test_parse_controls_names_the_bad_item(text, match):
+    from shiwa.render.cli import parse_controls
+
+    with pytest.raises(ShiwaError, match=match):
+        parse_controls(text)
+
+
+@pytest.mark.parametrize("text", ["big", "10x", "0", "5x5x5", "-3x4", "99999"])
+def test_parse_size_refuses(text):
+    from shiwa.render.cli import parse_size
+
+    with pytest.raises(ShiwaError, match="size"):
+        parse_size(text)
+
+
+def test_cli_render_writes_the_png_with_the_controls(egl, tmp_path, monkeypatch):
+    from PIL import Image
+
+    from shiwa.render import cli
+
+    rig = FakeRig()
+    monkeypatch.setattr(cli, "load_rig", lambda mesh=None, landmarks=None: rig)
+    out = tmp_path / "s.png"
+    assert cli.cli_render(render_args(expression="surprise", out=str(out), size="96x64")) == 0
+    assert rig.calls[-1][0] == {"surprise": 1.0}
+    img = np.asarray(Image.open(out))
+    assert img.shape == (64, 96, 3)
+    cli.cli_render(render_args(controls="AU1=1,AU4=0.5", out=str(tmp_path / "c.png")))
+    assert rig.calls[-1][0] == {"AU1": 1.0, "AU4": 0.5}
+    cli.cli_render(render_args(out=str(tmp_path / "n.png")))
+    assert rig.calls[-1][0] == {}
+    # the camera is framed on the rest mesh: a shrunken face looks smaller
+    neutral = np.asarray(Image.open(tmp_path / "n.png")).max(axis=2) > 60
+    shrunk = np.asarray(Image.open(tmp_path / "c.png")).max(axis=2) > 60
+    assert shrunk.sum() < 0.8 * neutral.sum()
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"out": "x.jpg"}, r"\.png"),
+        ({"expression": "boredom"}, "one of happiness"),
+        ({"size": "huge"}, "size"),
+        ({"mesh": "head.obj"}, "--mesh needs --landmarks"),
+        ({"landmarks": "lm.json"}, "--landmarks needs --mesh"),
+    ],
+)
+def test_cli_render_refuses(tmp_path, kw, match):
+    from shiwa.render import cli
+
+    kw = {"out": str(tmp_path / "x.png")} | kw if "out" not in kw else kw | {"out": str(tmp_path / kw["out"])}
+    with pytest.raises(ShiwaError, match=match):
+        cli.cli_render(render_args(**kw))
+    assert not any(tmp_path.iterdir())
+
+
+def test_shiwa_render_command_reports_errors(tmp_path, capsys):
+    from shiwa.cli import main
+
+    assert main(["render", "--controls", "AU1=oops", "--out", str(tmp_path / "x.png")]) == 2
+    assert "AU1=oops" in capsys.readouterr().err

@@ -130,3 +130,139 @@ def test_progress_bar_counts_frames(tmp_path, capsys):
     write_video(frames(3), tmp_path / "p.gif", fps=10, n_frames=3, progress=True)
     err = capsys.readouterr().err
     assert "3/3" in err
+
+
+# --- shiwa animate (CLI), against stand-ins for the rig, timeline and capture ------------
+
+
+def fake_modules(monkeypatch, *, timeline_frames=None, capture=None):
+    """Install stand-in ``shiwa.anim.timeline`` / ``shiwa.anim.capture`` modules."""
+    import sys
+    import types
+
+    from shiwa.errors import TimelineError
+
+    class FakeTimeline:
+        def sample(self, fps):
+            return timeline_frames(fps)
+
+    tl = types.ModuleType("shiwa.anim.timeline")
+
+    def load_timeline(path):
+        if timeline_frames is None:
+            raise TimelineError(f"{path}: missing key 'keyframes'")
+        return FakeTimeline()
+
+    tl.load_timeline = load_timeline
+    cap = types.ModuleType("shiwa.anim.capture")
+
+    def load_capture(path):
+        if capture is None:
+            raise TimelineError(f"{path}: line 1: missing column 'Timecode'")
+        return capture
+
+    cap.load_capture = load_capture
+    monkeypatch.setitem(sys.modules, "shiwa.anim.timeline", tl)
+    monkeypatch.setitem(sys.modules, "shiwa.anim.capture", cap)
+
+
+def animate_args(source, out, **kw):
+    import argparse
+
+    base = {"source": str(source), "out": str(out), "fps": 10.0, "mesh": None, "landmarks": None, "view": "front", "size": "64x48"}
+    return argparse.Namespace(**(base | kw))
+
+
+@pytest.fixture
+def fake_rig(monkeypatch):
+    from shiwa.render import cli
+    from shiwa.render import offscreen
+
+    try:
+        offscreen._gl_renderer()
+    except offscreen.GLUnavailable as exc:
+        pytest.skip(f"no EGL context on this machine: {exc}")
+    import test_render
+
+    rig = test_render.FakeRig()
+    monkeypatch.setattr(cli, "load_rig", lambda mesh=None, landmarks=None: rig)
+    return rig
+
+
+def test_cli_animate_timeline_to_gif(tmp_path, monkeypatch, fake_rig):
+    from PIL import Image
+
+    from shiwa.frame import Frame
+    from shiwa.render import cli
+
+    src = tmp_path / "t.json"
+    src.write_text("{}")
+    fake_modules(monkeypatch, timeline_frames=lambda fps: [Frame({"AU1": i / (2 * fps)}, n_t=1.0) for i in range(int(2 * fps))])
+    out = tmp_path / "face.gif"
+    assert cli.cli_animate(animate_args(src, out, fps=5.0)) == 0
+    with Image.open(out) as im:
+        assert im.size == (64, 48) and im.n_frames == 10
+    assert len(fake_rig.calls) == 10
+    assert fake_rig.calls[3][0] == {"AU1": 0.3} and fake_rig.calls[3][2] == 1.0
+
+
+def test_cli_animate_capture_resampled_to_mp4(tmp_path, monkeypatch, fake_rig):
+    import imageio.v2 as imageio
+
+    from shiwa.frame import Frame
+    from shiwa.render import cli
+
+    class Capture:
+        fps = 60.0
+        times = np.arange(60) / 60.0
+        frames = [Frame({"jawOpen": i / 60.0}, head=(0.01 * i, 0.0, 0.0)) for i in range(60)]
+
+    src = tmp_path / "take.csv"
+    src.write_text("Timecode\n")
+    fake_modules(monkeypatch, capture=Capture())
+    out = tmp_path / "face.mp4"
+    assert cli.cli_animate(animate_args(src, out, fps=20.0)) == 0
+    # 0 .. 59/60 s at 20 fps: 20 frames, each the recorded one nearest in time
+    assert len(fake_rig.calls) == 20
+    np.testing.assert_allclose([c[0]["jawOpen"] for c in fake_rig.calls], np.arange(20) * 3 / 60.0)
+    assert fake_rig.calls[1][3] == pytest.approx((0.03, 0.0, 0.0))
+    reader = imageio.get_reader(out, format="FFMPEG")
+    try:
+        assert reader.count_frames() == 20
+        assert np.asarray(reader.get_data(0)).shape == (48, 64, 3)
+    finally:
+        reader.close()
+
+
+def test_cli_animate_json_capture_after_timeline_fails(tmp_path, monkeypatch, fake_rig):
+    from shiwa.frame import Frame
+    from shiwa.render import cli
+
+    class Capture:
+        fps = 10.0
+        times = np.arange(3) / 10.0
+        frames = [Frame({"AU12": 0.5})] * 3
+
+    src = tmp_path / "mp.json"
+    src.write_text("[]")
+    fake_modules(monkeypatch, capture=Capture())
+    assert cli.cli_animate(animate_args(src, tmp_path / "x.gif", fps=10.0)) == 0
+    assert len(fake_rig.calls) == 3
+
+
+def test_cli_animate_refuses(tmp_path, monkeypatch):
+    from shiwa.errors import TimelineError
+    from shiwa.render import cli
+
+    src = tmp_path / "t.json"
+    src.write_text("{}")
+    fake_modules(monkeypatch)
+    with pytest.raises(ShiwaError, match=r"\.mp4 or \.gif"):
+        cli.cli_animate(animate_args(src, tmp_path / "x.avi"))
+    with pytest.raises(ShiwaError, match="does not exist"):
+        cli.cli_animate(animate_args(tmp_path / "none.json", tmp_path / "x.mp4"))
+    with pytest.raises(TimelineError, match="not a timeline .*'keyframes'.* nor a capture .*Timecode"):
+        cli.cli_animate(animate_args(src, tmp_path / "x.mp4"))
+    with pytest.raises(ShiwaError, match="fps"):
+        cli.cli_animate(animate_args(src, tmp_path / "x.mp4", fps=0.0))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.json"]
