@@ -243,6 +243,12 @@ def test_bad_input_raises(tmp_path):
     sk = replace(rt.skeleton, weights=rt.skeleton.weights * 0.5)
     with pytest.raises(ExportError, match="summing to 1"):
         export_gltf(replace(rt, skeleton=sk), tmp_path / "x.glb")
+    w = rt.wrinkles[0]
+    three = tuple(replace(w, name=f"r{i}") for i in range(3))
+    with pytest.raises(ExportError, match="at most 2 wrinkle regions.*'r0', 'r1', 'r2'"):
+        export_gltf(replace(rt, wrinkles=three), tmp_path / "x.glb")
+    with pytest.raises(ExportError, match="unique muscle and wrinkle region names"):
+        export_gltf(replace(rt, wrinkles=(w, w)), tmp_path / "x.glb")
     assert not (tmp_path / "x.glb").exists()  # nothing half-written
 
 

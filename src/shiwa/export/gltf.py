@@ -248,6 +248,12 @@ def _check_runtime(rt: RigRuntime) -> None:
         idx = np.asarray(field.indices)
         if idx.size and (np.any(np.diff(idx) <= 0) or idx[0] < 0 or idx[-1] >= n_v):
             raise ExportError(f"expected sorted unique vertex indices in [0, {n_v}) for {field.name!r}")
+    if rt.wrinkles:
+        count = np.bincount(np.concatenate([np.asarray(w.indices) for w in rt.wrinkles]), minlength=n_v)
+        if count.max() > 2:
+            i = int(np.argmax(count))
+            regions = [w.name for w in rt.wrinkles if i in set(np.asarray(w.indices).tolist())]
+            raise ExportError(f"expected each vertex in at most 2 wrinkle regions, got vertex {i} in {regions}")
     sk = rt.skeleton
     if "head" not in sk.names or sk.parents[sk.index("head")] != -1:
         raise ExportError(f"expected a skeleton whose root is 'head', got joints {sk.names}")
