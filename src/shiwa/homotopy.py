@@ -240,14 +240,18 @@ class Homotopy:
         w = np.asarray(blend(t, self.n_t, order=self.order_t, check=False))[..., None]
         d0 = hi0 - lo0
         d1 = hi1 - lo1
-        with np.errstate(invalid="ignore"):
-            d1xz = dr[..., None] * d1
-        # R'(v) = inf (n = -1, order 1, at v = 1): the tangent's direction is then across the axis
-        inf = ~np.isfinite(dr)
-        if inf.any():
-            d1xz[inf] = np.where(d1[inf] == 0.0, 0.0, np.inf * np.sign(d1[inf]))
+        inf = np.isinf(dr)
+        d1xz = np.where(inf, 0.0, dr)[..., None] * d1
         d1xz[..., 1] = d1[..., 1]
-        return (1.0 - w) * d0 + w * d1xz
+        tangent = (1.0 - w) * d0 + w * d1xz
+        # R'(v) = inf (n = -1, order 1, at v = 1): where the target weighs in, the tangent's
+        # across-axis components are infinite in the direction of hi - lo
+        hit = inf & (w[..., 0] > 0.0)
+        if hit.any():
+            for c in (0, 2):
+                dc = d1[..., c]
+                tangent[..., c] = np.where(hit & (dc != 0.0), np.copysign(np.inf, dc), tangent[..., c])
+        return tangent
 
     def crease_angle(self, u, i: int, t=1.0) -> np.ndarray:
         """The angle (radians) between the surface's two one-sided tangents along the stack at
