@@ -21,14 +21,16 @@ FORMATS = ("obj", "ply")
 
 def obj_bytes(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None) -> bytes:
     """Wavefront OBJ text: ``vertices (V, 3)`` m, ``faces (F, 3)`` 0-based, ``normals (V, 3)``."""
-    lines = ["# shiwa frame", "\n".join(f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in vertices)]
+    # one %-format over the flat array: C-speed formatting, no per-vertex Python loop
+    v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64) + 1
+    parts = ["# shiwa frame\n", ("v %.9g %.9g %.9g\n" * len(v)) % tuple(v.ravel())]
     if normals is not None:
-        lines.append("\n".join(f"vn {x:.6f} {y:.6f} {z:.6f}" for x, y, z in normals))
-        lines.append("\n".join(f"f {a}//{a} {b}//{b} {c}//{c}" for a, b, c in f))
+        parts.append(("vn %.6f %.6f %.6f\n" * len(v)) % tuple(np.asarray(normals, dtype=np.float64).ravel()))
+        parts.append(("f %d//%d %d//%d %d//%d\n" * len(f)) % tuple(np.repeat(f, 2, axis=1).ravel()))
     else:
-        lines.append("\n".join(f"f {a} {b} {c}" for a, b, c in f))
-    return ("\n".join(lines) + "\n").encode("ascii")
+        parts.append(("f %d %d %d\n" * len(f)) % tuple(f.ravel()))
+    return "".join(parts).encode("ascii")
 
 
 def ply_bytes(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None) -> bytes:
