@@ -220,6 +220,29 @@ def test_frames_are_resolved_through_the_control_table(tmp_path):
     export_gltf(tiny_runtime(), tmp_path / "f.glb", animation=frames, fps=4)
 
 
+def test_timeline_export_matches_at_every_sample(tmp_path, node_dir):
+    from shiwa.anim.timeline import Keyframe, Timeline, Transition
+
+    rt = tiny_runtime()
+    timeline = Timeline([
+        Keyframe(0.0, {}, transition=Transition("blend", n_t=1.5, order=2)),
+        Keyframe(0.5, {"AU1": 1.0, "zygomaticus_major_left": 0.8}, head=(0.2, 0.0, 0.0),
+                 transition=Transition("hold")),
+        Keyframe(0.8, {"AU1": 1.0, "zygomaticus_major_left": 0.8}, head=(0.2, 0.0, 0.0), n_t=-0.5,
+                 transition=Transition("blend", n_t=-0.5, order=3)),
+        Keyframe(1.2, {"jaw": 0.6}),
+    ])
+    path = export_gltf(rt, tmp_path / "t.glb", animation=timeline, fps=20)
+    assert errors_of(validate(node_dir, path)) == []
+    samples = samples_from(timeline, fps=20)
+    assert len(samples) == 25
+    r = three_load(node_dir, path)
+    worst = max(float(np.abs(np.asarray(p).reshape(-1, 3) - evaluate_sample(rt, s)).max())
+                for p, s in zip(r["positions"], samples))
+    assert worst < TOLERANCE_M
+    assert max(s.activations.get("frontalis_inner_left", 0.0) for s in samples) > 0.5  # AU1 reached the rig
+
+
 def test_bad_input_raises(tmp_path):
     rt = tiny_runtime()
     with pytest.raises(ExportError, match="FaceRig or a RigRuntime"):
