@@ -272,6 +272,13 @@ def test_bad_input_raises(tmp_path):
         export_gltf(replace(rt, wrinkles=three), tmp_path / "x.glb")
     with pytest.raises(ExportError, match="unique muscle and wrinkle region names"):
         export_gltf(replace(rt, wrinkles=(w, w)), tmp_path / "x.glb")
+    m = rt.muscles[0]
+    nan = replace(m, displacement=np.where(m.displacement > 0.003, np.nan, m.displacement))
+    with pytest.raises(ExportError, match="finite .* displacements for 'zygomaticus_major_left'"):
+        export_gltf(replace(rt, muscles=(nan,)), tmp_path / "x.glb")
+    unsorted = replace(m, indices=m.indices[::-1].copy(), displacement=m.displacement[::-1].copy())
+    with pytest.raises(ExportError, match="sorted unique vertex indices"):
+        export_gltf(replace(rt, muscles=(unsorted,)), tmp_path / "x.glb")
     assert not (tmp_path / "x.glb").exists()  # nothing half-written
 
 

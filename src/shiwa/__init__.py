@@ -43,6 +43,7 @@ _LAZY = {
     "load_timeline": ("shiwa.anim.timeline", "load_timeline"),
     "load_capture": ("shiwa.anim.capture", "load_capture"),
     "export_gltf": ("shiwa.export.gltf", "export_gltf"),
+    "write_frames": ("shiwa.export.frames", "write_frames"),
     "render": ("shiwa.render.offscreen", "render"),
 }
 __all__ += sorted(_LAZY)

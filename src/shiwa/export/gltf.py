@@ -21,7 +21,7 @@ import numpy as np
 
 from ..atomic import write_atomic
 from ..errors import ExportError
-from ..face.runtime import RigRuntime, WrinkleField, _pick
+from ..face.runtime import MuscleField, RigRuntime, WrinkleField, _pick
 from ..mesh import vertex_normals
 from .samples import Sample, as_runtime, samples_from
 
@@ -246,8 +246,11 @@ def _check_runtime(rt: RigRuntime) -> None:
         raise ExportError(f"expected (F, 3) faces indexing {n_v} vertices, got shape {faces.shape}")
     for field in (*rt.muscles, *rt.wrinkles):
         idx = np.asarray(field.indices)
-        if idx.size and (np.any(np.diff(idx) <= 0) or idx[0] < 0 or idx[-1] >= n_v):
+        if idx.ndim != 1 or (idx.size and (np.any(np.diff(idx) <= 0) or idx[0] < 0 or idx[-1] >= n_v)):
             raise ExportError(f"expected sorted unique vertex indices in [0, {n_v}) for {field.name!r}")
+        d = np.asarray(field.displacement if isinstance(field, MuscleField) else field.displacement())
+        if d.shape != (idx.size, 3) or not np.all(np.isfinite(d)):
+            raise ExportError(f"expected finite ({idx.size}, 3) displacements for {field.name!r}, got shape {d.shape}")
     if rt.wrinkles:
         count = np.bincount(np.concatenate([np.asarray(w.indices) for w in rt.wrinkles]), minlength=n_v)
         if count.max() > 2:
