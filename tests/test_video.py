@@ -266,3 +266,20 @@ def test_cli_animate_refuses(tmp_path, monkeypatch):
     with pytest.raises(ShiwaError, match="fps"):
         cli.cli_animate(animate_args(src, tmp_path / "x.mp4", fps=0.0))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.json"]
+
+
+def test_cli_animate_real_timeline_file(tmp_path, fake_rig):
+    timeline = pytest.importorskip("shiwa.anim.timeline", reason="the timeline module is not in this tree yet")
+    from PIL import Image
+
+    from shiwa.render import cli
+
+    tl = timeline.Timeline([timeline.Keyframe(0.0, {}), timeline.Keyframe(1.0, {"surprise": 1.0})])
+    src = timeline.save_timeline(tl, tmp_path / "t.json")
+    out = tmp_path / "t.gif"
+    assert cli.cli_animate(animate_args(src, out, fps=4.0)) == 0
+    with Image.open(out) as im:
+        assert im.n_frames == len(tl.sample(4.0)) == len(fake_rig.calls)
+    values = [c[0].get("surprise", 0.0) for c in fake_rig.calls]
+    assert values[0] == 0.0 and values[-1] == pytest.approx(1.0)
+    assert all(b >= a for a, b in zip(values, values[1:]))

@@ -118,24 +118,27 @@ def load_performance(path, fps: float) -> list:
     """Frames sampled at ``fps`` from a shiwa timeline (``.json``) or a captured performance
     (Live Link Face CSV, ARKit CSV/JSON, MediaPipe output). A ``.json`` is read as a timeline
     first and as a capture if it is not one."""
-    from ..anim.capture import load_capture
-    from ..anim.timeline import load_timeline
-
     p = Path(path)
     if not p.is_file():
         raise ShiwaError(f"expected a timeline or capture file, got {str(p)!r}, which does not exist")
     if not (math.isfinite(fps) and fps > 0):
         raise ShiwaError(f"--fps: expected a positive number, got {fps!r}")
     if p.suffix.lower() == ".json":
+        from ..anim.timeline import load_timeline
+
         try:
             timeline = load_timeline(p)
         except TimelineError as as_timeline:
+            from ..anim.capture import load_capture
+
             try:
                 capture = load_capture(p)
             except TimelineError as as_capture:
                 raise TimelineError(f"{p}: not a timeline ({as_timeline}) nor a capture ({as_capture})") from None
             return _capture_frames(capture, fps)
         return list(timeline.sample(fps))
+    from ..anim.capture import load_capture
+
     return _capture_frames(load_capture(p), fps)
 
 
