@@ -335,6 +335,19 @@ def test_cli_export_glb_and_frames(tmp_path, monkeypatch, capsys):
     assert cli.main(["export", "--out", str(tmp_path / "seq"), "--frames", "ply"]) == 0
     assert sorted(p.name for p in (tmp_path / "seq").iterdir()) == ["frame_00000.ply"]
 
+    from shiwa.anim.timeline import Keyframe, Timeline, save_timeline
+
+    tl = save_timeline(Timeline([Keyframe(0.0, {}), Keyframe(0.5, {"jaw": 1.0})]), tmp_path / "t.json")
+    assert cli.main(["export", "--out", str(tmp_path / "t.glb"), "--timeline", str(tl), "--fps", "8"]) == 0
+    import pygltflib
+
+    g = pygltflib.GLTF2().load(str(tmp_path / "t.glb"))
+    assert g.animations[0].name == "performance"
+    assert g.accessors[g.animations[0].samplers[0].input].count == 5  # 0.5 s at 8 fps, both ends
+    assert cli.main(["export", "--out", str(tmp_path / "tseq"), "--frames", "obj", "--timeline", str(tl),
+                     "--fps", "4"]) == 0
+    assert len(list((tmp_path / "tseq").glob("frame_*.obj"))) == 3
+
 
 def test_cli_export_bad_arguments(tmp_path, capsys):
     from shiwa import cli
