@@ -1,0 +1,262 @@
+"""Waters vector muscles, placed from landmarks and precomputed into sparse displacement fields.
+
+Waters (1987) models a muscle of expression by where it acts on the skin, not by its anatomy:
+
+- a **linear** muscle has an attachment ``A`` (on bone) and an insertion ``I`` (in the skin);
+  a skin point ``p`` within the cone of half-angle ``cone`` about ``I - A`` and within the
+  falloff radius ``r_f`` of ``A`` moves toward ``A`` by ``k * angular(α) * radial(D)``, with
+  ``α`` the angle between ``p - A`` and ``I - A`` and ``D = |p - A|``. ``radial`` rises from 0
+  at the attachment to 1 at ``r_s = |I - A|`` and falls back to 0 at ``r_f``;
+- a **sphincter** (orbicularis oris, orbicularis oculi) pulls the skin toward its centre with an
+  elliptical falloff about the centre (semi-axes along the face's X and Y).
+
+Here every falloff is a C1 raised cosine that reaches exactly zero, so each muscle's support is
+compact (the frontalis leaves the chin exactly still), and the motion is kept on the skin by
+projecting it onto the local tangent plane of the muscle's insertion (plus an optional bulge
+along that normal). At build time each muscle becomes a ``MuscleField``: the displacement of
+the vertices it moves at activation 1, in metres. At run time a muscle costs one sparse axpy;
+fields are summed on the rest mesh, so their order never matters.
+
+Magnitudes at full activation (``k``, metres) follow measured facial motion: the frontalis
+lifts the brows about 9 mm, the zygomaticus major pulls the mouth corner about 10 mm up and
+out, the others move the skin 4 to 7 mm.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import MeshError
+from .actuators import MUSCLES
+from .runtime import MuscleField
+
+__all__ = [
+    "LinearMuscle",
+    "SphincterMuscle",
+    "place_muscles",
+    "muscle_fields",
+    "linear_displacement",
+    "sphincter_displacement",
+    "below_mouth_line",
+]
+
+NEGLIGIBLE = 1e-7
+"""Displacements under this (metres, at activation 1) are dropped from a field's support."""
+
+
+@dataclass(frozen=True, eq=False)
+class LinearMuscle:
+    """A Waters linear muscle (rig frame, metres). ``cone`` is the half-angle in radians,
+    ``r_falloff`` how far past the insertion the influence reaches, ``k`` the skin motion at
+    the insertion at activation 1, ``bulge`` motion along the insertion's normal,
+    ``lip`` "upper" / "lower" / None: confine the muscle to that side of the mouth line."""
+
+    name: str
+    attachment: np.ndarray
+    insertion: np.ndarray
+    cone: float
+    r_falloff: float
+    k: float
+    bulge: float = 0.0
+    lip: str | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class SphincterMuscle:
+    """A Waters sphincter: ``centre``, semi-axes ``(a_x, a_y)`` in the face plane (m), ``k``
+    the largest pull toward the centre, ``push`` motion along the face's forward axis at
+    the centre (lip pucker)."""
+
+    name: str
+    centre: np.ndarray
+    semi_axes: tuple[float, float]
+    k: float
+    push: float = 0.0
+
+
+def _raised_cos(x: np.ndarray) -> np.ndarray:
+    """1 at x <= 0, 0 at x >= 1, C1: ``cos^2(pi x / 2)`` between."""
+    c = np.cos(0.5 * np.pi * np.clip(x, 0.0, 1.0))
+    return c * c
+
+
+def _plane_normal(vertices, normals, point, radius, movable) -> np.ndarray:
+    d2 = np.sum((vertices - point) ** 2, axis=1)
+    near = movable & (d2 < radius * radius)
+    if not near.any():
+        near = movable & (d2 <= d2[movable].min() * 1.0000001) if movable.any() else d2 <= d2.min()
+    n = normals[near].sum(axis=0)
+    length = np.linalg.norm(n)
+    return n / length if length > 0 else np.array([0.0, 0.0, 1.0])
+
+
+def linear_displacement(vertices: np.ndarray, normals: np.ndarray, muscle: LinearMuscle, *, movable: np.ndarray,
+                        lip_weight: np.ndarray | None = None) -> np.ndarray:
+    """(V, 3) displacement (m) of a Waters linear muscle at activation 1; exactly zero outside
+    its cone and falloff radius, and on vertices not ``movable``."""
+    a, i = muscle.attachment, muscle.insertion
+    axis = i - a
+    r_s = float(np.linalg.norm(axis))
+    axis = axis / r_s
+    r_f = r_s + muscle.r_falloff
+    rel = vertices - a
+    dist = np.linalg.norm(rel, axis=1)
+    cos_alpha = np.divide(rel @ axis, dist, out=np.ones_like(dist), where=dist > 0)
+    alpha = np.arccos(np.clip(cos_alpha, -1.0, 1.0))
+    angular = _raised_cos(alpha / muscle.cone)
+    radial = np.where(dist < r_s, np.sin(0.5 * np.pi * np.clip(dist / r_s, 0.0, 1.0)),
+                      _raised_cos((dist - r_s) / (r_f - r_s)))
+    weight = angular * radial * movable
+    if lip_weight is not None:
+        weight = weight * lip_weight
+    n = _plane_normal(vertices, normals, i, 0.3 * r_s, movable)
+    pull = -rel
+    pull -= (pull @ n)[:, None] * n
+    length = np.linalg.norm(pull, axis=1)
+    np.divide(pull, length[:, None], out=pull, where=length[:, None] > 0)
+    out = (muscle.k * weight)[:, None] * pull
+    if muscle.bulge:
+        out += (muscle.bulge * weight)[:, None] * n
+    return out
+
+
+_RING_PEAK = None
+
+
+def _ring(e: np.ndarray) -> np.ndarray:
+    """``e cos^2(pi e / 2)`` normalised to a peak of 1 (zero at the centre and at e = 1)."""
+    global _RING_PEAK
+    if _RING_PEAK is None:
+        s = np.linspace(0, 1, 20001)
+        _RING_PEAK = float((s * _raised_cos(s)).max())
+    return e * _raised_cos(e) / _RING_PEAK
+
+
+def sphincter_displacement(vertices: np.ndarray, normals: np.ndarray, muscle: SphincterMuscle, *,
+                           movable: np.ndarray) -> np.ndarray:
+    """(V, 3) displacement (m) of a Waters sphincter at activation 1 (elliptical falloff in the
+    face plane, limited in depth to the skin in front of the centre)."""
+    ax, ay = muscle.semi_axes
+    rel = vertices - muscle.centre
+    e = np.sqrt((rel[:, 0] / ax) ** 2 + (rel[:, 1] / ay) ** 2)
+    depth = _raised_cos(np.clip(-rel[:, 2], 0.0, None) / max(ax, ay))
+    weight = movable * depth * (e < 1.0)
+    inward = np.zeros_like(rel)
+    inward[:, 0] = -rel[:, 0]
+    inward[:, 1] = -rel[:, 1]
+    length = np.linalg.norm(inward, axis=1)
+    np.divide(inward, length[:, None], out=inward, where=length[:, None] > 0)
+    out = (muscle.k * weight * _ring(np.minimum(e, 1.0)))[:, None] * inward
+    if muscle.push:
+        out[:, 2] += muscle.push * weight * _raised_cos(e)
+    return out
+
+
+def below_mouth_line(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *, band: float) -> np.ndarray:
+    """(V,) in [0, 1]: 1 below the mouth line (lower lip side), 0 above, a smooth step of
+    width ``band`` (m) across it. The line is the parabola through the mouth corners and the
+    point midway between ``upper_lip`` and ``lower_lip``; beyond the corners it is level."""
+    cl, cr = landmarks["mouth_left"], landmarks["mouth_right"]
+    mid = 0.5 * (landmarks["upper_lip"] + landmarks["lower_lip"])
+    half = 0.5 * abs(cl[0] - cr[0])
+    corner_y = 0.5 * (cl[1] + cr[1])
+    t = np.clip((vertices[:, 0] - mid[0]) / half, -1.0, 1.0)
+    line = mid[1] + (corner_y - mid[1]) * t * t
+    s = np.clip((line - vertices[:, 1]) / band + 0.5, 0.0, 1.0)
+    return s * s * (3.0 - 2.0 * s)
+
+
+def _lip_region(vertices, landmarks, eye_distance) -> np.ndarray:
+    """(V,) 1 around the lips, fading to 0 a little past the corners and above/below."""
+    mid = 0.5 * (landmarks["upper_lip"] + landmarks["lower_lip"])
+    half = 0.5 * abs(landmarks["mouth_left"][0] - landmarks["mouth_right"][0])
+    gap = abs(landmarks["upper_lip"][1] - landmarks["lower_lip"][1])
+    rel = vertices - mid
+    ex = np.abs(rel[:, 0]) / (1.15 * half)
+    ey = np.abs(rel[:, 1]) / (0.9 * gap + 0.05 * eye_distance)
+    return _raised_cos((np.maximum(ex, ey) - 1.0) / 0.3)
+
+
+def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple[LinearMuscle | SphincterMuscle, ...]:
+    """The rig's muscles (``actuators.MUSCLES``) placed from landmarks in the rig frame."""
+    lm = {k: np.asarray(v, dtype=np.float64) for k, v in landmarks.items()}
+    X, Y, Z = np.eye(3)
+    eye = {s: 0.5 * (lm[f"eye_inner_{s}"] + lm[f"eye_outer_{s}"]) for s in ("left", "right")}
+    d = float(np.linalg.norm(eye["left"] - eye["right"]))
+    out: list = []
+    for s, sign in (("left", 1.0), ("right", -1.0)):
+        bi, bm, bo = lm[f"brow_inner_{s}"], lm[f"brow_mid_{s}"], lm[f"brow_outer_{s}"]
+        ei, eo = lm[f"eye_inner_{s}"], lm[f"eye_outer_{s}"]
+        ew = float(np.linalg.norm(eo - ei))
+        corner = lm[f"mouth_{s}"]
+        lateral = sign * X
+        top = lm["forehead_top"][1]
+        ins = bi + 0.15 * (bm - bi)
+        out.append(LinearMuscle(f"frontalis_inner_{s}", ins + Y * 1.1 * max(top - ins[1], 0.5 * d), ins,
+                                np.radians(32), 0.3 * d, 0.009))
+        ins = 0.5 * (bm + bo)
+        out.append(LinearMuscle(f"frontalis_outer_{s}", ins + Y * 1.1 * max(top - ins[1], 0.5 * d), ins,
+                                np.radians(32), 0.3 * d, 0.009))
+        ins = bi + 0.4 * (bm - bi)
+        att = lm["glabella"] + lateral * 0.08 * d - Y * 0.12 * d
+        out.append(LinearMuscle(f"corrugator_{s}", att, ins, np.radians(45), 0.35 * d, 0.006, bulge=0.0015))
+        out.append(SphincterMuscle(f"orbicularis_oculi_{s}", eye[s], (1.05 * ew, 0.85 * ew), 0.005))
+        att = 0.6 * ei + 0.4 * eye[s] - Y * 0.3 * d
+        ins = 0.55 * lm["upper_lip"] + 0.45 * corner + Y * 0.03 * d
+        out.append(LinearMuscle(f"levator_labii_superioris_{s}", att, ins, np.radians(25), 0.2 * d, 0.006,
+                                lip="upper"))
+        att = eo + lateral * 0.25 * d - Y * 0.45 * d
+        out.append(LinearMuscle(f"zygomaticus_major_{s}", att, corner, np.radians(22), 0.25 * d, 0.010,
+                                bulge=0.002))
+        att = corner + lateral * 1.0 * d - Z * 0.35 * d
+        out.append(LinearMuscle(f"risorius_{s}", att, corner, np.radians(20), 0.2 * d, 0.007))
+        att = corner + lateral * 0.2 * d - Y * 0.65 * d
+        out.append(LinearMuscle(f"depressor_anguli_oris_{s}", att, corner, np.radians(25), 0.2 * d, 0.007))
+    glabella, nose = lm["glabella"], lm["nose_tip"]
+    out.append(LinearMuscle("procerus", glabella + 0.45 * (nose - glabella), glabella + Y * 0.3 * d,
+                            np.radians(30), 0.3 * d, 0.005))
+    mouth = 0.5 * (lm["upper_lip"] + lm["lower_lip"])
+    half = 0.5 * abs(lm["mouth_left"][0] - lm["mouth_right"][0])
+    gap = abs(lm["upper_lip"][1] - lm["lower_lip"][1])
+    out.append(SphincterMuscle("orbicularis_oris", mouth, (1.35 * half, 1.0 * gap + 0.1 * d), 0.004, push=0.004))
+    ins = 0.5 * (lm["lower_lip"] + lm["chin"])
+    out.append(LinearMuscle("mentalis", lm["lower_lip"] + Y * 0.3 * d, ins, np.radians(35), 0.3 * d, 0.005,
+                            bulge=0.003, lip="lower"))
+    order = {n: k for k, n in enumerate(MUSCLES)}
+    return tuple(sorted(out, key=lambda m: order[m.name]))
+
+
+def muscle_fields(vertices: np.ndarray, normals: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
+                  movable: np.ndarray | None = None, scale: float = 1.0) -> tuple[MuscleField, ...]:
+    """Every muscle's sparse ``MuscleField`` on a mesh in the rig frame.
+
+    Parameters
+    ----------
+    vertices, normals : (V, 3) rest positions (m) and unit vertex normals, rig frame
+    landmarks : name -> (3,) rig frame (the required names)
+    movable : (V,) bool, vertices muscles may move (eyeballs excluded); default all
+    scale : multiplies every magnitude (1 = the adult values of the module docstring)
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    n = np.asarray(normals, dtype=np.float64)
+    if v.shape != n.shape or v.ndim != 2 or v.shape[1] != 3:
+        raise MeshError(f"expected (V, 3) vertices and normals of one shape, got {v.shape} and {n.shape}")
+    mov = np.ones(len(v), dtype=bool) if movable is None else np.asarray(movable, dtype=bool)
+    eye = {s: 0.5 * (landmarks[f"eye_inner_{s}"] + landmarks[f"eye_outer_{s}"]) for s in ("left", "right")}
+    d = float(np.linalg.norm(eye["left"] - eye["right"]))
+    below = below_mouth_line(v, landmarks, band=0.04 * d)
+    region = _lip_region(v, landmarks, d)
+    masks = {"upper": 1.0 - region * below, "lower": 1.0 - region * (1.0 - below)}
+    fields = []
+    for m in place_muscles(landmarks):
+        if isinstance(m, LinearMuscle):
+            disp = linear_displacement(v, n, m, movable=mov, lip_weight=None if m.lip is None else masks[m.lip])
+        else:
+            disp = sphincter_displacement(v, n, m, movable=mov)
+        disp *= scale
+        idx = np.flatnonzero(np.linalg.norm(disp, axis=1) > NEGLIGIBLE)
+        fields.append(MuscleField(m.name, idx.astype(np.int64), np.ascontiguousarray(disp[idx])))
+    return tuple(fields)

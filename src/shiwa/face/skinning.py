@@ -1,0 +1,199 @@
+"""The rig's skeleton: jaw, eyes and upper eyelids as joints, with smooth skin weights.
+
+Rotations are not linear morphs, so these actuators drive joints (glTF skinning):
+
+- ``jaw`` opens the mouth by rotating about the hinge axis (+X through the midpoint of
+  ``jaw_hinge_left/right``, estimated from the face when absent) by up to ``JAW_OPEN`` rad.
+  The lower lip, chin and jaw follow; the upper lip and everything above do not; the weights
+  change smoothly across the cheeks toward the hinge and fade under the jaw into the neck.
+- ``eyelid_*`` close the upper lid by rotating it about the eye centre (+X axis), so the lid
+  stays on a sphere around the eyeball. The lid margin rotates fully; the weight fades toward
+  the lid crease and the eye corners. On meshes without eyeball / lid parts (eyes covered
+  by skin, e.g. the canonical face), the lid region is taken from the eye landmarks and the
+  closure angle is smaller; the eye's skin then sweeps down over itself: a rough closure.
+- ``eye_look_*`` rotate the eyeball parts about the eye centres (no effect without them).
+- ``head`` is the root; every vertex not otherwise weighted follows it with weight 1.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from .actuators import JOINTS
+from .muscles import below_mouth_line
+from .runtime import JointDrive, Skeleton
+
+__all__ = ["JAW_OPEN", "GAZE_HORIZONTAL", "GAZE_VERTICAL", "pivots_from_landmarks", "build_skeleton"]
+
+JAW_OPEN = 0.3
+"""Jaw rotation at activation 1, radians (about 17 degrees: a wide-open mouth)."""
+GAZE_HORIZONTAL = 0.5
+"""Eye rotation for eye_look_in / eye_look_out at 1, radians."""
+GAZE_VERTICAL = 0.4
+"""Eye rotation for eye_look_up / eye_look_down at 1, radians."""
+LID_CLOSE_COVERED = 0.45
+"""Lid closure angle (rad) on meshes whose eyes are covered (no lid parts)."""
+
+
+def _smoothstep(x: np.ndarray) -> np.ndarray:
+    s = np.clip(x, 0.0, 1.0)
+    return s * s * (3.0 - 2.0 * s)
+
+
+def _eye_distance(lm) -> float:
+    left = 0.5 * (lm["eye_inner_left"] + lm["eye_outer_left"])
+    right = 0.5 * (lm["eye_inner_right"] + lm["eye_outer_right"])
+    return float(np.linalg.norm(left - right))
+
+
+def pivots_from_landmarks(landmarks: Mapping[str, np.ndarray], *, eye_radius: float | None = None) -> dict[str, np.ndarray]:
+    """Joint pivots (rig frame, m): ``eye_left``/``eye_right`` (eyeball centres),
+    ``jaw_hinge_left``/``jaw_hinge_right``, ``jaw`` (their midpoint) and ``head`` (the
+    neck pivot). Given landmarks (``eye_center_*``, ``jaw_hinge_*``) are used; missing ones
+    are estimated from the eye corners, the mouth and the chin."""
+    lm = landmarks
+    d = _eye_distance(lm)
+    out: dict[str, np.ndarray] = {}
+    for s, sign in (("left", 1.0), ("right", -1.0)):
+        key = f"eye_center_{s}"
+        if key in lm:
+            out[f"eye_{s}"] = np.asarray(lm[key], dtype=np.float64)
+        else:
+            mid = 0.5 * (lm[f"eye_inner_{s}"] + lm[f"eye_outer_{s}"])
+            ew = float(np.linalg.norm(lm[f"eye_outer_{s}"] - lm[f"eye_inner_{s}"]))
+            out[f"eye_{s}"] = mid - np.array([0.0, 0.0, 0.25 * ew])
+        key = f"jaw_hinge_{s}"
+        if key in lm:
+            out[key] = np.asarray(lm[key], dtype=np.float64)
+        else:
+            eo = lm[f"eye_outer_{s}"]
+            corner_y = 0.5 * (lm["mouth_left"][1] + lm["mouth_right"][1])
+            eye_y = 0.5 * (lm["eye_outer_left"][1] + lm["eye_outer_right"][1])
+            # the condyle sits in front of the ear, a little below the eye line, well behind
+            # the outer eye corner
+            out[key] = np.array([sign * 0.8 * d, eye_y + 0.3 * (corner_y - eye_y), eo[2] - 1.1 * d])
+    out["jaw"] = 0.5 * (out["jaw_hinge_left"] + out["jaw_hinge_right"])
+    out["head"] = out["jaw"] + np.array([0.0, -0.2 * d, -0.25 * d])
+    return out
+
+
+def _jaw_weights(v: np.ndarray, lm, piv, d: float) -> np.ndarray:
+    hinge = piv["jaw"]
+    cl, cr = lm["mouth_left"], lm["mouth_right"]
+    half = 0.5 * abs(cl[0] - cr[0])
+    hinge_x = max(0.5 * abs(piv["jaw_hinge_left"][0] - piv["jaw_hinge_right"][0]), 1.5 * half)
+    corner_y = 0.5 * (cl[1] + cr[1])
+    lips = below_mouth_line(v, lm, band=0.04 * d)
+    t = np.clip((np.abs(v[:, 0] - 0.5 * (cl[0] + cr[0])) - half) / (hinge_x - half), 0.0, 1.0)
+    line = corner_y + t * (hinge[1] - 0.3 * d - corner_y)
+    band = 0.04 * d + t * 0.35 * d
+    cheeks = _smoothstep((line - v[:, 1]) / band + 0.5)
+    w = np.where(t > 0.0, cheeks, lips)
+    # under the jaw, fade into the neck: the mandible's lower border runs from the chin back
+    # to the jaw angle below the hinge
+    chin = lm["chin"]
+    angle = np.array([0.0, hinge[1] - 1.1 * d, hinge[2] + 0.15 * d])
+    f = np.clip((v[:, 2] - angle[2]) / (chin[2] - angle[2]), 0.0, 1.0)
+    border = angle[1] + f * (chin[1] - angle[1])
+    w *= _smoothstep((v[:, 1] - border) / (0.4 * d) + 1.0)
+    # nothing behind the hinge follows the jaw (ears, the back of the head)
+    w *= _smoothstep((v[:, 2] - (hinge[2] - 0.2 * d)) / (0.3 * d))
+    return w
+
+
+def _lid_weights(v: np.ndarray, lm, centre: np.ndarray, side: str, part: np.ndarray | None) -> tuple[np.ndarray, float]:
+    ei, eo = lm[f"eye_inner_{side}"], lm[f"eye_outer_{side}"]
+    half = 0.5 * abs(eo[0] - ei[0])
+    mid_x = 0.5 * (eo[0] + ei[0])
+    q = np.abs(v[:, 0] - mid_x) / half
+    horizontal = 1.0 - _smoothstep((q - 0.55) / 0.4)
+    rel = v - centre
+    elevation = np.arctan2(rel[:, 1], rel[:, 2])
+    if part is not None and len(part):
+        mask = np.zeros(len(v), dtype=bool)
+        mask[part] = True
+        front = mask & (rel[:, 2] > 0)
+        e = elevation[front] if front.any() else elevation[mask]
+        lo, hi = float(e.min()), float(e.max())
+        span = max(hi - lo, 1e-6)
+        vertical = 1.0 - _smoothstep((elevation - lo - 0.5 * span) / (0.5 * span))
+        w = mask * horizontal * vertical
+        # close until the margin is about 20 degrees below the eye's axis
+        angle = float(np.clip(lo + np.radians(20.0), 0.3, 1.3))
+        return w, angle
+    corner_y = 0.5 * (ei[1] + eo[1])
+    h = max(float(lm[f"brow_mid_{side}"][1] - corner_y), 1e-6)
+    ew = 2.0 * half
+    above = 1.0 - _smoothstep((v[:, 1] - corner_y - 0.35 * h) / (0.4 * h))
+    below = _smoothstep((v[:, 1] - corner_y) / (0.12 * ew) + 1.0)
+    front = _smoothstep(rel[:, 2] / (0.15 * ew))
+    return horizontal * above * below * front, LID_CLOSE_COVERED
+
+
+def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
+                   parts: Mapping[str, np.ndarray] | None = None,
+                   eye_radius: float | None = None) -> tuple[Skeleton, tuple[JointDrive, ...]]:
+    """The skeleton (``actuators.JOINTS``) and its drives for a mesh in the rig frame.
+
+    Parameters
+    ----------
+    vertices : (V, 3) m, rig frame
+    landmarks : rig frame; the required names, optionally ``eye_center_*``, ``jaw_hinge_*``
+    parts : optional name -> vertex indices: ``eyeball_*`` (rotate with the eye joints),
+        ``lid_upper_*`` (the lids), ``lips_upper`` / ``lips_lower``, ``teeth_lower``,
+        ``tongue`` (follow the jaw), ``teeth_upper``
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    parts = dict(parts or {})
+    piv = pivots_from_landmarks(landmarks, eye_radius=eye_radius)
+    d = _eye_distance(landmarks)
+    n = len(v)
+    other = np.zeros((n, len(JOINTS)))
+    jaw = _jaw_weights(v, landmarks, piv, d)
+    for name, value in (("lips_upper", 0.0), ("teeth_upper", 0.0), ("lips_lower", 1.0),
+                        ("teeth_lower", 1.0), ("tongue", 1.0)):
+        if name in parts:
+            jaw[np.asarray(parts[name], dtype=np.int64)] = value
+    other[:, JOINTS.index("jaw")] = jaw
+    drives = [JointDrive("jaw", "jaw", np.array([1.0, 0.0, 0.0]), JAW_OPEN)]
+    for s, sign in (("left", 1.0), ("right", -1.0)):
+        lid, angle = _lid_weights(v, landmarks, piv[f"eye_{s}"], s, parts.get(f"lid_upper_{s}"))
+        col = JOINTS.index(f"lid_upper_{s}")
+        other[:, col] = np.where(other.sum(axis=1) > 0, 0.0, lid)
+        drives.append(JointDrive(f"eyelid_{s}", f"lid_upper_{s}", np.array([1.0, 0.0, 0.0]), angle))
+        up_axis = np.array([0.0, 1.0, 0.0])
+        x_axis = np.array([1.0, 0.0, 0.0])
+        # the left eye looks out toward +X (rotation +angle about +Y); the right one toward -X
+        drives.append(JointDrive(f"eye_look_in_{s}", f"eye_{s}", up_axis, -sign * GAZE_HORIZONTAL))
+        drives.append(JointDrive(f"eye_look_out_{s}", f"eye_{s}", up_axis, sign * GAZE_HORIZONTAL))
+        drives.append(JointDrive(f"eye_look_up_{s}", f"eye_{s}", x_axis, -GAZE_VERTICAL))
+        drives.append(JointDrive(f"eye_look_down_{s}", f"eye_{s}", x_axis, GAZE_VERTICAL))
+        if f"eyeball_{s}" in parts:
+            idx = np.asarray(parts[f"eyeball_{s}"], dtype=np.int64)
+            other[idx] = 0.0
+            other[idx, JOINTS.index(f"eye_{s}")] = 1.0
+    other[other < 1e-6] = 0.0
+    other = np.minimum(other, 1.0)
+    total = other.sum(axis=1)
+    over = total > 1.0
+    other[over] /= total[over, None]
+    # at most one non-root influence per vertex (the regions do not overlap); slot 0 = head
+    joints = np.zeros((n, 4), dtype=np.int64)
+    weights = np.zeros((n, 4))
+    k = np.argmax(other, axis=1)
+    wk = other[np.arange(n), k]
+    joints[:, 1] = np.where(wk > 0, k, 0)
+    weights[:, 1] = wk
+    weights[:, 0] = 1.0 - wk
+    pivots = np.stack([piv["head"], piv["jaw"], piv["eye_left"], piv["eye_right"], piv["eye_left"], piv["eye_right"]])
+    skeleton = Skeleton(JOINTS, (-1, 0, 0, 0, 0, 0), pivots, joints, weights)
+    order = {a: i for i, a in enumerate(_drive_order())}
+    return skeleton, tuple(sorted(drives, key=lambda dr: order[dr.actuator]))
+
+
+def _drive_order():
+    from .actuators import JOINT_ACTUATORS
+
+    return JOINT_ACTUATORS
