@@ -55,9 +55,8 @@ class ParentMap:
         return np.sum(values[self.triangles] * w, axis=1)
 
     def positions(self, vertices, normals=None) -> np.ndarray:
-        """The refined positions (V', 3) from the original ``vertices`` (and, if smooth,
-        their unit ``normals``, default: area-weighted vertex normals are NOT implied; pass
-        the ones the refinement used, ``vertex_normals(vertices, faces)``)."""
+        """The refined positions (V', 3) from the original ``vertices``; a smooth map also
+        needs the normals the refinement used, ``shiwa.mesh.vertex_normals(vertices, faces)``."""
         if not self.smooth:
             return self.interpolate(vertices)
         if normals is None:

@@ -1,0 +1,155 @@
+"""Refinement of coarse meshes where wrinkles form (shiwa.face.refine)."""
+
+from __future__ import annotations
+
+import json
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from shiwa.errors import LandmarkError, MeshError, ShiwaError
+from shiwa.face.refine import refine_wrinkle_areas
+from shiwa.face.wrinkles import wrinkle_support
+from shiwa.mesh import face_normals, vertex_normals
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes" / "mediapipe-canonical-face"
+
+
+@lru_cache(maxsize=1)
+def canonical():
+    if not DATA.is_dir():
+        pytest.skip(f"canonical face data not found at {DATA}")
+    V, F = [], []
+    for line in (DATA / "canonical_face_model.obj").read_text().splitlines():
+        t = line.split()
+        if t and t[0] == "v":
+            V.append([float(x) for x in t[1:4]])
+        elif t and t[0] == "f":
+            F.append([int(x.split("/")[0]) - 1 for x in t[1:4]])
+    V = np.array(V) * 0.01
+    F = np.array(F)
+    spec = json.loads((DATA / "landmarks.json").read_text())["landmarks"]
+    return V, F, {k: V[v["vertex"]] for k, v in spec.items()}
+
+
+@lru_cache(maxsize=4)
+def refined(smooth: bool, spacing: float = 0.002):
+    V, F, lm = canonical()
+    return refine_wrinkle_areas(V, F, lm, spacing=spacing, smooth=smooth)
+
+
+def _edge_counts(F):
+    e = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    return np.unique(e, axis=0, return_counts=True)
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+def test_no_cracks_and_manifold(smooth):
+    V, F, lm = canonical()
+    V2, F2, pm = refined(smooth)
+    assert len(V2) > 4 * len(V) and len(F2) > 4 * len(F)
+    np.testing.assert_array_equal(V2[: len(V)], V)  # originals unchanged
+    edges, count = _edge_counts(F2)
+    assert count.max() <= 2
+    # every boundary edge of the result lies on a boundary edge of the input: a T-junction
+    # (crack) would leave open edges inside the surface
+    e0, c0 = _edge_counts(F)
+    boundary0 = {tuple(e) for e in e0[c0 == 1]}
+    for a, b in edges[count == 1]:
+        ids = set(pm.triangles[a][pm.weights[a] > 0]) | set(pm.triangles[b][pm.weights[b] > 0])
+        assert len(ids) == 2 and tuple(sorted(ids)) in boundary0
+    assert len(np.unique(F2, axis=0)) == len(F2)
+
+
+def test_boundary_length_and_orientation_kept_on_flat_refinement():
+    V, F, lm = canonical()
+    V2, F2, pm = refined(False)
+
+    def boundary_length(V, F):
+        e, c = _edge_counts(F)
+        b = e[c == 1]
+        return np.linalg.norm(V[b[:, 0]] - V[b[:, 1]], axis=1).sum()
+
+    assert boundary_length(V2, F2) == pytest.approx(boundary_length(V, F), rel=1e-9)
+    # every new face lies in an original face and turns the same way
+    a2 = np.linalg.norm(face_normals(V2, F2, unit=False), axis=1).sum()
+    a0 = np.linalg.norm(face_normals(V, F, unit=False), axis=1).sum()
+    assert a2 == pytest.approx(a0, rel=1e-9)
+    n2 = face_normals(V2, F2)
+    parent = pm.triangles[F2].reshape(len(F2), -1)
+    # a child face's vertices all come from one original triangle: compare with its normal
+    for k in range(0, len(F2), 37):
+        ids = np.unique(parent[k][pm.weights[F2[k]].ravel() > 0])
+        tri = [f for f in F if set(ids) <= set(f)]
+        assert tri, k
+        assert np.dot(face_normals(V, np.array(tri[:1]))[0], n2[k]) > 0.999
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+def test_edges_in_wrinkle_areas_are_at_most_spacing(smooth):
+    V, F, lm = canonical()
+    spacing = 0.002
+    V2, F2, _ = refined(smooth, spacing)
+    inside = wrinkle_support(V2, vertex_normals(V2, F2), lm)
+    faces = F2[inside[F2].all(axis=1)]
+    assert len(faces) > 1000
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    length = np.linalg.norm(V2[e[:, 0]] - V2[e[:, 1]], axis=1)
+    assert length.max() <= spacing * (1 + 1e-9)
+    # outside the areas the mesh keeps its coarse triangles
+    far = ~wrinkle_support(V, vertex_normals(V, F), lm, margin=0.02)
+    kept = {tuple(sorted(f)) for f in F2}
+    assert sum(tuple(sorted(f)) in kept for f in F[far[F].all(axis=1)]) > 20
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+def test_parent_map_reproduces_positions(smooth):
+    V, F, lm = canonical()
+    V2, F2, pm = refined(smooth)
+    np.testing.assert_allclose(pm.weights.sum(axis=1), 1.0, atol=1e-12)
+    assert pm.weights.min() >= 0.0
+    got = pm.positions(V, vertex_normals(V, F))
+    np.testing.assert_allclose(got, V2, atol=1e-12)
+    flat = pm.interpolate(V)
+    if smooth:
+        gap = np.linalg.norm(V2 - flat, axis=1)
+        assert 0.0 < gap.max() < 0.003  # the PN bulge stays well below an edge's length
+    else:
+        np.testing.assert_allclose(flat, V2, atol=1e-12)
+    # attributes interpolate too: (V, 2) in, (V', 2) out
+    assert pm.interpolate(V[:, :2]).shape == (len(V2), 2)
+
+
+def test_smooth_surface_is_watertight_across_original_edges():
+    V, F, lm = canonical()
+    V2, F2, pm = refined(True)
+    # vertices created on an original edge from either side land on one point: the mesh is
+    # conforming, so each such point exists once; check no two vertices coincide
+    q = np.round(V2 / 1e-7).astype(np.int64)
+    assert len(np.unique(q, axis=0)) == len(V2)
+
+
+@pytest.mark.parametrize("spacing", [0.0, -0.001, float("nan"), float("inf"), "fine", 1e-9])
+def test_bad_spacing_raises(spacing):
+    V, F, lm = canonical()
+    with pytest.raises(ShiwaError):
+        refine_wrinkle_areas(V, F, lm, spacing=spacing)
+
+
+def test_bad_mesh_and_landmarks_raise():
+    V, F, lm = canonical()
+    bad = V.copy()
+    bad[0, 0] = np.nan
+    with pytest.raises(MeshError):
+        refine_wrinkle_areas(bad, F, lm)
+    with pytest.raises(MeshError):
+        refine_wrinkle_areas(V, F + len(V), lm)
+    with pytest.raises(LandmarkError):
+        refine_wrinkle_areas(V, F, {k: p for k, p in lm.items() if k != "brow_mid_left"})
+    with pytest.raises(ShiwaError):
+        refine_wrinkle_areas(V, F, lm, margin=-1.0)
+    pm = refined(True)[2]
+    with pytest.raises(ShiwaError):
+        pm.positions(V)  # a smooth map needs the original normals
