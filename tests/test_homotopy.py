@@ -284,3 +284,20 @@ def test_errors_in_grid():
         from shiwa.homotopy import HomotopyGrid
 
         HomotopyGrid("h", u, s)
+
+
+def test_concepts_page_examples_run():
+    """The examples of docs/concepts.md run, and the values its comments state hold."""
+    import re
+    from pathlib import Path
+
+    page = Path(__file__).resolve().parents[1] / "docs" / "concepts.md"
+    if not page.is_file():
+        pytest.skip("docs/concepts.md is not in this checkout")
+    ns: dict = {}
+    for block in re.findall(r"```python\n(.*?)```", page.read_text(encoding="utf-8"), re.S):
+        exec(compile(block, str(page), "exec"), ns)
+    np.testing.assert_allclose(ns["model"].evaluate(np.pi / 2, 1.0, 1.0), [0.0, 1.0, 1.5], atol=1e-12)
+    assert 1.5 < float(ns["model"].homotopy.crease_angle(0.0, 1)) < 1.7
+    np.testing.assert_allclose(ns["c"].evaluate(0.0, 0.5), [1.2, 0.05, 0.0])
+    assert len(ns["fh"].homotopy.contours) == 9
