@@ -207,6 +207,94 @@ def _controls_section() -> dict | None:
     return {"map": table, "examples": examples}
 
 
+def _timeline_section() -> dict | None:
+    """The demo timeline and its frames at irregular times, when ``shiwa.anim.timeline`` exists."""
+    try:
+        from ..anim.timeline import demo_timeline, timeline_from_dict
+    except ImportError:
+        return None
+    return {"demo": _timeline_samples(demo_timeline()), "mixed": _timeline_samples(timeline_from_dict(_MIXED_TIMELINE))}
+
+
+# n_s / n_t as numbers and per-region mappings, a head turn, blend orders 1 and 2, a hold.
+_MIXED_TIMELINE = {
+    "format": "shiwa-timeline",
+    "version": 1,
+    "keyframes": [
+        {"time": 0.0, "controls": {"AU1": 0.2}, "n_s": 0.5, "head": [0.0, 0.0, 0.0]},
+        {"time": 1.0, "controls": {"AU1": 1.0, "AU12": 0.5}, "n_s": 2.0, "n_t": {"forehead": 1.0},
+         "head": [0.2, -0.1, 0.05], "transition": {"kind": "blend", "n_t": 2.0, "order": 1}},
+        {"time": 2.5, "controls": {"AU12": 1.0}, "n_s": {"forehead": -0.5}, "n_t": {"forehead": 3.0}, "transition": "hold"},
+        {"time": 3.0, "controls": {}, "n_s": {"forehead": 1.5}},
+    ],
+}
+
+
+def _timeline_samples(tl) -> dict:
+    times = [float(t) for t in np.linspace(-0.5, tl.duration + 0.5, 97)]
+    samples = []
+    for t in times:
+        f = tl.at(t)
+        samples.append(
+            {
+                "time": t,
+                "controls": {k: float(v) for k, v in f.controls.items()},
+                "n_s": _param(f.n_s),
+                "n_t": _param(f.n_t),
+                "head": None if f.head is None else [float(x) for x in f.head],
+            }
+        )
+    return {"timeline": tl.to_dict(), "samples": samples}
+
+
+def _live_link_csv(seed: int = 3) -> str:
+    """A short synthetic Live Link Face take (the app's header, 30 fps timecodes crossing a
+    second boundary, head and eye angles)."""
+    from ..anim.capture import LIVE_LINK_FACE_COLUMNS
+
+    rng = np.random.default_rng(seed)
+    lines = [",".join(LIVE_LINK_FACE_COLUMNS)]
+    for i in range(40):
+        frame = 20 + i
+        code = f"14:07:{12 + frame // 30:02d}:{frame % 30:02d}.{(i * 37) % 1000:03d}"
+        cells = [code, "61"]
+        for name in LIVE_LINK_FACE_COLUMNS[2:]:
+            if name in ("HeadYaw", "HeadPitch", "HeadRoll", "LeftEyeYaw", "LeftEyePitch", "LeftEyeRoll", "RightEyeYaw", "RightEyePitch", "RightEyeRoll"):
+                cells.append(f"{rng.uniform(-0.4, 0.4):.6f}")
+            else:
+                cells.append(f"{rng.uniform(0.0, 1.0) if rng.uniform() < 0.4 else 0.0:.6f}")
+        lines.append(",".join(cells))
+    return "\n".join(lines) + "\n"
+
+
+def _capture_section() -> dict | None:
+    """A Live Link Face CSV and what ``load_capture`` reads from it, at irregular times."""
+    try:
+        from ..anim.capture import load_capture
+    except ImportError:
+        return None
+    import tempfile
+
+    text = _live_link_csv()
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "take.csv"
+        path.write_text(text)
+        cap = load_capture(path)
+    times = [float(t) for t in np.linspace(-0.1, cap.duration + 0.1, 61)]
+    samples = []
+    for t in times:
+        f = cap.at(t)
+        samples.append({"time": t, "controls": {k: float(v) for k, v in f.controls.items()},
+                        "head": None if f.head is None else [float(x) for x in f.head]})
+    return {"csv": text, "fps": float(cap.fps), "times": [float(t) for t in cap.times], "samples": samples}
+
+
+def _param(value):
+    if value is None or isinstance(value, (int, float)):
+        return value
+    return {k: float(v) for k, v in value.items()}
+
+
 def reference_vectors(seed: int = 0) -> dict:
     """All the reference values, as a JSON-ready dict (see the module docstring)."""
     blend_cases = []
@@ -239,6 +327,12 @@ def reference_vectors(seed: int = 0) -> dict:
     controls_section = _controls_section()
     if controls_section is not None:
         out["controls"] = controls_section
+    capture_section = _capture_section()
+    if capture_section is not None:
+        out["capture"] = capture_section
+    timeline_section = _timeline_section()
+    if timeline_section is not None:
+        out["timeline"] = timeline_section
     return out
 
 

@@ -30,10 +30,28 @@ export interface Vectors {
     morphed: number[];
     vertices: number[];
   }>;
+  timeline?: Record<"demo" | "mixed", TimelineVectors>;
+  capture?: {
+    csv: string;
+    fps: number;
+    times: number[];
+    samples: Array<{ time: number; controls: Record<string, number>; head: [number, number, number] | null }>;
+  };
   controls?: {
     map: Record<string, Record<string, number>>;
     examples: Array<{ controls: Record<string, number>; actuators: Record<string, number> }>;
   };
+}
+
+export interface TimelineVectors {
+  timeline: unknown;
+  samples: Array<{
+    time: number;
+    controls: Record<string, number>;
+    n_s: number | Record<string, number> | null;
+    n_t: number | Record<string, number> | null;
+    head: [number, number, number] | null;
+  }>;
 }
 
 export function loadVectors(): Vectors {

@@ -1,0 +1,140 @@
+import { Quaternion, Vector3, type Bone, type Mesh, type SkinnedMesh } from "three";
+import { Blend } from "./Blend";
+import { ControlMap } from "./ControlMap";
+import type { RigAsset } from "./RigLoader";
+import { WrinkleMaterial, type WrinkleMode } from "./WrinkleMaterial";
+
+const _q = new Quaternion();
+const _head = new Quaternion();
+const _axis = new Vector3();
+const _euler = new Quaternion();
+
+/** What one frame asks of the rig. */
+export interface FrameInput {
+  /** control name -> value (muscles, AUs, ARKit names, presets) */
+  controls: Readonly<Record<string, number>>;
+  /** per region n_s (eq. 5) and n_t (eq. 6), indexed like the rig's wrinkles */
+  nS: Float64Array;
+  nT: Float64Array;
+  mode: WrinkleMode;
+  /** yaw, pitch, roll radians, or null */
+  head: readonly [number, number, number] | null;
+}
+
+/**
+ * The per-frame update of a loaded rig: controls -> actuators (the exported linear map, summed
+ * then clipped), muscles -> morph target influences, wrinkle regions -> time weights
+ * R(t; n_t) (uniforms of `WrinkleMaterial`, or the wrinkle morph targets' influences when the
+ * shader path is off), drives -> bone rotations. Allocates nothing per frame.
+ */
+export class RigDriver {
+  readonly asset: RigAsset;
+  readonly controlMap: ControlMap;
+  readonly wrinkles: WrinkleMaterial | null;
+  /** morph index per muscle (-1 if missing) and the actuator it follows */
+  private readonly muscleTarget: Int32Array;
+  private readonly muscleActuator: Int32Array;
+  /** per region: its morph index, driver actuator indices and weights */
+  private readonly regionTarget: Int32Array;
+  private readonly regionDrivers: Array<{ index: Int32Array; weight: Float64Array }>;
+  private readonly regionOrderT: Int32Array;
+  /** per region: t and R(t; n_t) of the last update */
+  readonly regionT: Float64Array;
+  readonly regionWeight: Float64Array;
+  private readonly bones: Bone[];
+  private readonly boneRest: Quaternion[];
+  private readonly headBone: number;
+  private readonly drives: Array<{ actuator: number; bone: number; axis: Vector3; angle: number }>;
+  /** milliseconds of the last update (performance.now around it) */
+  lastUpdateMs = 0;
+
+  constructor(asset: RigAsset, options: { gpuWrinkles?: boolean } = {}) {
+    this.asset = asset;
+    const ext = asset.extension;
+    const actuators = ext.actuators;
+    this.controlMap = new ControlMap(actuators, ext.controls);
+    const actuatorIndex = new Map(actuators.map((a, i) => [a, i]));
+    const rig = asset.rig;
+    this.muscleTarget = Int32Array.from(rig.muscles.map((m) => asset.targets.get(m.name) ?? -1));
+    this.muscleActuator = Int32Array.from(rig.muscles.map((m) => actuatorIndex.get(m.name) ?? -1));
+    this.regionTarget = Int32Array.from(rig.wrinkles.map((w) => asset.targets.get(`wrinkle_${w.name}`) ?? -1));
+    this.regionDrivers = rig.wrinkles.map((w) => {
+      const entries = Object.entries(w.drivers).filter(([m]) => actuatorIndex.has(m));
+      return { index: Int32Array.from(entries.map(([m]) => actuatorIndex.get(m) ?? 0)), weight: Float64Array.from(entries.map(([, c]) => c)) };
+    });
+    this.regionOrderT = Int32Array.from(rig.wrinkles.map((w) => w.orderT));
+    this.regionT = new Float64Array(rig.wrinkles.length);
+    this.regionWeight = new Float64Array(rig.wrinkles.length);
+    const gpu = (options.gpuWrinkles ?? true) && asset.perVertexWrinkles;
+    this.wrinkles = gpu ? new WrinkleMaterial(asset.mesh.geometry, rig.wrinkles) : null;
+    if (this.wrinkles !== null) {
+      const materials = Array.isArray(asset.mesh.material) ? asset.mesh.material : [asset.mesh.material];
+      for (const m of materials) this.wrinkles.apply(m);
+    }
+    const skinned = asset.mesh as SkinnedMesh;
+    this.bones = skinned.isSkinnedMesh ? skinned.skeleton.bones : [];
+    this.boneRest = this.bones.map((b) => b.quaternion.clone());
+    const boneIndex = new Map(this.bones.map((b, i) => [b.name, i]));
+    this.headBone = boneIndex.get("head") ?? -1;
+    this.drives = ext.drives
+      .filter((d) => boneIndex.has(d.joint) && actuatorIndex.has(d.actuator))
+      .map((d) => ({ actuator: actuatorIndex.get(d.actuator) ?? 0, bone: boneIndex.get(d.joint) ?? 0, axis: new Vector3(...d.axis).normalize(), angle: d.angle }));
+  }
+
+  /** n_s / n_t arrays at each region's defaults (a place for the panel to write into). */
+  defaultShape(): { nS: Float64Array; nT: Float64Array } {
+    const w = this.asset.rig.wrinkles;
+    return { nS: Float64Array.from(w.map((r) => r.nS)), nT: Float64Array.from(w.map((r) => r.nT)) };
+  }
+
+  update(frame: FrameInput): void {
+    const t0 = performance.now();
+    const act = this.controlMap.resolve(frame.controls);
+    const influences = (this.asset.mesh as Mesh).morphTargetInfluences;
+    if (influences !== undefined) {
+      for (let m = 0; m < this.muscleTarget.length; m++) {
+        const target = this.muscleTarget[m] as number;
+        const a = this.muscleActuator[m] as number;
+        if (target >= 0) influences[target] = a >= 0 ? (act[a] as number) : 0;
+      }
+    }
+    const gpu = this.wrinkles;
+    const shaderOn = gpu !== null && frame.mode === "shader";
+    for (let r = 0; r < this.regionT.length; r++) {
+      const d = this.regionDrivers[r];
+      let t = 0;
+      if (d !== undefined) for (let k = 0; k < d.index.length; k++) t += (d.weight[k] as number) * (act[d.index[k] as number] as number);
+      t = Math.min(Math.max(t, 0), 1);
+      const nT = frame.nT[r] as number;
+      const w = frame.mode === "off" ? 0 : Blend.value(t, nT >= -1 ? nT : -1, this.regionOrderT[r] as number);
+      this.regionT[r] = t;
+      this.regionWeight[r] = w;
+      if (gpu !== null) {
+        gpu.timeWeight[r] = shaderOn ? w : 0;
+        gpu.nS[r] = Math.max(frame.nS[r] as number, -1);
+      }
+      const target = this.regionTarget[r] as number;
+      // The shader path replaces the baked wrinkle morph: never apply both.
+      if (influences !== undefined && target >= 0) influences[target] = shaderOn ? 0 : w;
+    }
+    if (gpu !== null) gpu.enabled = shaderOn;
+    for (let b = 0; b < this.bones.length; b++) (this.bones[b] as Bone).quaternion.copy(this.boneRest[b] as Quaternion);
+    for (const d of this.drives) {
+      const a = act[d.actuator] as number;
+      if (a === 0) continue;
+      // rot_j = rot_j @ R(axis, angle * a): right-multiplied, as RigRuntime.local_rotations
+      _q.setFromAxisAngle(d.axis, d.angle * a);
+      (this.bones[d.bone] as Bone).quaternion.multiply(_q);
+    }
+    if (frame.head !== null && this.headBone >= 0) {
+      // R = Ry(yaw) Rx(pitch) Rz(roll), premultiplied on the head joint
+      _head.setFromAxisAngle(_axis.set(0, 1, 0), frame.head[0]);
+      _euler.setFromAxisAngle(_axis.set(1, 0, 0), frame.head[1]);
+      _head.multiply(_euler);
+      _euler.setFromAxisAngle(_axis.set(0, 0, 1), frame.head[2]);
+      _head.multiply(_euler);
+      (this.bones[this.headBone] as Bone).quaternion.premultiply(_head);
+    }
+    this.lastUpdateMs = performance.now() - t0;
+  }
+}

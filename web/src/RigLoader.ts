@@ -1,0 +1,172 @@
+import type { BufferAttribute, Group, Object3D, SkinnedMesh, Mesh, AnimationClip } from "three";
+import { GLTFLoader, type GLTF } from "three/addons/loaders/GLTFLoader.js";
+import type { DriveData, Floats, MuscleData, RigData, WrinkleData } from "./RigData";
+
+/** The `SHIWA_rig` root extension of a .glb exported by shiwa (docs/export.md). */
+export interface ShiwaRigExtension {
+  version: number;
+  actuators: string[];
+  controls: Record<string, Record<string, number>>;
+  presets: string[];
+  muscles: Array<{ name: string; target: number }>;
+  wrinkles: Array<{
+    name: string;
+    target: number;
+    drivers: Record<string, number>;
+    order: number;
+    n_s: number;
+    order_t: number;
+    n_t: number;
+    accessors?: Partial<Record<"indices" | "v" | "rest_offset" | "target_lo" | "target_hi" | "weight" | "normal" | "shift", number>>;
+  }>;
+  drives: DriveData[];
+  joints: Array<{ name: string; parent: string | null; pivot: [number, number, number]; node?: number }>;
+}
+
+/** A loaded rig: the three.js scene plus the run-time data the viewer evaluates. */
+export interface RigAsset {
+  gltf: GLTF;
+  scene: Group;
+  mesh: SkinnedMesh | Mesh;
+  extension: ShiwaRigExtension;
+  rig: RigData;
+  /** morph target index of each muscle / wrinkle region, by name */
+  targets: Map<string, number>;
+  /** whether every region carries its per-vertex data (live n_s on the GPU) */
+  perVertexWrinkles: boolean;
+  animations: AnimationClip[];
+}
+
+/** The error for a file that is not a shiwa rig: says what was expected and what came. */
+export class RigFormatError extends Error {
+  override name = "RigFormatError";
+}
+
+/** Loads .glb files exported by `shiwa export` / `shiwa serve` into a `RigAsset`. */
+export class RigLoader {
+  private readonly loader = new GLTFLoader();
+
+  async load(url: string): Promise<RigAsset> {
+    const response = await fetch(url);
+    if (!response.ok) throw new RigFormatError(`expected a .glb at ${url}, got HTTP ${response.status}`);
+    return this.parse(await response.arrayBuffer());
+  }
+
+  async parse(data: ArrayBuffer): Promise<RigAsset> {
+    const magic = data.byteLength >= 4 ? new DataView(data).getUint32(0, true) : 0;
+    if (magic !== 0x46546c67) throw new RigFormatError(`expected a binary glTF (.glb) file, got ${data.byteLength} bytes without the 'glTF' header`);
+    const gltf = await this.loader.parseAsync(data, "");
+    const json = gltf.parser.json as { extensions?: Record<string, unknown> };
+    const ext = json.extensions?.["SHIWA_rig"] as ShiwaRigExtension | undefined;
+    if (ext === undefined) throw new RigFormatError("expected a .glb exported by shiwa (root extension SHIWA_rig), got a glTF without it");
+    if (ext.version !== 1) throw new RigFormatError(`expected SHIWA_rig version 1, got ${String(ext.version)}`);
+    const mesh = RigLoader.findFace(gltf.scene);
+    if (mesh === null) throw new RigFormatError("expected a mesh with morph targets (node 'face'), found none");
+    const targets = new Map<string, number>(Object.entries(mesh.morphTargetDictionary ?? {}));
+    const geometry = mesh.geometry;
+    const position = geometry.getAttribute("position") as BufferAttribute;
+    const V = position.count;
+    const morphs = (geometry.morphAttributes["position"] ?? []) as BufferAttribute[];
+
+    const muscles: MuscleData[] = ext.muscles.map((m) => RigLoader.sparseMuscle(m.name, morphs[m.target]));
+    const parser = gltf.parser;
+    const accessor = async (index: number | undefined, what: string): Promise<BufferAttribute> => {
+      if (index === undefined) throw new RigFormatError(`expected the accessor '${what}' in SHIWA_rig, got none`);
+      return (await parser.getDependency("accessor", index)) as BufferAttribute;
+    };
+    let perVertex = true;
+    const wrinkles: WrinkleData[] = [];
+    for (const w of ext.wrinkles) {
+      const a = w.accessors;
+      const base = { name: w.name, drivers: w.drivers, order: w.order, nS: w.n_s, orderT: w.order_t, nT: w.n_t };
+      if (a === undefined || a.indices === undefined) {
+        perVertex = false;
+        wrinkles.push({ ...base, indices: new Uint32Array(0), v: new Float32Array(0), restOffset: new Float32Array(0), targetLo: new Float32Array(0),
+          targetHi: new Float32Array(0), weight: new Float32Array(0), normal: new Float32Array(0), shift: new Float32Array(0) });
+        continue;
+      }
+      const [indices, v, restOffset, targetLo, targetHi, weight, normal, shift] = await Promise.all([
+        accessor(a.indices, `${w.name}.indices`), accessor(a.v, `${w.name}.v`), accessor(a.rest_offset, `${w.name}.rest_offset`),
+        accessor(a.target_lo, `${w.name}.target_lo`), accessor(a.target_hi, `${w.name}.target_hi`), accessor(a.weight, `${w.name}.weight`),
+        accessor(a.normal, `${w.name}.normal`), accessor(a.shift, `${w.name}.shift`),
+      ]);
+      const k = indices.count;
+      for (const [label, attr, size] of [["v", v, 1], ["rest_offset", restOffset, 1], ["normal", normal, 3], ["shift", shift, 3]] as const) {
+        if (attr.count !== k || attr.itemSize !== size) throw new RigFormatError(`expected ${k} x ${size} values for ${w.name}.${label}, got ${attr.count} x ${attr.itemSize}`);
+      }
+      const idx = Uint32Array.from(indices.array as ArrayLike<number>);
+      for (let i = 0; i < k; i++) if ((idx[i] as number) >= V) throw new RigFormatError(`expected ${w.name}.indices below ${V}, got ${idx[i]}`);
+      wrinkles.push({
+        ...base, indices: idx, v: RigLoader.floats(v), restOffset: RigLoader.floats(restOffset), targetLo: RigLoader.floats(targetLo),
+        targetHi: RigLoader.floats(targetHi), weight: RigLoader.floats(weight), normal: RigLoader.floats(normal), shift: RigLoader.floats(shift),
+      });
+    }
+    const names = ext.joints.map((j) => j.name);
+    const skinIndex = geometry.getAttribute("skinIndex") as BufferAttribute | undefined;
+    const skinWeight = geometry.getAttribute("skinWeight") as BufferAttribute | undefined;
+    const joints = skinIndex ? Uint32Array.from(skinIndex.array as ArrayLike<number>) : new Uint32Array(V * 4);
+    const weights = skinWeight ? RigLoader.normalisedWeights(skinWeight) : RigLoader.rootWeights(V);
+    const rig: RigData = {
+      vertexCount: V,
+      rest: Float32Array.from(position.array as ArrayLike<number>),
+      muscles,
+      wrinkles,
+      skeleton: {
+        names,
+        parents: ext.joints.map((j) => (j.parent === null ? -1 : names.indexOf(j.parent))),
+        pivots: Float64Array.from(ext.joints.flatMap((j) => j.pivot)),
+        joints,
+        weights,
+      },
+      drives: ext.drives,
+    };
+    return { gltf, scene: gltf.scene, mesh, extension: ext, rig, targets, perVertexWrinkles: perVertex && wrinkles.length > 0, animations: gltf.animations };
+  }
+
+  static findFace(root: Object3D): SkinnedMesh | Mesh | null {
+    let found: Mesh | null = null;
+    root.traverse((o) => {
+      const m = o as Mesh;
+      if (found === null && m.isMesh && m.morphTargetDictionary !== undefined) found = m;
+    });
+    return found;
+  }
+
+  /** A dense morph target as (indices, displacement) over its nonzero rows. */
+  static sparseMuscle(name: string, attr: BufferAttribute | undefined): MuscleData {
+    if (attr === undefined) throw new RigFormatError(`expected a morph target for the muscle '${name}', got none`);
+    const a = attr.array as ArrayLike<number>;
+    const rows: number[] = [];
+    for (let i = 0; i < attr.count; i++) if (a[3 * i] !== 0 || a[3 * i + 1] !== 0 || a[3 * i + 2] !== 0) rows.push(i);
+    const displacement = new Float32Array(rows.length * 3);
+    rows.forEach((r, k) => {
+      displacement[3 * k] = a[3 * r] as number;
+      displacement[3 * k + 1] = a[3 * r + 1] as number;
+      displacement[3 * k + 2] = a[3 * r + 2] as number;
+    });
+    return { name, indices: Uint32Array.from(rows), displacement };
+  }
+
+  private static floats(attr: BufferAttribute): Floats {
+    return Float32Array.from(attr.array as ArrayLike<number>);
+  }
+
+  private static normalisedWeights(attr: BufferAttribute): Float32Array {
+    // WEIGHTS_0 may be normalised integers; getX() de-normalises.
+    const out = new Float32Array(attr.count * 4);
+    for (let i = 0; i < attr.count; i++) {
+      out[4 * i] = attr.getX(i);
+      out[4 * i + 1] = attr.getY(i);
+      out[4 * i + 2] = attr.getZ(i);
+      out[4 * i + 3] = attr.getW(i);
+    }
+    return out;
+  }
+
+  private static rootWeights(V: number): Float32Array {
+    const w = new Float32Array(V * 4);
+    for (let i = 0; i < V; i++) w[4 * i] = 1;
+    return w;
+  }
+}
+

@@ -1,0 +1,290 @@
+import {
+  AmbientLight, Box3, Color, DirectionalLight, HemisphereLight, MeshPhysicalMaterial, type Mesh,
+  PerspectiveCamera, Scene, SRGBColorSpace, ACESFilmicToneMapping, Vector3, WebGLRenderer,
+} from "three";
+import { OrbitControls } from "three/addons/controls/OrbitControls.js";
+import type { Performance, PerformanceFrame } from "./Performance";
+import { RigDriver, type FrameInput } from "./RigDriver";
+import { RigLoader, type RigAsset } from "./RigLoader";
+import { RigEvaluator } from "./RigEvaluator";
+import type { WrinkleMode } from "./WrinkleMaterial";
+
+export interface ViewerOptions {
+  /** render every animation frame (true) or only when something changed (false) */
+  continuous?: boolean;
+  background?: number;
+  /** device pixel ratio cap (software WebGL is slow at high ratios) */
+  maxPixelRatio?: number;
+}
+
+export const VIEWER_DEFAULTS: Required<ViewerOptions> = { continuous: false, background: 0x1d2024, maxPixelRatio: 2 };
+
+const _v = new Vector3();
+const _box = new Box3();
+const _size = new Vector3();
+
+/**
+ * The scene: renderer, orbit camera, lights that rake across the skin (so 1 mm furrows cast
+ * visible shading), a skin-like physical material, and the loaded rig driven every frame.
+ */
+export class Viewer {
+  readonly renderer: WebGLRenderer;
+  readonly scene = new Scene();
+  readonly camera = new PerspectiveCamera(28, 1, 0.01, 20);
+  readonly orbit: OrbitControls;
+  readonly loader = new RigLoader();
+  readonly options: Required<ViewerOptions>;
+  asset: RigAsset | null = null;
+  driver: RigDriver | null = null;
+  evaluator: RigEvaluator | null = null;
+  /** the state the panel edits and the update reads; never replaced, only written */
+  readonly frame: FrameInput;
+  /** panel controls (control name -> value) */
+  readonly controls: Record<string, number> = {};
+  performance: Performance | null = null;
+  private performanceFrame: PerformanceFrame | null = null;
+  playing = false;
+  loop = true;
+  playTime = 0;
+  private lastTick = -1;
+  private dirty = true;
+  private frames = 0;
+  private updateSum = 0;
+  private statsStart = -1;
+  private statsFrames = 0;
+  /** exponential averages for the readout */
+  readonly stats = { updateMs: 0, frameMs: 0, fps: 0, frames: 0, lastUpdateMs: 0 };
+  onFrame: ((viewer: Viewer) => void) | null = null;
+  private readonly container: HTMLElement;
+
+  constructor(container: HTMLElement, options: ViewerOptions = {}) {
+    this.options = { ...VIEWER_DEFAULTS, ...options };
+    this.container = container;
+    this.renderer = new WebGLRenderer({ antialias: true, powerPreference: "high-performance" });
+    this.renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, this.options.maxPixelRatio));
+    this.renderer.outputColorSpace = SRGBColorSpace;
+    this.renderer.toneMapping = ACESFilmicToneMapping;
+    this.renderer.toneMappingExposure = 1.0;
+    container.appendChild(this.renderer.domElement);
+    this.scene.background = new Color(this.options.background);
+    this.orbit = new OrbitControls(this.camera, this.renderer.domElement);
+    this.orbit.enableDamping = false;
+    this.orbit.addEventListener("change", () => this.invalidate());
+    this.frame = { controls: this.controls, nS: new Float64Array(0), nT: new Float64Array(0), mode: "shader", head: null };
+    this.addLights();
+    window.addEventListener("resize", () => this.resize());
+    this.resize();
+    this.renderer.setAnimationLoop((t) => this.tick(t));
+  }
+
+  private addLights(): void {
+    // A warm key from above and to the subject's right at a raking angle brings out furrows;
+    // a cool, weak fill and a rim keep the shadowed side readable.
+    this.scene.add(new HemisphereLight(0xdde6ff, 0x3a2a22, 0.55));
+    this.scene.add(new AmbientLight(0xffffff, 0.08));
+    const key = new DirectionalLight(0xfff1e0, 2.6);
+    key.position.set(-0.55, 1.0, 0.75);
+    this.scene.add(key);
+    const fill = new DirectionalLight(0xcfe0ff, 0.55);
+    fill.position.set(0.9, 0.1, 0.6);
+    this.scene.add(fill);
+    const rim = new DirectionalLight(0xffffff, 0.7);
+    rim.position.set(0.2, 0.6, -1.0);
+    this.scene.add(rim);
+  }
+
+  static skinMaterial(): MeshPhysicalMaterial {
+    return new MeshPhysicalMaterial({
+      color: new Color(0.8, 0.6, 0.5).convertSRGBToLinear(),
+      roughness: 0.52,
+      metalness: 0,
+      clearcoat: 0.08,
+      clearcoatRoughness: 0.45,
+      sheen: 0.35,
+      sheenRoughness: 0.6,
+      sheenColor: new Color(1.0, 0.72, 0.64),
+      specularIntensity: 0.45,
+    });
+  }
+
+  /** Replace the shown rig (the previous one is disposed). */
+  setAsset(asset: RigAsset): void {
+    if (this.asset !== null) {
+      this.scene.remove(this.asset.scene);
+      this.asset.scene.traverse((o) => {
+        const m = o as Mesh;
+        if (m.isMesh) {
+          m.geometry.dispose();
+          (Array.isArray(m.material) ? m.material : [m.material]).forEach((x) => x.dispose());
+        }
+      });
+    }
+    const material = Viewer.skinMaterial();
+    asset.mesh.material = material;
+    asset.mesh.frustumCulled = false;
+    this.asset = asset;
+    this.driver = new RigDriver(asset);
+    this.evaluator = new RigEvaluator(asset.rig);
+    const shape = this.driver.defaultShape();
+    this.frame.nS = shape.nS;
+    this.frame.nT = shape.nT;
+    this.frame.mode = this.driver.wrinkles !== null ? "shader" : "morph";
+    for (const k of Object.keys(this.controls)) delete this.controls[k];
+    this.scene.add(asset.scene);
+    this.frameCamera();
+    this.invalidate();
+  }
+
+  /** Look at the face from the front (+Z), framing its bounding box. */
+  frameCamera(): void {
+    if (this.asset === null) return;
+    this.asset.scene.updateMatrixWorld(true);
+    _box.setFromBufferAttribute(this.asset.mesh.geometry.getAttribute("position") as never);
+    _box.applyMatrix4(this.asset.mesh.matrixWorld);
+    _box.getCenter(_v);
+    _box.getSize(_size);
+    const radius = Math.max(_size.x, _size.y) * 0.5 * 1.12;
+    const dist = radius / Math.tan((this.camera.fov * Math.PI) / 360) / Math.min(1, this.camera.aspect);
+    this.camera.position.set(_v.x, _v.y, _v.z + _size.z * 0.5 + dist);
+    this.camera.near = dist * 0.05;
+    this.camera.far = dist * 10 + _size.z * 4;
+    this.camera.updateProjectionMatrix();
+    this.orbit.target.copy(_v);
+    this.orbit.update();
+  }
+
+  setMode(mode: WrinkleMode): void {
+    this.frame.mode = mode === "shader" && this.driver?.wrinkles === null ? "morph" : mode;
+    this.invalidate();
+  }
+
+  /** Start a performance from its beginning. */
+  play(p: Performance): void {
+    this.performance = p;
+    this.performanceFrame = p.createFrame();
+    this.playTime = 0;
+    this.playing = true;
+    this.lastTick = -1;
+    this.invalidate();
+  }
+
+  stop(): void {
+    this.playing = false;
+    this.performance = null;
+    this.performanceFrame = null;
+    this.frame.head = null;
+    this.invalidate();
+  }
+
+  invalidate(): void {
+    this.dirty = true;
+  }
+
+  resize(): void {
+    const w = Math.max(1, this.container.clientWidth);
+    const h = Math.max(1, this.container.clientHeight);
+    this.renderer.setSize(w, h, false);
+    this.camera.aspect = w / h;
+    this.camera.updateProjectionMatrix();
+    this.invalidate();
+  }
+
+  /** One frame: the timed CPU update of the rig (no allocation), then the draw. */
+  renderNow(): void {
+    const driver = this.driver;
+    if (driver !== null) {
+      const pf = this.performanceFrame;
+      if (pf !== null && this.performance !== null) {
+        this.performance.sampleInto(this.playTime, pf);
+        this.frame.controls = pf.controls;
+        this.frame.head = pf.head;
+        this.applyRegionValues(pf.nS, this.frame.nS, "nS");
+        this.applyRegionValues(pf.nT, this.frame.nT, "nT");
+      } else {
+        this.frame.controls = this.controls;
+      }
+      driver.update(this.frame);
+      this.updateSum += driver.lastUpdateMs;
+      this.frames++;
+      this.stats.lastUpdateMs = driver.lastUpdateMs;
+    }
+    this.renderer.render(this.scene, this.camera);
+    this.stats.frames++;
+  }
+
+  /** A performance's n_s / n_t onto the per-region arrays (null keeps the panel's values). */
+  private applyRegionValues(v: number | Record<string, number> | null, out: Float64Array, _which: "nS" | "nT"): void {
+    if (v === null || this.asset === null) return;
+    const regions = this.asset.rig.wrinkles;
+    for (let r = 0; r < out.length; r++) {
+      const x = typeof v === "number" ? v : v[(regions[r] as { name: string }).name];
+      if (x !== undefined) out[r] = x;
+    }
+  }
+
+  private tick(now: number): void {
+    if (this.playing && this.performance !== null) {
+      if (this.lastTick >= 0) this.playTime += (now - this.lastTick) / 1000;
+      if (this.playTime > this.performance.duration) {
+        if (this.loop) this.playTime = this.performance.duration > 0 ? this.playTime % this.performance.duration : 0;
+        else {
+          this.playTime = this.performance.duration;
+          this.playing = false;
+        }
+      }
+      this.dirty = true;
+    }
+    this.lastTick = now;
+    if (!this.dirty && !this.options.continuous) return;
+    this.dirty = false;
+    this.renderNow();
+    if (this.statsStart < 0) this.statsStart = now;
+    this.statsFrames++;
+    const elapsed = now - this.statsStart;
+    if (elapsed >= 500) {
+      this.stats.fps = (this.statsFrames * 1000) / elapsed;
+      this.stats.frameMs = elapsed / this.statsFrames;
+      this.stats.updateMs = this.frames > 0 ? this.updateSum / this.frames : 0;
+      this.statsStart = now;
+      this.statsFrames = 0;
+      this.updateSum = 0;
+      this.frames = 0;
+    }
+    this.onFrame?.(this);
+  }
+
+  /** Screen position (CSS pixels from the canvas's top left) of a rig point, or null. */
+  project(name: string): { x: number; y: number } | null {
+    const p = this.pointOf(name);
+    if (p === null || this.asset === null) return null;
+    this.asset.mesh.updateMatrixWorld(true);
+    _v.copy(p).applyMatrix4(this.asset.mesh.matrixWorld).project(this.camera);
+    const rect = this.renderer.domElement.getBoundingClientRect();
+    return { x: rect.left + ((_v.x + 1) / 2) * rect.width, y: rect.top + ((1 - _v.y) / 2) * rect.height };
+  }
+
+  /** A named point at rest: a joint's pivot, or the centroid of a muscle's or region's vertices
+   * (weighted by the displacement, so it sits where the muscle acts). */
+  pointOf(name: string): Vector3 | null {
+    const a = this.asset;
+    if (a === null) return null;
+    const rig = a.rig;
+    const j = rig.skeleton.names.indexOf(name);
+    if (j >= 0) return new Vector3(rig.skeleton.pivots[3 * j], rig.skeleton.pivots[3 * j + 1], rig.skeleton.pivots[3 * j + 2]);
+    const m = rig.muscles.find((x) => x.name === name);
+    const w = rig.wrinkles.find((x) => x.name === name || `wrinkle_${x.name}` === name);
+    const indices = m?.indices ?? w?.indices;
+    if (indices === undefined || indices.length === 0) return null;
+    const out = new Vector3();
+    let total = 0;
+    for (let i = 0; i < indices.length; i++) {
+      const v = indices[i] as number;
+      const weight = m !== undefined ? Math.hypot(m.displacement[3 * i] as number, m.displacement[3 * i + 1] as number, m.displacement[3 * i + 2] as number) : 1;
+      out.x += weight * (rig.rest[3 * v] as number);
+      out.y += weight * (rig.rest[3 * v + 1] as number);
+      out.z += weight * (rig.rest[3 * v + 2] as number);
+      total += weight;
+    }
+    return total > 0 ? out.multiplyScalar(1 / total) : null;
+  }
+}

@@ -1,0 +1,67 @@
+import { describe, expect, it } from "vitest";
+import { CaptureFormatError, CapturePerformance } from "../../src/CapturePerformance";
+import { loadVectors } from "./vectors";
+
+const vectors = loadVectors();
+const known = vectors.controls === undefined ? undefined : (n: string) => n in (vectors.controls?.map ?? {});
+
+describe("CapturePerformance against shiwa.anim.capture.load_capture", () => {
+  it.skipIf(vectors.capture === undefined)("Live Link Face: frame times, fps, controls, head, gaze", () => {
+    const c = vectors.capture;
+    if (c === undefined) return;
+    const cap = new CapturePerformance(c.csv, { knownControls: known });
+    expect(cap.source).toBe("livelinkface");
+    expect(cap.fps).toBe(c.fps);
+    expect(cap.times.length).toBe(c.times.length);
+    c.times.forEach((t, i) => expect(cap.times[i] as number).toBeCloseTo(t, 9));
+    const frame = cap.createFrame();
+    let nonzero = 0;
+    for (const s of c.samples) {
+      cap.sampleInto(s.time, frame);
+      for (const n of cap.controlNames) expect(frame.controls[n] as number, `t=${s.time} ${n}`).toBeCloseTo(s.controls[n] ?? 0, 9);
+      for (const n of Object.keys(s.controls)) {
+        expect(cap.controlNames, n).toContain(n);
+        nonzero++;
+      }
+      s.head?.forEach((h, k) => expect(frame.head?.[k] as number, `t=${s.time} head`).toBeCloseTo(h, 9));
+    }
+    expect(nonzero).toBeGreaterThan(100);
+  });
+});
+
+describe("CapturePerformance reads plain CSVs and rejects bad files", () => {
+  it("plain CSV with a time column", () => {
+    const cap = new CapturePerformance("time,AU1,jawOpen\n0,0,0\n0.5,1,0.5\n1.0,0,1\n");
+    const f = cap.createFrame();
+    cap.sampleInto(0.25, f);
+    expect(f.controls["AU1"]).toBeCloseTo(0.5, 12);
+    expect(f.controls["jawOpen"]).toBeCloseTo(0.25, 12);
+    cap.sampleInto(5, f);
+    expect(f.controls["jawOpen"]).toBe(1);
+    expect(cap.duration).toBe(1);
+  });
+  const bad: Array<[string, RegExp]> = [
+    ["", /empty file/],
+    ["a,b\n1,2\n", /'Timecode'.*or 'time' column/],
+    ["time,AU1\n0,0\n0,0.5\n", /line 3: time 0 s is not after/],
+    ["time,AU1\n0,1.5\n", /line 2: AU1: expected a value in \[0, 1\]/],
+    ["time,AU1\n0,abc\n", /line 2: AU1: expected a finite number/],
+    ["time,AU1\n0\n", /line 2: expected 2 cells, got 1/],
+    ["time,AU1,AU1\n0,0,0\n", /duplicate columns/],
+    ["Timecode,BlendShapeCount,JawOpen\n12:00:00\n", /expected 3 cells/],
+    ["Timecode,BlendShapeCount,JawOpen\n12:00:00,61,0.5\n", /Timecode: expected HH:MM:SS:FF.fff/],
+    ["Timecode,BlendShapeCount,HeadYaw,HeadPitch,HeadRoll\n12:00:00:01.0,61,4,0,0\n", /HeadYaw: 4 is not a head or eye angle/],
+    ["time,AU1\n", /no frames/],
+  ];
+  bad.forEach(([text, message], i) => {
+    it(`case ${i}: ${message.source}`, () => {
+      expect(() => new CapturePerformance(text)).toThrow(CaptureFormatError);
+      expect(() => new CapturePerformance(text)).toThrow(message);
+    });
+  });
+  it("reports the columns the rig does not know", () => {
+    const cap = new CapturePerformance("time,AU1,tongueOut\n0,0.5,1\n", { knownControls: (n) => n === "AU1" });
+    expect(cap.unknownNames).toEqual(["tongueOut"]);
+    expect(cap.controlNames).toEqual(["AU1"]);
+  });
+});
