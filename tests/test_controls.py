@@ -234,3 +234,26 @@ def test_non_string_name():
 def test_errors_are_value_errors():
     assert issubclass(ControlError, ValueError)
     assert set(MUSCLES) <= set(C.ALL_CONTROLS)
+
+
+def test_docs_table_matches_the_code():
+    from pathlib import Path
+
+    doc = Path(__file__).resolve().parents[1] / "docs" / "controls.md"
+    if not doc.is_file():
+        pytest.skip("docs/controls.md is not in this checkout")
+    rows = {}
+    for line in doc.read_text().splitlines():
+        if line.startswith("| `"):
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            rows.setdefault(cells[0].strip("`"), []).extend(cells)
+
+    def fmt(m):
+        return ", ".join(f"{a} {c:g}" for a, c in m.items()) if m else "— (ignored)"
+
+    listed = [n for n in C.ALL_CONTROLS if n not in ACTUATORS and not (n[:2] == "AU" and n[-1] in "LR" and not n.startswith("AU46"))]
+    for name in listed:
+        if name == "_neutral":
+            continue
+        assert name in rows, f"{name} missing from docs/controls.md"
+        assert fmt(C.CONTROL_MAP[name]) in rows[name], name
