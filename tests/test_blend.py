@@ -129,7 +129,15 @@ def test_bad_parameters_raise(kwargs, match):
 
 @pytest.mark.parametrize(
     "v, match",
-    [(1.2, r"v in \[0, 1\]"), (-0.1, r"v in \[0, 1\]"), (np.nan, "finite"), (np.inf, "finite"), ("a", "real v"), (1j, "dtype")],
+    [
+        (1.2, r"v in \[0, 1\]"),
+        (-0.1, r"v in \[0, 1\]"),
+        (np.nan, "finite"),
+        (np.inf, "finite"),
+        ("a", "real v"),
+        (1j, "dtype"),
+        ([[0.1, 0.2], [0.3]], "real v"),
+    ],
 )
 def test_bad_v_raises(v, match):
     with pytest.raises(BlendError, match=match):

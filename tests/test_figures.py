@@ -96,3 +96,9 @@ def test_failed_figure_leaves_old_file(tmp_path, monkeypatch):
         figures.fig4(target)
     assert target.read_bytes() == b"old"
     assert [p.name for p in tmp_path.iterdir()] == ["fig4.png"]
+
+
+def test_missing_matplotlib_is_named(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "matplotlib.figure", None)
+    with pytest.raises(ShiwaError, match=r"matplotlib .*shiwa\[render\]"):
+        figures.fig4(tmp_path / "fig4.png")

@@ -83,8 +83,8 @@ def blend(v, n: float = 0.0, *, order: int = 2, out: np.ndarray | None = None, c
     float for scalar ``v`` without ``out``, else the (...) float64 array.
     """
     n, order = check_blend_params(n, order)
-    scalar = np.ndim(v) == 0 and out is None
     v = _as_v(v)
+    scalar = v.ndim == 0 and out is None
     if check:
         _check_v(v)
     a = 1.0 + n
@@ -118,8 +118,8 @@ def blend_derivative(v, n: float = 0.0, *, order: int = 2):
     for ``order >= 2`` both ends are 0 (eq. 9 holds).
     """
     n, order = check_blend_params(n, order)
-    scalar = np.ndim(v) == 0
     v = _as_v(v)
+    scalar = v.ndim == 0
     _check_v(v)
     a = 1.0 + n
     k = order

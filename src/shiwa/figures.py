@@ -34,7 +34,7 @@ def _figure(width: float, height: float):
     try:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
-    except ImportError:  # pragma: no cover - matplotlib is in the render extra
+    except ImportError:  # matplotlib comes with the render extra
         raise ShiwaError("expected matplotlib for the figures (install shiwa[render]), found none") from None
     fig = Figure(figsize=(width, height), facecolor="white")
     FigureCanvasAgg(fig)
