@@ -162,7 +162,7 @@ CASES = [
     ("nan", lambda r: r[1].update(MouthPucker="nan"), r"line 3: MouthPucker: expected a finite number"),
     ("out of range", lambda r: r[3].update(BrowDownLeft=1.5), r"line 5: BrowDownLeft: expected a value in \[0, 1\], got 1.5"),
     ("negative", lambda r: r[0].update(CheekPuff=-0.2), r"line 2: CheekPuff: expected a value in \[0, 1\], got -0.2"),
-    ("backwards", lambda r: r[3].update(Timecode="14:03:52:50.000"), r"line 5: timecode 14:03:52:50 is not after the previous line's"),
+    ("backwards", lambda r: r[3].update(Timecode="14:03:52:50.000"), r"line 5: timecode 14:03:52:50 is not after the previous line's timecode 14:03:52:57"),
     ("repeated", lambda r: r[2].update(Timecode=r[1]["Timecode"]), r"line 4: timecode .* is not after the previous line's"),
     ("bad timecode", lambda r: r[4].update(Timecode="14:03:5"), r"line 6: Timecode: expected HH:MM:SS:FF.fff, got '14:03:5'"),
     ("bad minutes", lambda r: r[4].update(Timecode="14:73:52:01.000"), r"line 6: Timecode: minutes and seconds must be < 60"),
@@ -274,7 +274,7 @@ def test_plain_csv(tmp_path):
         ("time,jawopen\n0,0.1\n", r"line 1: unknown control 'jawopen' \(closest known: jawOpen"),
         ("time,jawOpen\n0,0.1\n0.1,x\n", "line 3: jawOpen: expected a number"),
         ("time,jawOpen\n0,0.1\n0.1,2\n", r"line 3: jawOpen: expected a value in \[0, 1\]"),
-        ("time,jawOpen\n0,0.1\n0.2,0.1\n0.1,0.2\n", r"line 4: time 0.1 s is not after the previous line's \(0.2 s\)"),
+        ("time,jawOpen\n0,0.1\n0.2,0.1\n0.1,0.2\n", r"line 4: time 0.1 s is not after the previous line's time 0.2 s"),
         ("time,jawOpen,head_yaw\n0,0.1,0\n", "head columns must come as all of"),
         ("time,jawOpen,jawOpen\n0,0.1,0.1\n", "duplicate columns"),
     ],
@@ -407,3 +407,21 @@ def test_missing_and_broken_files(tmp_path):
     p.write_bytes(b"\xff\xfe\x00\x81")
     with pytest.raises(TimelineError, match="not a UTF-8 text file"):
         load_capture(p)
+
+
+def test_docs_examples_load(tmp_path):
+    from pathlib import Path
+
+    doc = Path(__file__).resolve().parents[1] / "docs" / "formats.md"
+    if not doc.is_file():
+        pytest.skip("docs/formats.md is not in this checkout")
+    text = doc.read_text()
+    plain_csv = text.split("### Plain CSV of control names\n\n```\n", 1)[1].split("```", 1)[0]
+    (tmp_path / "p.csv").write_text(plain_csv)
+    assert load_capture(tmp_path / "p.csv").frames[1].head == (0.1, 0.0, 0.0)
+    blocks = [b.split("```", 1)[0] for b in text.split("```json\n")[1:]]
+    (tmp_path / "plain.json").write_text(blocks[1])
+    assert load_capture(tmp_path / "plain.json").fps == 30
+    (tmp_path / "mp.json").write_text(blocks[2])
+    cap = load_capture(tmp_path / "mp.json")
+    assert cap.source == "mediapipe" and cap.frames[1].controls["jawOpen"] == 0.6

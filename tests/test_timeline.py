@@ -323,3 +323,13 @@ def test_schema_accepts_what_loader_accepts():
     jsonschema.validate(demo_timeline().to_dict(), schema)
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(_bad(keyframes__1__time=_DEL), schema)
+
+
+def test_docs_example_loads():
+    doc = SCHEMA.parent / "formats.md"
+    if not doc.is_file():
+        pytest.skip("docs/formats.md is not in this checkout")
+    block = doc.read_text().split("```json\n", 1)[1].split("```", 1)[0]
+    tl = load_timeline(json.loads(block))
+    assert tl.duration == 3.5 and tl.fps == 30
+    assert tl.at(1.0).controls["surprise"] == pytest.approx(blend(0.5, 1.5, order=2))

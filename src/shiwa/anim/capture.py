@@ -231,13 +231,14 @@ def _finish(times, frames, fps, rows: _Rows, source: str) -> Capture:
 
 
 def _keep_increasing(times, frames, where, rows: _Rows, label: str, describe):
-    kt, kf = [], []
+    kt, kf, kw = [], [], []
     for t, f, w in zip(times, frames, where):
         if kt and t <= kt[-1]:
-            rows.bad(w, label, f"{describe(w)} is not after the previous {label}'s ({kt[-1]:.6g} s)")
+            rows.bad(w, label, f"{describe(w)} is not after the previous {label}'s {describe(kw[-1])}")
             continue
         kt.append(t)
         kf.append(f)
+        kw.append(w)
     return kt, kf
 
 
