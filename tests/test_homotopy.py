@@ -149,6 +149,27 @@ def test_grid_kernel_matches_evaluate_and_reuses_out():
     np.testing.assert_allclose(out, h.replace(n_t=3.0).evaluate(uu, ss, 0.4).reshape(-1, 3), atol=1e-13)
 
 
+def test_grid_kernel_allocates_nothing_per_frame():
+    import tracemalloc
+
+    h = three_circles(order=2, n_s=0.5)
+    u, s = h.sample_grid(200, 50)  # 20,100 nodes: a 482 kB output
+    g = h.grid(u, s)
+    out = g.output()
+    g.evaluate_grid(0.1, out=out)  # first call with this out prepares its block views
+    g.evaluate_grid(np.float64(0.2), out=out)
+    tracemalloc.start()
+    try:
+        before, _ = tracemalloc.get_traced_memory()
+        tracemalloc.reset_peak()
+        for t in np.linspace(0.0, 1.0, 20).tolist():
+            g.evaluate_grid(t, out=out)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak - before < 2048, f"{peak - before} bytes allocated during 20 frames"
+
+
 def test_grid_general_paths():
     h = three_circles(order=2)
     u, s = h.sample_grid(12, 3)
@@ -268,6 +289,9 @@ def test_errors_in_grid():
         g.evaluate_grid(1.5)
     with pytest.raises(ContourError, match="real time"):
         g.evaluate_grid(np.array([0.5]))
+    with pytest.raises(ContourError, match="real time"):
+        g.evaluate_grid(True)
+    np.testing.assert_allclose(g.evaluate_grid(np.array(0.5)), g.evaluate_grid(0.5))
     with pytest.raises(ValueError, match="n >= -1"):
         g.evaluate_grid(0.5, n_t=-3.0)
     with pytest.raises(ContourError, match="1-D u and s"):

@@ -441,6 +441,8 @@ class HomotopyGrid:
         Per frame (with ``out`` given) this allocates no arrays: a scalar time weight, then a
         multiply-add in cache-sized blocks over views prepared for ``out``.
         """
+        if isinstance(t, np.ndarray) and t.ndim == 0:
+            t = t[()]
         if isinstance(t, (bool, np.bool_)) or not isinstance(t, (int, float, np.integer, np.floating)):
             raise ContourError(f"expected a real time t in [0, 1], got {t!r}")
         t = float(t)
