@@ -81,6 +81,8 @@ class Chart:
     slide: np.ndarray
     evaluate: Callable  # (x (k,3), n (k,3), margin) -> (a (k,), window (k,))
     direction: Callable  # (x, n) -> (k, 3) unit tangents of the slide
+    frame: FaceFrame | None = None
+    disk: tuple[float, float, float] | None = None  # (x, y, radius) in the frame: holds the support
 
     def coords(self, x, n):
         return self.evaluate(x, n, 0.0)
@@ -91,7 +93,12 @@ class Chart:
         return np.where((a >= lo) & (a <= hi), w, 0.0)
 
     def candidates(self, x, margin: float = 0.0):
-        return np.arange(len(x))
+        """Indices of the points that may lie in the support (a disk in the face's front view)."""
+        if self.frame is None or self.disk is None:
+            return np.arange(len(x))
+        q = (np.asarray(x) - self.frame.origin) @ np.stack([self.frame.ex, self.frame.ey], axis=1)
+        cx, cy, r = self.disk
+        return np.flatnonzero((q[:, 0] - cx) ** 2 + (q[:, 1] - cy) ** 2 <= (r + margin) ** 2)
 
     def slide_direction(self, x, n):
         return self.direction(x, n)
@@ -184,7 +191,8 @@ def _forehead(lm, fr: FaceFrame, p, scale):
         side = "left" if sigma > 0 else "right"
         return Chart(f"forehead_{side}",
                      {f"frontalis_inner_{side}": 0.5, f"frontalis_outer_{side}": 0.5},
-                     contours, radii, slide, evaluate, direction)
+                     contours, radii, slide, evaluate, direction, fr,
+                     (0.0, 0.5 * (a_lo + a_hi), float(np.hypot(1.1 * s_out, 0.5 * (a_hi - a_lo) + 0.5 * H))))
 
     return [make(+1.0), make(-1.0)], a_lo
 
@@ -215,7 +223,8 @@ def _glabella(lm, fr: FaceFrame, p, scale, y_top):
         return _tangent(fr.ex, n)
 
     return Chart("glabella", {"corrugator_left": 0.45, "corrugator_right": 0.45, "procerus": 0.3},
-                 contours, radii, slide, evaluate, direction)
+                 contours, radii, slide, evaluate, direction, fr,
+                 (0.0, yc, 1.2 * np.hypot(contours[-1] * (1.0 + tau), 0.5 * length)))
 
 
 def _mean_normal(vertices, normals, centre, radius, fallback):
@@ -260,8 +269,9 @@ def _crows_feet(lm, fr: FaceFrame, p, scale, vertices, normals):
             phi = np.arctan2(q @ e2, q @ e1)
             return _tangent(-(np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2), n)
 
+        cl = fr.local(c)
         out.append(Chart(f"crows_feet_{side}", {f"orbicularis_oculi_{side}": 1.0},
-                         contours, radii, slide, evaluate, direction))
+                         contours, radii, slide, evaluate, direction, fr, (cl[0], cl[1], 1.05 * rho1)))
     return out
 
 
@@ -330,7 +340,8 @@ def _nasolabial(lm, fr: FaceFrame, p, scale):
 
         out.append(Chart(f"nasolabial_{side}",
                          {f"zygomaticus_major_{side}": 0.7, f"levator_labii_superioris_{side}": 0.5},
-                         contours, radii, slide, evaluate, direction))
+                         contours, radii, slide, evaluate, direction, fr,
+                         (C[0], C[1], 0.5 * np.linalg.norm(d) + 0.15 * np.linalg.norm(d) + 1.5 * contours[-1])))
     return out
 
 
@@ -367,7 +378,8 @@ def _bunny(lm, fr: FaceFrame, p, scale):
 
         out.append(Chart(f"bunny_{side}",
                          {f"levator_labii_superioris_{side}": 0.6, "procerus": 0.4},
-                         contours, radii, slide, evaluate, direction))
+                         contours, radii, slide, evaluate, direction, fr,
+                         (centre[0], centre[1], 1.2 * np.hypot(length, contours[-1]))))
     return out
 
 
