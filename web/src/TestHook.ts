@@ -1,0 +1,108 @@
+import type { Viewer } from "./Viewer";
+import type { ControlPanel } from "./ControlPanel";
+import type { WrinkleMode } from "./WrinkleMaterial";
+
+/** What `window.shiwa` offers to scripts and the browser tests. */
+export interface ShiwaHookApi {
+  ready: boolean;
+  error: string | null;
+  setControls(values: Record<string, number>): void;
+  preset(name: string, value?: number): void;
+  setShape(values: { nS?: number | Record<string, number>; nT?: number | Record<string, number> }): void;
+  setMode(mode: WrinkleMode): void;
+  project(name: string): { x: number; y: number } | null;
+  info(): Record<string, unknown>;
+  stats(): { updateMs: number; frameMs: number; fps: number; frames: number; lastUpdateMs: number };
+  /** resolves after `n` more frames were drawn (default 2) */
+  settle(n?: number): Promise<void>;
+  setContinuous(on: boolean): void;
+  loadGlb(data: ArrayBuffer | string): Promise<void>;
+  playDemo(): Promise<void>;
+  /** time the rig update alone, `n` times (ms each), for the benchmark */
+  timeUpdates(n: number): number[];
+}
+
+/** A small scripting surface on `window.shiwa` (used by the browser tests and bench). */
+export class TestHook {
+  static install(viewer: Viewer, panel: ControlPanel, load: (data: ArrayBuffer | string) => Promise<void>, playDemo: () => Promise<void>): ShiwaHookApi {
+    const waiting: Array<{ left: number; resolve: () => void }> = [];
+    const previous = viewer.onFrame;
+    viewer.onFrame = (v) => {
+      previous?.(v);
+      for (let i = waiting.length - 1; i >= 0; i--) {
+        const w = waiting[i];
+        if (w === undefined) continue;
+        w.left--;
+        if (w.left <= 0) {
+          waiting.splice(i, 1);
+          w.resolve();
+        }
+      }
+      if (waiting.length > 0) v.invalidate();
+    };
+    const regionValues = (x: number | Record<string, number> | undefined, out: Float64Array) => {
+      if (x === undefined || viewer.asset === null) return;
+      viewer.asset.rig.wrinkles.forEach((w, r) => {
+        const v = typeof x === "number" ? x : x[w.name];
+        if (v !== undefined) out[r] = v;
+      });
+    };
+    const api: ShiwaHookApi = {
+      ready: false,
+      error: null,
+      setControls: (values) => panel.setControls(values),
+      preset: (name, value = 1) => panel.setControls({ [name]: value }),
+      setShape: (values) => {
+        regionValues(values.nS, viewer.frame.nS);
+        regionValues(values.nT, viewer.frame.nT);
+        viewer.invalidate();
+      },
+      setMode: (mode) => viewer.setMode(mode),
+      project: (name) => viewer.project(name),
+      info: () => {
+        const a = viewer.asset;
+        const d = viewer.driver;
+        return {
+          vertexCount: a?.rig.vertexCount ?? 0,
+          triangles: a === null ? 0 : (a.mesh.geometry.index?.count ?? 0) / 3,
+          targets: a === null ? [] : [...a.targets.keys()],
+          muscles: a?.rig.muscles.map((m) => m.name) ?? [],
+          regions: a?.rig.wrinkles.map((w) => w.name) ?? [],
+          presets: a?.extension.presets ?? [],
+          joints: a?.rig.skeleton.names ?? [],
+          mode: viewer.frame.mode,
+          shader: d?.wrinkles !== null && d !== null,
+          overfull: d?.wrinkles?.overfull ?? 0,
+          influences: a === null ? [] : [...(a.mesh.morphTargetInfluences ?? [])],
+          timeWeights: d === null ? [] : [...d.regionWeight],
+          playing: viewer.playing,
+          performance: viewer.performance?.label ?? null,
+        };
+      },
+      stats: () => ({ ...viewer.stats }),
+      settle: (n = 2) =>
+        new Promise<void>((resolve) => {
+          waiting.push({ left: n, resolve });
+          viewer.invalidate();
+        }),
+      setContinuous: (on) => {
+        viewer.options.continuous = on;
+        viewer.invalidate();
+      },
+      loadGlb: (data) => load(data),
+      playDemo: () => playDemo(),
+      timeUpdates: (n) => {
+        const out: number[] = [];
+        const d = viewer.driver;
+        if (d === null) return out;
+        for (let i = 0; i < n; i++) {
+          d.update(viewer.frame);
+          out.push(d.lastUpdateMs);
+        }
+        return out;
+      },
+    };
+    (window as unknown as { shiwa: ShiwaHookApi }).shiwa = api;
+    return api;
+  }
+}

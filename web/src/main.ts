@@ -1,0 +1,107 @@
+import { CapturePerformance } from "./CapturePerformance";
+import { ControlPanel } from "./ControlPanel";
+import type { Performance } from "./Performance";
+import { ShiwaTimeline } from "./ShiwaTimeline";
+import { TestHook } from "./TestHook";
+import { Viewer } from "./Viewer";
+
+const params = new URLSearchParams(location.search);
+const container = document.getElementById("viewport") ?? document.body;
+const status = document.getElementById("status");
+const readout = document.getElementById("readout");
+const viewer = new Viewer(container, { continuous: params.get("continuous") === "1" });
+
+function say(text: string): void {
+  if (status !== null) status.textContent = text;
+}
+
+function known(name: string): boolean {
+  return viewer.driver?.controlMap.has(name) ?? false;
+}
+
+function start(p: Performance): void {
+  viewer.play(p);
+  say(p.unknownNames.length > 0 ? `${p.label}: ignoring names the rig does not know: ${p.unknownNames.slice(0, 8).join(", ")}${p.unknownNames.length > 8 ? ", …" : ""}` : "");
+}
+
+async function loadRig(data: ArrayBuffer | string): Promise<void> {
+  const asset = typeof data === "string" ? await viewer.loader.load(data) : await viewer.loader.parse(data);
+  viewer.stop();
+  viewer.setAsset(asset);
+  panel.build();
+  if (params.get("panel") === "0") document.getElementById("panel")?.remove();
+}
+
+async function playDemo(): Promise<void> {
+  const r = await fetch("timeline/demo.json");
+  if (!r.ok) throw new Error(`expected the demo timeline at timeline/demo.json, got HTTP ${r.status}`);
+  start(new ShiwaTimeline(await r.json(), { label: "demo", knownControls: known }));
+}
+
+/** A file chosen or dropped: a rig (.glb), a Live Link Face / plain CSV, or a shiwa timeline. */
+async function openFile(file: File): Promise<void> {
+  const name = file.name.toLowerCase();
+  if (name.endsWith(".glb")) {
+    await loadRig(await file.arrayBuffer());
+    say(`loaded ${file.name}`);
+  } else if (name.endsWith(".csv")) {
+    start(new CapturePerformance(await file.text(), { label: file.name, knownControls: known }));
+  } else if (name.endsWith(".json")) {
+    start(new ShiwaTimeline(JSON.parse(await file.text()), { label: file.name, knownControls: known }));
+  } else {
+    throw new Error(`expected a .glb rig, a .csv capture or a .json shiwa timeline, got ${file.name}`);
+  }
+}
+
+function report(e: unknown): void {
+  const text = e instanceof Error ? e.message : String(e);
+  say(text);
+  hook.error = text;
+  console.warn("shiwa:", text);
+}
+
+const picker = document.createElement("input");
+picker.type = "file";
+picker.accept = ".glb,.csv,.json";
+picker.style.display = "none";
+document.body.appendChild(picker);
+picker.addEventListener("change", () => {
+  const f = picker.files?.[0];
+  if (f !== undefined) openFile(f).catch(report);
+  picker.value = "";
+});
+
+const panel = new ControlPanel(viewer, { playDemo: () => void playDemo().catch(report), openFile: () => picker.click() });
+
+window.addEventListener("dragover", (e) => {
+  e.preventDefault();
+  document.body.classList.add("dragging");
+});
+window.addEventListener("dragleave", () => document.body.classList.remove("dragging"));
+window.addEventListener("drop", (e) => {
+  e.preventDefault();
+  document.body.classList.remove("dragging");
+  const f = e.dataTransfer?.files[0];
+  if (f !== undefined) openFile(f).then(() => hook.dropped++, report);
+});
+
+let lastReadout = 0;
+viewer.onFrame = (v) => {
+  panel.refresh();
+  const now = performance.now();
+  if (readout !== null && now - lastReadout > 500) {
+    lastReadout = now;
+    const s = v.stats;
+    readout.textContent = `update ${s.updateMs.toFixed(3)} ms · frame ${s.frameMs.toFixed(1)} ms (${s.fps.toFixed(0)} fps)${v.options.continuous ? "" : " on demand"} · wrinkles ${v.frame.mode}`;
+  }
+};
+
+const hook = Object.assign(TestHook.install(viewer, panel, loadRig, playDemo), { dropped: 0 });
+const rigUrl = params.get("rig") ?? "rig.glb";
+say("loading the rig…");
+loadRig(rigUrl)
+  .then(() => {
+    say("");
+    hook.ready = true;
+  })
+  .catch(report);
