@@ -425,3 +425,22 @@ def test_docs_examples_load(tmp_path):
     (tmp_path / "mp.json").write_text(blocks[2])
     cap = load_capture(tmp_path / "mp.json")
     assert cap.source == "mediapipe" and cap.frames[1].controls["jawOpen"] == 0.6
+
+
+def test_docs_landmarks_example():
+    from pathlib import Path
+
+    landmarks = pytest.importorskip("shiwa.face.landmarks", reason="the landmarks module is not in this checkout")
+    doc = Path(__file__).resolve().parents[1] / "docs" / "formats.md"
+    if not doc.is_file():
+        pytest.skip("docs/formats.md is not in this checkout")
+    text = doc.read_text().split("## Landmarks", 1)[1]
+    block = text.split("```json\n", 1)[1].split("```", 1)[0]
+    vertices = np.zeros((200, 3))
+    vertices[168] = (0.0, 3.27, 5.24)
+    got = landmarks.load_landmarks(json.loads(block), vertices)
+    np.testing.assert_allclose(got["chin"], [0.0, -9.40, 4.26])
+    np.testing.assert_allclose(got["glabella"], vertices[168])
+    np.testing.assert_allclose(got["nose_tip"], vertices[4])  # the vertex wins over the point
+    for name in landmarks.REQUIRED_LANDMARKS:
+        assert f"`{name}`" in text
