@@ -79,16 +79,22 @@ class Chart:
     contours: np.ndarray
     radii: np.ndarray
     slide: np.ndarray
-    evaluate: Callable  # (x (k,3), n (k,3), margin) -> (a (k,), window (k,))
+    evaluate: Callable  # (x (k,3), n (k,3), margin) -> (a (k,), s (k,), window (k,))
     direction: Callable  # (x, n) -> (k, 3) unit tangents of the slide
     frame: FaceFrame | None = None
     disk: tuple[float, float, float] | None = None  # (x, y, radius) in the frame: holds the support
+    modulate: Callable | None = None  # (contour index (k,), s (k,)) -> factor on that contour's radius
 
     def coords(self, x, n):
+        """(a, s, window) of points ``x (k, 3)`` with normals ``n``."""
         return self.evaluate(x, n, 0.0)
 
+    def contour_factor(self, i, s):
+        """Factor (k,) on contour ``i``'s radius at ``s`` along it (1 where not modulated)."""
+        return np.ones(np.shape(s)) if self.modulate is None else self.modulate(i, s)
+
     def window(self, x, n, margin: float = 0.0):
-        a, w = self.evaluate(x, n, margin)
+        a, _, w = self.evaluate(x, n, margin)
         lo, hi = self.contours[0] - margin, self.contours[-1] + margin
         return np.where((a >= lo) & (a <= hi), w, 0.0)
 
@@ -156,10 +162,12 @@ def _forehead(lm, fr: FaceFrame, p, scale):
     s_outer = float(np.mean(np.abs(bs[4:])))
     s_inner = float(np.mean(np.abs(bs[:2])))
     kappa = 0.5
+    wobble = 0.0005 * scale / kappa
 
     def height(s):
         s = np.clip(np.abs(s), 0.0, s_outer)
-        return coef[1] * s**2 + coef[2] * s**4
+        # a gentle waviness shared by all lines (even in s: the two sides mirror)
+        return coef[1] * s**2 + coef[2] * s**4 + wobble * np.cos(2.0 * np.pi * s / (0.7 * s_outer))
 
     a_lo, a_hi = 0.18 * H, 0.92 * H
     k = max(3, int(round((a_hi - a_lo) / (p.period * scale))))
@@ -171,6 +179,12 @@ def _forehead(lm, fr: FaceFrame, p, scale):
     slide = p.shift * scale * smoother(u / 0.2) * np.clip((1.0 - u) / 0.8, 0.0, 1.0)
     m = max(0.5 * s_inner, 0.002 * scale)
     s_out = 1.05 * s_outer
+    # Lines vary in strength along their length, each with its own wavelength, so that they
+    # break up as real forehead lines do instead of running as uniform stripes.
+    wavelength = s_out * (0.55 + 0.5 * np.abs(np.sin(1.7 * np.arange(len(contours)) + 0.4)))
+
+    def modulate(i, s):
+        return 1.0 - 0.45 * (0.5 - 0.5 * np.cos(2.0 * np.pi * s / wavelength[i]))
 
     def make(sigma):
         def evaluate(x, n, margin):
@@ -183,7 +197,7 @@ def _forehead(lm, fr: FaceFrame, p, scale):
             w *= smoother((sigma * s + m + margin) / (2.0 * m + 2 * margin)) if margin else smoother((sigma * s + m) / (2.0 * m))
             w *= _fade(n, radial)
             w *= (r > 0.7 * R) & (np.abs(s / R) < 1.6)
-            return a, w
+            return a, s, w
 
         def direction(x, n):
             return _tangent(fr.ey, n)
@@ -192,7 +206,8 @@ def _forehead(lm, fr: FaceFrame, p, scale):
         return Chart(f"forehead_{side}",
                      {f"frontalis_inner_{side}": 0.5, f"frontalis_outer_{side}": 0.5},
                      contours, radii, slide, evaluate, direction, fr,
-                     (0.0, 0.5 * (a_lo + a_hi), float(np.hypot(1.1 * s_out, 0.5 * (a_hi - a_lo) + 0.5 * H))))
+                     (0.0, 0.5 * (a_lo + a_hi), float(np.hypot(1.1 * s_out, 0.5 * (a_hi - a_lo) + 0.5 * H))),
+                     modulate)
 
     return [make(+1.0), make(-1.0)], a_lo
 
@@ -217,7 +232,7 @@ def _glabella(lm, fr: FaceFrame, p, scale, y_top):
         w = band(q[:, 1], y_bot - margin, y_top + margin, 0.3 * length, 0.35 * length)
         w *= _fade(n, fr.ez)
         w *= q[:, 2] > -0.2 * fr.iod
-        return a, w
+        return a, q[:, 1], w
 
     def direction(x, n):
         return _tangent(fr.ex, n)
@@ -244,6 +259,12 @@ def _crows_feet(lm, fr: FaceFrame, p, scale, vertices, normals):
     contours = np.linspace(phi0, phi1, 2 * k + 1)
     radii = _stack(2 * k + 1, p.depth * scale, p.ridge * scale)
     slide = p.shift * scale * np.sqrt(np.sin(np.pi * np.linspace(0, 1, 2 * k + 1)))
+    # rays of different lengths: the middle ones longest, others ending sooner
+    ends = rho0 + (rho1 - rho0) * (0.6 + 0.4 * np.abs(np.cos(1.3 * np.arange(2 * k + 1) - 0.5)))
+
+    def ray_length(i, rho):
+        return smoother((ends[i] - rho) / (0.35 * (rho1 - rho0)))
+
     for sigma, side in ((1.0, "left"), (-1.0, "right")):
         c = lm[f"eye_outer_{side}"]
         guess = _unit(sigma * 0.6 * fr.ex + 0.8 * fr.ez)
@@ -262,7 +283,7 @@ def _crows_feet(lm, fr: FaceFrame, p, scale, vertices, normals):
             w *= 1.0 - 0.4 * np.clip((rho - rho0) / span, 0.0, 1.0)
             w *= _fade(n, nc, 0.1, 0.45)
             w *= np.abs(h) < 0.15 * fr.iod
-            return phi, w
+            return phi, rho, w
 
         def direction(x, n, c=c, e1=e1, e2=e2):
             q = x - c
@@ -271,7 +292,8 @@ def _crows_feet(lm, fr: FaceFrame, p, scale, vertices, normals):
 
         cl = fr.local(c)
         out.append(Chart(f"crows_feet_{side}", {f"orbicularis_oculi_{side}": 1.0},
-                         contours, radii, slide, evaluate, direction, fr, (cl[0], cl[1], 1.05 * rho1)))
+                         contours, radii, slide, evaluate, direction, fr, (cl[0], cl[1], 1.05 * rho1),
+                         ray_length))
     return out
 
 
@@ -330,7 +352,7 @@ def _nasolabial(lm, fr: FaceFrame, p, scale):
             win = band(s, -margin, total + margin, 0.2 * total, 0.35 * total)
             win *= _fade(n, outward, 0.05, 0.4)
             win *= q[:, 2] > z_min
-            return sign * dd, win
+            return sign * dd, s, win
 
         def direction(x, n, curve=curve, sign=sign):
             q = fr.local(x)
@@ -371,7 +393,7 @@ def _bunny(lm, fr: FaceFrame, p, scale):
             w *= smoother((sigma * q[:, 0] - 0.1 * h) / (0.6 * h))
             w *= _fade(n, outward, 0.05, 0.4)
             w *= q[:, 2] > z_min
-            return a, w
+            return a, s, w
 
         def direction(x, n, across=across):
             return _tangent(fr.world_dir(np.append(across, 0.0)), n)

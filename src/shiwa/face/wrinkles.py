@@ -237,14 +237,14 @@ def _region_vertices(chart: Chart, vertices, normals, graph) -> np.ndarray:
 def _field(chart: Chart, idx: np.ndarray, vertices, normals, p: RegionParams) -> WrinkleField:
     x = vertices[idx]
     n = normals[idx]
-    a, window = chart.coords(x, n)
+    a, s, window = chart.coords(x, n)
     c = chart.contours
     a = np.clip(a, c[0], c[-1])
     i = np.clip(np.searchsorted(c, a, side="right") - 1, 0, len(c) - 2)
     v = np.clip((a - c[i]) / (c[i + 1] - c[i]), 0.0, 1.0)
     # Contour radii at t = 1 vary along the contour through the window (the r_i1(u) of eq. 5).
-    lo = chart.radii[i] * window
-    hi = chart.radii[i + 1] * window
+    lo = chart.radii[i] * window * chart.contour_factor(i, s)
+    hi = chart.radii[i + 1] * window * chart.contour_factor(i + 1, s)
     slide = ((1.0 - v) * chart.slide[i] + v * chart.slide[i + 1]) * window
     shift = chart.slide_direction(x, n) * slide[:, None]
     return WrinkleField(
