@@ -130,7 +130,7 @@ class Capture:
         a, b = self.frames[i], self.frames[i + 1]
         w = (t - times[i]) / (times[i + 1] - times[i])
         controls = {}
-        for n in set(a.controls) | set(b.controls):
+        for n in list(a.controls) + [n for n in b.controls if n not in a.controls]:  # a stable order
             x = (1.0 - w) * a.controls.get(n, 0.0) + w * b.controls.get(n, 0.0)
             if x > 0.0:
                 controls[n] = min(1.0, x)
