@@ -191,6 +191,13 @@ def test_short_row(tmp_path):
     with pytest.raises(TimelineError, match="line 4: expected 63 cells, got 40"):
         load_capture(p)
     assert load_capture(p, on_error="skip").skipped_rows == (4,)
+    # a hiccup row as the app sometimes records it: BlendShapeCount 0, value cells missing
+    lines[3] = lines[3].split(",")[0] + ",0"
+    p.write_text("\n".join(lines) + "\n")
+    with pytest.raises(TimelineError, match="line 4: expected 63 cells, got 2"):
+        load_capture(p)
+    cap = load_capture(p, on_error="skip")
+    assert cap.skipped == 1 and len(cap) == 5
 
 
 def test_missing_and_unknown_columns_always_raise(tmp_path):
