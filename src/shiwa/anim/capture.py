@@ -166,7 +166,7 @@ class _Rows:
     def bad(self, where: int, label: str, msg: str):
         text = f"{self.name}: {label} {where}: {msg}"
         if not self.skip:
-            raise TimelineError(text)
+            raise TimelineError(text) from None
         self.skipped.append(where)
         if self.first_error is None:
             self.first_error = text
