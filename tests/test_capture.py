@@ -8,7 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from shiwa.anim.capture import LIVE_LINK_FACE_COLUMNS, Capture, load_capture, parse_timecode
+from shiwa.anim.capture import (
+    LIVE_LINK_FACE_COLUMNS,
+    Capture,
+    load_capture,
+    parse_timecode,
+)
 from shiwa.errors import TimelineError
 from shiwa.face.controls import ARKIT_BLENDSHAPES, MEDIAPIPE_BLENDSHAPES
 from shiwa.frame import Frame

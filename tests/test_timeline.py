@@ -11,7 +11,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from shiwa.anim import timeline as T
-from shiwa.anim.timeline import Keyframe, Timeline, Transition, demo_timeline, load_timeline, save_timeline
+from shiwa.anim.timeline import (
+    Keyframe,
+    Timeline,
+    Transition,
+    demo_timeline,
+    load_timeline,
+    save_timeline,
+)
 from shiwa.blend import blend
 from shiwa.errors import ControlError, TimelineError
 from shiwa.frame import Frame

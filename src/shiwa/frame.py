@@ -17,7 +17,7 @@ from types import MappingProxyType
 
 from .errors import ControlError
 
-__all__ = ["Frame", "check_homotopy_param", "check_head"]
+__all__ = ["Frame", "check_head", "check_homotopy_param"]
 
 
 def check_homotopy_param(value, what: str, *, error=ControlError):

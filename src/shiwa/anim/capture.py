@@ -32,11 +32,11 @@ from ..face.controls import ARKIT_BLENDSHAPES, CONTROL_MAP, closest_controls
 from ..frame import Frame
 
 __all__ = [
+    "LIVE_LINK_FACE_ANGLES",
+    "LIVE_LINK_FACE_COLUMNS",
+    "STANDARD_FPS",
     "Capture",
     "load_capture",
-    "LIVE_LINK_FACE_COLUMNS",
-    "LIVE_LINK_FACE_ANGLES",
-    "STANDARD_FPS",
     "parse_timecode",
 ]
 
@@ -147,7 +147,7 @@ class Capture:
             raise TimelineError(f"fps: expected a positive frame rate, got {fps!r}") from None
         if not math.isfinite(fps) or fps <= 0:
             raise TimelineError(f"fps: expected a positive frame rate, got {fps!r}")
-        n = int(math.floor(self.duration * fps + 1e-9)) + 1
+        n = math.floor(self.duration * fps + 1e-9) + 1
         return [self.at(self.times[0] + i / fps) for i in range(n)]
 
 
@@ -288,11 +288,7 @@ def _load_livelink(text: str, name: str, *, fps, rows: _Rows, tolerance, angle_s
     has_head = all(c in col for c in LIVE_LINK_FACE_ANGLES[:3])
     eye_cols = ("LeftEyeYaw", "LeftEyePitch", "RightEyeYaw", "RightEyePitch")
     has_eyes = all(c in col for c in eye_cols)
-    if fps is not None:
-        fps = float(fps)
-        if not math.isfinite(fps) or fps <= 0:
-            raise TimelineError(f"fps: expected a positive frame rate, got {fps!r}")
-
+    fps = None if fps is None else float(fps)  # checked by load_capture
     parsed = []  # (line, timecode tuple, controls, head, eye angles)
     for cells in reader:
         line = reader.line_num
@@ -330,7 +326,7 @@ def _load_livelink(text: str, name: str, *, fps, rows: _Rows, tolerance, angle_s
         times.append(h * 3600 + m * 60 + s + ff / rate)
         frames.append(Frame(controls, head=head))
         where.append(line)
-    codes = {line: cells for line, cells in ((p[0], p[1]) for p in parsed)}
+    codes = {p[0]: p[1] for p in parsed}
 
     def describe(line):
         h, m, s, ff = codes[line]
@@ -562,9 +558,8 @@ def load_capture(
             raise TimelineError(f"{label}: expected a finite number >= 0, got {v!r}")
     if eye_max_angle <= 0:
         raise TimelineError(f"eye_max_angle: expected radians > 0, got {eye_max_angle!r}")
-    if fps is not None:
-        if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not math.isfinite(fps) or fps <= 0:
-            raise TimelineError(f"fps: expected a positive frame rate, got {fps!r}")
+    if fps is not None and (isinstance(fps, bool) or not isinstance(fps, (int, float)) or not fps > 0 or not math.isfinite(fps)):
+        raise TimelineError(f"fps: expected a positive frame rate, got {fps!r}")
     try:
         p = Path(path)
     except TypeError:

@@ -33,15 +33,15 @@ from ..face.controls import check_controls
 from ..frame import Frame, check_head, check_homotopy_param
 
 __all__ = [
-    "Transition",
+    "FORMAT_VERSION",
+    "TRANSITION_KINDS",
     "Keyframe",
     "Timeline",
+    "Transition",
+    "demo_timeline",
     "load_timeline",
     "save_timeline",
     "timeline_from_dict",
-    "demo_timeline",
-    "TRANSITION_KINDS",
-    "FORMAT_VERSION",
 ]
 
 TRANSITION_KINDS = ("blend", "hold")
@@ -230,7 +230,7 @@ class Timeline:
         fps = 30.0 if fps is None else _number(fps, "fps")
         if fps <= 0:
             raise TimelineError(f"fps: expected a positive frame rate, got {fps!r}")
-        n = int(math.floor(self.duration * fps + 1e-9)) + 1
+        n = math.floor(self.duration * fps + 1e-9) + 1
         return [i / fps for i in range(n)]
 
     def sample(self, fps: float | None = None) -> list[Frame]:

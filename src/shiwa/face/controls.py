@@ -170,7 +170,7 @@ MEDIAPIPE_BLENDSHAPES: tuple[str, ...] = ("_neutral",) + tuple(
 
 def _sided(side: str) -> dict[str, _Map]:
     s = side.capitalize()
-    one = lambda au: _AU[f"{au}{s[0]}"]  # noqa: E731  (the AU's one-sided map)
+    one = lambda au: _AU[f"{au}{s[0]}"]
     return {
         f"eyeBlink{s}": {f"eyelid_{side}": 1.0},
         f"eyeLookDown{s}": {f"eye_look_down_{side}": 1.0},
