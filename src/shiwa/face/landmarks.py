@@ -241,7 +241,8 @@ def check_landmarks(landmarks: Mapping[str, np.ndarray], vertices=None, faces=No
         from scipy.spatial import cKDTree
 
         tree = cKDTree(v)
-        names = list(lm)
+        # only the face's own landmarks lie on the skin (eye centres and hinges are inside)
+        names = [n for n in REQUIRED_LANDMARKS]
         pts = np.stack([lm[n] for n in names])
         dist, nearest = tree.query(pts)
         height = float(np.linalg.norm(lm["forehead_top"] - lm["chin"]))

@@ -68,27 +68,39 @@ class LinearMuscle:
 class SphincterMuscle:
     """A Waters sphincter: ``centre``, semi-axes ``(a_x, a_y)`` in the face plane (m), ``k``
     the largest pull toward the centre, ``push`` motion along the face's forward axis at
-    the centre (lip pucker)."""
+    the centre (lip pucker), ``inner`` the fraction of the semi-axes inside which the skin
+    stays still (the eyelids inside the orbicularis oculi's orbital ring)."""
 
     name: str
     centre: np.ndarray
     semi_axes: tuple[float, float]
     k: float
     push: float = 0.0
+    inner: float = 0.0
 
 
 def _raised_cos(x: np.ndarray) -> np.ndarray:
     """1 at x <= 0, 0 at x >= 1, C1: ``cos^2(pi x / 2)`` between."""
+    x = np.asarray(x, dtype=np.float64)
     c = np.cos(0.5 * np.pi * np.clip(x, 0.0, 1.0))
-    return c * c
+    return np.where(x >= 1.0, 0.0, c * c)  # exactly zero past the border: compact support
 
 
 def _plane_normal(vertices, normals, point, radius, movable) -> np.ndarray:
+    """Unit normal of the plane fitted (least squares) to the skin around ``point``, facing
+    where the vertex normals there face. Positions, not normals, set it, so a mirror-symmetric
+    mesh gives mirrored planes whatever its triangulation."""
     d2 = np.sum((vertices - point) ** 2, axis=1)
     near = movable & (d2 < radius * radius)
-    if not near.any():
-        near = movable & (d2 <= d2[movable].min() * 1.0000001) if movable.any() else d2 <= d2.min()
-    n = normals[near].sum(axis=0)
+    while near.sum() < 6 and near.sum() < movable.sum():
+        radius *= 1.5  # grow the disc (not a nearest-k pick, whose ties break symmetry)
+        near = movable & (d2 < radius * radius)
+    pts = vertices[near]
+    centred = pts - pts.mean(axis=0)
+    n = np.linalg.eigh(centred.T @ centred)[1][:, 0]
+    facing = normals[near].sum(axis=0)
+    if n @ facing < 0:
+        n = -n
     length = np.linalg.norm(n)
     return n / length if length > 0 else np.array([0.0, 0.0, 1.0])
 
@@ -149,7 +161,15 @@ def sphincter_displacement(vertices: np.ndarray, normals: np.ndarray, muscle: Sp
     inward[:, 1] = -rel[:, 1]
     length = np.linalg.norm(inward, axis=1)
     np.divide(inward, length[:, None], out=inward, where=length[:, None] > 0)
-    out = (muscle.k * weight * _ring(np.minimum(e, 1.0)))[:, None] * inward
+    e = np.minimum(e, 1.0)
+    if muscle.inner > 0:
+        # an orbital ring: still inside ``inner``, full from twice that, zero at the border
+        lo, hi = muscle.inner, min(2.0 * muscle.inner, 0.8)
+        s = np.clip((e - lo) / (hi - lo), 0.0, 1.0)
+        ring = s * s * (3.0 - 2.0 * s) * _raised_cos((e - hi) / (1.0 - hi))
+    else:
+        ring = _ring(e)
+    out = (muscle.k * weight * ring)[:, None] * inward
     if muscle.push:
         out[:, 2] += muscle.push * weight * _raised_cos(e)
     return out
@@ -203,7 +223,7 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple[LinearMuscle | S
         ins = bi + 0.4 * (bm - bi)
         att = lm["glabella"] + lateral * 0.08 * d - Y * 0.12 * d
         out.append(LinearMuscle(f"corrugator_{s}", att, ins, np.radians(45), 0.35 * d, 0.006, bulge=0.0015))
-        out.append(SphincterMuscle(f"orbicularis_oculi_{s}", eye[s], (1.05 * ew, 0.85 * ew), 0.005))
+        out.append(SphincterMuscle(f"orbicularis_oculi_{s}", eye[s], (1.1 * ew, 0.95 * ew), 0.005, inner=0.28))
         att = 0.6 * ei + 0.4 * eye[s] - Y * 0.3 * d
         ins = 0.55 * lm["upper_lip"] + 0.45 * corner + Y * 0.03 * d
         out.append(LinearMuscle(f"levator_labii_superioris_{s}", att, ins, np.radians(25), 0.2 * d, 0.006,

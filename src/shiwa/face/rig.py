@@ -264,7 +264,7 @@ def _median_edge(v: np.ndarray, f: np.ndarray, mask: np.ndarray | None = None) -
 
 
 def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spacing, wrinkles=True,
-              progress=False) -> FaceRig:
+              progress=False, jaw_weight=None) -> FaceRig:
     from tqdm import tqdm
 
     steps = tqdm(total=5, desc="rig", disable=not progress, leave=False)
@@ -291,7 +291,9 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
         if name.startswith("eyeball") or name.startswith("teeth") or name == "tongue":
             movable[idx] = False
     fields = muscle_fields(v, normals, landmarks, movable=movable, scale=scale)
-    skeleton, drives = build_skeleton(v, landmarks, parts=parts, eye_radius=eye_radius)
+    if jaw_weight is not None and len(jaw_weight) != len(v):
+        jaw_weight = None  # refined: the built-in weights no longer match the vertices
+    skeleton, drives = build_skeleton(v, landmarks, parts=parts, eye_radius=eye_radius, jaw_weight=jaw_weight)
     steps.update()
     # streaming order: supports of fields and joints contiguous
     supports = [m.indices for m in fields] + [w.indices for w in regions]
@@ -372,4 +374,5 @@ def default_rig(quality: str = "high") -> FaceRig:
     lm = check_landmarks(lm, mesh.vertices, mesh.faces, vertex_normals(mesh.vertices, mesh.faces))
     parts = _check_parts(getattr(head, "parts", None), len(mesh.vertices))
     return _assemble(mesh.vertices, mesh.faces, lm, transform=Similarity.identity(), parts=parts,
-                     eye_radius=getattr(head, "eye_radius", None), spacing=None)
+                     eye_radius=getattr(head, "eye_radius", None), spacing=None,
+                     jaw_weight=getattr(head, "jaw_weight", None))

@@ -88,7 +88,7 @@ def _jaw_weights(v: np.ndarray, lm, piv, d: float) -> np.ndarray:
     lips = below_mouth_line(v, lm, band=0.04 * d)
     t = np.clip((np.abs(v[:, 0] - 0.5 * (cl[0] + cr[0])) - half) / (hinge_x - half), 0.0, 1.0)
     line = corner_y + t * (hinge[1] - 0.3 * d - corner_y)
-    band = 0.04 * d + t * 0.35 * d
+    band = 0.04 * d + np.sqrt(t) * 0.4 * d
     cheeks = _smoothstep((line - v[:, 1]) / band + 0.5)
     w = np.where(t > 0.0, cheeks, lips)
     # under the jaw, fade into the neck: the mandible's lower border runs from the chin back
@@ -134,7 +134,8 @@ def _lid_weights(v: np.ndarray, lm, centre: np.ndarray, side: str, part: np.ndar
 
 def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
                    parts: Mapping[str, np.ndarray] | None = None,
-                   eye_radius: float | None = None) -> tuple[Skeleton, tuple[JointDrive, ...]]:
+                   eye_radius: float | None = None,
+                   jaw_weight: np.ndarray | None = None) -> tuple[Skeleton, tuple[JointDrive, ...]]:
     """The skeleton (``actuators.JOINTS``) and its drives for a mesh in the rig frame.
 
     Parameters
@@ -144,6 +145,8 @@ def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
     parts : optional name -> vertex indices: ``eyeball_*`` (rotate with the eye joints),
         ``lid_upper_*`` (the lids), ``lips_upper`` / ``lips_lower``, ``teeth_lower``,
         ``tongue`` (follow the jaw), ``teeth_upper``
+    jaw_weight : optional (V,) in [0, 1], the jaw's skin weight when the mesh knows it (the
+        built-in head does, by construction); else it is derived from the landmarks
     """
     v = np.asarray(vertices, dtype=np.float64)
     parts = dict(parts or {})
@@ -151,7 +154,10 @@ def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
     d = _eye_distance(landmarks)
     n = len(v)
     other = np.zeros((n, len(JOINTS)))
-    jaw = _jaw_weights(v, landmarks, piv, d)
+    if jaw_weight is not None:
+        jaw = np.clip(np.asarray(jaw_weight, dtype=np.float64), 0.0, 1.0).copy()
+    else:
+        jaw = _jaw_weights(v, landmarks, piv, d)
     for name, value in (("lips_upper", 0.0), ("teeth_upper", 0.0), ("lips_lower", 1.0),
                         ("teeth_lower", 1.0), ("tongue", 1.0)):
         if name in parts:

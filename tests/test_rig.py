@@ -1,0 +1,316 @@
+"""The face rig: build_rig on any mesh, default_rig, evaluation, joints, frames, bad input."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from shiwa.errors import ControlError, LandmarkError, MeshError, ShiwaError
+from shiwa.face.rig import build_rig, default_rig
+from shiwa.mesh import vertex_normals
+from test_landmarks import synthetic_face
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+CANONICAL = DATA / "meshes" / "mediapipe-canonical-face"
+PRESETS = ("happiness", "sadness", "surprise", "anger", "fear", "disgust")
+
+
+@pytest.fixture(scope="module")
+def synth():
+    v, f, names, mirror = synthetic_face()
+    rig = build_rig((v, f), {n: v[i] for n, i in names.items()}, refine=False)
+    return v, f, names, mirror, rig
+
+
+@pytest.fixture(scope="module")
+def head():
+    pytest.importorskip("shiwa.face.head", reason="the built-in head module is not there")
+    from shiwa.face.head import builtin_head
+
+    return builtin_head("low"), default_rig("low")
+
+
+def _mirror_in_rig_order(rig, mirror_of_mesh):
+    inverse = np.empty_like(rig.order)
+    inverse[rig.order] = np.arange(len(rig.order))
+    return inverse[np.asarray(mirror_of_mesh)[rig.order]]
+
+
+# -- evaluation ------------------------------------------------------------------------------
+def test_zero_controls_give_the_rest_mesh_exactly(synth, head):
+    for rig in (synth[-1], head[1]):
+        np.testing.assert_array_equal(rig.evaluate({}), rig.rest_vertices)
+        np.testing.assert_array_equal(rig.evaluate({"happiness": 0.0, "AU1": 0.0}), rig.rest_vertices)
+        x, n = rig.evaluate_with_normals({})
+        np.testing.assert_array_equal(x, rig.rest_vertices)
+        np.testing.assert_allclose(n, vertex_normals(rig.rest_vertices, rig.faces), atol=1e-12)
+
+
+@pytest.mark.parametrize("controls", [{p: 1.0} for p in PRESETS] + [{"AU27": 1.0, "AU43": 1.0, "eyeLookOutLeft": 0.7}])
+def test_streaming_evaluation_matches_the_reference(head, controls):
+    rig = head[1]
+    act = rig.activations(controls)
+    for turn in (None, (0.3, -0.1, 0.05)):
+        x, n = rig.evaluate_with_normals(controls, head=turn)
+        np.testing.assert_allclose(x, rig.runtime.evaluate(act, head=turn), atol=1e-12)
+        np.testing.assert_allclose(n, vertex_normals(x, rig.faces), atol=1e-9)
+        np.testing.assert_array_equal(rig.evaluate(controls, head=turn), x)
+
+
+def test_muscles_sum_in_any_order(head):
+    rig = head[1]
+    rest = rig.rest_vertices
+    a = {"zygomaticus_major_left": 0.7}
+    b = {"frontalis_inner_left": 0.4, "corrugator_right": 1.0}
+    both = rig.evaluate_actuators({**a, **b}) - rest
+    np.testing.assert_allclose(both, (rig.evaluate_actuators(a) - rest) + (rig.evaluate_actuators(b) - rest), atol=1e-15)
+    reverse = dict(reversed(list({**a, **b}.items())))
+    np.testing.assert_array_equal(rig.evaluate_actuators(reverse), rig.evaluate_actuators({**a, **b}))
+
+
+@pytest.mark.parametrize("left, right", [("mouthSmileLeft", "mouthSmileRight"), ("browOuterUpLeft", "browOuterUpRight"),
+                                         ("eyeBlinkLeft", "eyeBlinkRight"), ("eyeLookOutLeft", "eyeLookOutRight"),
+                                         ("cheekSquintLeft", "cheekSquintRight"), ("mouthFrownLeft", "mouthFrownRight")])
+def test_mirrored_controls_give_mirrored_results(head, left, right):
+    h, rig = head
+    mirror = _mirror_in_rig_order(rig, h.mirror_index)
+    flip = np.array([-1.0, 1.0, 1.0])
+    xl = rig.evaluate({left: 1.0})
+    xr = rig.evaluate({right: 1.0})
+    assert np.abs(xl - rig.rest_vertices).max() > 1e-3
+    # the wrinkle regions' fits are mirror images to within a few hundredths of a millimetre
+    np.testing.assert_allclose(xl[mirror] * flip, xr, atol=1e-4)
+
+
+@pytest.fixture(scope="module")
+def head_without_wrinkles(head):
+    h = head[0]
+    return build_rig((h.vertices, h.faces), h.landmarks, parts=h.parts, eye_radius=h.eye_radius, refine=False,
+                     wrinkles=False)
+
+
+@pytest.mark.parametrize("left, right", [("mouthSmileLeft", "mouthSmileRight"), ("browDownLeft", "browDownRight"),
+                                         ("eyeBlinkLeft", "eyeBlinkRight"), ("eyeLookInLeft", "eyeLookInRight"),
+                                         ("mouthUpperUpLeft", "mouthUpperUpRight"), ("mouthStretchLeft", "mouthStretchRight")])
+def test_mirrored_muscles_and_joints_are_exact_mirrors(head, head_without_wrinkles, left, right):
+    rig = head_without_wrinkles
+    assert rig.transform.scale == 1.0
+    mirror = _mirror_in_rig_order(rig, head[0].mirror_index)
+    flip = np.array([-1.0, 1.0, 1.0])
+    xl = rig.to_mesh_frame(rig.evaluate({left: 1.0}))
+    xr = rig.to_mesh_frame(rig.evaluate({right: 1.0}))
+    assert np.abs(xl - xr).max() > 1e-3
+    # 10 micrometres: the head's midline landmarks sit within a few micrometres of x = 0
+    np.testing.assert_allclose(xl[head[0].mirror_index] * flip, xr, atol=1e-5)
+
+
+def test_mirrored_muscles_on_the_synthetic_face(synth):
+    v, f, names, mirror_mesh, rig = synth
+    mirror = _mirror_in_rig_order(rig, mirror_mesh)
+    flip = np.array([-1.0, 1.0, 1.0])
+    for name in ("zygomaticus_major_left", "frontalis_outer_left", "orbicularis_oculi_left", "risorius_left"):
+        xl = rig.evaluate({name: 1.0})
+        xr = rig.evaluate({name.replace("_left", "_right"): 1.0})
+        np.testing.assert_allclose(xl[mirror] * flip, xr, atol=1e-9, err_msg=name)
+
+
+def test_frontalis_leaves_the_chin_exactly_still(head):
+    rig = head[1]
+    lm = rig.landmarks
+    x = rig.evaluate_actuators({"frontalis_inner_left": 1.0, "frontalis_inner_right": 1.0,
+                                "frontalis_outer_left": 1.0, "frontalis_outer_right": 1.0})
+    below = rig.rest_vertices[:, 1] < lm["nose_tip"][1]
+    np.testing.assert_array_equal(x[below], rig.rest_vertices[below])
+    brow = np.argmin(np.linalg.norm(rig.rest_vertices - lm["brow_inner_left"], axis=1))
+    assert 0.005 < x[brow, 1] - rig.rest_vertices[brow, 1] < 0.012
+
+
+def test_jaw_is_a_rotation_with_smooth_weights(head):
+    rig = head[1]
+    lm, rest = rig.landmarks, rig.rest_vertices
+    x = rig.evaluate({"AU27": 1.0})
+    chin = np.argmin(np.linalg.norm(rest - lm["chin"], axis=1))
+    assert x[chin, 1] < rest[chin, 1] - 0.015  # the chin drops more than 1.5 cm
+    sk = rig.skeleton
+    # the upper lip and everything above it do not move (in front of the jaw hinge; behind it
+    # the ramus rises above the lip line and does follow)
+    front = rest[:, 2] > sk.pivots[sk.index("jaw")][2] + 0.04
+    half = 0.5 * (lm["mouth_left"][0] - lm["mouth_right"][0])
+    upper_lip = (rest[:, 1] > lm["upper_lip"][1] + 0.003) & (np.abs(rest[:, 0]) < 0.8 * half)
+    above = (upper_lip | (rest[:, 1] > lm["nose_tip"][1])) & front
+    np.testing.assert_array_equal(x[above], rest[above])
+    jaw = sk.index("jaw")
+    w = np.where(sk.joints == jaw, sk.weights, 0.0).sum(axis=1)
+    full = w == 1.0
+    pivot = sk.pivots[jaw]
+    np.testing.assert_allclose(np.linalg.norm(x[full] - pivot, axis=1), np.linalg.norm(rest[full] - pivot, axis=1), atol=1e-12)
+    assert ((w > 0.05) & (w < 0.95)).sum() > 50  # a band of partial weights: smooth, not a cut
+
+
+def test_eyelids_close_on_the_eyeball_and_eyes_turn_rigidly(head):
+    h, rig = head
+    rest = rig.rest_vertices
+    sk = rig.skeleton
+    x = rig.evaluate({"eyeBlinkLeft": 1.0})
+    lid = sk.index("lid_upper_left")
+    w = np.where(sk.joints == lid, sk.weights, 0.0).sum(axis=1)
+    full = w > 0.999
+    assert full.sum() > 5
+    centre = sk.pivots[lid]
+    np.testing.assert_allclose(np.linalg.norm(x[full] - centre, axis=1), np.linalg.norm(rest[full] - centre, axis=1), atol=1e-9)
+    assert (x[full, 1] < rest[full, 1] - 0.003).all()  # the margin comes down
+    ball = rig.parts["eyeball_left"]
+    x = rig.evaluate({"eyeLookUpLeft": 1.0})
+    eye = sk.pivots[sk.index("eye_left")]
+    np.testing.assert_allclose(np.linalg.norm(x[ball] - eye, axis=1), np.linalg.norm(rest[ball] - eye, axis=1), atol=1e-12)
+    front = ball[np.argmax(rest[ball, 2])]
+    assert x[front, 1] > rest[front, 1] + 0.002
+
+
+def test_shape_and_time_parameters(head):
+    rig = head[1]
+    base = rig.evaluate({"AU1": 1.0, "AU2": 1.0})
+    sharp = rig.evaluate({"AU1": 1.0, "AU2": 1.0}, n_s=3.0)
+    half = rig.evaluate({"AU1": 0.5, "AU2": 0.5})
+    late = rig.evaluate({"AU1": 0.5, "AU2": 0.5}, n_t={w.name: -0.5 for w in rig.wrinkle_regions})
+    assert np.abs(sharp - base).max() > 1e-6
+    assert np.abs(late - half).max() > 1e-6
+    act = rig.activations({"AU1": 1.0, "AU2": 1.0})
+    np.testing.assert_allclose(sharp, rig.runtime.evaluate(act, n_s=3.0), atol=1e-12)
+
+
+# -- frames of reference ---------------------------------------------------------------------
+def _rotation(angle_y, angle_x):
+    c, s = np.cos(angle_y), np.sin(angle_y)
+    ry = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    c, s = np.cos(angle_x), np.sin(angle_x)
+    rx = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    return ry @ rx
+
+
+def test_a_moved_and_scaled_mesh_gives_the_same_rig(synth):
+    v, f, names, _, rig = synth
+    rot, shift = _rotation(2.2, 0.4), np.array([30.0, -12.0, 7.0])
+    moved = 10.0 * v @ rot.T + shift  # centimetres -> millimetres, turned and shifted
+    rig2 = build_rig((moved, f), {n: moved[i] for n, i in names.items()}, refine=False)
+    assert rig2.transform.scale == pytest.approx(0.001)
+    np.testing.assert_allclose(rig2.rest_vertices, rig.rest_vertices, atol=1e-9)
+    for controls in ({"happiness": 1.0}, {"surprise": 1.0}, {"AU43": 1.0}):
+        a = rig.to_mesh_frame(rig.evaluate(controls))
+        b = rig2.to_mesh_frame(rig2.evaluate(controls))
+        np.testing.assert_allclose(b, 10.0 * a @ rot.T + shift, atol=1e-6)
+
+
+def test_mesh_frame_round_trip_and_order(synth):
+    v, f, _, _, rig = synth
+    np.testing.assert_allclose(rig.to_mesh_frame(rig.rest_vertices), v, atol=1e-12)
+    np.testing.assert_allclose(rig.from_mesh_frame(v), rig.rest_vertices, atol=1e-12)
+    assert {tuple(r) for r in rig.mesh_faces.tolist()} == {tuple(r) for r in f.tolist()}
+    np.testing.assert_allclose(rig.original_vertices(rig.rest_vertices), v, atol=1e-12)
+    with pytest.raises(MeshError, match="vertices of this rig"):
+        rig.to_mesh_frame(v[:-1])
+    with pytest.raises(MeshError, match="vertices of this rig"):
+        rig.from_mesh_frame(v[:, :2])
+
+
+def test_canonical_face_is_rigged_refined_and_wrinkles():
+    if not CANONICAL.is_dir():
+        pytest.skip(f"the shared data folder is absent ({CANONICAL})")
+    from shiwa.mesh import load_mesh
+
+    rig = build_rig(CANONICAL / "canonical_face_model.obj", CANONICAL / "landmarks.json")
+    mesh = load_mesh(CANONICAL / "canonical_face_model.obj")
+    assert rig.transform.scale == 0.01
+    assert len(rig.rest_vertices) > 5 * len(mesh.vertices)  # refined where wrinkles form
+    np.testing.assert_allclose(rig.original_vertices(rig.rest_vertices), mesh.vertices, atol=1e-9)
+    names = {w.name for w in rig.wrinkle_regions}
+    assert {"forehead_left", "forehead_right", "glabella"} <= names
+    x = rig.evaluate({"surprise": 1.0})
+    act = rig.activations({"surprise": 1.0})
+    no_wrinkles = rig.rest_vertices.copy()
+    for m in rig.muscle_fields:
+        no_wrinkles[m.indices] += act.get(m.name, 0.0) * m.displacement
+    forehead = rig.wrinkle_regions[[w.name for w in rig.wrinkle_regions].index("forehead_left")].indices
+    # the homotopy furrows add relief beyond the smooth muscle motion (up to about 1 mm)
+    relief = np.abs((x - rig.rest_vertices)[forehead] - (no_wrinkles - rig.rest_vertices)[forehead]).max()
+    assert 2e-4 < relief < 3e-3
+    assert np.isfinite(x).all()
+
+
+def test_rig_exposes_its_parts(head):
+    h, rig = head
+    assert set(rig.controls) >= {"happiness", "AU12", "browInnerUp", "zygomaticus_major_left"}
+    for name in ("eyeball_left", "lid_upper_right", "lips_upper"):
+        np.testing.assert_allclose(rig.rest_vertices[rig.parts[name]], h.vertices[rig.order[rig.parts[name]]])
+        mesh_idx = rig.order[rig.parts[name]]
+        assert set(mesh_idx.tolist()) == set(np.asarray(h.parts[name]).tolist())
+    assert rig.rest_normals.shape == rig.rest_vertices.shape
+    assert len(rig.muscle_fields) == 19 and rig.eye_radius == pytest.approx(h.eye_radius)
+    for name in ("eye_center_left", "jaw_hinge_right", "nose_tip"):
+        assert rig.landmarks[name].shape == (3,)
+
+
+# -- bad input ---------------------------------------------------------------------------------
+def _lm(v, names):
+    return {n: v[i] for n, i in names.items()}
+
+
+def test_bad_meshes_are_rejected(synth):
+    v, f, names, _, _ = synth
+    lm = _lm(v, names)
+    bad = v.copy()
+    bad[5, 1] = np.nan
+    with pytest.raises(MeshError, match="finite"):
+        build_rig((bad, f), lm)
+    with pytest.raises(MeshError, match="face indices"):
+        build_rig((v, np.vstack([f, [[0, 1, len(v)]]])), lm)
+    with pytest.raises(MeshError, match="at least one face"):
+        build_rig((v, np.zeros((0, 3), dtype=np.int64)), lm)
+    with pytest.raises(MeshError, match="at least 3"):
+        build_rig((np.zeros((0, 3)), f[:0]), lm)
+    with pytest.raises(MeshError, match="degenerate"):
+        build_rig((np.zeros_like(v), f), lm)
+    with pytest.raises(MeshError, match="does not exist"):
+        build_rig("/nonexistent/face.obj", lm)
+
+
+def test_bad_landmarks_are_rejected(synth):
+    v, f, names, _, _ = synth
+    lm = _lm(v, names)
+    partial = dict(lm)
+    del partial["mouth_left"]
+    with pytest.raises(LandmarkError, match="missing required landmarks: mouth_left"):
+        build_rig((v, f), partial)
+    far = dict(lm)
+    far["chin"] = far["chin"] + np.array([0.0, 0.0, 5.0])
+    with pytest.raises(LandmarkError, match="far from the mesh surface: chin"):
+        build_rig((v, f), far)
+    mirrored = {n.replace("left", "tmp").replace("right", "left").replace("tmp", "right"): p for n, p in lm.items()}
+    with pytest.raises(LandmarkError, match="wrong way"):
+        build_rig((v, f), mirrored)
+    with pytest.raises(LandmarkError, match="wrong way.*normals"):
+        build_rig((v, f[:, ::-1]), lm)
+    with pytest.raises(LandmarkError, match="vertex index"):
+        build_rig((v, f), {"landmarks": {n: {"vertex": len(v) + 3} for n in names}})
+
+
+def test_bad_options_are_rejected(synth):
+    v, f, names, _, rig = synth
+    with pytest.raises(ShiwaError, match="quality"):
+        build_rig((v, f), _lm(v, names), quality="ultra")
+    with pytest.raises(MeshError, match="part 'eyeball_left'"):
+        build_rig((v, f), _lm(v, names), parts={"eyeball_left": [0, len(v)]}, refine=False)
+    with pytest.raises(ControlError, match="closest|did you mean|known"):
+        rig.evaluate({"hapiness": 1.0})
+    with pytest.raises(ControlError):
+        rig.evaluate({"AU12": 1.5})
+    with pytest.raises(ShiwaError, match="n_s"):
+        rig.evaluate({"AU1": 1.0}, n_s=-1.0)
+    with pytest.raises(ShiwaError, match="n_t"):
+        rig.evaluate({"AU1": 1.0}, n_t={"no_such_region": 0.0})
+    with pytest.raises(ControlError, match="head"):
+        rig.evaluate({}, head=(0.1, np.inf, 0.0))
+    with pytest.raises(ControlError, match="head"):
+        rig.evaluate({}, head=(0.1, 0.2))
