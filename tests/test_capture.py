@@ -156,7 +156,11 @@ def test_values_a_hair_out_of_range_are_clipped(tmp_path):
 
 
 # -- malformed Live Link Face files: error with the line, or skip and count ------------------------
-def _malformed(tmp_path, edit, header=REAL_HEADER):
+SHUFFLED_HEADER = [REAL_HEADER[i] for i in np.random.default_rng(11).permutation(len(REAL_HEADER))]
+
+
+def _malformed(tmp_path, edit, header=SHUFFLED_HEADER):
+    """The real header, columns reordered, with one row edited."""
     rows = _llf_rows()
     edit(rows)
     return _write_csv(tmp_path / "bad.csv", header, rows)
