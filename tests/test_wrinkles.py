@@ -308,3 +308,24 @@ def test_required_landmarks_are_the_canonical_names():
         pytest.skip(f"canonical face data not found at {DATA}")
     spec = json.loads((DATA / "landmarks.json").read_text())["landmarks"]
     assert set(REQUIRED_LANDMARKS) == set(spec)
+
+
+@pytest.mark.parametrize("times", [(), (0.0, 1.5), (float("nan"),)])
+def test_fig9_rejects_bad_times(times, tmp_path):
+    from shiwa.face.wrinkle_figure import fig9
+
+    with pytest.raises(ShiwaError):
+        fig9(tmp_path / "fig9.png", times=times)
+    assert not (tmp_path / "fig9.png").exists()
+
+
+def test_midline_profile_shows_the_forehead_folds():
+    from shiwa.face.wrinkle_figure import midline_profile
+
+    V, F, N, lm, regions = fitted()
+    _, D = _offsets(regions, FRONTALIS, V, N)
+    y, off = midline_profile(V, V + D, N, lm)
+    assert np.all(np.diff(y) > 0)
+    assert off.min() < -0.0005 and off.max() > 0.0002
+    y0, off0 = midline_profile(V, V, N, lm)
+    np.testing.assert_array_equal(off0, 0.0)

@@ -161,8 +161,8 @@ def _forehead(lm, fr: FaceFrame, p, scale):
     coef = np.linalg.lstsq(A, by, rcond=None)[0]
     s_outer = float(np.mean(np.abs(bs[4:])))
     s_inner = float(np.mean(np.abs(bs[:2])))
-    kappa = 0.5
-    wobble = 0.0005 * scale / kappa
+    kappa = 0.3  # the lines follow the brows' arch this much
+    wobble = 0.0004 * scale / kappa
 
     def height(s):
         s = np.clip(np.abs(s), 0.0, s_outer)

@@ -22,16 +22,19 @@ DEFAULT_TIMES = (0.0, 0.25, 0.5, 0.75, 1.0)
 
 
 def forehead_camera(landmarks):
-    """A camera looking at the forehead from the front, slightly from below."""
+    """A camera looking at the forehead from the front, framing brows to forehead top."""
     from ..render.camera import Camera
 
     top, g = np.asarray(landmarks["forehead_top"]), np.asarray(landmarks["glabella"])
     ol, orr = np.asarray(landmarks["eye_outer_left"]), np.asarray(landmarks["eye_outer_right"])
     width = float(np.linalg.norm(ol - orr))
-    target = 0.55 * top + 0.45 * g
+    target = 0.6 * top + 0.4 * g
     ey = np.array([0.0, 1.0, 0.0])
-    eye = target + np.array([0.0, -0.25, 1.0]) / np.linalg.norm([0.0, -0.25, 1.0]) * (6.0 * width)
-    return Camera(eye=eye, target=target, up=ey, fov_y=14.0)
+    distance = 6.0 * width
+    eye = target + np.array([0.0, 0.08, 1.0]) / np.linalg.norm([0.0, 0.08, 1.0]) * distance
+    half_height = 0.75 * float(np.linalg.norm(top - g))
+    fov = float(np.degrees(2.0 * np.arctan(half_height / distance)))
+    return Camera(eye=eye, target=target, up=ey, fov_y=fov)
 
 
 def _grazing_light():
@@ -56,7 +59,7 @@ def midline_profile(rest, deformed, normals, landmarks, *, band: float = 0.002):
     return np.bincount(inv, weights=y) / count, np.bincount(inv, weights=off) / count
 
 
-def fig9(path, *, rig=None, times=DEFAULT_TIMES, size=(360, 300)) -> Path:
+def fig9(path, *, rig=None, times=DEFAULT_TIMES, size=(400, 260)) -> Path:
     """Write figure 9 to ``path`` (PNG) and return it.
 
     rig : a ``FaceRig`` (default: ``shiwa.face.rig.default_rig()``, the built-in head)
@@ -89,7 +92,7 @@ def fig9(path, *, rig=None, times=DEFAULT_TIMES, size=(360, 300)) -> Path:
         profiles.append(midline_profile(rest, v, rest_n, rig.landmarks))
 
     k = len(times)
-    fig = plt.figure(figsize=(2.2 * k, 4.3))
+    fig = plt.figure(figsize=(2.4 * k, 4.0))
     grid = fig.add_gridspec(2, k, height_ratios=[size[1] / size[0] * 1.0, 0.75], hspace=0.25, wspace=0.04)
     for j, (t, img) in enumerate(zip(times, images)):
         ax = fig.add_subplot(grid[0, j])
