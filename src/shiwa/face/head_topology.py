@@ -1,0 +1,113 @@
+"""Connectivity for the built-in head: the cut (u, s) grid of the skin, the eyeball spheres, and
+closest points on a triangle mesh (to put landmarks onto the surface)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.spatial import cKDTree
+
+
+def grid_faces(idx: np.ndarray, idx_up: np.ndarray, pole: int, bottom: int, mirror_half: np.ndarray) -> np.ndarray:
+    """Triangles ``(F, 3)`` of a ring grid (rows bottom to top, columns by increasing azimuth),
+    counter-clockwise seen from outside, with a fan to ``pole`` above the top row and a fan to
+    ``bottom`` below the first row.
+
+    ``idx (R, C)`` are the vertex indices used by the quads below each row; ``idx_up (R, C)``
+    those used by the quads above it. They differ along a cut, whose two lips then move apart.
+    ``mirror_half (C,)`` is True for the quads between column j and j + 1 on the -x half, so
+    that the triangulation is the mirror image of the +x half's.
+    """
+    n_r, n_c = idx.shape
+    j = np.arange(n_c)
+    jn = (j + 1) % n_c
+    a = idx_up[:-1][:, j]
+    b = idx_up[:-1][:, jn]
+    c = idx[1:][:, jn]
+    d = idx[1:][:, j]
+    # Split each quad along the diagonal that mirrors onto itself: a-c where the columns are on
+    # the +x half, b-d on the -x half (``mirror_half`` marks the quads' columns there).
+    flip = np.broadcast_to(mirror_half, a.shape)
+    t1 = np.where(flip[..., None], np.stack([a, b, d], -1), np.stack([a, b, c], -1))
+    t2 = np.where(flip[..., None], np.stack([b, c, d], -1), np.stack([a, c, d], -1))
+    quads = np.concatenate([t1.reshape(-1, 3), t2.reshape(-1, 3)])
+    top = np.stack([idx_up[-1, j], idx_up[-1, jn], np.full(n_c, pole)], -1)
+    low = np.stack([idx[0, jn], idx[0, j], np.full(n_c, bottom)], -1)
+    return np.concatenate([quads, top, low]).astype(np.int64)
+
+
+def sphere_mesh(center: np.ndarray, radius: float, n_lat: int, n_lon: int, *, mirror: bool = False):
+    """A closed UV sphere with its poles on the z axis (the gaze): ``(V, 3)`` vertices and
+    ``(F, 3)`` outward faces. With ``mirror`` the sphere is the x -> -x image of the one about
+    ``center * (-1, 1, 1)``, vertex for vertex (so vertex k mirrors vertex k)."""
+    theta = np.pi * np.arange(1, n_lat) / n_lat
+    phi = 2 * np.pi * np.arange(n_lon) / n_lon
+    st, ct = np.sin(theta)[:, None], np.cos(theta)[:, None]
+    ring = np.stack([st * np.cos(phi), st * np.sin(phi), np.broadcast_to(ct, (n_lat - 1, n_lon))], -1)
+    unit = np.concatenate([[[0.0, 0.0, 1.0]], ring.reshape(-1, 3), [[0.0, 0.0, -1.0]]])
+    v = np.asarray(center, float) + radius * unit
+    back = unit.shape[0] - 1
+    r = 1 + np.arange((n_lat - 1) * n_lon).reshape(n_lat - 1, n_lon)
+    j = np.arange(n_lon)
+    jn = (j + 1) % n_lon
+    f = [np.stack([np.zeros(n_lon, int), r[0, j], r[0, jn]], -1)]
+    a, b, cc, d = r[:-1, j], r[:-1, jn], r[1:, jn], r[1:, j]
+    f.append(np.stack([a, d, cc], -1).reshape(-1, 3))
+    f.append(np.stack([a, cc, b], -1).reshape(-1, 3))
+    f.append(np.stack([np.full(n_lon, back), r[-1, jn], r[-1, j]], -1))
+    faces = np.concatenate(f).astype(np.int64)
+    if mirror:
+        v = v * np.array([-1.0, 1.0, 1.0])
+        faces = faces[:, ::-1].copy()
+    return v, faces
+
+
+def _closest_on_triangles(p, a, b, c):
+    """Closest points ``(n, 3)`` on triangles ``(a, b, c)`` to points ``p`` (all ``(n, 3)``)."""
+    ab, ac, ap = b - a, c - a, p - a
+    d1, d2 = np.einsum("ij,ij->i", ab, ap), np.einsum("ij,ij->i", ac, ap)
+    bp = p - b
+    d3, d4 = np.einsum("ij,ij->i", ab, bp), np.einsum("ij,ij->i", ac, bp)
+    cp = p - c
+    d5, d6 = np.einsum("ij,ij->i", ab, cp), np.einsum("ij,ij->i", ac, cp)
+    va = d3 * d6 - d5 * d4
+    vb = d5 * d2 - d1 * d6
+    vc = d1 * d4 - d3 * d2
+    denom = va + vb + vc
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = np.where(denom != 0, vb / denom, 0.0)
+        w = np.where(denom != 0, vc / denom, 0.0)
+        out = a + ab * v[:, None] + ac * w[:, None]
+        # Edge and vertex regions (Ericson, Real-Time Collision Detection, 5.1.5).
+        t_ab = np.clip(np.where(d1 - d3 != 0, d1 / (d1 - d3), 0.0), 0, 1)
+        t_ac = np.clip(np.where(d2 - d6 != 0, d2 / (d2 - d6), 0.0), 0, 1)
+        t_bc = np.clip(np.where((d4 - d3) + (d5 - d6) != 0, (d4 - d3) / ((d4 - d3) + (d5 - d6)), 0.0), 0, 1)
+    on_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+    on_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+    on_bc = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
+    out = np.where(on_bc[:, None], b + (c - b) * t_bc[:, None], out)
+    out = np.where(on_ac[:, None], a + ac * t_ac[:, None], out)
+    out = np.where(on_ab[:, None], a + ab * t_ab[:, None], out)
+    out = np.where(((d1 <= 0) & (d2 <= 0))[:, None], a, out)
+    out = np.where(((d3 >= 0) & (d4 <= d3))[:, None], b, out)
+    out = np.where(((d6 >= 0) & (d5 <= d6))[:, None], c, out)
+    return out
+
+
+def closest_points(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, *, k: int = 24) -> np.ndarray:
+    """The closest point ``(n, 3)`` on the mesh to each of ``points (n, 3)``, searched among
+    the faces around the ``k`` nearest vertices (exact for points near a fine mesh)."""
+    used = np.unique(faces)
+    tree = cKDTree(vertices[used])
+    _, near = tree.query(points, k=min(k, used.size))
+    n_v = vertices.shape[0]
+    rows = faces.ravel()
+    cols = np.repeat(np.arange(faces.shape[0]), 3)
+    v2f = csr_matrix((np.ones(rows.size), (rows, cols)), shape=(n_v, faces.shape[0]))
+    out = np.empty_like(points)
+    for i, p in enumerate(points):
+        cand = np.unique(v2f[used[near[i]]].indices)
+        tri = vertices[faces[cand]]
+        q = _closest_on_triangles(np.broadcast_to(p, (cand.size, 3)), tri[:, 0], tri[:, 1], tri[:, 2])
+        out[i] = q[np.argmin(np.linalg.norm(q - p, axis=1))]
+    return out
