@@ -256,6 +256,26 @@ def test_bad_camera_is_refused(kwargs, match):
         Camera(**args)
 
 
+def test_frame_face_leaves_out_the_neck():
+    from shiwa.render.camera import frame_face
+
+    head, fh = uv_sphere(40, 40)
+    neck, fn = uv_sphere(20, 20, r=0.05, centre=(0.0, -0.3, 0.0))
+    neck[:, 1] = np.clip(neck[:, 1], -0.4, -0.08)  # a long column under the head
+    v, f = np.concatenate([head, neck]), np.concatenate([fh, fn + len(head)])
+    lm = {"chin": np.array([0.0, -0.1, 0.05]), "forehead_top": np.array([0.0, 0.08, 0.06])}
+    whole = mask(render(v, f, size=(128, 128), background=BG, camera=frame_mesh(v, size=(128, 128))))
+    face = mask(render(v, f, size=(128, 128), background=BG, camera=frame_face(v, lm, size=(128, 128))))
+    assert face.sum() > 1.5 * whole.sum()
+    assert face[0].sum() == 0  # the top of the head is not cut
+    cam = frame_face(v, {}, size=(64, 64))  # no landmarks: the whole mesh
+    np.testing.assert_allclose(cam.eye, frame_mesh(v, size=(64, 64)).eye)
+    with pytest.raises(ShiwaError, match="above the chin"):
+        frame_face(v, {"chin": lm["forehead_top"], "forehead_top": lm["chin"]})
+    with pytest.raises(ShiwaError, match="finite"):
+        frame_face(v, {"chin": np.array([0.0, np.nan, 0.0]), "forehead_top": lm["chin"]})
+
+
 def test_frame_mesh_refuses_a_point_and_an_unknown_view():
     with pytest.raises(ShiwaError, match="view"):
         frame_mesh(np.eye(3), view="below")
@@ -385,3 +405,24 @@ def test_shiwa_render_command_reports_errors(tmp_path, capsys):
 
     assert main(["render", "--controls", "AU1=oops", "--out", str(tmp_path / "x.png")]) == 2
     assert "AU1=oops" in capsys.readouterr().err
+
+
+def test_shiwa_render_on_the_built_in_head(egl, tmp_path):
+    pytest.importorskip("shiwa.face.head", reason="the built-in head is not in this tree yet")
+    pytest.importorskip("shiwa.face.rig", reason="the rig is not in this tree yet")
+    from PIL import Image
+
+    from shiwa.cli import main
+
+    neutral, surprise = tmp_path / "n.png", tmp_path / "s.png"
+    assert main(["render", "--out", str(neutral), "--size", "160"]) == 0
+    assert main(["render", "--expression", "surprise", "--out", str(surprise), "--size", "160"]) == 0
+    a, b = (np.asarray(Image.open(p)).astype(int) for p in (neutral, surprise))
+    assert a.shape == (160, 160, 3)
+    bg = np.round(np.asarray(offscreen.DEFAULT_BACKGROUND) * 255)
+    fg = np.abs(a - bg).max(axis=2) > 20  # the head, against the grey background
+    assert 0.2 < fg.mean() < 0.8
+    changed = np.abs(a - b).max(axis=2) > 12
+    rows = np.nonzero(changed.any(axis=1))[0]
+    assert changed.sum() > 100
+    assert rows.min() < 80  # surprise moves the brows and forehead: the upper half of the picture changes

@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import ShiwaError
 from ..mesh import check_vertices
 
-__all__ = ["VIEWS", "Camera", "frame_mesh", "look_at", "perspective"]
+__all__ = ["VIEWS", "Camera", "frame_mesh", "frame_face", "look_at", "perspective"]
 
 #: Azimuth of each view in degrees, toward the subject's left (+X) from +Z.
 VIEWS: dict[str, float] = {"front": 0.0, "three-quarter": 35.0, "side": 90.0}
@@ -166,3 +166,39 @@ def frame_mesh(
     near = max(1e-4 * extent, distance - float(cz.max()) - 0.5 * extent) * 0.5
     far = distance + extent * 2.0
     return Camera(eye=centre + distance * back, target=centre, up=up, fov_y=fov_y, near=near, far=far)
+
+
+#: How much of the neck a face framing keeps below the chin, as a fraction of chin-to-forehead.
+NECK_MARGIN = 0.25
+
+
+def frame_face(
+    vertices,
+    landmarks,
+    *,
+    view: str = "front",
+    size: tuple[int, int] = (768, 768),
+    fov_y: float = DEFAULT_FOV_Y,
+    fill: float = DEFAULT_FILL,
+) -> Camera:
+    """A camera framing a head: like ``frame_mesh`` but on the vertices above a little below
+    the chin, so a long neck or shoulders do not shrink the face in the picture.
+
+    landmarks : mapping with ``"chin"`` and ``"forehead_top"`` (3,) points in the frame of
+    ``vertices``; without them the whole mesh is framed.
+    """
+    v = check_vertices(vertices)
+    try:
+        chin = np.asarray(landmarks["chin"], dtype=np.float64)
+        top = np.asarray(landmarks["forehead_top"], dtype=np.float64)
+    except (KeyError, TypeError):
+        return frame_mesh(v, view=view, size=size, fov_y=fov_y, fill=fill)
+    if chin.shape != (3,) or top.shape != (3,) or not (np.isfinite(chin).all() and np.isfinite(top).all()):
+        raise ShiwaError(f"expected (3,) finite chin and forehead_top landmarks, got {chin!r} and {top!r}")
+    height = float(top[1] - chin[1])
+    if height <= 0:
+        raise ShiwaError(f"expected forehead_top above the chin (+Y up), got heights {top[1]} and {chin[1]}")
+    keep = v[:, 1] >= chin[1] - NECK_MARGIN * height
+    if keep.sum() < 3:
+        return frame_mesh(v, view=view, size=size, fov_y=fov_y, fill=fill)
+    return frame_mesh(v[keep], view=view, size=size, fov_y=fov_y, fill=fill)

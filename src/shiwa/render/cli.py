@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ShiwaError, TimelineError
-from .camera import Camera, frame_mesh
+from .camera import Camera, frame_face
 from .offscreen import check_size
 
-__all__ = ["cli_render", "cli_animate", "parse_controls", "parse_size", "load_rig", "load_performance", "render_frames"]
+__all__ = ["cli_render", "cli_animate", "parse_controls", "parse_size", "load_rig", "load_performance", "render_frames", "rig_camera"]
 
 EMOTIONS = ("happiness", "sadness", "surprise", "anger", "fear", "disgust")
 
@@ -78,14 +78,19 @@ def load_rig(mesh=None, landmarks=None):
     return build_rig(mesh, landmarks)
 
 
+def rig_camera(rig, *, view: str = "front", size=(768, 768)) -> Camera:
+    """The camera for pictures of ``rig``: its rest head framed from ``view`` (``frame_face``)."""
+    return frame_face(rig.rest_vertices, getattr(rig, "landmarks", {}) or {}, view=view, size=size)
+
+
 def render_frames(rig, frames: Iterable, *, view: str = "front", size=(768, 768), camera: Camera | None = None, **options) -> Iterator[np.ndarray]:
     """Render each ``Frame`` of ``frames`` on ``rig``, one image at a time (a generator: hand it
     to ``write_video`` and no more than one frame is held). The camera is fixed for the whole
-    sequence, framed on the rig's rest mesh, so the picture does not breathe with the face.
+    sequence, framed on the rig's rest head (``rig_camera``), so the picture does not breathe with the face.
     ``options`` go to ``offscreen.render`` (background, light, material, backend)."""
     from .offscreen import render
 
-    cam = camera if camera is not None else frame_mesh(rig.rest_vertices, view=view, size=size)
+    cam = camera if camera is not None else rig_camera(rig, view=view, size=size)
     for frame in frames:
         vertices, normals = rig.evaluate_with_normals(dict(frame.controls), n_s=frame.n_s, n_t=frame.n_t, head=frame.head)
         yield render(vertices, rig.faces, normals, size=size, camera=cam, **options)
@@ -160,7 +165,7 @@ def cli_render(args) -> int:
         controls = {}
     rig = load_rig(getattr(args, "mesh", None), getattr(args, "landmarks", None))
     vertices, normals = rig.evaluate_with_normals(controls)
-    image = render(vertices, rig.faces, normals, view=args.view, size=size, camera=frame_mesh(rig.rest_vertices, view=args.view, size=size))
+    image = render(vertices, rig.faces, normals, size=size, camera=rig_camera(rig, view=args.view, size=size))
     save_png(image, out)
     print(out)
     return 0
