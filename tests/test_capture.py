@@ -282,6 +282,11 @@ def test_plain_csv(tmp_path):
         load_capture(p)
     cap = load_capture(p, fps=10)
     np.testing.assert_allclose(cap.times, [0, 0.1, 0.2])
+    p.write_text("time,JawOpen,browInnerUp\n0,0.5,0.25\n")  # Live Link Face's capitals accepted
+    assert dict(load_capture(p).frames[0].controls) == {"jawOpen": 0.5, "browInnerUp": 0.25}
+    p.write_text("time,JawOpen,jawOpen\n0,0.5,0.25\n")
+    with pytest.raises(TimelineError, match="appears twice"):
+        load_capture(p)
 
 
 @pytest.mark.parametrize(

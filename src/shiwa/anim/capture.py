@@ -31,14 +31,7 @@ from ..errors import TimelineError
 from ..face.controls import ARKIT_BLENDSHAPES, CONTROL_MAP, closest_controls
 from ..frame import Frame
 
-__all__ = [
-    "LIVE_LINK_FACE_ANGLES",
-    "LIVE_LINK_FACE_COLUMNS",
-    "STANDARD_FPS",
-    "Capture",
-    "load_capture",
-    "parse_timecode",
-]
+__all__ = ["LIVE_LINK_FACE_ANGLES", "LIVE_LINK_FACE_COLUMNS", "STANDARD_FPS", "Capture", "load_capture", "parse_timecode"]
 
 # The Live Link Face CSV header (63 columns), as the app writes it. Note the app's own
 # order (JawRight before JawLeft, MouthRight before MouthLeft) differs from ARKit's and from
@@ -360,8 +353,12 @@ def _load_plain_csv(text: str, name: str, *, fps, rows: _Rows, tolerance, angle_
     heads = [h for h in _PLAIN_HEAD if h in header]
     if heads and len(heads) != 3:
         raise TimelineError(f"{name}: line 1: head columns must come as all of {list(_PLAIN_HEAD)}, got {heads}")
-    names = [h for h in header if h != "time" and h not in _PLAIN_HEAD]
-    _check_names(names, name, "line 1")
+    columns = [h for h in header if h != "time" and h not in _PLAIN_HEAD]
+    # ARKit names also as Live Link Face capitalises them (EyeBlinkLeft)
+    as_name = {h: _arkit(h) if h not in CONTROL_MAP and _arkit(h) in ARKIT_BLENDSHAPES else h for h in columns}
+    _check_names(as_name.values(), name, "line 1")
+    if len(set(as_name.values())) != len(columns):
+        raise TimelineError(f"{name}: line 1: a blendshape appears twice (in two spellings)")
     col = {h: i for i, h in enumerate(header)}
     times, frames, where = [], [], []
     for cells in reader:
@@ -373,8 +370,8 @@ def _load_plain_csv(text: str, name: str, *, fps, rows: _Rows, tolerance, angle_
                 raise ValueError(f"expected {len(header)} cells, got {len(cells)}")
             t = _cell(cells[col["time"]], "time") if has_time else len(frames) / fps
             controls = {}
-            for n in names:
-                v = _unit(_cell(cells[col[n]], n), n, tolerance)
+            for h, n in as_name.items():
+                v = _unit(_cell(cells[col[h]], h), h, tolerance)
                 if v > 0.0:
                     controls[n] = v
             head = tuple(_angle(_cell(cells[col[c]], c), c, angle_scale) for c in _PLAIN_HEAD) if heads else None
