@@ -40,10 +40,13 @@ def validate(node_dir: Path, path: Path) -> dict:
 
 
 def three_load(node_dir: Path, path: Path, times: str = "all") -> dict:
-    out = path.with_suffix(".three.json")
-    subprocess.run(["node", str(node_dir / "load.mjs"), str(path), "--times", times, "--out", str(out)],
+    """three.js' view of the file; ``positions`` (T, V, 3) float32 as evaluated by three.js."""
+    out, raw = path.with_suffix(".three.json"), path.with_suffix(".three.f32")
+    subprocess.run(["node", str(node_dir / "load.mjs"), str(path), "--times", times, "--out", str(out), "--bin", str(raw)],
                    capture_output=True, text=True, check=True)
-    return json.loads(out.read_text())
+    r = json.loads(out.read_text())
+    r["positions"] = np.fromfile(raw, "<f4").reshape(len(r["times"]), -1, 3).astype(np.float64)
+    return r
 
 
 def errors_of(report: dict) -> list[dict]:
@@ -93,7 +96,7 @@ def test_three_evaluation_matches_shiwa_at_every_sample(tiny, node_dir):
     worst, moved = 0.0, 0.0
     for pos, s in zip(r["positions"], samples):
         ref = evaluate_sample(rt, s)
-        got = np.asarray(pos).reshape(-1, 3)
+        got = pos
         worst = max(worst, float(np.abs(got - ref).max()))
         moved = max(moved, float(np.abs(ref - rt.rest_vertices).max()))
     assert moved > 5e-3  # the animation really moves the mesh (muscle, wrinkle, jaw, head)
@@ -104,14 +107,14 @@ def test_three_static_file_is_the_rest_mesh(tiny, node_dir):
     rt, _, static, _ = tiny
     r = three_load(node_dir, static)
     assert r["clips"] == []
-    np.testing.assert_allclose(np.asarray(r["positions"][0]).reshape(-1, 3), rt.rest_vertices, atol=1e-7)
+    np.testing.assert_allclose(r["positions"][0], rt.rest_vertices, atol=1e-7)
 
 
 def test_sample_times_between_keys_interpolate(tiny, node_dir):
     """Between samples a player interpolates linearly: the midpoint lies between neighbours."""
     rt, samples, _, animated = tiny
     r = three_load(node_dir, animated, times="0.05,0.1")
-    mid, key = (np.asarray(p).reshape(-1, 3) for p in r["positions"])
+    mid, key = r["positions"]
     a, b = evaluate_sample(rt, samples[0]), evaluate_sample(rt, samples[1])
     np.testing.assert_allclose(key, b, atol=TOLERANCE_M)
     lo, hi = np.minimum(a, b) - 2e-4, np.maximum(a, b) + 2e-4
@@ -237,7 +240,7 @@ def test_timeline_export_matches_at_every_sample(tmp_path, node_dir):
     samples = samples_from(timeline, fps=20)
     assert len(samples) == 25
     r = three_load(node_dir, path)
-    worst = max(float(np.abs(np.asarray(p).reshape(-1, 3) - evaluate_sample(rt, s)).max())
+    worst = max(float(np.abs(p - evaluate_sample(rt, s)).max())
                 for p, s in zip(r["positions"], samples))
     assert worst < TOLERANCE_M
     assert max(s.activations.get("frontalis_inner_left", 0.0) for s in samples) > 0.5  # AU1 reached the rig
@@ -288,7 +291,7 @@ def test_constant_n_s_override_is_baked_into_the_target(tmp_path, node_dir):
     path = export_gltf(rt, tmp_path / "ns.glb", animation=samples)
     r = three_load(node_dir, path)
     for pos, s in zip(r["positions"], samples):
-        np.testing.assert_allclose(np.asarray(pos).reshape(-1, 3), evaluate_sample(rt, s), atol=TOLERANCE_M)
+        np.testing.assert_allclose(pos, evaluate_sample(rt, s), atol=TOLERANCE_M)
 
 
 # -- the real rig ----------------------------------------------------------------------------------
@@ -302,25 +305,46 @@ def real_rig():
 
 
 def test_real_rig_exports_valid_and_matches(real_rig, node_dir, tmp_path):
+    """Every joint (head, jaw, eyes, lids) and many targets move; three.js agrees with both
+    the run time's reference evaluation and the rig's own (streaming) evaluation."""
     from shiwa.frame import Frame
 
     frames = [
         Frame({}, time=0.0),
         Frame({"surprise": 1.0}, time=0.5),
         Frame({"anger": 0.7, "jawOpen": 0.5}, time=1.0, head=(0.2, -0.1, 0.05)),
-        Frame({"happiness": 1.0, "eyeBlinkLeft": 1.0, "eyeLookOutRight": 0.6}, time=1.5),
+        Frame({"happiness": 1.0, "eyeBlinkLeft": 1.0, "eyeLookOutRight": 0.6, "eyeLookUpLeft": 0.4}, time=1.5),
     ]
     path = export_gltf(real_rig, tmp_path / "face.glb", animation=frames)
     report = validate(node_dir, path)
     assert errors_of(report) == []
+    assert report["issues"]["numWarnings"] == 0, [m for m in report["issues"]["messages"] if m["severity"] == 1][:5]
     r = three_load(node_dir, path)
     rt = real_rig.runtime
     names = [m.name for m in rt.muscles] + [f"wrinkle_{w.name}" for w in rt.wrinkles]
     assert r["targetNames"] == names
-    worst = 0.0
-    for pos, s in zip(r["positions"], samples_from(frames)):
-        worst = max(worst, float(np.abs(np.asarray(pos).reshape(-1, 3) - evaluate_sample(rt, s)).max()))
-    assert worst < TOLERANCE_M
+    assert [c["name"] for c in r["clips"]] == ["performance"]
+    for pos, s, f in zip(r["positions"], samples_from(frames), frames):
+        ref = evaluate_sample(rt, s)
+        assert np.abs(pos - ref).max() < TOLERANCE_M
+        own = real_rig.evaluate(f.controls, n_s=f.n_s, n_t=f.n_t, head=f.head)
+        assert np.abs(pos - own).max() < TOLERANCE_M
+
+
+def test_real_rig_demo_timeline(real_rig, node_dir, tmp_path):
+    """The demo performance baked at 30 fps; three.js checked at every 24th sample."""
+    from shiwa.anim.timeline import demo_timeline
+
+    timeline = demo_timeline()
+    path = export_gltf(real_rig, tmp_path / "demo.glb", animation=timeline, fps=30)
+    assert path.stat().st_size < 40e6  # sparse float32 targets keep the file small
+    samples = samples_from(timeline, fps=30)
+    pick = list(range(0, len(samples), 24))
+    r = three_load(node_dir, path, times=",".join(repr(samples[i].time) for i in pick))
+    assert r["clips"][0]["duration"] == pytest.approx(timeline.duration, abs=1e-5)
+    rt = real_rig.runtime
+    for pos, i in zip(r["positions"], pick):
+        assert np.abs(pos - evaluate_sample(rt, samples[i])).max() < TOLERANCE_M
 
 
 # -- the command ---------------------------------------------------------------------------------

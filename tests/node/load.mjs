@@ -1,23 +1,25 @@
 // Load a .glb with three.js' GLTFLoader (as a standard glTF player would) and evaluate the
 // morphed and skinned vertex positions on the CPU at given times of the first clip.
 //
-// Usage: node load.mjs FILE.glb [--times all|T1,T2,...] [--out RESULT.json]
+// Usage: node load.mjs FILE.glb [--times all|T1,T2,...] [--out RESULT.json] [--bin POSITIONS]
 // Prints (or writes) JSON: {targetNames, meshName, clips: [{name, duration, tracks}],
 // times, positions: [[x0,y0,z0,x1,...] per time]}. Without a clip, positions holds the bind
-// pose once (times = [0]).
+// pose once (times = [0]). With --bin, the positions go to that file instead, as raw
+// little-endian float32 (times x vertices x 3), and "positions" is null (large meshes).
 import { readFile, writeFile } from "node:fs/promises";
 import * as THREE from "three";
 import { GLTFLoader } from "three/examples/jsm/loaders/GLTFLoader.js";
 
 function parseArgs(argv) {
-  const args = { file: null, times: "all", out: null };
+  const args = { file: null, times: "all", out: null, bin: null };
   for (let i = 0; i < argv.length; i++) {
     if (argv[i] === "--times") args.times = argv[++i];
     else if (argv[i] === "--out") args.out = argv[++i];
+    else if (argv[i] === "--bin") args.bin = argv[++i];
     else args.file = argv[i];
   }
   if (!args.file) {
-    console.error("usage: node load.mjs FILE.glb [--times all|T1,T2,...] [--out RESULT.json]");
+    console.error("usage: node load.mjs FILE.glb [--times all|T1,T2,...] [--out RESULT.json] [--bin POSITIONS]");
     process.exit(2);
   }
   return args;
@@ -50,7 +52,7 @@ const count = mesh.geometry.getAttribute("position").count;
 const v = new THREE.Vector3();
 function positionsNow() {
   gltf.scene.updateMatrixWorld(true);
-  const out = new Array(count * 3);
+  const out = new Float64Array(count * 3);
   for (let i = 0; i < count; i++) {
     mesh.getVertexPosition(i, v); // morph targets, then the skin (SkinnedMesh)
     out[3 * i] = v.x;
@@ -85,6 +87,13 @@ if (gltf.animations.length > 0) {
   positions.push(positionsNow());
 }
 
+let positionsOut = positions.map((p) => Array.from(p));
+if (args.bin) {
+  const all = new Float32Array(positions.length * count * 3);
+  positions.forEach((p, k) => all.set(p, k * count * 3));
+  await writeFile(args.bin, new Uint8Array(all.buffer));
+  positionsOut = null;
+}
 const result = {
   meshName: mesh.name,
   isSkinned: Boolean(mesh.isSkinnedMesh),
@@ -92,7 +101,7 @@ const result = {
   extrasTargetNames: mesh.geometry.userData?.targetNames ?? mesh.userData?.targetNames ?? null,
   clips,
   times,
-  positions,
+  positions: positionsOut,
 };
 const text = JSON.stringify(result);
 if (args.out) await writeFile(args.out, text);

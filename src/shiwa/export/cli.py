@@ -18,12 +18,9 @@ def rig_from_args(mesh: str | None, landmarks: str | None):
         from ..face.rig import default_rig
 
         return default_rig()
-    from ..face.landmarks import load_landmarks
     from ..face.rig import build_rig
-    from ..mesh import load_mesh
 
-    m = load_mesh(mesh)
-    return build_rig(m, load_landmarks(landmarks, m.vertices))
+    return build_rig(mesh, landmarks, progress=True)
 
 
 def _animation(args):
