@@ -385,3 +385,24 @@ def test_cli_export_bad_arguments(tmp_path, capsys):
 
     with pytest.raises(ExportError, match=".glb"):
         cli_export(argparse.Namespace(out=str(tmp_path / "x.gltf"), frames=None))
+
+
+def test_capture_export_keeps_its_own_frame_times(tmp_path, monkeypatch, node_dir):
+    from shiwa import cli
+    from shiwa.anim.capture import load_capture
+    from shiwa.export import cli as export_cli
+
+    rt = tiny_runtime()
+    monkeypatch.setattr(export_cli, "rig_from_args", lambda mesh, landmarks: rt)
+    csv = tmp_path / "take.csv"
+    csv.write_text("time,jawOpen,browInnerUp,zygomaticus_major_left,head_yaw,head_pitch,head_roll\n"
+                   "0.00,0.0,0.0,0.0,0.0,0.0,0.0\n"
+                   "0.04,0.3,0.5,0.2,0.1,0.0,0.0\n"
+                   "0.10,0.6,1.0,0.9,0.2,-0.1,0.05\n")
+    out = tmp_path / "cap.glb"
+    assert cli.main(["export", "--out", str(out), "--capture", str(csv), "--fps", "60"]) == 0
+    r = three_load(node_dir, out)
+    np.testing.assert_allclose(r["times"], [0.0, 0.04, 0.10], atol=1e-6)  # not resampled to 60 fps
+    for pos, s in zip(r["positions"], samples_from(load_capture(csv))):
+        assert np.abs(pos - evaluate_sample(rt, s)).max() < TOLERANCE_M
+    assert np.abs(r["positions"][2] - rt.rest_vertices).max() > 5e-3
