@@ -283,3 +283,25 @@ def test_cli_animate_real_timeline_file(tmp_path, fake_rig):
     values = [c[0].get("surprise", 0.0) for c in fake_rig.calls]
     assert values[0] == 0.0 and values[-1] == pytest.approx(1.0)
     assert all(b >= a for a, b in zip(values, values[1:]))
+
+
+def test_cli_animate_real_capture_files(tmp_path, fake_rig):
+    pytest.importorskip("shiwa.anim.capture", reason="the capture reader is not in this tree yet")
+    pytest.importorskip("shiwa.anim.timeline", reason="the timeline reader is not in this tree yet")
+    from PIL import Image
+
+    from shiwa.render import cli
+
+    csv = tmp_path / "take.csv"
+    rows = ["time,jawOpen,head_yaw,head_pitch,head_roll"] + [f"{i / 10:.2f},{i / 10:.2f},0.0,0.0,0.0" for i in range(11)]
+    csv.write_text("\n".join(rows) + "\n")
+    assert cli.cli_animate(animate_args(csv, tmp_path / "c.gif", fps=5.0)) == 0
+    with Image.open(tmp_path / "c.gif") as im:
+        assert im.n_frames == 6  # 0 .. 1 s at 5 fps
+    np.testing.assert_allclose([c[0].get("jawOpen", 0.0) for c in fake_rig.calls], [0.0, 0.2, 0.4, 0.6, 0.8, 1.0])
+    # a plain JSON capture is not a timeline: read as a capture
+    js = tmp_path / "take.json"
+    js.write_text('{"fps": 10, "frames": [{"jawOpen": 0.2}, {"jawOpen": 0.4}, {"jawOpen": 0.6}]}')
+    fake_rig.calls.clear()
+    assert cli.cli_animate(animate_args(js, tmp_path / "j.gif", fps=10.0)) == 0
+    np.testing.assert_allclose([c[0]["jawOpen"] for c in fake_rig.calls], [0.2, 0.4, 0.6])
