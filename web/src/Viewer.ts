@@ -95,7 +95,7 @@ export class Viewer {
 
   static skinMaterial(): MeshPhysicalMaterial {
     return new MeshPhysicalMaterial({
-      color: new Color(0.8, 0.6, 0.5).convertSRGBToLinear(),
+      color: new Color(0.78, 0.6, 0.52).convertSRGBToLinear(),
       roughness: 0.52,
       metalness: 0,
       clearcoat: 0.08,
@@ -135,19 +135,29 @@ export class Viewer {
     this.invalidate();
   }
 
-  /** Look at the face from the front (+Z), framing its bounding box. */
+  /** Look at the face from the front (+Z), framing the vertices the muscles move (the face;
+   * the whole mesh when there are none). */
   frameCamera(): void {
-    if (this.asset === null) return;
-    this.asset.scene.updateMatrixWorld(true);
-    _box.setFromBufferAttribute(this.asset.mesh.geometry.getAttribute("position") as never);
-    _box.applyMatrix4(this.asset.mesh.matrixWorld);
+    const a = this.asset;
+    if (a === null) return;
+    a.scene.updateMatrixWorld(true);
+    _box.makeEmpty();
+    const rest = a.rig.rest;
+    for (const m of a.rig.muscles) {
+      for (let i = 0; i < m.indices.length; i++) {
+        const v = m.indices[i] as number;
+        _box.expandByPoint(_v.set(rest[3 * v] as number, rest[3 * v + 1] as number, rest[3 * v + 2] as number));
+      }
+    }
+    if (_box.isEmpty()) _box.setFromBufferAttribute(a.mesh.geometry.getAttribute("position") as never);
+    _box.applyMatrix4(a.mesh.matrixWorld);
     _box.getCenter(_v);
     _box.getSize(_size);
-    const radius = Math.max(_size.x, _size.y) * 0.5 * 1.12;
+    const radius = Math.max(_size.x, _size.y) * 0.5 * 1.4;
     const dist = radius / Math.tan((this.camera.fov * Math.PI) / 360) / Math.min(1, this.camera.aspect);
-    this.camera.position.set(_v.x, _v.y, _v.z + _size.z * 0.5 + dist);
+    this.camera.position.set(_v.x, _v.y, _box.max.z + dist);
     this.camera.near = dist * 0.05;
-    this.camera.far = dist * 10 + _size.z * 4;
+    this.camera.far = dist * 20;
     this.camera.updateProjectionMatrix();
     this.orbit.target.copy(_v);
     this.orbit.update();

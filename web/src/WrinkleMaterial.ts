@@ -13,8 +13,10 @@ export type WrinkleMode = "shader" | "morph" | "off";
  * glTF's order, the same as `RigRuntime.evaluate`.
  *
  * Shading normals follow the wrinkles: the fragment shader adds to the smooth normal the
- * difference between the face normals of the displaced and undisplaced surface (from screen
- * derivatives of the view position), so furrows shade even though NORMAL is the rest normal.
+ * difference between the face normals of the surface with and without the wrinkle
+ * displacement (from screen derivatives of the view position), so furrows shade although
+ * NORMAL is the rest normal. (Only the wrinkles: applied to the broad muscle morphs the same
+ * per-triangle term shows the mesh's facets.)
  */
 export class WrinkleMaterial {
   static readonly SLOTS = 2;
@@ -173,7 +175,7 @@ const VERTEX_SKIN_DELTA = /* glsl */ `
 #endif
 `;
 
-// normal += n_face(displaced) - n_face(undisplaced): the wrinkles' own tilt of the surface.
+// normal += n_face(with wrinkles) - n_face(without): the wrinkles' own tilt of the surface.
 const FRAGMENT_NORMAL = /* glsl */ `
 	{
 		vec3 p1 = vViewPosition;

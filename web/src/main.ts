@@ -10,6 +10,8 @@ const container = document.getElementById("viewport") ?? document.body;
 const status = document.getElementById("status");
 const readout = document.getElementById("readout");
 const viewer = new Viewer(container, { continuous: params.get("continuous") === "1" });
+// ?overlay=0 hides the status and the readout (clean pictures for the image tests)
+if (params.get("overlay") === "0") for (const el of [status, readout]) el?.remove();
 
 function say(text: string): void {
   if (status !== null) status.textContent = text;
