@@ -153,3 +153,107 @@ def test_bad_mesh_and_landmarks_raise():
     pm = refined(True)[2]
     with pytest.raises(ShiwaError):
         pm.positions(V)  # a smooth map needs the original normals
+
+
+# -- a synthetic coarse face (no data needed) ---------------------------------------------
+_LM_XY = {
+    "nose_tip": (0.0, -0.46), "forehead_top": (0.0, 8.26), "glabella": (0.0, 3.27), "chin": (0.0, -9.40),
+    "eye_outer_left": (4.45, 2.66), "eye_inner_left": (1.86, 2.59), "mouth_left": (2.46, -4.34),
+    "upper_lip": (0.0, -3.41), "lower_lip": (0.0, -5.37), "brow_inner_left": (1.40, 5.01),
+    "brow_mid_left": (3.99, 5.11), "brow_outer_left": (5.72, 4.25),
+}
+
+
+def _z(x, y):
+    return 0.03 + 0.06 * np.sqrt(np.clip(1.0 - (x / 0.085) ** 2 - (y / 0.13) ** 2, 0.05, None))
+
+
+def coarse_face(step=0.008):
+    xs = np.arange(-0.08, 0.0801, step)
+    ys = np.arange(-0.10, 0.0901, step)
+    X, Y = np.meshgrid(xs, ys)
+    V = np.stack([X.ravel(), Y.ravel(), _z(X.ravel(), Y.ravel())], axis=1)
+    nx = len(xs)
+    i, j = np.meshgrid(np.arange(len(ys) - 1), np.arange(nx - 1), indexing="ij")
+    a = (i * nx + j).ravel()
+    F = np.concatenate([np.stack([a, a + 1, a + nx + 1], 1), np.stack([a, a + nx + 1, a + nx], 1)])
+    lm = {}
+    for name, (x, y) in _LM_XY.items():
+        for n, sx in ((name, 1.0), (name.replace("_left", "_right"), -1.0)):
+            lm[n] = np.array([sx * x * 0.01, y * 0.01, _z(sx * x * 0.01, y * 0.01)])
+    return V, F, lm
+
+
+def _vertex_manifold(F, n_vertices):
+    """True where the faces around a vertex form one fan (a disk or half-disk)."""
+    ok = np.ones(n_vertices, dtype=bool)
+    around = [[] for _ in range(n_vertices)]
+    for f in F:
+        for k in range(3):
+            around[f[k]].append((f[(k + 1) % 3], f[(k + 2) % 3]))
+    for v, link in enumerate(around):
+        if not link:
+            continue
+        parent = {}
+
+        def find(a):
+            while parent.setdefault(a, a) != a:
+                a = parent[a]
+            return a
+
+        for a, b in link:
+            parent[find(a)] = find(b)
+        ok[v] = len({find(a) for a, _ in link}) == 1
+    return ok
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+def test_synthetic_coarse_face_is_refined_without_cracks(smooth):
+    V, F, lm = coarse_face()
+    spacing = 0.002
+    V2, F2, pm = refine_wrinkle_areas(V, F, lm, spacing=spacing, smooth=smooth)
+    assert len(V2) > 3 * len(V)
+    np.testing.assert_array_equal(V2[: len(V)], V)
+    _, count = _edge_counts(F2)
+    assert count.max() <= 2
+    e0, c0 = _edge_counts(F)
+    e2, c2 = _edge_counts(F2)
+    # the open boundary is the input's, only split: same number of boundary loops' length (flat)
+    if not smooth:
+        def blen(V, e, c):
+            b = e[c == 1]
+            return np.linalg.norm(V[b[:, 0]] - V[b[:, 1]], axis=1).sum()
+
+        assert blen(V2, e2, c2) == pytest.approx(blen(V, e0, c0), rel=1e-9)
+    assert _vertex_manifold(F2, len(V2)).all()
+    np.testing.assert_allclose(pm.positions(V, vertex_normals(V, F)), V2, atol=1e-12)
+    inside = wrinkle_support(V2, vertex_normals(V2, F2), lm)
+    faces = F2[inside[F2].all(axis=1)]
+    assert len(faces) > 500
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    assert np.linalg.norm(V2[e[:, 0]] - V2[e[:, 1]], axis=1).max() <= spacing * (1 + 1e-9)
+    # the wrinkles then form on the refined mesh
+    from shiwa.face.wrinkles import fit_wrinkle_regions
+
+    regions = {r.name: r for r in fit_wrinkle_regions(V2, F2, vertex_normals(V2, F2), lm)}
+    fh = regions["forehead_left"]
+    assert -np.min(np.sum(fh.displacement() * fh.normal, axis=1)) > 0.0005
+
+
+def _min_angle(V, F):
+    t = V[F]
+    out = []
+    for k in range(3):
+        a = np.roll(t, -k, axis=1)
+        u, w = a[:, 1] - a[:, 0], a[:, 2] - a[:, 0]
+        c = np.sum(u * w, axis=1) / np.linalg.norm(u, axis=1) / np.linalg.norm(w, axis=1)
+        out.append(np.degrees(np.arccos(np.clip(c, -1, 1))))
+    return float(np.min(out))
+
+
+def test_triangle_quality_stays_bounded():
+    """Longest-edge closure keeps the smallest angle near the input's (no slivers)."""
+    V, F, lm = coarse_face()
+    V2, F2, _ = refine_wrinkle_areas(V, F, lm, spacing=0.0015, smooth=False)
+    assert len(F2) > 10 * len(F)
+    assert _min_angle(V2, F2) >= 0.9 * _min_angle(V, F)
