@@ -406,3 +406,27 @@ def test_capture_export_keeps_its_own_frame_times(tmp_path, monkeypatch, node_di
     for pos, s in zip(r["positions"], samples_from(load_capture(csv))):
         assert np.abs(pos - evaluate_sample(rt, s)).max() < TOLERANCE_M
     assert np.abs(r["positions"][2] - rt.rest_vertices).max() > 5e-3
+
+
+def test_cli_export_of_a_mesh_with_landmarks(tmp_path, node_dir):
+    """--mesh/--landmarks: a rig built from the MediaPipe canonical face, exported and valid."""
+    data = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes" / "mediapipe-canonical-face"
+    if not (data / "canonical_face_model.obj").is_file():
+        pytest.skip(f"the MediaPipe canonical face is not at {data}")
+    from shiwa import cli
+    from shiwa.anim.timeline import Keyframe, Timeline, save_timeline
+
+    tl = save_timeline(Timeline([Keyframe(0.0, {}), Keyframe(0.4, {"surprise": 1.0, "jawOpen": 0.5})]), tmp_path / "t.json")
+    out = tmp_path / "mp.glb"
+    assert cli.main(["export", "--out", str(out), "--timeline", str(tl), "--fps", "5",
+                     "--mesh", str(data / "canonical_face_model.obj"), "--landmarks", str(data / "landmarks.json")]) == 0
+    report = validate(node_dir, out)
+    assert report["issues"]["numErrors"] == 0 and report["issues"]["numWarnings"] == 0
+    r = three_load(node_dir, out)
+    from shiwa.face.actuators import MUSCLES
+
+    assert len(r["times"]) == 3
+    muscles = [n for n in r["targetNames"] if not n.startswith("wrinkle_")]
+    assert muscles and set(muscles) <= set(MUSCLES)
+    assert len(r["targetNames"]) > len(muscles)  # wrinkle regions too
+    assert np.abs(r["positions"][-1] - r["positions"][0]).max() > 1e-3  # the face moved
