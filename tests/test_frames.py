@@ -57,3 +57,20 @@ def test_frames_bad_input(tmp_path):
         write_frames(rt, [], tmp_path, progress=False)
     with pytest.raises(ExportError, match="FaceRig or a RigRuntime"):
         write_frames("rig", tiny_samples(), tmp_path, progress=False)
+
+
+def test_real_rig_ply_frames(tmp_path):
+    try:
+        from shiwa.face.rig import default_rig
+    except ImportError as exc:
+        pytest.skip(f"the face rig is not available yet: {exc}")
+    from shiwa.frame import Frame
+
+    rig = default_rig()
+    frames = [Frame({}), Frame({"surprise": 1.0, "jawOpen": 0.4}, head=(0.1, 0.0, 0.0))]
+    paths = write_frames(rig, frames, tmp_path, fmt="ply", progress=False)
+    for p, f in zip(paths, frames):
+        mesh = trimesh.load(p, process=False, force="mesh")
+        own = rig.evaluate(f.controls, n_s=f.n_s, n_t=f.n_t, head=f.head)
+        np.testing.assert_allclose(mesh.vertices, own, atol=1e-7)
+        np.testing.assert_array_equal(mesh.faces, rig.faces)
