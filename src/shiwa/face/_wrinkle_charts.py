@@ -339,7 +339,7 @@ def _nasolabial(lm, fr: FaceFrame, p, scale):
         d = B - A
         perp = sigma * np.array([-d[1], d[0]]) / np.linalg.norm(d)
         C = 0.5 * (A + B) + 0.12 * np.linalg.norm(d) * perp
-        tt = np.linspace(0.0, 1.0, 96)[:, None]
+        tt = np.linspace(0.0, 1.0, 64)[:, None]
         curve = (1 - tt) ** 2 * A + 2 * (1 - tt) * tt * C + tt**2 * B
         # signed distance positive toward the cheek (lateral)
         sign = sigma  # travel is downward, so left of travel is lateral on the left side

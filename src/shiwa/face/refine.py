@@ -94,15 +94,18 @@ def pn_points(vertices, normals, triangles, weights) -> np.ndarray:
 
 def _edges(faces):
     e = np.stack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]], axis=1)  # (F, 3, 2)
-    key = np.sort(e, axis=2).reshape(-1, 2)
-    uniq, inv = np.unique(key, axis=0, return_inverse=True)
-    return uniq, inv.reshape(-1, 3)
+    lo, hi = e.min(axis=2).ravel(), e.max(axis=2).ravel()
+    n = np.int64(hi.max() + 1)
+    key, inv = np.unique(lo * n + hi, return_inverse=True)
+    return np.stack([key // n, key % n], axis=1), inv.reshape(-1, 3)
 
 
 def _in_area(charts, points, normals, margin):
     hit = np.zeros(len(points), dtype=bool)
     for chart, _ in charts:
-        hit |= chart.window(points, normals, margin) > 0
+        cand = chart.candidates(points, margin)
+        if cand.size:
+            hit[cand[chart.window(points[cand], normals[cand], margin) > 0]] = True
     return hit
 
 
