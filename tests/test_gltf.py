@@ -246,6 +246,24 @@ def test_timeline_export_matches_at_every_sample(tmp_path, node_dir):
     assert max(s.activations.get("frontalis_inner_left", 0.0) for s in samples) > 0.5  # AU1 reached the rig
 
 
+def test_rig_without_morph_targets_and_a_single_joint(tmp_path, node_dir):
+    """No fields and only the head joint: still a valid, playable file (rotation channel only)."""
+    from dataclasses import replace
+
+    rt = tiny_runtime()
+    sk = replace(rt.skeleton, names=("head",), parents=(-1,), pivots=rt.skeleton.pivots[:1],
+                 joints=np.zeros_like(rt.skeleton.joints), weights=np.tile([1.0, 0, 0, 0], (len(rt.rest_vertices), 1)))
+    bare = replace(rt, muscles=(), wrinkles=(), skeleton=sk, drives=())
+    samples = [Sample(0.0, {}, head=(0.0, 0.0, 0.0)), Sample(0.5, {}, head=(0.4, 0.1, 0.0))]
+    path = export_gltf(bare, tmp_path / "bare.glb", animation=samples)
+    report = validate(node_dir, path)
+    assert report["issues"]["numErrors"] == 0 and report["issues"]["numWarnings"] == 0
+    r = three_load(node_dir, path)
+    assert r["targetNames"] == [] and r["clips"][0]["tracks"] == ["head.quaternion"]
+    for pos, s in zip(r["positions"], samples):
+        assert np.abs(pos - evaluate_sample(bare, s)).max() < TOLERANCE_M
+
+
 def test_bad_input_raises(tmp_path):
     rt = tiny_runtime()
     with pytest.raises(ExportError, match="FaceRig or a RigRuntime"):
