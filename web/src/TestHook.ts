@@ -18,8 +18,12 @@ export interface ShiwaHookApi {
   setContinuous(on: boolean): void;
   loadGlb(data: ArrayBuffer | string): Promise<void>;
   playDemo(): Promise<void>;
-  /** time the rig update alone, `n` times (ms each), for the benchmark */
-  timeUpdates(n: number): number[];
+  /** the live loop's per-frame update times, ms (the last few thousand frames) */
+  updateLog(): number[];
+  /** mean ms of `n` back-to-back rig updates (one timing around all: finer than the clock) */
+  benchUpdate(n: number): number;
+  /** mean ms of `n` CPU evaluations of the whole mesh (RigEvaluator: the reference the GPU path replaces) */
+  benchCpuEvaluate(n: number): number;
 }
 
 /** A small scripting surface on `window.shiwa` (used by the browser tests and bench). */
@@ -91,15 +95,27 @@ export class TestHook {
       },
       loadGlb: (data) => load(data),
       playDemo: () => playDemo(),
-      timeUpdates: (n) => {
-        const out: number[] = [];
+      updateLog: () => {
+        const k = Math.min(viewer.updateLogCount, viewer.updateLog.length);
+        return Array.from(viewer.updateLog.subarray(0, k));
+      },
+      benchUpdate: (n) => {
         const d = viewer.driver;
-        if (d === null) return out;
-        for (let i = 0; i < n; i++) {
-          d.update(viewer.frame);
-          out.push(d.lastUpdateMs);
-        }
-        return out;
+        if (d === null) return NaN;
+        const t0 = performance.now();
+        for (let i = 0; i < n; i++) d.update(viewer.frame);
+        return (performance.now() - t0) / n;
+      },
+      benchCpuEvaluate: (n) => {
+        const d = viewer.driver;
+        const e = viewer.evaluator;
+        if (d === null || e === null) return NaN;
+        const out = new Float32Array(e.rig.vertexCount * 3);
+        const acts = d.controlMap.record;
+        d.controlMap.resolve(viewer.frame.controls);
+        const t0 = performance.now();
+        for (let i = 0; i < n; i++) e.evaluate(acts, out, { nS: null, nT: null, head: viewer.frame.head });
+        return (performance.now() - t0) / n;
       },
     };
     (window as unknown as { shiwa: ShiwaHookApi }).shiwa = api;

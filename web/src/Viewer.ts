@@ -19,6 +19,7 @@ export interface ViewerOptions {
 
 export const VIEWER_DEFAULTS: Required<ViewerOptions> = { continuous: false, background: 0x1d2024, maxPixelRatio: 2 };
 
+const UPDATE_LOG = 4096;
 const _v = new Vector3();
 const _box = new Box3();
 const _size = new Vector3();
@@ -52,7 +53,10 @@ export class Viewer {
   private updateSum = 0;
   private statsStart = -1;
   private statsFrames = 0;
-  /** exponential averages for the readout */
+  /** the last UPDATE_LOG per-frame update times, ms (a ring; `updateLogCount` written so far) */
+  readonly updateLog = new Float64Array(UPDATE_LOG);
+  updateLogCount = 0;
+  /** averages over the last half second, for the readout */
   readonly stats = { updateMs: 0, frameMs: 0, fps: 0, frames: 0, lastUpdateMs: 0 };
   onFrame: ((viewer: Viewer) => void) | null = null;
   private readonly container: HTMLElement;
@@ -199,10 +203,11 @@ export class Viewer {
     this.invalidate();
   }
 
-  /** One frame: the timed CPU update of the rig (no allocation), then the draw. */
+  /** One frame: the timed CPU update (timeline sample + rig update, no allocation), then the draw. */
   renderNow(): void {
     const driver = this.driver;
     if (driver !== null) {
+      const t0 = performance.now();
       const pf = this.performanceFrame;
       if (pf !== null && this.performance !== null) {
         this.performance.sampleInto(this.playTime, pf);
@@ -214,9 +219,11 @@ export class Viewer {
         this.frame.controls = this.controls;
       }
       driver.update(this.frame);
-      this.updateSum += driver.lastUpdateMs;
+      const ms = performance.now() - t0;
+      this.updateSum += ms;
       this.frames++;
-      this.stats.lastUpdateMs = driver.lastUpdateMs;
+      this.stats.lastUpdateMs = ms;
+      this.updateLog[this.updateLogCount++ % UPDATE_LOG] = ms;
     }
     this.renderer.render(this.scene, this.camera);
     this.stats.frames++;
