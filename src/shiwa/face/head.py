@@ -27,7 +27,7 @@ CM = 0.01  # head_shape works in centimetres
 
 QUALITIES: dict[str, dict[str, float]] = {
     # target vertex spacing (cm) in the wrinkle areas, on the rest of the face, elsewhere
-    "high": {"fine": 0.105, "face": 0.25, "coarse": 0.6, "eye_rings": 40},
+    "high": {"fine": 0.095, "face": 0.25, "coarse": 0.6, "eye_rings": 40},
     "medium": {"fine": 0.2, "face": 0.3, "coarse": 0.7, "eye_rings": 24},
     "low": {"fine": 0.6, "face": 0.8, "coarse": 1.6, "eye_rings": 10},
 }
@@ -213,10 +213,12 @@ def _build(quality: str) -> BuiltinHead:
     mouth_cols = np.abs(u) < u_mouth - 1e-12
     mouth_up = grid[row_m, mouth_cols]
     # Lid margins tuck onto the eyeball.
-    margin_w = (h_up[eye_cols] / hs.LID_UPPER_OPEN) ** 0.5
-    eye_up = _tuck(eye_up, u[eye_cols], margin_w)
-    margin_w_lo = (h_lo[eye_cols] / hs.LID_LOWER_OPEN) ** 0.5
-    grid[row_e, eye_cols] = _tuck(grid[row_e, eye_cols], u[eye_cols], margin_w_lo)
+    # Lid margins and the eye corners tuck onto the eyeball, leaving no gap to see through.
+    ones = np.ones(int(eye_cols.sum()))
+    eye_up = _tuck(eye_up, u[eye_cols], ones)
+    grid[row_e, eye_cols] = _tuck(grid[row_e, eye_cols], u[eye_cols], ones)
+    corners = np.flatnonzero(np.isin(np.abs(u), [u_in, u_out]))
+    grid[row_e, corners] = _tuck(grid[row_e, corners], u[corners], np.ones(corners.size))
 
     pole = hs.surface(np.array([0.0]), np.array([_S_POLE]))
     neck_center = np.array([[0.0, _S_BOTTOM, 0.0]])

@@ -91,13 +91,19 @@ _ZF = _pchip([(-14, 8.4), (-12, 8.95), (-10, 9.25), (-7, 9.4), (-4.5, 9.15), (-2
               (0, 9.15), (1.2, 9.45), (2.3, 9.72), (2.8, 9.72)])
 _ZB = _pchip([(-14, 8.8), (-5, 9.3), (-2.5, 9.8), (0.5, 10.05), (1.0, 10.05)])
 _NF = _pchip([(-14, 2.1), (-9, 2.2), (-5, 2.4), (-1, 2.55), (3, 2.5), (8, 2.3)])
-_NECK_W = _pchip([(-22, 6.9), (-19, 5.9), (-16, 5.45), (-10, 5.3)])
-_NECK_ZF = _pchip([(-22, 6.2), (-19, 5.3), (-15, 4.9), (-10, 4.6)])
-_NECK_ZB = _pchip([(-22, 7.6), (-19, 6.6), (-15, 6.0), (-8, 6.0)])
+_NECK_W = _pchip([(-22, 7.3), (-19, 6.3), (-16, 5.9), (-10, 5.8)])
+_NECK_ZF = _pchip([(-22, 6.4), (-19, 5.6), (-15, 5.2), (-10, 4.9)])
+_NECK_ZB = _pchip([(-22, 7.8), (-19, 6.9), (-15, 6.4), (-8, 6.4)])
 # Jaw line (where the head gives way to the neck) over |u| in radians: chin, jaw angle, nape.
 _JAW_Y = _pchip([(0.0, -12.55), (0.35, -12.25), (0.7, -11.4), (1.0, -10.3), (1.2, -9.5),
                  (1.38, -7.4), (1.55, -5.2), (1.75, -4.4), (2.3, -4.3), (np.pi, -4.6)])
 _JAW_W = _pchip([(0.0, 0.55), (0.9, 0.6), (1.2, 0.75), (1.6, 1.2), (2.2, 1.9), (np.pi, 2.2)])
+
+
+# Nose profile below the tip, over 0 (tip) .. 1 (subnasale): the lobule rounds, the columella
+# slopes back to the lip.
+_NOSE_UNDER = _pchip([(-0.1, 1.0), (0.0, 1.0), (0.25, 0.93), (0.45, 0.8), (0.7, 0.47), (0.9, 0.13),
+                      (1.0, 0.03), (1.1, 0.0), (1.3, 0.0)])
 
 
 def _section(u, y):
@@ -172,21 +178,24 @@ def _features(p):
     t = np.clip((1.2 - y) / 4.3, 0.0, 1.0)  # 0 at the nasion, 1 at the tip
     height = 0.2 + 2.45 * t ** 0.9
     width = 0.62 + 0.55 * t
-    below = np.clip((-3.1 - y) / 1.55, 0.0, 1.0)  # 0 at the tip, 1 at the subnasale
-    profile = np.where(y > -3.1, height, 2.65 * (1.0 - below ** 2.2) ** 0.6)
+    below = np.clip((-3.1 - y) / 1.6, 0.0, 1.0)  # 0 at the tip, 1 at the subnasale
+    profile = np.where(y > -3.1, height, 2.65 * _NOSE_UNDER(np.clip((-3.1 - y) / 1.6, 0.0, 1.3)))
     nasion_fade = _smoothstep((1.3 - y) / 0.6)
     f += profile * np.exp(-(x / width) ** 2) * nasion_fade
     f += 0.4 * _bump(x / 0.85, (y + 3.2) / 0.75)  # lobule
     f += 0.85 * _bump((ax - 1.35) / 0.62, (y + 3.85) / 0.55)  # ala
     f -= 0.22 * _bump((ax - 1.95) / 0.18, (y + 3.7) / 0.7)  # alar crease
-    f -= 0.55 * _bump((ax - 0.62) / 0.32, (y + 4.15) / 0.22)  # nostril
+    f -= 0.6 * _bump((ax - 0.6) / 0.33, (y + 4.25) / 0.28)  # nostril
     # Upper lip: philtrum, vermilion; lower lip; the mouth crease between them.
     lip_x = _smoothstep((MOUTH_CORNER_X + 0.1 - ax) / 0.6)
     f += 0.85 * _bump(x / 1.9, (y + 6.0) / 1.7)  # the muzzle over the teeth
     f -= 0.1 * _bump(x / 0.28, (y + 5.4) / 0.6)  # philtrum groove
-    f += 0.07 * _bump((ax - 0.38) / 0.12, (y + 5.4) / 0.6)  # philtral columns
-    f += 0.2 * _bump(x / 1.9, (y + 6.45) / 0.42) * lip_x  # upper vermilion
-    f += 0.28 * _bump(x / 1.9, (y + 7.55) / 0.55) * lip_x  # lower vermilion
+    f += 0.05 * _bump((ax - 0.4) / 0.2, (y + 5.4) / 0.6)  # philtral columns
+    along = np.sqrt(np.clip(1.0 - (ax / MOUTH_CORNER_X) ** 2, 0.0, 1.0))
+    v_up = (y - MOUTH_LINE_Y) / (0.12 + 0.85 * along)  # 0 on the mouth line, 1 at the border
+    v_lo = (MOUTH_LINE_Y - y) / (0.15 + 0.95 * along)
+    f += 0.26 * np.exp(-((v_up - 0.6) / 0.42) ** 2) * (v_up > 0) * lip_x * np.sqrt(along)  # upper vermilion
+    f += 0.3 * np.exp(-((v_lo - 0.55) / 0.5) ** 2) * (v_lo > 0) * lip_x * np.sqrt(along)  # lower vermilion
     f -= 0.28 * _bump((y - MOUTH_LINE_Y) / 0.1) * lip_x  # mouth crease
     f -= 0.18 * _bump((ax - MOUTH_CORNER_X) / 0.35, (y - MOUTH_LINE_Y) / 0.3)  # commissures
     # Labiomental fold and chin.
