@@ -4,7 +4,9 @@
 // Usage: node load.mjs FILE.glb [--times all|T1,T2,...] [--out RESULT.json] [--bin POSITIONS]
 // Prints (or writes) JSON: {targetNames, meshName, clips: [{name, duration, tracks}],
 // times, positions: [[x0,y0,z0,x1,...] per time]}. Without a clip, positions holds the bind
-// pose once (times = [0]). With --bin, the positions go to that file instead, as raw
+// pose once (times = [0]). No DOM shim is needed: the files carry no images, so the loader
+// never touches self/window/document.
+// With --bin, the positions go to that file instead, as raw
 // little-endian float32 (times x vertices x 3), and "positions" is null (large meshes).
 import { readFile, writeFile } from "node:fs/promises";
 import * as THREE from "three";
