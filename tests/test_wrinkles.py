@@ -329,3 +329,42 @@ def test_midline_profile_shows_the_forehead_folds():
     assert off.min() < -0.0005 and off.max() > 0.0002
     y0, off0 = midline_profile(V, V, N, lm)
     np.testing.assert_array_equal(off0, 0.0)
+
+
+def test_built_in_head_gets_wrinkles_where_people_have_them():
+    try:
+        from shiwa.face.head import builtin_head
+    except ImportError as exc:  # the head is a separate module of the rig
+        pytest.skip(f"built-in head unavailable: {exc}")
+    head = builtin_head("low")
+    V, F, lm = head.vertices, head.faces, head.landmarks
+    N = vertex_normals(V, F)
+    regions = {r.name: r for r in fit_wrinkle_regions(V, F, N, lm)}
+    assert set(regions) == set(REGION_NAMES)
+    count = np.zeros(len(V), dtype=int)
+    for r in regions.values():
+        count[r.indices] += 1
+        assert len(r.indices) > 30, r.name
+    assert count.max() <= 2
+    # nothing on the eyeballs, and each region on its side of the face
+    for part in ("eyeball_left", "eyeball_right"):
+        if part in head.parts:
+            for r in regions.values():
+                assert not np.isin(r.indices, head.parts[part]).any() or np.abs(
+                    r.displacement()[np.isin(r.indices, head.parts[part])]).max() == 0.0, (r.name, part)
+    for name, r in regions.items():
+        moved = r.indices[np.linalg.norm(r.displacement(), axis=1) > 1e-6]
+        if name.startswith("forehead"):  # the halves cross-fade over the midline
+            assert np.all(V[moved, 0] * (1 if name.endswith("left") else -1) > -0.012), name
+            continue
+        if name.endswith("_left"):
+            assert np.mean(V[moved, 0] > 0) > 0.95, name
+        if name.endswith("_right"):
+            assert np.mean(V[moved, 0] < 0) > 0.95, name
+    fh = regions["forehead_left"]
+    moved = fh.indices[np.linalg.norm(fh.displacement(), axis=1) > 1e-6]
+    assert V[moved, 1].min() > lm["brow_inner_left"][1] - 0.002
+    assert V[moved, 1].max() < lm["forehead_top"][1] + 0.002
+    cf = regions["crows_feet_left"]
+    moved = cf.indices[np.linalg.norm(cf.displacement(), axis=1) > 1e-6]
+    assert V[moved, 0].min() > lm["eye_outer_left"][0] - 0.003  # lateral of the eye corner
