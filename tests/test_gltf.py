@@ -397,6 +397,8 @@ def test_cli_export_bad_arguments(tmp_path, capsys):
 
     assert cli.main(["export", "--out", str(tmp_path / "a.obj")]) == 2
     assert "expected --out to name a .glb" in capsys.readouterr().err
+    assert cli.main(["export", "--out", str(tmp_path / "a.glb"), "--frames", "obj"]) == 2
+    assert "a folder for --frames obj" in capsys.readouterr().err
     with pytest.raises(ExportError, match="--mesh and --landmarks together"):
         rig_from_args("head.obj", None)
     import argparse

@@ -41,6 +41,8 @@ def cli_export(args) -> int:
     fmt = getattr(args, "frames", None)
     if fmt is None and out.suffix.lower() != ".glb":
         raise ExportError(f"expected --out to name a .glb file (or pass --frames obj|ply), got {out}")
+    if fmt is not None and out.suffix.lower() in (".glb", ".gltf", ".obj", ".ply"):
+        raise ExportError(f"expected --out to name a folder for --frames {fmt}, got the file name {out}")
     animation = _animation(args)
     rig = rig_from_args(getattr(args, "mesh", None), getattr(args, "landmarks", None))
     fps = float(getattr(args, "fps", 30.0))
