@@ -289,6 +289,20 @@ def _capture_section() -> dict | None:
     return {"csv": text, "fps": float(cap.fps), "times": [float(t) for t in cap.times], "samples": samples}
 
 
+def _rig_glb(rt: RigRuntime) -> str | None:
+    """The synthetic rig as ``shiwa.export.gltf`` writes it (base64), for the viewer's loader."""
+    try:
+        from .gltf import export_gltf
+    except ImportError:
+        return None
+    import base64
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        path = export_gltf(rt, Path(d) / "synthetic.glb")
+        return base64.b64encode(Path(path).read_bytes()).decode("ascii")
+
+
 def _param(value):
     if value is None or isinstance(value, (int, float)):
         return value
@@ -327,6 +341,9 @@ def reference_vectors(seed: int = 0) -> dict:
     controls_section = _controls_section()
     if controls_section is not None:
         out["controls"] = controls_section
+    glb = _rig_glb(rt)
+    if glb is not None:
+        out["glb"] = glb
     capture_section = _capture_section()
     if capture_section is not None:
         out["capture"] = capture_section

@@ -31,6 +31,8 @@ export interface Vectors {
     vertices: number[];
   }>;
   timeline?: Record<"demo" | "mixed", TimelineVectors>;
+  /** the synthetic rig exported by shiwa.export.gltf, base64 */
+  glb?: string;
   capture?: {
     csv: string;
     fps: number;
