@@ -44,9 +44,9 @@ EYE_LINE_Y = 0.0
 """Height of the canthal line (cm): the row along which each palpebral fissure opens."""
 CANTHUS_INNER_X = 1.86
 CANTHUS_OUTER_X = 4.45
-LID_UPPER_OPEN = 0.52
+LID_UPPER_OPEN = 0.57
 """Height of the upper lid margin above the canthal line at its highest (cm)."""
-LID_LOWER_OPEN = 0.40
+LID_LOWER_OPEN = 0.42
 """Depth of the lower lid margin below the canthal line at its lowest (cm)."""
 
 MOUTH_LINE_Y = -6.98
@@ -79,10 +79,11 @@ def _pchip(points):
     return PchipInterpolator(ys, vs, extrapolate=True)
 
 
-def _arc(y, y0, v0, y1):
-    """Quarter-ellipse profile: ``v0`` at ``y0`` with zero slope, falling to 0 at ``y1``."""
+def _arc(y, y0, v0, y1, p=2.0):
+    """Quarter-superellipse profile (exponent ``p``): ``v0`` at ``y0`` with zero slope, falling
+    to 0 at ``y1``."""
     t = np.clip((y - y0) / (y1 - y0), 0.0, 1.0)
-    return v0 * np.sqrt(np.maximum(1.0 - t * t, 0.0))
+    return v0 * np.maximum(1.0 - t**p, 0.0) ** (1.0 / p)
 
 
 # Cross-section profiles of the head (cm), below the arcs that close the cranium.
@@ -91,13 +92,13 @@ _ZF = _pchip([(-14, 8.4), (-12, 8.95), (-10, 9.25), (-7, 9.4), (-4.5, 9.15), (-2
               (0, 9.15), (1.2, 9.45), (2.3, 9.72), (2.8, 9.72)])
 _ZB = _pchip([(-14, 8.8), (-5, 9.3), (-2.5, 9.8), (0.5, 10.05), (1.0, 10.05)])
 _NF = _pchip([(-14, 2.1), (-9, 2.2), (-5, 2.4), (-1, 2.55), (3, 2.5), (8, 2.3)])
-_NECK_W = _pchip([(-22, 7.3), (-19, 6.3), (-16, 5.9), (-10, 5.8)])
+_NECK_W = _pchip([(-22, 7.6), (-19.5, 6.5), (-16.5, 5.7), (-10, 5.6)])
 _NECK_ZF = _pchip([(-22, 6.4), (-19, 5.6), (-15, 5.2), (-10, 4.9)])
 _NECK_ZB = _pchip([(-22, 7.8), (-19, 6.9), (-15, 6.4), (-8, 6.4)])
 # Jaw line (where the head gives way to the neck) over |u| in radians: chin, jaw angle, nape.
 _JAW_Y = _pchip([(0.0, -12.55), (0.35, -12.25), (0.7, -11.4), (1.0, -10.3), (1.2, -9.5),
-                 (1.38, -7.4), (1.55, -5.2), (1.75, -4.4), (2.3, -4.3), (np.pi, -4.6)])
-_JAW_W = _pchip([(0.0, 0.55), (0.9, 0.6), (1.2, 0.75), (1.6, 1.2), (2.2, 1.9), (np.pi, 2.2)])
+                 (1.38, -7.4), (1.55, -5.2), (1.75, -4.6), (2.3, -5.0), (np.pi, -5.6)])
+_JAW_W = _pchip([(0.0, 0.7), (0.9, 0.75), (1.2, 0.85), (1.6, 1.4), (2.2, 2.6), (np.pi, 3.0)])
 
 
 # Nose profile below the tip, over 0 (tip) .. 1 (subnasale): the lobule rounds, the columella
@@ -109,7 +110,7 @@ _NOSE_UNDER = _pchip([(-0.1, 1.0), (0.0, 1.0), (0.25, 0.93), (0.45, 0.8), (0.7, 
 def _section(u, y):
     """Radius (cm) of the head's cross-section at height ``y`` toward azimuth ``u``."""
     yc = np.minimum(y, Y_VERTEX)
-    w = np.where(yc > 3.2, _arc(yc, 3.2, 7.6, Y_VERTEX), _W(np.minimum(yc, 3.2)))
+    w = np.where(yc > 3.2, _arc(yc, 3.2, 7.6, Y_VERTEX, 2.4), _W(np.minimum(yc, 3.2)))
     zf = np.where(yc > 2.3, _arc(yc, 2.3, 9.72, Y_VERTEX + 0.1), _ZF(np.minimum(yc, 2.3)))
     zb = np.where(yc > 0.5, _arc(yc, 0.5, 10.05, Y_VERTEX + 0.2), _ZB(np.minimum(yc, 0.5)))
     n_f = _NF(np.clip(yc, -14, 8))
@@ -173,7 +174,8 @@ def _features(p):
     f -= 1.25 * _bump((ax - 3.15) / 1.75, (y - 0.2) / 1.25)
     f -= 0.45 * _bump((ax - 1.95) / 0.5, (y + 0.05) / 0.55)
     # Temples.
-    f -= 0.35 * _bump((ax - 6.6) / 1.2, (y - 2.3) / 1.6, (z - 4.5) / 2.5)
+    f -= 0.2 * _bump((ax - 6.6) / 1.2, (y - 2.3) / 1.6, (z - 4.5) / 2.5)
+    f += 0.25 * _bump((ax - 3.4) / 1.1, (y + 2.6) / 1.0)  # malar fat
     # Nose: dorsum from the nasion to the tip, lobule, alae, nostrils, columella.
     t = np.clip((1.2 - y) / 4.3, 0.0, 1.0)  # 0 at the nasion, 1 at the tip
     height = 0.2 + 2.45 * t ** 0.9
@@ -185,7 +187,7 @@ def _features(p):
     f += 0.4 * _bump(x / 0.85, (y + 3.2) / 0.75)  # lobule
     f += 0.85 * _bump((ax - 1.35) / 0.62, (y + 3.85) / 0.55)  # ala
     f -= 0.22 * _bump((ax - 1.95) / 0.18, (y + 3.7) / 0.7)  # alar crease
-    f -= 0.6 * _bump((ax - 0.6) / 0.33, (y + 4.25) / 0.28)  # nostril
+    f -= 0.45 * _bump((ax - 0.6) / 0.33, (y + 4.3) / 0.26)  # nostril
     # Upper lip: philtrum, vermilion; lower lip; the mouth crease between them.
     lip_x = _smoothstep((MOUTH_CORNER_X + 0.1 - ax) / 0.6)
     f += 0.85 * _bump(x / 1.9, (y + 6.0) / 1.7)  # the muzzle over the teeth
@@ -202,7 +204,7 @@ def _features(p):
     f -= 0.25 * _bump(x / 1.8, (y + 8.85) / 0.45)
     f += 0.35 * _bump(x / 1.5, (y + 10.4) / 0.9)
     # Cheekbones and the cheeks, bordered by the nasolabial folds.
-    f += 0.45 * _bump((ax - 4.9) / 1.3, (y + 1.7) / 0.9, (z - 6.5) / 2.0)
+    f += 0.32 * _bump((ax - 4.8) / 1.5, (y + 1.8) / 1.15, (z - 6.5) / 2.2)
     nl = (ax - 1.75) - 0.28 * (-4.0 - y)  # signed: > 0 lateral to the fold line
     cheek = _smoothstep(nl / 0.8) * _smoothstep((y + 8.2) / 1.2) * _smoothstep((-1.0 - y) / 1.5)
     f += 0.18 * cheek * _smoothstep((5.8 - ax) / 1.0)
