@@ -300,6 +300,9 @@ def test_bad_input_raises(tmp_path):
     unsorted = replace(m, indices=m.indices[::-1].copy(), displacement=m.displacement[::-1].copy())
     with pytest.raises(ExportError, match="sorted unique vertex indices"):
         export_gltf(replace(rt, muscles=(unsorted,)), tmp_path / "x.glb")
+    outside = replace(w, v=np.where(w.v > 0.9, 1.5, w.v))
+    with pytest.raises(ExportError, match=r"forehead\.v in \[0, 1\]"):
+        export_gltf(replace(rt, wrinkles=(outside,)), tmp_path / "x.glb")
     assert not (tmp_path / "x.glb").exists()  # nothing half-written
 
 

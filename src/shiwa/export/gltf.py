@@ -21,6 +21,7 @@ import numpy as np
 
 from ..atomic import write_atomic
 from ..errors import ExportError
+from ..face.actuators import ACTUATORS
 from ..face.runtime import MuscleField, RigRuntime, WrinkleField, _pick
 from ..mesh import vertex_normals
 from .samples import Sample, as_runtime, samples_from
@@ -215,24 +216,21 @@ def bake_animation(runtime: RigRuntime, samples: list[Sample]) -> tuple[np.ndarr
 
 # -- the file ----------------------------------------------------------------------------------
 def _controls_metadata() -> tuple[dict, list]:
-    try:
-        from ..face import controls
-    except ImportError:  # the controls table is not installed: the file still plays
-        return {}, []
-    table = {name: {a: float(c) for a, c in row.items()} for name, row in controls.CONTROL_MAP.items()}
-    presets = getattr(controls, "PRESETS", None) or getattr(controls, "EMOTIONS", None) or ()
-    return table, list(presets.keys() if isinstance(presets, dict) else presets)
+    """``controls.CONTROL_MAP`` as plain floats, and the emotion preset names."""
+    from ..face.controls import CONTROL_MAP, PRESETS
+
+    table = {name: {a: float(c) for a, c in row.items()} for name, row in CONTROL_MAP.items()}
+    return table, list(PRESETS)
 
 
 def _wrinkle_accessors(buf: _Buffer, w: WrinkleField) -> dict[str, int]:
-    f32 = lambda x: np.asarray(x, dtype=np.float32)  # noqa: E731
-    idx = np.asarray(w.indices).astype(np.uint32)
-    names = {"indices": (idx, "SCALAR")}
+    """The region's per-vertex data (``WrinkleField`` fields) as accessors; name -> index."""
+    arrays = {"indices": (np.asarray(w.indices).astype(np.uint32), "SCALAR")}
     for key in ("v", "rest_offset", "target_lo", "target_hi", "weight"):
-        names[key] = (f32(getattr(w, key)), "SCALAR")
-    names["normal"] = (f32(w.normal).reshape(-1, 3), "VEC3")
-    names["shift"] = (f32(w.shift).reshape(-1, 3), "VEC3")
-    return {k: buf.accessor(a, kind, name=f"{w.name}.{k}") for k, (a, kind) in names.items()}
+        arrays[key] = (np.asarray(getattr(w, key), dtype=np.float32), "SCALAR")
+    for key in ("normal", "shift"):
+        arrays[key] = (np.asarray(getattr(w, key), dtype=np.float32).reshape(-1, 3), "VEC3")
+    return {k: buf.accessor(a, kind, name=f"{w.name}.{k}") for k, (a, kind) in arrays.items()}
 
 
 def _check_runtime(rt: RigRuntime) -> None:
@@ -251,6 +249,16 @@ def _check_runtime(rt: RigRuntime) -> None:
         d = np.asarray(field.displacement if isinstance(field, MuscleField) else field.displacement())
         if d.shape != (idx.size, 3) or not np.all(np.isfinite(d)):
             raise ExportError(f"expected finite ({idx.size}, 3) displacements for {field.name!r}, got shape {d.shape}")
+    for w in rt.wrinkles:
+        k = np.asarray(w.indices).size
+        for key in ("v", "rest_offset", "target_lo", "target_hi", "weight", "normal", "shift"):
+            a = np.asarray(getattr(w, key))
+            want = (k,) if a.ndim == 1 else (k, 3)
+            if a.shape != want or key in ("normal", "shift") and a.ndim != 2 or not np.all(np.isfinite(a)):
+                raise ExportError(f"expected finite {want} values for {w.name}.{key}, got shape {a.shape}")
+        v = np.asarray(w.v)
+        if v.size and (v.min() < 0.0 or v.max() > 1.0):
+            raise ExportError(f"expected {w.name}.v in [0, 1], got values in [{v.min()}, {v.max()}]")
     if rt.wrinkles:
         count = np.bincount(np.concatenate([np.asarray(w.indices) for w in rt.wrinkles]), minlength=n_v)
         if count.max() > 2:
@@ -360,7 +368,7 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     doc["extensionsUsed"] = [EXTENSION]
     doc["extensions"] = {EXTENSION: {
         "version": EXTENSION_VERSION,
-        "actuators": _actuators(rt),
+        "actuators": list(ACTUATORS),
         "controls": controls,
         "presets": presets,
         "muscles": [{"name": m.name, "target": k} for k, m in enumerate(rt.muscles)],
@@ -383,12 +391,6 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     doc["bufferViews"] = buf.views
     doc["accessors"] = buf.accessors
     return write_atomic(path, _glb(doc, blob))
-
-
-def _actuators(rt: RigRuntime) -> list[str]:
-    from ..face.actuators import ACTUATORS
-
-    return list(ACTUATORS)
 
 
 def _glb(doc: dict, blob: bytes) -> bytes:
