@@ -87,12 +87,13 @@ def _write_gif(frames: Iterator[np.ndarray], tmp: Path, fps: float) -> int:
         nonlocal palette, count
         for a in frames:
             im = Image.fromarray(a)
-            # one palette for the whole clip (from the first frame): no colour flicker
+            # one palette for the whole clip (from the first frame): no colour flicker; no
+            # dithering: the noise it adds changes every frame, doubling the file for little gain
             if palette is None:
                 palette = im.quantize(colors=255, method=Image.Quantize.MEDIANCUT)
                 yield palette
             else:
-                yield im.quantize(palette=palette, dither=Image.Dither.FLOYDSTEINBERG)
+                yield im.quantize(palette=palette, dither=Image.Dither.NONE)
             count += 1
 
     stream = paletted()
