@@ -305,3 +305,68 @@ def test_cli_animate_real_capture_files(tmp_path, fake_rig):
     fake_rig.calls.clear()
     assert cli.cli_animate(animate_args(js, tmp_path / "j.gif", fps=10.0)) == 0
     np.testing.assert_allclose([c[0]["jawOpen"] for c in fake_rig.calls], [0.2, 0.4, 0.6])
+
+
+def test_write_videos_shares_one_stream(tmp_path):
+    import imageio.v2 as imageio
+    from PIL import Image
+
+    from shiwa.render.video import write_videos
+
+    seen = []
+
+    def gen():
+        for i, f in enumerate(frames(9)):
+            seen.append(i)
+            yield f
+
+    mp4, gif = write_videos(gen(), {tmp_path / "a.mp4": 1, tmp_path / "a.gif": 3}, fps=30, progress=False)
+    assert seen == list(range(9))  # each frame rendered once
+    reader = imageio.get_reader(mp4, format="FFMPEG")
+    try:
+        assert reader.count_frames() == 9
+        assert reader.get_meta_data()["fps"] == pytest.approx(30, rel=0.01)
+    finally:
+        reader.close()
+    with Image.open(gif) as im:
+        assert im.n_frames == 3  # frames 0, 3, 6
+        assert im.info["duration"] == 100  # 10 fps
+        im.seek(2)
+        third = np.asarray(im.convert("RGB"))
+    ref = list(frames(9))[6]
+    assert np.abs(third.astype(int) - ref).mean() < 4
+
+
+def test_write_videos_all_or_nothing(tmp_path):
+    from shiwa.render.video import write_videos
+
+    a, b = tmp_path / "a.mp4", tmp_path / "b.gif"
+    a.write_bytes(b"old a")
+
+    def failing():
+        yield from frames(3)
+        raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError, match="boom"):
+        write_videos(failing(), {a: 1, b: 2}, fps=10, progress=False)
+    assert a.read_bytes() == b"old a" and not b.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.mp4"]
+
+
+@pytest.mark.parametrize(
+    ("targets", "match"),
+    [
+        ({}, "at least one"),
+        ({"x.mp4": 0}, "stride"),
+        ({"x.mp4": 1.5}, "stride"),
+        ({"x.webm": 1}, r"\.mp4 or \.gif"),
+    ],
+)
+def test_write_videos_refuses(tmp_path, targets, match):
+    from shiwa.render.video import write_videos
+
+    with pytest.raises(ShiwaError, match=match):
+        write_videos(frames(2), {tmp_path / k: v for k, v in targets.items()}, fps=10, progress=False)
+    with pytest.raises(ShiwaError, match="distinct"):
+        (tmp_path / "sub").mkdir(exist_ok=True)
+        write_videos(frames(2), {tmp_path / "x.gif": 1, tmp_path / "sub" / ".." / "x.gif": 2}, fps=10, progress=False)

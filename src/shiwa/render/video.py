@@ -18,7 +18,7 @@ import numpy as np
 from ..atomic import atomic_path
 from ..errors import ExportError, ShiwaError
 
-__all__ = ["VIDEO_SUFFIXES", "write_video"]
+__all__ = ["VIDEO_SUFFIXES", "write_video", "write_videos"]
 
 VIDEO_SUFFIXES = (".mp4", ".gif")
 
@@ -52,55 +52,89 @@ def _even(a: np.ndarray) -> np.ndarray:
     return np.pad(a, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
 
 
-def _write_mp4(frames: Iterator[np.ndarray], tmp: Path, fps: float) -> int:
-    try:
-        import imageio.v2 as imageio
-    except ImportError as exc:  # pragma: no cover - the 'video' extra is missing
-        raise ExportError(f"writing MP4 needs imageio and imageio-ffmpeg (the 'video' extra): {exc}") from exc
-    count = 0
-    writer = imageio.get_writer(
-        tmp,
-        format="FFMPEG",
-        fps=fps,
-        codec="libx264",
-        pixelformat="yuv420p",
-        quality=8,
-        macro_block_size=1,  # we pad to even sizes ourselves; no silent rescale to 16s
-        ffmpeg_log_level="error",
-    )
-    try:
-        for a in frames:
-            writer.append_data(_even(a))
-            count += 1
-    finally:
-        writer.close()
-    return count
+class _Mp4Writer:
+    """H.264 in an MP4 through imageio-ffmpeg, one frame at a time."""
+
+    def __init__(self, tmp: Path, fps: float) -> None:
+        try:
+            import imageio.v2 as imageio
+        except ImportError as exc:  # pragma: no cover - the 'video' extra is missing
+            raise ExportError(f"writing MP4 needs imageio and imageio-ffmpeg (the 'video' extra): {exc}") from exc
+        self.writer = imageio.get_writer(
+            tmp,
+            format="FFMPEG",
+            fps=fps,
+            codec="libx264",
+            pixelformat="yuv420p",
+            quality=8,
+            macro_block_size=1,  # we pad to even sizes ourselves; no silent rescale to 16s
+            ffmpeg_log_level="error",
+        )
+
+    def append(self, a: np.ndarray) -> None:
+        self.writer.append_data(_even(a))
+
+    def close(self) -> None:
+        self.writer.close()
+
+    def abort(self) -> None:
+        try:
+            self.writer.close()
+        except Exception:  # ffmpeg may complain about a cut-off stream; the file is discarded
+            pass
 
 
-def _write_gif(frames: Iterator[np.ndarray], tmp: Path, fps: float) -> int:
-    from PIL import Image
+class _GifWriter:
+    """An animated GIF through Pillow. Frames are kept as paletted images (one byte per
+    pixel) until ``close`` writes the file; Pillow needs them all to write one anyway."""
 
-    palette = None
-    count = 0
+    def __init__(self, tmp: Path, fps: float) -> None:
+        self.tmp, self.fps = tmp, fps
+        self.images: list = []
+        self.written = False
 
-    def paletted() -> Iterator[Image.Image]:
-        nonlocal palette, count
-        for a in frames:
-            im = Image.fromarray(a)
-            # one palette for the whole clip (from the first frame): no colour flicker; no
-            # dithering: the noise it adds changes every frame, doubling the file for little gain
-            if palette is None:
-                palette = im.quantize(colors=255, method=Image.Quantize.MEDIANCUT)
-                yield palette
-            else:
-                yield im.quantize(palette=palette, dither=Image.Dither.NONE)
-            count += 1
+    def append(self, a: np.ndarray) -> None:
+        from PIL import Image
 
-    stream = paletted()
-    first = next(stream)
-    # GIF delays are whole centiseconds; 1000/fps ms is rounded by Pillow
-    first.save(tmp, format="GIF", save_all=True, append_images=stream, duration=1000.0 / fps, loop=0, optimize=False, disposal=1)
-    return count
+        im = Image.fromarray(a)
+        # one palette for the whole clip (from the first frame): no colour flicker; no
+        # dithering: the noise it adds changes every frame, doubling the file for little gain
+        if not self.images:
+            self.images.append(im.quantize(colors=255, method=Image.Quantize.MEDIANCUT))
+        else:
+            self.images.append(im.quantize(palette=self.images[0], dither=Image.Dither.NONE))
+
+    def close(self) -> None:
+        if self.images and not self.written:
+            first, rest = self.images[0], self.images[1:]
+            # GIF delays are whole centiseconds; Pillow rounds 1000/fps ms
+            first.save(self.tmp, format="GIF", save_all=True, append_images=rest, duration=1000.0 / self.fps, loop=0, optimize=False, disposal=1)
+            self.written = True
+        self.images = []
+
+    def abort(self) -> None:
+        self.images = []
+
+
+def _check_target(path) -> Path:
+    path = Path(path)
+    if path.suffix.lower() not in VIDEO_SUFFIXES:
+        raise ExportError(f"expected a video path ending in {' or '.join(VIDEO_SUFFIXES)}, got {str(path)!r}")
+    return path
+
+
+def _check_fps(fps, what: str = "fps") -> float:
+    if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) or not math.isfinite(fps) or fps <= 0:
+        raise ShiwaError(f"expected {what} as a positive finite number, got {fps!r}")
+    return float(fps)
+
+
+def _check_count(frames, n_frames):
+    if n_frames is None and hasattr(frames, "__len__"):
+        n_frames = len(frames)
+    if n_frames is not None and (isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)) or n_frames < 0):
+        raise ShiwaError(f"expected n_frames as a non-negative integer, got {n_frames!r}")
+    return n_frames
 
 
 def write_video(frames: Iterable, path, *, fps: float, n_frames: int | None = None, progress: bool = True) -> Path:
@@ -110,23 +144,52 @@ def write_video(frames: Iterable, path, *, fps: float, n_frames: int | None = No
     progress bar. Atomic: the target is replaced only when the whole video is written.
     Returns the path.
     """
-    path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix not in VIDEO_SUFFIXES:
-        raise ExportError(f"expected a video path ending in {' or '.join(VIDEO_SUFFIXES)}, got {str(path)!r}")
-    if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) or not math.isfinite(fps) or fps <= 0:
-        raise ShiwaError(f"expected fps as a positive finite number, got {fps!r}")
-    if n_frames is None and hasattr(frames, "__len__"):
-        n_frames = len(frames)  # type: ignore[arg-type]
-    if n_frames is not None and (isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)) or n_frames < 0):
-        raise ShiwaError(f"expected n_frames as a non-negative integer, got {n_frames!r}")
+    path = _check_target(path)
+    return write_videos(frames, {path: 1}, fps=fps, n_frames=n_frames, progress=progress)[0]
+
+
+def write_videos(frames: Iterable, targets, *, fps: float, n_frames: int | None = None, progress: bool = True) -> list[Path]:
+    """Write one stream of frames to several videos at once, each rendering used once.
+
+    targets : mapping path -> stride: the video at ``path`` gets every ``stride``-th frame
+    (frames 0, stride, 2 stride, ...) at ``fps / stride`` frames per second; e.g.
+    ``{"face.mp4": 1, "face.gif": 2}`` for a 30 fps MP4 and a 15 fps GIF of the same take.
+    Every target is written atomically, and none is replaced unless all are complete.
+    Returns the paths in the order given.
+    """
+    import contextlib
+
+    items = []
+    for path, stride in dict(targets).items():
+        path = _check_target(path)
+        if isinstance(stride, bool) or not isinstance(stride, (int, np.integer)) or stride < 1:
+            raise ShiwaError(f"expected the stride of {str(path)!r} as an integer >= 1, got {stride!r}")
+        items.append((path, int(stride)))
+    if not items:
+        raise ShiwaError("expected at least one video path, got none")
+    if len({p.resolve() for p, _ in items}) != len(items):
+        raise ShiwaError(f"expected distinct video paths, got {[str(p) for p, _ in items]}")
+    fps = _check_fps(fps)
+    n_frames = _check_count(frames, n_frames)
     from tqdm import tqdm
 
-    with tqdm(total=n_frames, desc=f"writing {path.name}", unit="frame", disable=not progress) as bar:
-        with atomic_path(path) as tmp:
-            stream = _checked(frames, bar)
-            if suffix == ".mp4":
-                _write_mp4(stream, tmp, float(fps))
-            else:
-                _write_gif(stream, tmp, float(fps))
-    return path
+    names = ", ".join(p.name for p, _ in items)
+    with tqdm(total=n_frames, desc=f"writing {names}", unit="frame", disable=not progress) as bar:
+        with contextlib.ExitStack() as stack:
+            writers = []
+            for path, stride in items:
+                tmp = stack.enter_context(atomic_path(path))
+                kind = _Mp4Writer if path.suffix.lower() == ".mp4" else _GifWriter
+                writers.append((kind(tmp, fps / stride), stride))
+            try:
+                for i, a in enumerate(_checked(frames, bar)):
+                    for writer, stride in writers:
+                        if i % stride == 0:
+                            writer.append(a)
+            except BaseException:
+                for writer, _ in writers:
+                    writer.abort()
+                raise
+            for writer, _ in writers:
+                writer.close()
+    return [p for p, _ in items]
