@@ -29,7 +29,7 @@ from .runtime import MuscleField, RigRuntime, WrinkleField
 from .skinning import build_skeleton
 from .stream import StreamEvaluator, streaming_order
 
-__all__ = ["FaceRig", "build_rig", "default_rig", "QUALITY_SPACING"]
+__all__ = ["FaceRig", "build_rig", "default_rig", "assemble_rig", "QUALITY_SPACING"]
 
 QUALITY_SPACING = {"high": 0.0012, "medium": 0.002, "low": 0.0035}
 """Target vertex spacing (m) in the wrinkle areas when refining a coarse mesh, per quality."""
@@ -267,7 +267,7 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
               progress=False, jaw_weight=None) -> FaceRig:
     from tqdm import tqdm
 
-    steps = tqdm(total=5, desc="rig", disable=not progress, leave=False)
+    steps = tqdm(total=4, desc="rig", disable=not progress, leave=False)
     v, f = np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64)
     n_mesh = len(v)
     d = float(np.linalg.norm(0.5 * (landmarks["eye_inner_left"] + landmarks["eye_outer_left"])
@@ -295,7 +295,18 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
         jaw_weight = None  # refined: the built-in weights no longer match the vertices
     skeleton, drives = build_skeleton(v, landmarks, parts=parts, eye_radius=eye_radius, jaw_weight=jaw_weight)
     steps.update()
-    # streaming order: supports of fields and joints contiguous
+    rig = assemble_rig(v, f, landmarks, fields, regions, skeleton, drives, parts=parts, transform=transform,
+                       eye_radius=eye_radius, parent_map=parent_map, n_mesh_vertices=n_mesh)
+    steps.update()
+    steps.close()
+    return rig
+
+
+def assemble_rig(vertices, faces, landmarks, fields, regions, skeleton, drives, *, parts, transform,
+                 eye_radius=None, parent_map=None, n_mesh_vertices=None) -> FaceRig:
+    """A ``FaceRig`` from precomputed parts (rig frame, the mesh's vertex order): reorders the
+    vertices for streaming (``stream.streaming_order``) and permutes every part consistently."""
+    v, f = np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64)
     supports = [m.indices for m in fields] + [w.indices for w in regions]
     for j in range(1, len(skeleton.names)):
         supports.append(np.flatnonzero(((skeleton.joints == j) & (skeleton.weights > 0)).any(axis=1)))
@@ -307,8 +318,7 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
     fields = tuple(_permute_muscle(m, inverse) for m in fields)
     regions = tuple(_permute_wrinkle(w, inverse) for w in regions)
     skeleton = replace(skeleton, joints=skeleton.joints[order], weights=skeleton.weights[order])
-    runtime = RigRuntime(np.ascontiguousarray(v[order]), faces_r, fields, regions, skeleton, drives)
-    steps.update()
+    runtime = RigRuntime(np.ascontiguousarray(v[order]), faces_r, fields, regions, skeleton, tuple(drives))
     pivots = skeleton.pivots
     rig_lm = dict(landmarks)
     for key, p in (("eye_center_left", pivots[skeleton.index("eye_left")]),
@@ -321,11 +331,9 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
         rig_lm["jaw_hinge_left"], rig_lm["jaw_hinge_right"] = piv["jaw_hinge_left"], piv["jaw_hinge_right"]
     radius = eye_radius if eye_radius is not None else 0.4 * float(np.linalg.norm(
         landmarks["eye_outer_left"] - landmarks["eye_inner_left"]))
-    rig = FaceRig(runtime, rig_lm, {k: np.sort(inverse[i]) for k, i in parts.items()}, transform, order,
-                  parent_map, n_mesh, radius, StreamEvaluator(runtime))
-    steps.update()
-    steps.close()
-    return rig
+    return FaceRig(runtime, rig_lm, {k: np.sort(inverse[i]) for k, i in parts.items()}, transform, order,
+                   parent_map, len(v) if n_mesh_vertices is None else n_mesh_vertices, radius,
+                   StreamEvaluator(runtime))
 
 
 def _refine(v, f, normals, landmarks, spacing, scale):

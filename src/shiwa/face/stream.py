@@ -22,7 +22,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg.blas import daxpy
+from scipy import sparse
 
 from .runtime import RigRuntime, _pick, head_rotation_matrix
 
@@ -61,12 +61,10 @@ class Blocks:
     stops: np.ndarray
     offsets: np.ndarray
     data: np.ndarray
-    face_range: tuple[int, int]
-    vertex_range: tuple[int, int]
+    support: np.ndarray
 
     @staticmethod
-    def from_sparse(indices: np.ndarray, values: np.ndarray, *, first_face: np.ndarray, faces: np.ndarray,
-                    face_mask_of) -> "Blocks":
+    def from_sparse(indices: np.ndarray, values: np.ndarray) -> "Blocks":
         idx = np.asarray(indices, dtype=np.int64)
         runs = _runs(idx)
         starts, stops = _merge(runs, len(idx))
@@ -77,15 +75,15 @@ class Blocks:
         # place each value at its row inside its block
         block = np.searchsorted(stops, idx, side="right")
         data[offsets[block] + idx - starts[block]] = values
-        frange, vrange = face_mask_of(idx)
-        return Blocks(starts, stops, offsets, data, frange, vrange)
+        return Blocks(starts, stops, offsets, data, idx)
 
-    def axpy(self, a: float, out: np.ndarray) -> None:
-        """``out[support] += a * field`` block by block (out: C-contiguous (V, 3))."""
+    def axpy(self, a: float, out: np.ndarray, scratch: np.ndarray) -> None:
+        """``out[support] += a * field`` block by block, through ``scratch`` (no allocation)."""
         for lo, hi, off in zip(self.starts.tolist(), self.stops.tolist(), self.offsets.tolist()):
-            dst = out[lo:hi].reshape(-1)
-            src = self.data[off:off + hi - lo].reshape(-1)
-            daxpy(src, dst, a=a)
+            dst = out[lo:hi]
+            tmp = scratch[: hi - lo]
+            np.multiply(self.data[off:off + hi - lo], a, out=tmp)
+            np.add(dst, tmp, out=dst)
 
 
 def _runs(idx: np.ndarray) -> np.ndarray:
@@ -125,22 +123,6 @@ def _merge(runs: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(out_lo, dtype=np.int64), np.asarray(out_hi, dtype=np.int64)
 
 
-def _union(ranges: list[tuple[int, int, int, int]]) -> list[tuple[int, int, int, int]]:
-    """Merge (face_lo, face_hi, vertex_lo, vertex_hi) groups that overlap in either range."""
-    ranges = sorted(r for r in ranges if r[1] > r[0])
-    out: list[list[int]] = []
-    for r in ranges:
-        for o in out:
-            if r[0] < o[1] and o[0] < r[1] or r[2] < o[3] and o[2] < r[3]:
-                o[0], o[1], o[2], o[3] = min(o[0], r[0]), max(o[1], r[1]), min(o[2], r[2]), max(o[3], r[3])
-                break
-        else:
-            out.append(list(r))
-    if len(out) > 1 and len(out) != len(ranges):
-        return _union([tuple(o) for o in out])
-    return [tuple(o) for o in out]
-
-
 class StreamEvaluator:
     """The fast evaluator of a ``RigRuntime`` whose vertices are in streaming order and whose
     faces are sorted by their first vertex (``build`` checks the latter)."""
@@ -148,63 +130,48 @@ class StreamEvaluator:
     def __init__(self, runtime: RigRuntime) -> None:
         self.runtime = runtime
         v, f = runtime.rest_vertices, runtime.faces
-        self.n_vertices = len(v)
-        first = f.min(axis=1)
-        if np.any(np.diff(first) < 0):
-            raise ValueError("StreamEvaluator expects faces sorted by their smallest vertex index")
-        self._first = first
-        # faces touching a vertex: incidence of the smallest/largest face index per vertex
         n = len(v)
-        face_ids = np.repeat(np.arange(len(f)), 3)
-        flat = f.ravel()
-        self._face_lo = np.full(n, len(f), dtype=np.int64)
-        np.minimum.at(self._face_lo, flat, face_ids)
-        self._face_hi = np.full(n, -1, dtype=np.int64)
-        np.maximum.at(self._face_hi, flat, face_ids)
-        # per face: the smallest and largest vertex index, cumulative over face ranges
-        self._fmin, self._fmax = first, f.max(axis=1)
-
-        def ranges_of(idx):
-            if idx.size == 0:
-                return (0, 0), (0, 0)
-            lo = int(self._face_lo[idx].min())
-            hi = int(self._face_hi[idx].max()) + 1
-            if lo >= hi:
-                return (0, 0), (0, 0)
-            return (lo, hi), (int(self._fmin[lo:hi].min()), int(self._fmax[lo:hi].max()) + 1)
-
-        self.muscles = {m.name: Blocks.from_sparse(m.indices, m.displacement, first_face=first, faces=f, face_mask_of=ranges_of)
-                        for m in runtime.muscles}
-        self.wrinkles = {w.name: Blocks.from_sparse(w.indices, w.displacement(), first_face=first, faces=f, face_mask_of=ranges_of)
-                         for w in runtime.wrinkles}
-        self._wrinkle_idx = {w.name: w.indices for w in runtime.wrinkles}
-        self._ranges_of = ranges_of
+        self.muscles = {m.name: Blocks.from_sparse(m.indices, m.displacement) for m in runtime.muscles}
+        self.wrinkles = {w.name: Blocks.from_sparse(w.indices, w.displacement()) for w in runtime.wrinkles}
         sk = runtime.skeleton
         self.joints = {}
-        for j, name in enumerate(sk.names):
+        for j in range(len(sk.names)):
             if sk.parents[j] < 0:
                 continue
             w = np.where(sk.joints == j, sk.weights, 0.0).sum(axis=1)
             idx = np.flatnonzero(w > 0)
             if idx.size:
-                self.joints[j] = Blocks.from_sparse(idx, w[idx], first_face=first, faces=f, face_mask_of=ranges_of)
-        self._fn_rest = self._face_normals(v, 0, len(f))
+                self.joints[j] = Blocks.from_sparse(idx, w[idx])
+        longest = max([int((b.stops - b.starts).max(initial=0)) for b in self._all_blocks()] + [1])
+        self._scratch = np.empty((longest, 3))
+        self._fn_rest = _cross(v, f)
+        flat = f.ravel()
         self._acc_rest = np.empty((n, 3))
         for c in range(3):
             self._acc_rest[:, c] = np.bincount(flat, weights=np.repeat(self._fn_rest[:, c], 3), minlength=n)
         self.rest_normals = _unit(self._acc_rest.copy())
+        self._plans: dict = {}
+
+    def _all_blocks(self):
+        return list(self.muscles.values()) + list(self.wrinkles.values()) + list(self.joints.values())
+
+    def _plan(self, touched: tuple) -> "_NormalPlan":
+        """The faces touching the moved vertices of this set of fields (cached per set)."""
+        key = tuple(id(b) for b in touched)
+        plan = self._plans.get(key)
+        if plan is None:
+            if len(self._plans) > 64:
+                self._plans.clear()
+            plan = _NormalPlan.build(self.runtime.faces, len(self.runtime.rest_vertices), touched,
+                                     self._fn_rest, self._acc_rest)
+            self._plans[key] = plan
+        return plan
 
     # -- positions ------------------------------------------------------------------------
-    def _face_normals(self, x, lo, hi):
-        f = self.runtime.faces[lo:hi]
-        a = x[f[:, 0]]
-        e1 = x[f[:, 1]] - a
-        e2 = x[f[:, 2]] - a
-        return np.cross(e1, e2)
-
     def positions(self, activations: Mapping[str, float], *, n_s=None, n_t=None, head=None, out=None, apply_head=True):
         """(V, 3) vertices (the reference's result) and the list of touched ranges."""
         rt = self.runtime
+        scratch = self._scratch
         if out is None:
             out = np.empty_like(rt.rest_vertices)
         np.copyto(out, rt.rest_vertices)
@@ -212,19 +179,20 @@ class StreamEvaluator:
         for name, blocks in self.muscles.items():
             a = activations.get(name, 0.0)
             if a:
-                blocks.axpy(float(a), out)
+                blocks.axpy(float(a), out, self._scratch)
                 touched.append(blocks)
         for w in rt.wrinkles:
             t = w.activation(activations)
             if t <= 0.0:
                 continue
-            weight = w.time_weight(t, _pick(n_t, w.name))
+            nt = _pick(n_t, w.name)
+            weight = _time_weight(t, w.n_t if nt is None else nt, w.order_t)
             if not weight:
                 continue
             blocks = self.wrinkles[w.name]
             ns = _pick(n_s, w.name)
             if ns is None or ns == w.n_s:
-                blocks.axpy(float(weight), out)
+                blocks.axpy(float(weight), out, self._scratch)
             else:
                 out[w.indices] += weight * w.compute_displacement(ns)
             touched.append(blocks)
@@ -239,7 +207,13 @@ class StreamEvaluator:
             p = sk.pivots[j]
             for lo, hi, off in zip(blocks.starts.tolist(), blocks.stops.tolist(), blocks.offsets.tolist()):
                 x = out[lo:hi]
-                move = (x - p) @ delta.T
+                rel = x - p
+                move = scratch[: hi - lo]
+                # (x - p) (R - I)^T as three broadcasts: a (n, 3) x (3, 3) product is not
+                # worth a BLAS call
+                np.multiply(rel[:, 0:1], delta[:, 0], out=move)
+                move += rel[:, 1:2] * delta[:, 1]
+                move += rel[:, 2:3] * delta[:, 2]
                 move *= blocks.data[off:off + hi - lo, None]
                 x += move
             touched.append(blocks)
@@ -261,25 +235,107 @@ class StreamEvaluator:
 
     def normals(self, x: np.ndarray, touched, *, out=None) -> np.ndarray:
         """(V, 3) unit vertex normals of ``x`` (bind pose, before the head's turn): the rest
-        normals, recomputed on the touched ranges only."""
+        normals, recomputed where the touched fields moved vertices (incremental: only the
+        faces around those vertices are recomputed, their change added to the rest sums)."""
         if out is None:
             out = np.empty_like(x)
         np.copyto(out, self.rest_normals)
-        for flo, fhi, vlo, vhi in _union([b.face_range + b.vertex_range for b in touched]):
-            f = self.runtime.faces[flo:fhi]
-            fn = self._face_normals(x, flo, fhi)
-            fn -= self._fn_rest[flo:fhi]
-            idx = (f - vlo).ravel()
-            acc = self._acc_rest[vlo:vhi].copy()
-            for c in range(3):
-                acc[:, c] += np.bincount(idx, weights=np.repeat(fn[:, c], 3), minlength=vhi - vlo)
-            out[vlo:vhi] = _unit(acc)
+        if not touched:
+            return out
+        plan = self._plan(tuple(touched))
+        # gather the plan's vertices once, as coordinate rows (structure of arrays): the face
+        # gathers then hit a small, cache-resident array
+        xs = x.take(plan.vertices, axis=0).T.copy()
+        delta = _cross_soa(xs, plan.corners)
+        delta -= plan.fn_rest
+        acc = np.empty_like(xs)  # (3, k) normal sums, one coordinate per row
+        for c in range(3):
+            acc[c] = plan.incidence @ delta[c]
+        acc += plan.acc_rest
+        length = np.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2])
+        zero = length == 0
+        np.maximum(length, 1e-300, out=length)
+        acc /= length
+        if zero.any():
+            acc[:, zero] = np.array([[0.0], [0.0], [1.0]])
+        # the plan's vertices are mostly contiguous in the streaming order: write by runs
+        for lo, hi, off in plan.runs:
+            out[lo:hi] = acc[:, off:off + hi - lo].T
         return out
 
 
+@dataclass(frozen=True, eq=False)
+class _NormalPlan:
+    corners: np.ndarray      # (3, f) intp: the faces touching moved vertices, local indices
+    fn_rest: np.ndarray      # (3, f) their rest area-weighted normals
+    vertices: np.ndarray     # (k,) every vertex of those faces (global, sorted)
+    incidence: object        # (k, f) CSR: vertex-face incidence
+    acc_rest: np.ndarray     # (3, k) rest normal sums of those vertices
+    runs: tuple              # (lo, hi, offset): ``vertices`` as contiguous runs
+
+    @staticmethod
+    def build(faces, n_vertices, touched, fn_rest, acc_rest) -> "_NormalPlan":
+        moved = np.zeros(n_vertices, dtype=bool)
+        for b in touched:
+            moved[b.support] = True
+        ids = np.flatnonzero(moved[faces].any(axis=1))
+        vertices, local = np.unique(faces[ids], return_inverse=True)
+        local = local.reshape(-1, 3)
+        cols = np.repeat(np.arange(len(ids)), 3)
+        inc = sparse.csr_matrix((np.ones(local.size), (local.ravel(), cols)), shape=(len(vertices), len(ids)))
+        corners = np.ascontiguousarray(local.T).astype(np.intp)
+        r = _runs(vertices)
+        offsets = np.concatenate([[0], np.cumsum(r[:, 1] - r[:, 0])[:-1]]) if len(r) else np.zeros(0, np.int64)
+        runs = tuple((int(a), int(b), int(o)) for (a, b), o in zip(r, offsets))
+        return _NormalPlan(corners, np.ascontiguousarray(fn_rest[ids].T), vertices, inc,
+                           np.ascontiguousarray(acc_rest[vertices].T), runs)
+
+
+def _cross_soa(xs: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """(3, f) area-weighted face normals from coordinate rows ``xs (3, k)`` and corner
+    indices ``corners (3, f)``."""
+    X, Y, Z = xs
+    i0, i1, i2 = corners
+    ax, ay, az = X.take(i0), Y.take(i0), Z.take(i0)
+    bx = X.take(i1); bx -= ax
+    by = Y.take(i1); by -= ay
+    bz = Z.take(i1); bz -= az
+    cx = X.take(i2); cx -= ax
+    cy = Y.take(i2); cy -= ay
+    cz = Z.take(i2); cz -= az
+    out = np.empty((3, len(i0)))
+    np.multiply(by, cz, out=out[0]); bz_cy = bz * cy; out[0] -= bz_cy
+    np.multiply(bz, cx, out=out[1]); bx_cz = bx * cz; out[1] -= bx_cz
+    np.multiply(bx, cy, out=out[2]); by_cx = by * cx; out[2] -= by_cx
+    return out
+
+
+def _cross(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F, 3) area-weighted face normals (twice the area) of ``faces`` over positions ``x``."""
+    a = x[faces[:, 0]]
+    e1 = x[faces[:, 1]]
+    e1 -= a
+    e2 = x[faces[:, 2]]
+    e2 -= a
+    return np.cross(e1, e2)
+
+
+def _time_weight(t: float, n: float, order: int) -> float:
+    """``R(t; n)`` of eq. 6 for a scalar t (the formula of ``blend``, without its array
+    machinery: this runs per region per frame)."""
+    a = 1.0 + n
+    if a == 0.0:
+        return 1.0 if t == 1.0 else 0.0
+    p = a * t**order
+    return p / (p + (1.0 - t) ** order)
+
+
 def _unit(acc: np.ndarray) -> np.ndarray:
+    """Rows of ``acc`` normalised in place; zero rows become (0, 0, 1) (never NaN)."""
     length = np.sqrt(np.einsum("ij,ij->i", acc, acc))
-    ok = length > 0
-    acc[ok] /= length[ok, None]
-    acc[~ok] = (0.0, 0.0, 1.0)
+    zero = length == 0
+    np.maximum(length, 1e-300, out=length)
+    acc /= length[:, None]
+    if zero.any():
+        acc[zero] = (0.0, 0.0, 1.0)
     return acc
