@@ -177,7 +177,7 @@ def _forehead(lm, fr: FaceFrame, p, scale):
     u = np.linspace(0.0, 1.0, 2 * k + 1)
     # Skin pushed up by the brows: low contours slide most, the top one not at all.
     slide = p.shift * scale * smoother(u / 0.2) * np.clip((1.0 - u) / 0.8, 0.0, 1.0)
-    m = max(0.5 * s_inner, 0.002 * scale)
+    m = max(0.2 * s_inner, 0.0025 * scale)  # half-width of the halves' cross-fade
     s_out = 1.05 * s_outer
     # Lines vary in strength along their length, each with its own wavelength, so that they
     # break up as real forehead lines do instead of running as uniform stripes.
@@ -209,17 +209,21 @@ def _forehead(lm, fr: FaceFrame, p, scale):
                      (0.0, 0.5 * (a_lo + a_hi), float(np.hypot(1.1 * s_out, 0.5 * (a_hi - a_lo) + 0.5 * H))),
                      modulate)
 
-    return [make(+1.0), make(-1.0)], a_lo
+    return [make(+1.0), make(-1.0)], (a_lo, m, H)
 
 
-def _glabella(lm, fr: FaceFrame, p, scale, y_top):
+def _glabella(lm, fr: FaceFrame, p, scale, forehead):
+    """Vertical lines between the brows, reaching up into the forehead's lowest lines; there
+    they leave the forehead halves' cross-fade band free (a vertex has two region slots)."""
+    a_lo, m, H = forehead
     L = {k: fr.local(lm[k]) for k in lm}
     P = p.period * scale
-    contours = np.array([-1.2, -0.85, -0.5, 0.0, 0.5, 0.85, 1.2]) * P
+    contours = np.array([-1.3, -0.95, -0.6, 0.0, 0.6, 0.95, 1.3]) * P
     radii = np.array([0.0, 0.5 * p.ridge, -p.depth, p.ridge, -p.depth, 0.5 * p.ridge, 0.0]) * scale
     slide = -p.shift * scale * np.sin(np.pi * contours / contours[-1])
     y_bot = 0.75 * float(L["glabella"][1])
-    y_top = float(y_top)
+    y_top = float(a_lo + 0.3 * H)
+    y_gap, gap_x, ramp = a_lo - 0.006 * scale, 1.2 * m + 0.001 * scale, 0.002 * scale
     if y_top - y_bot < 0.5 * P:
         y_bot = y_top - 1.5 * P
     length = y_top - y_bot
@@ -232,6 +236,7 @@ def _glabella(lm, fr: FaceFrame, p, scale, y_top):
         w = band(q[:, 1], y_bot - margin, y_top + margin, 0.3 * length, 0.35 * length)
         w *= _fade(n, fr.ez)
         w *= q[:, 2] > -0.2 * fr.iod
+        w *= 1.0 - smoother((q[:, 1] - y_gap) / ramp) * (1.0 - smoother((np.abs(q[:, 0]) - gap_x) / ramp))
         return a, q[:, 1], w
 
     def direction(x, n):
@@ -409,11 +414,11 @@ def build_charts(vertices, normals, lm, params, scale):
     """[(Chart, RegionParams)] of every enabled region, in ``REGION_NAMES`` order."""
     fr = FaceFrame.from_landmarks(lm)
     out = []
-    fh, fh_bottom = _forehead(lm, fr, params.forehead, scale)
+    fh, fh_geometry = _forehead(lm, fr, params.forehead, scale)
     if params.forehead.enabled:
         out += [(c, params.forehead) for c in fh]
     if params.glabella.enabled:
-        out.append((_glabella(lm, fr, params.glabella, scale, 0.5 * fh_bottom), params.glabella))
+        out.append((_glabella(lm, fr, params.glabella, scale, fh_geometry), params.glabella))
     if params.crows_feet.enabled:
         out += [(c, params.crows_feet) for c in _crows_feet(lm, fr, params.crows_feet, scale, vertices, normals)]
     if params.nasolabial.enabled:

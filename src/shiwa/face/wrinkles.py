@@ -274,27 +274,30 @@ def _restrict(f: WrinkleField, keep: np.ndarray) -> WrinkleField:
     )
 
 
-def _limit_overlap(regions: list[WrinkleField], n_vertices: int, max_slots: int = 2) -> list[WrinkleField]:
-    """A vertex keeps at most ``max_slots`` regions: those where its displacement is largest
-    (the others are, by construction, the zero ring or the faded border of a neighbour)."""
+def _limit_overlap(regions: list[WrinkleField], graph, max_slots: int = 2) -> list[WrinkleField]:
+    """A vertex keeps at most ``max_slots`` regions: those that matter most there, ranked by
+    the largest displacement at the vertex or its neighbours (so a zero-offset ring vertex
+    that borders a region's moving part outranks one that borders nothing)."""
+    n_vertices = graph.shape[0]
     count = np.zeros(n_vertices, dtype=np.int64)
     for f in regions:
         count[f.indices] += 1
     crowded = np.flatnonzero(count > max_slots)
     if crowded.size == 0:
         return regions
-    mags = np.zeros((len(regions), crowded.size))
+    rows = graph[crowded]
+    rank = np.full((len(regions), crowded.size), -1.0)
     for r, f in enumerate(regions):
-        pos = np.searchsorted(f.indices, crowded)
-        pos = np.minimum(pos, len(f.indices) - 1)
-        hit = f.indices[pos] == crowded
-        mag = np.linalg.norm(f.displacement(), axis=1)
-        mags[r] = np.where(hit, mag[pos], -1.0)
-    order = np.argsort(-mags, axis=0, kind="stable")
-    drop = np.zeros_like(mags, dtype=bool)
+        mag = np.zeros(n_vertices)
+        mag[f.indices] = np.linalg.norm(f.displacement(), axis=1)
+        hit = np.isin(crowded, f.indices)
+        near = rows.multiply(mag[None, :]).max(axis=1).toarray().ravel()
+        rank[r] = np.where(hit, np.maximum(mag[crowded], near), -1.0)
+    order = np.argsort(-rank, axis=0, kind="stable")
+    drop = np.zeros_like(rank, dtype=bool)
     for k in range(max_slots, len(regions)):
         drop[order[k], np.arange(crowded.size)] = True
-    drop &= mags >= 0
+    drop &= rank >= 0
     out = []
     for r, f in enumerate(regions):
         gone = crowded[drop[r]]
@@ -334,7 +337,7 @@ def fit_wrinkle_regions(vertices, faces, normals, landmarks, *, scale: float = 1
         if idx.size == 0:
             continue
         regions.append(_field(chart, idx, v, n, rp))
-    return tuple(_limit_overlap(regions, v.shape[0]))
+    return tuple(_limit_overlap(regions, graph))
 
 
 def wrinkle_support(vertices, normals, landmarks, *, scale: float = 1.0, params=None, margin: float = 0.0) -> np.ndarray:
