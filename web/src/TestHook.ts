@@ -10,6 +10,8 @@ export interface ShiwaHookApi {
   preset(name: string, value?: number): void;
   setShape(values: { nS?: number | Record<string, number>; nT?: number | Record<string, number> }): void;
   setMode(mode: WrinkleMode): void;
+  /** flat shading (normals from the drawn triangles: only the geometry shows) on/off */
+  setFlatShading(on: boolean): void;
   project(name: string): { x: number; y: number } | null;
   info(): Record<string, unknown>;
   stats(): { updateMs: number; frameMs: number; fps: number; frames: number; lastUpdateMs: number };
@@ -62,6 +64,14 @@ export class TestHook {
         viewer.invalidate();
       },
       setMode: (mode) => viewer.setMode(mode),
+      setFlatShading: (on) => {
+        const m = viewer.asset?.mesh.material;
+        for (const x of m === undefined ? [] : Array.isArray(m) ? m : [m]) {
+          (x as { flatShading?: boolean }).flatShading = on;
+          x.needsUpdate = true;
+        }
+        viewer.invalidate();
+      },
       project: (name) => viewer.project(name),
       info: () => {
         const a = viewer.asset;

@@ -62,6 +62,7 @@ export class WrinkleMaterial {
     return this.uniforms.shiwaWrinkles.value === 1;
   }
 
+
   /** Writes the per-vertex slot attributes; returns how many region memberships did not fit. */
   static packAttributes(geometry: BufferGeometry, regions: readonly WrinkleData[]): number {
     const count = geometry.getAttribute("position").count;
@@ -177,6 +178,7 @@ const VERTEX_SKIN_DELTA = /* glsl */ `
 
 // normal += n_face(with wrinkles) - n_face(without): the wrinkles' own tilt of the surface.
 const FRAGMENT_NORMAL = /* glsl */ `
+#ifndef FLAT_SHADED
 	{
 		vec3 p1 = vViewPosition;
 		vec3 p0 = vViewPosition + vShiwaDelta;
@@ -186,4 +188,5 @@ const FRAGMENT_NORMAL = /* glsl */ `
 		float l0 = length(c0);
 		if (l1 > 0.0 && l0 > 0.0) normal = normalize(normal + c1 / l1 - c0 / l0);
 	}
+#endif
 `;

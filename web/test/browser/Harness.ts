@@ -152,15 +152,17 @@ export function boxStats(diff: Uint8Array, width: number, box: { x: number; y: n
   return { mean: count > 0 ? sum / count : 0, changed, count };
 }
 
-/** A difference map as a picture: grey = same, red = changed (brighter is larger). */
-export function diffImage(a: Image, diff: Uint8Array): Image {
+/** A difference map as a picture: the reference dimmed, pixels over `level` in red (brighter
+ * is larger), smaller differences in yellow. */
+export function diffImage(a: Image, diff: Uint8Array, level: number): Image {
   const data = new Uint8Array(a.width * a.height * 4);
   for (let i = 0; i < diff.length; i++) {
     const d = diff[i] as number;
-    const g = Math.round(((a.data[4 * i] as number) + (a.data[4 * i + 1] as number) + (a.data[4 * i + 2] as number)) / 12);
-    data[4 * i] = d > 0 ? Math.min(255, 80 + 4 * d) : g;
-    data[4 * i + 1] = d > 0 ? 0 : g;
-    data[4 * i + 2] = d > 0 ? 0 : g;
+    const g = Math.round(((a.data[4 * i] as number) + (a.data[4 * i + 1] as number) + (a.data[4 * i + 2] as number)) / 9);
+    const over = d > level;
+    data[4 * i] = over ? Math.min(255, 128 + 2 * d) : d > 2 ? 200 : g;
+    data[4 * i + 1] = over ? 0 : d > 2 ? 200 : g;
+    data[4 * i + 2] = over ? 0 : g;
     data[4 * i + 3] = 255;
   }
   return { width: a.width, height: a.height, data };

@@ -18,6 +18,7 @@ interface Hook {
   preset(name: string): void;
   setShape(v: { nS?: number; nT?: number }): void;
   setMode(m: string): void;
+  setFlatShading(on: boolean): void;
   project(name: string): { x: number; y: number } | null;
   info(): { vertexCount: number; muscles: string[]; regions: string[]; presets: string[]; shader: boolean; overfull: number;
     influences: number[]; targets: string[]; timeWeights: number[]; playing: boolean; performance: string | null };
@@ -131,6 +132,29 @@ describe.skipIf(reason !== null)("the viewer in chromium (SwiftShader)", () => {
     await show({});
   });
 
+  it("the shader's wrinkles match the exported wrinkle morph targets at the default n_s", async () => {
+    // Same geometry two ways: the vertex shader's homotopy (live n_s) and the baked targets,
+    // flat shaded (normals from the drawn triangles) so that only the geometry shows.
+    await page.evaluate(() => (window as unknown as { shiwa: Hook }).shiwa.setFlatShading(true));
+    const shader = await show({ surprise: 1 });
+    await page.evaluate(() => (window as unknown as { shiwa: Hook }).shiwa.setMode("morph"));
+    const morph = await show({ surprise: 1 });
+    await page.evaluate(() => (window as unknown as { shiwa: Hook }).shiwa.setMode("off"));
+    const off = await show({ surprise: 1 });
+    await page.evaluate(() => {
+      const s = (window as unknown as { shiwa: Hook }).shiwa;
+      s.setMode("shader");
+      s.setFlatShading(false);
+    });
+    const all = { x: 0, y: 0, w: shader.width, h: shader.height };
+    const same = boxStats(difference(shader, morph), shader.width, all, 8);
+    const other = boxStats(difference(shader, off), shader.width, all, 8);
+    expect(other.changed, "wrinkles on vs off").toBeGreaterThan(200);
+    expect(same.changed, `shader vs morph ${JSON.stringify(same)}`).toBeLessThan(Math.max(20, other.changed / 50));
+    expect(same.mean).toBeLessThan(0.2);
+    await show({});
+  });
+
   it("each emotion preset renders and changes the face", async () => {
     const presets = (await hook(page).call((s) => s.info())).presets;
     expect(presets.length).toBe(6);
@@ -161,7 +185,7 @@ describe.skipIf(reason !== null)("the viewer in chromium (SwiftShader)", () => {
     if (!ok) {
       mkdirSync(GOLDEN_OUT, { recursive: true });
       writeFileSync(join(GOLDEN_OUT, "surprise.actual.png"), encodePng(img));
-      writeFileSync(join(GOLDEN_OUT, "surprise.diff.png"), encodePng(diffImage(golden, diff)));
+      writeFileSync(join(GOLDEN_OUT, "surprise.diff.png"), encodePng(diffImage(golden, diff, GOLDEN_TOL.level)));
     }
     expect(ok, `golden mismatch (${s.changed} of ${s.count} pixels > ${GOLDEN_TOL.level}, mean ${s.mean.toFixed(2)}); see ${GOLDEN_OUT}`).toBe(true);
   });

@@ -66,7 +66,7 @@ describe.skipIf(glb === undefined)("GPU path (emulated) against RigRuntime.evalu
         mode: "shader",
         head: f.head ?? null,
       });
-      const influences = mesh.morphTargetInfluences;
+      const influences = mesh.morphTargetInfluences ?? [];
       asset.scene.updateMatrixWorld(true); // as the renderer does before drawing
       mesh.skeleton.update();
       let worstMorph = 0;
