@@ -368,3 +368,25 @@ def test_built_in_head_gets_wrinkles_where_people_have_them():
     cf = regions["crows_feet_left"]
     moved = cf.indices[np.linalg.norm(cf.displacement(), axis=1) > 1e-6]
     assert V[moved, 0].min() > lm["eye_outer_left"][0] - 0.003  # lateral of the eye corner
+
+
+def test_fig9_shows_the_furrows_forming(tmp_path):
+    try:
+        from shiwa.face.rig import default_rig
+    except ImportError as exc:
+        pytest.skip(f"face rig unavailable: {exc}")
+    from shiwa.face.wrinkle_figure import fig9, fig9_frames
+
+    rig = default_rig("low")
+    images, profiles = fig9_frames(rig, (0.0, 1.0), size=(160, 104))
+    assert images[0].shape == (104, 160, 3)
+    assert np.abs(images[1].astype(int) - images[0].astype(int)).mean() > 1.0  # the forehead changed
+    (y0, off0), (y1, off1) = profiles
+    assert np.abs(off0).max() == 0.0
+    assert off1.min() < -0.0003  # furrows at full activation
+    path = fig9(tmp_path / "fig9.png", rig=rig, times=(0.0, 0.5, 1.0), size=(160, 104))
+    from PIL import Image
+
+    with Image.open(path) as im:
+        a = np.asarray(im.convert("RGB"))
+    assert a.shape[1] > 300 and a.std() > 10

@@ -15,7 +15,7 @@ import numpy as np
 from ..atomic import atomic_path
 from ..errors import ShiwaError
 
-__all__ = ["fig9", "FRONTALIS", "forehead_camera", "midline_profile"]
+__all__ = ["fig9", "fig9_frames", "FRONTALIS", "forehead_camera", "midline_profile"]
 
 FRONTALIS = ("frontalis_inner_left", "frontalis_inner_right", "frontalis_outer_left", "frontalis_outer_right")
 DEFAULT_TIMES = (0.0, 0.25, 0.5, 0.75, 1.0)
@@ -59,6 +59,23 @@ def midline_profile(rest, deformed, normals, landmarks, *, band: float = 0.002):
     return np.bincount(inv, weights=y) / count, np.bincount(inv, weights=off) / count
 
 
+def fig9_frames(rig, times, *, size=(400, 260)):
+    """The renders ((H, W, 3) uint8 each) and midline profiles of figure 9, one per time."""
+    from ..mesh import vertex_normals
+    from ..render.offscreen import render
+
+    rest = rig.rest_vertices
+    rest_n = vertex_normals(rest, rig.faces)
+    cam = forehead_camera(rig.landmarks)
+    light = _grazing_light()
+    images, profiles = [], []
+    for t in times:
+        v, n = rig.evaluate_with_normals({m: t for m in FRONTALIS})
+        images.append(render(v, rig.faces, n, camera=cam, light=light, size=size))
+        profiles.append(midline_profile(rest, v, rest_n, rig.landmarks))
+    return images, profiles
+
+
 def fig9(path, *, rig=None, times=DEFAULT_TIMES, size=(400, 260)) -> Path:
     """Write figure 9 to ``path`` (PNG) and return it.
 
@@ -74,22 +91,11 @@ def fig9(path, *, rig=None, times=DEFAULT_TIMES, size=(400, 260)) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..render.offscreen import render
-    from ..mesh import vertex_normals
-
     if rig is None:
         from .rig import default_rig
 
         rig = default_rig()
-    rest = rig.rest_vertices
-    rest_n = vertex_normals(rest, rig.faces)
-    cam = forehead_camera(rig.landmarks)
-    light = _grazing_light()
-    images, profiles = [], []
-    for t in times:
-        v, n = rig.evaluate_with_normals({m: t for m in FRONTALIS})
-        images.append(render(v, rig.faces, n, camera=cam, light=light, size=size))
-        profiles.append(midline_profile(rest, v, rest_n, rig.landmarks))
+    images, profiles = fig9_frames(rig, times, size=size)
 
     k = len(times)
     fig = plt.figure(figsize=(2.4 * k, 4.0))
