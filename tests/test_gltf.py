@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from gltf_rig import tiny_runtime, tiny_samples
 
 from shiwa.errors import ExportError
@@ -198,6 +200,91 @@ def test_baked_weights_are_activations_and_time_weights(tiny):
         assert w[i, 0] == pytest.approx(s.activations["zygomaticus_major_left"], abs=1e-6)
         n_t = wf.n_t if s.n_t is None else s.n_t
         assert w[i, 1] == pytest.approx(wf.time_weight(wf.activation(s.activations), n_t), abs=1e-6)
+
+
+def _quat_matrix(q) -> np.ndarray:
+    x, y, z, w = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def _play(path: Path) -> list[np.ndarray]:
+    """A minimal glTF player in numpy, read from the spec (not from shiwa's evaluator): each
+    keyframe's morphed (sparse targets) and skinned (node hierarchy x inverse bind) positions."""
+    import pygltflib
+
+    g = pygltflib.GLTF2().load(str(path))
+    blob = g.binary_blob()
+
+    def read(i):
+        a = g.accessors[i]
+        n = {"SCALAR": 1, "VEC3": 3, "VEC4": 4, "MAT4": 16}[a.type]
+        dt = {5126: np.float32, 5125: np.uint32, 5123: np.uint16, 5121: np.uint8}[a.componentType]
+        if a.bufferView is None:
+            out = np.zeros((a.count, n))
+        else:
+            out = np.frombuffer(blob, dt, a.count * n, g.bufferViews[a.bufferView].byteOffset).reshape(a.count, n).astype(np.float64)
+        if a.sparse is not None:
+            sp = a.sparse
+            it = {5125: np.uint32, 5123: np.uint16, 5121: np.uint8}[sp.indices.componentType]
+            idx = np.frombuffer(blob, it, sp.count, g.bufferViews[sp.indices.bufferView].byteOffset)
+            out[idx] = np.frombuffer(blob, dt, sp.count * n, g.bufferViews[sp.values.bufferView].byteOffset).reshape(-1, n)
+        return out
+
+    prim = g.meshes[0].primitives[0]
+    pos = read(prim.attributes.POSITION)
+    targets = [read(t["POSITION"]) for t in prim.targets or []]
+    joints, weights = read(prim.attributes.JOINTS_0).astype(int), read(prim.attributes.WEIGHTS_0)
+    skin = g.skins[0]
+    ibm = read(skin.inverseBindMatrices).reshape(-1, 4, 4).transpose(0, 2, 1)
+    anim = g.animations[0]
+    times = read(anim.samplers[0].input)[:, 0]
+    parent = {c: i for i, nd in enumerate(g.nodes) for c in (nd.children or [])}
+    out = []
+    for k in range(len(times)):
+        w = np.zeros(len(targets))
+        rot = {}
+        for ch in anim.channels:
+            o = read(anim.samplers[ch.sampler].output)
+            if ch.target.path == "weights":
+                w = o[:, 0].reshape(len(times), -1)[k]
+            else:
+                rot[ch.target.node] = o[k]
+        x = pos + sum((wi * t for wi, t in zip(w, targets)), np.zeros_like(pos))
+        world = {}
+
+        def world_of(i):
+            if i not in world:
+                m = np.eye(4)
+                m[:3, :3] = _quat_matrix(rot.get(i, (0, 0, 0, 1)))
+                m[:3, 3] = g.nodes[i].translation or (0, 0, 0)
+                world[i] = m if i not in parent else world_of(parent[i]) @ m
+            return world[i]
+
+        mats = np.array([world_of(j) @ ibm[n] for n, j in enumerate(skin.joints)])
+        xh = np.hstack([x, np.ones((len(x), 1))])
+        skinned = sum(weights[:, s, None] * np.einsum("nij,nj->ni", mats[joints[:, s]], xh)[:, :3] for s in range(4))
+        out.append(skinned)
+    return out
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(acts=st.lists(st.fixed_dictionaries({
+           "zygomaticus_major_left": st.floats(0, 1), "frontalis_inner_left": st.floats(0, 1),
+           "frontalis_inner_right": st.floats(0, 1), "jaw": st.floats(0, 1)}), min_size=1, max_size=4),
+       heads=st.lists(st.tuples(*[st.floats(-0.6, 0.6)] * 3), min_size=4, max_size=4),
+       n_t=st.floats(-1.0, 6.0))
+def test_numpy_player_reproduces_shiwa(tmp_path, acts, heads, n_t):
+    """Any activations and head turns: a spec-following player gives shiwa's vertices (this
+    runs without Node, and checks the file's meaning rather than one player's)."""
+    rt = tiny_runtime()
+    samples = [Sample(0.1 * i, a, n_t=n_t, head=heads[i]) for i, a in enumerate(acts)]
+    path = export_gltf(rt, tmp_path / "p.glb", animation=samples)
+    for got, s in zip(_play(path), samples):
+        assert np.abs(got - evaluate_sample(rt, s)).max() < 1e-6
 
 
 def test_rotation_quaternions_round_trip():
