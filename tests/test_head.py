@@ -107,7 +107,8 @@ def test_size_is_an_adult_head(head):
 
 
 def test_spacing_in_wrinkle_areas(high):
-    v, f = high.vertices, high.faces[np.isin(high.faces, high.parts["skin"]).all(axis=1)]
+    outer = np.setdiff1d(high.parts["skin"], high.parts["mouth_inner"])
+    v, f = high.vertices, high.faces[np.isin(high.faces, outer).all(axis=1)]
     e = _edges(f)
     length = np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1)
     mid = 0.5 * (v[e[:, 0]] + v[e[:, 1]])
@@ -204,7 +205,7 @@ def test_normals_point_outward(head):
     assert (n[skin][top][:, 1] > 0).all()
 
 
-def test_skin_is_closed_except_the_eye_openings_and_mouth_line(head):
+def test_skin_is_closed_except_the_eye_openings(head):
     f = head.faces[np.isin(head.faces, head.parts["skin"]).all(axis=1)]
     e = _edges(f)
     uniq, counts = np.unique(e, axis=0, return_counts=True)
@@ -212,11 +213,26 @@ def test_skin_is_closed_except_the_eye_openings_and_mouth_line(head):
     boundary = np.unique(uniq[counts == 1])
     allowed = np.concatenate([head.parts[k] for k in (
         "lid_margin_upper_left", "lid_margin_lower_left", "lid_margin_upper_right",
-        "lid_margin_lower_right", "lip_line_upper", "lip_line_lower")] + [
+        "lid_margin_lower_right")] + [
         [np.argmin(np.linalg.norm(head.vertices - head.landmarks[n], axis=1))] for n in (
-            "eye_inner_left", "eye_outer_left", "eye_inner_right", "eye_outer_right", "mouth_left", "mouth_right")])
-    assert set(boundary.tolist()) <= set(allowed.tolist())
-    assert boundary.size > 20
+            "eye_inner_left", "eye_outer_left", "eye_inner_right", "eye_outer_right")])
+    assert set(boundary.tolist()) == set(allowed.tolist())
+
+
+def test_orientation_is_consistent(head):
+    # Each directed edge is used by one face at most: neighbours agree on the winding.
+    f = head.faces
+    directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    _, counts = np.unique(directed, axis=0, return_counts=True)
+    assert counts.max() == 1
+
+
+def test_mouth_pocket_lies_inside_the_head(head):
+    inner = head.vertices[head.parts["mouth_inner"]]
+    lm = head.landmarks
+    assert inner.shape[0] > 20
+    assert inner[:, 2].max() <= lm["upper_lip"][2] and inner[:, 2].min() > lm["mouth_left"][2] - 0.03
+    assert lm["nose_base"][1] > inner[:, 1].max() and inner[:, 1].min() > lm["chin"][1]
 
 
 def test_lips_are_distinct_rows_that_touch(head):

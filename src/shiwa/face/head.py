@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import ShiwaError
 from . import head_shape as hs
-from .head_topology import closest_points, grid_faces, sphere_mesh
+from .head_topology import closest_points, grid_faces, mouth_pocket, sphere_mesh
 
 __all__ = ["BuiltinHead", "builtin_head", "QUALITIES"]
 
@@ -232,8 +232,16 @@ def _build(quality: str) -> BuiltinHead:
     k += int(mouth_cols.sum())
     i_pole, i_neck = k, k + 1
     k += 2
-    skin_v = np.concatenate([grid.reshape(-1, 3), eye_up, mouth_up, pole, neck_center])
-    faces = grid_faces(idx, idx_up, i_pole, i_neck, np.roll(u, -1) <= 0)
+    # The mouth's inner surface: a pocket behind the lips, glued to the two lip lines.
+    mcols = np.flatnonzero(mouth_cols)
+    j_r, j_l = mcols[0] - 1, mcols[-1] + 1
+    cycle = np.concatenate([[idx[row_m, j_r]], idx_up[row_m, mcols], [idx[row_m, j_l]], idx[row_m, mcols[::-1]]])
+    lattice = np.concatenate([grid.reshape(-1, 3), eye_up, mouth_up, pole, neck_center])
+    pocket_v, pocket_f, pocket_twin = mouth_pocket(lattice[cycle], cycle, k, mcols.size)
+    skin_v = np.concatenate([lattice, pocket_v])
+    faces = np.concatenate([grid_faces(idx, idx_up, i_pole, i_neck, np.roll(u, -1) <= 0), pocket_f])
+    i_pocket = np.arange(k, k + pocket_v.shape[0])
+    k += pocket_v.shape[0]
 
     # Mirror twins of the skin vertices.
     mirror = np.empty(k, dtype=np.int64)
@@ -241,6 +249,7 @@ def _build(quality: str) -> BuiltinHead:
     mirror[idx_up[row_e, eye_cols]] = idx_up[row_e, mirror_col[eye_cols]]
     mirror[idx_up[row_m, mouth_cols]] = idx_up[row_m, mirror_col[mouth_cols]]
     mirror[[i_pole, i_neck]] = [i_pole, i_neck]
+    mirror[i_pocket] = i_pocket[pocket_twin]
     skin_v[np.abs(skin_v[:, 0]) < 1e-9, 0] = 0.0  # the midline columns (u = 0, pi)
     pos = np.flatnonzero(skin_v[:, 0] > 0)
     skin_v[mirror[pos]] = skin_v[pos] * np.array([-1.0, 1.0, 1.0])  # exact bilateral symmetry
@@ -268,8 +277,10 @@ def _build(quality: str) -> BuiltinHead:
     parts["skin"] = np.arange(n_skin)
     cm_v = vertices / CM
     _lid_parts(parts, cm_v, idx, idx_up, row_e, eye_cols, u)
+    parts["mouth_inner"] = i_pocket.astype(np.int64)
     _lip_parts(parts, cm_v, idx, idx_up, row_m, mouth_cols)
     jaw_weight = _jaw_weight(cm_v, n_skin, parts)
+    jaw_weight[i_pocket] = np.tile(jaw_weight[cycle], i_pocket.size // cycle.size)  # as its rim
     parts["jaw"] = np.flatnonzero(jaw_weight > 0.5)
     landmarks = _landmarks(vertices, faces[:n_skin_faces], idx, idx_up,
                            row_e, row_m, eye_cols, mouth_cols, u, i_pole, i_neck)
@@ -310,7 +321,7 @@ def _lid_parts(parts, v, idx, idx_up, row_e, eye_cols, u):
 
 
 def _lip_parts(parts, v, idx, idx_up, row_m, mouth_cols):
-    skin = parts["skin"]
+    skin = np.setdiff1d(parts["skin"], parts["mouth_inner"])
     x, y = v[skin, 0], v[skin, 1]
     in_x = np.abs(x) < hs.MOUTH_CORNER_X + 0.05
     cupid = -6.03 - 0.25 * np.clip(np.abs(x) / hs.MOUTH_CORNER_X, 0, 1) ** 1.5
@@ -335,7 +346,8 @@ def _jaw_weight(v, n_skin, parts):
     line = np.where(z > corner_z, hs.MOUTH_LINE_Y, hs.MOUTH_LINE_Y + slope * (z - corner_z))
     w = hs._smoothstep((line - y) / 0.9)
     w *= hs._smoothstep((z - 0.0) / 1.2)  # behind the ramus the head stays still
-    w *= hs._smoothstep((y + 14.5) / 1.5)  # the neck stays still
+    au = np.arctan2(np.abs(x), z)
+    w *= hs._smoothstep((y - hs._JAW_Y(au) + 1.0) / 1.5)  # the neck below the jaw line stays still
     lip_w = hs._smoothstep((hs.MOUTH_CORNER_X - np.abs(x)) / 0.8)
     lower = np.zeros(v.shape[0], bool)
     lower[parts["lips_lower"]] = True

@@ -36,6 +36,54 @@ def grid_faces(idx: np.ndarray, idx_up: np.ndarray, pole: int, bottom: int, mirr
     return np.concatenate([quads, top, low]).astype(np.int64)
 
 
+def mouth_pocket(rim: np.ndarray, rim_index: np.ndarray, first: int, n: int, *, depth: float = 2.4,
+                 height: float = 1.1, loops: int = 6):
+    """The inside of the mouth: a closed pocket behind the lips, glued to the mouth's rim.
+
+    ``rim (2n + 2, 3)`` (cm) is the cut's loop, ``rim_index`` its vertex indices: right corner,
+    the upper lip line toward +x (n points), left corner, the lower lip line back toward -x. The
+    pocket is ``loops`` copies of the rim, each further back (up to ``depth``) and opening up
+    (the lines part by up to ``height``, tapering to the corners), closed at the back by a wall
+    between the last upper and lower lines. Its faces continue the skin's orientation, so
+    their normals face into the mouth.
+
+    Returns the new vertices ``(loops * (2n + 2), 3)``, faces ``(F, 3)`` (indices: the rim's,
+    then ``first`` onward for the new vertices), and ``(loops * (2n + 2),)`` each new vertex's
+    mirror twin as an index among the new vertices.
+    """
+    m = 2 * n + 2
+    corner_x = abs(rim[n + 1, 0])
+    along = np.sqrt(np.clip(1.0 - (rim[:, 0] / corner_x) ** 2, 0.0, 1.0))
+    side = np.zeros(m)
+    side[1:n + 1] = 1.0
+    side[n + 2:] = -1.0
+    tau = np.arange(1, loops + 1) / loops
+    back = depth * tau**0.8
+    open_ = height * tau**1.6
+    v = np.repeat(rim[None], loops, axis=0).copy()
+    v[..., 0] *= 1.0 - 0.18 * tau[:, None]
+    v[..., 1] += open_[:, None] * side * along**0.5
+    v[..., 2] -= back[:, None]
+    v = v.reshape(-1, 3)
+    ring = np.vstack([rim_index[None], first + np.arange(loops * m).reshape(loops, m)])
+    j = np.arange(m)
+    jn = (j + 1) % m
+    a, b, c, d = ring[:-1][:, jn], ring[:-1][:, j], ring[1:][:, j], ring[1:][:, jn]
+    f = [np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)]
+    last = ring[-1]
+    up = last[1:n + 1]
+    down = last[n + 2:][::-1]  # down[i] sits under up[i]
+    f.append(np.stack([up[1:], up[:-1], down[:-1]], -1))
+    f.append(np.stack([up[1:], down[:-1], down[1:]], -1))
+    f.append(np.array([[up[0], last[0], down[0]], [last[n + 1], up[-1], down[-1]]]))
+    twin_rim = np.empty(m, dtype=np.int64)
+    twin_rim[0], twin_rim[n + 1] = n + 1, 0
+    twin_rim[1:n + 1] = np.arange(n, 0, -1)
+    twin_rim[n + 2:] = np.arange(2 * n + 1, n + 1, -1)
+    twin = (np.arange(loops)[:, None] * m + twin_rim[None]).ravel()
+    return v, np.concatenate(f).astype(np.int64), twin
+
+
 def sphere_mesh(center: np.ndarray, radius: float, n_lat: int, n_lon: int, *, mirror: bool = False):
     """A closed UV sphere with its poles on the z axis (the gaze): ``(V, 3)`` vertices and
     ``(F, 3)`` outward faces. With ``mirror`` the sphere is the x -> -x image of the one about
