@@ -7,8 +7,10 @@ measures:
 - ``positions``: ``FaceRig.evaluate`` (muscle and wrinkle morphs, skinning);
 - ``positions+normals``: ``FaceRig.evaluate_with_normals`` (incremental vertex normals);
 - ``memory bound``: ``np.copyto`` moving exactly the bytes a frame must read and write (rest
-  vertices + the active fields' data + the output), half read, half written;
-- ``dense``: the same morphs as dense blendshapes in numpy, one (V, 3) field per active field,
+  vertices + the active fields' data + the skinned rows, read and written, with their weights +
+  the output), half read, half written;
+- ``dense``: the same morphs as dense blendshapes in numpy, one (V, 3) field per active field
+  (and one for the joints' motion, as a blendshape rig would have),
   ``out = rest + sum a_i B_i`` (in place, no temporaries beyond one scratch array);
 - ``full normals``: ``shiwa.mesh.vertex_normals`` recomputed over the whole mesh.
 
@@ -137,7 +139,11 @@ def _measure(rig, preset: str, repeats: int) -> dict:
         if t > 0:
             active.append((w.time_weight(t), w.indices, w.displacement()))
     field_bytes = sum(d.nbytes + idx.nbytes for _, idx, d in active)
-    traffic = rest.nbytes + field_bytes + out.nbytes
+    # skinned rows are read and written again, with their weights
+    moved_joints = [b for j, b in rig.stream.joints.items()
+                    if not np.array_equal(rt.local_rotations(act)[j], np.eye(3))]
+    joint_bytes = sum(len(b.data) * (2 * 3 * 8 + 8) for b in moved_joints)
+    traffic = rest.nbytes + field_bytes + joint_bytes + out.nbytes
     src = np.ones(traffic // 16)
     dst = np.empty_like(src)
     t_bound = _best(lambda: np.copyto(dst, src), repeats)
@@ -146,6 +152,11 @@ def _measure(rig, preset: str, repeats: int) -> dict:
         B = np.zeros_like(rest)
         B[idx] = d
         dense.append((a, B))
+    if moved_joints:
+        # a blendshape rig has the jaw and lids as morphs too: one dense field for the joints
+        joints_only = {k: v for k, v in act.items() if k not in {m.name for m in rt.muscles}}
+        B = rt.skin(rest.copy(), rt.joint_matrices(rt.local_rotations(joints_only))) - rest
+        dense.append((1.0, B))
     scratch = np.empty_like(rest)
 
     def dense_eval():

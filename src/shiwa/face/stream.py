@@ -144,6 +144,7 @@ class StreamEvaluator:
                 self.joints[j] = Blocks.from_sparse(idx, w[idx])
         longest = max([int((b.stops - b.starts).max(initial=0)) for b in self._all_blocks()] + [1])
         self._scratch = np.empty((longest, 3))
+        self._scratch2 = np.empty((longest, 3))
         self._fn_rest = _cross(v, f)
         flat = f.ravel()
         self._acc_rest = np.empty((n, 3))
@@ -207,13 +208,10 @@ class StreamEvaluator:
             p = sk.pivots[j]
             for lo, hi, off in zip(blocks.starts.tolist(), blocks.stops.tolist(), blocks.offsets.tolist()):
                 x = out[lo:hi]
-                rel = x - p
-                move = scratch[: hi - lo]
-                # (x - p) (R - I)^T as three broadcasts: a (n, 3) x (3, 3) product is not
-                # worth a BLAS call
-                np.multiply(rel[:, 0:1], delta[:, 0], out=move)
-                move += rel[:, 1:2] * delta[:, 1]
-                move += rel[:, 2:3] * delta[:, 2]
+                rel = scratch[: hi - lo]
+                move = self._scratch2[: hi - lo]
+                np.subtract(x, p, out=rel)
+                np.matmul(rel, delta.T, out=move)
                 move *= blocks.data[off:off + hi - lo, None]
                 x += move
             touched.append(blocks)
