@@ -27,6 +27,7 @@ export class ControlPanel {
   private readonly viewer: Viewer;
   private readonly actions: ControlPanelActions;
   private sliders: Controller[] = [];
+  private timeSlider: Controller | null = null;
   readonly player = { playing: false, loop: true, time: 0, source: "none" };
   private readonly toggles = { wrinkles: true, gpu: true };
 
@@ -114,10 +115,11 @@ export class ControlPanel {
     tl.add({ demo: () => this.actions.playDemo() }, "demo").name("play the demo sequence");
     tl.add({ open: () => this.actions.openFile() }, "open").name("open CSV / timeline / .glb…");
     tl.add(this.player, "source").name("playing").disable().listen();
-    tl.add(this.player, "time", 0, 1, 0.001).name("time (s)").disable().listen();
+    this.timeSlider = tl.add(this.player, "time", 0, 1, 0.001).name("time (s)").disable().listen();
     tl.add({ pause: () => this.togglePause() }, "pause").name("pause / resume");
     tl.add({ stop: () => viewer.stop() }, "stop");
     tl.add(this.player, "loop").onChange((v: boolean) => (viewer.loop = v));
+    tl.add(viewer.options, "continuous").name("draw every frame").onChange(() => viewer.invalidate());
   }
 
   /** Every slider's value from `values` (others 0); stops a playing performance. */
@@ -143,6 +145,9 @@ export class ControlPanel {
     this.player.playing = v.playing;
     this.player.time = Math.round(v.playTime * 1000) / 1000;
     const label = v.performance?.label ?? "none";
-    if (this.player.source !== label) this.player.source = label;
+    if (this.player.source !== label) {
+      this.player.source = label;
+      this.timeSlider?.max(Math.max(v.performance?.duration ?? 1, 1e-3));
+    }
   }
 }

@@ -29,6 +29,7 @@ const hook = (page: Page) => ({
   call: <T>(fn: (s: Hook) => T | Promise<T>) => page.evaluate(`(${fn.toString()})(window.shiwa)`) as Promise<T>,
 });
 
+const CANONICAL = join(REPO, "..", "shared", "data", "meshes", "mediapipe-canonical-face");
 const reason = cannotRun();
 if (reason !== null) console.warn(`browser tests skipped: ${reason}`);
 const FRONTALIS = { frontalis_inner_left: 1, frontalis_inner_right: 1, frontalis_outer_left: 1, frontalis_outer_right: 1 };
@@ -200,21 +201,45 @@ describe.skipIf(reason !== null)("the viewer in chromium (SwiftShader)", () => {
     expect((await hook(page).call((s) => s.info())).playing).toBe(false);
   });
 
+  async function dropGlb(path: string, name: string, count: number): Promise<void> {
+    const data = readFileSync(path).toString("base64");
+    await page.evaluate(([b64, n]) => {
+      const bytes = Uint8Array.from(atob(b64 as string), (c) => c.charCodeAt(0));
+      const dt = new DataTransfer();
+      dt.items.add(new File([bytes], n as string, { type: "model/gltf-binary" }));
+      window.dispatchEvent(new DragEvent("drop", { dataTransfer: dt, bubbles: true, cancelable: true }));
+    }, [data, name]);
+    await page.waitForFunction((k) => (window as unknown as { shiwa: Hook }).shiwa.dropped === k || (window as unknown as { shiwa: Hook }).shiwa.error !== null, count, { timeout: 30_000 });
+    expect(await page.evaluate(() => (window as unknown as { shiwa: Hook }).shiwa.error)).toBeNull();
+  }
+
+  it.skipIf(!existsSync(join(CANONICAL, "canonical_face_model.obj")))("a dropped .glb of the canonical face (shiwa export --mesh) loads and moves", async () => {
+    const out = join(tmpdir(), `shiwa-canonical-${process.pid}.glb`);
+    const shiwa = existsSync(join(REPO, ".venv/bin/shiwa")) ? join(REPO, ".venv/bin/shiwa") : "shiwa";
+    execFileSync(shiwa, ["export", "--out", out, "--mesh", join(CANONICAL, "canonical_face_model.obj"), "--landmarks", join(CANONICAL, "landmarks.json")], { cwd: REPO, stdio: "pipe" });
+    const before = await hook(page).call((s) => s.dropped);
+    await dropGlb(out, "canonical.glb", before + 1);
+    const info = await hook(page).call((s) => s.info());
+    expect(info.vertexCount).toBeGreaterThanOrEqual(468);
+    expect(info.muscles.length).toBe(19);
+    expect(info.regions.length).toBeGreaterThan(0);
+    const rest = await snapshot(page);
+    const raised = await show(FRONTALIS);
+    const forehead = await hook(page).call((s) => s.project("frontalis_inner_left"));
+    if (forehead === null) throw new Error("no forehead position on the canonical face");
+    expect(boxStats(difference(rest, raised), rest.width, { x: forehead.x - 40, y: forehead.y - 30, w: 80, h: 60 }, 6).changed).toBeGreaterThan(50);
+    expect(errors).toEqual([]);
+    await show({});
+  });
+
   it("a dropped .glb from another mesh loads, and a dropped CSV plays", async () => {
     const dir = join(tmpdir(), `shiwa-drop-${process.pid}`);
     mkdirSync(dir, { recursive: true });
     const glb = join(dir, "grid.glb");
     const python = existsSync(join(REPO, ".venv/bin/python")) ? join(REPO, ".venv/bin/python") : "python3";
     execFileSync(python, ["-c", `from shiwa.export.testvectors import synthetic_runtime\nfrom shiwa.export.gltf import export_gltf\nexport_gltf(synthetic_runtime(), ${JSON.stringify(glb)})`], { cwd: REPO });
-    const data = readFileSync(glb).toString("base64");
-    await page.evaluate((b64) => {
-      const bytes = Uint8Array.from(atob(b64), (c) => c.charCodeAt(0));
-      const dt = new DataTransfer();
-      dt.items.add(new File([bytes], "grid.glb", { type: "model/gltf-binary" }));
-      window.dispatchEvent(new DragEvent("drop", { dataTransfer: dt, bubbles: true, cancelable: true }));
-    }, data);
-    await page.waitForFunction(() => (window as unknown as { shiwa: Hook }).shiwa.dropped === 1 || (window as unknown as { shiwa: Hook }).shiwa.error !== null, null, { timeout: 30_000 });
-    expect(await page.evaluate(() => (window as unknown as { shiwa: Hook }).shiwa.error)).toBeNull();
+    const before = await hook(page).call((s) => s.dropped);
+    await dropGlb(glb, "grid.glb", before + 1);
     const info = await hook(page).call((s) => s.info());
     expect(info.vertexCount).toBe(63);
     expect(info.regions).toEqual(["forehead", "brow_left", "cheek_right"]);
@@ -227,7 +252,7 @@ describe.skipIf(reason !== null)("the viewer in chromium (SwiftShader)", () => {
       dt.items.add(new File(["time,frontalis_inner_left\n0,0\n1,1\n2,0\n"], "take.csv", { type: "text/csv" }));
       window.dispatchEvent(new DragEvent("drop", { dataTransfer: dt, bubbles: true, cancelable: true }));
     });
-    await page.waitForFunction(() => (window as unknown as { shiwa: Hook }).shiwa.dropped === 2, null, { timeout: 30_000 });
+    await page.waitForFunction((k) => (window as unknown as { shiwa: Hook }).shiwa.dropped === k, before + 2, { timeout: 30_000 });
     expect((await hook(page).call((s) => s.info())).performance).toBe("take.csv");
     expect(errors).toEqual([]);
   });
