@@ -92,6 +92,29 @@ def test_one_millimetre_grooves_are_plainly_visible(egl):
     assert 6 <= crossings <= 14, crossings
 
 
+def test_vertical_grooves_show_too(egl):
+    # the same sphere turned a quarter about the view axis: grooves run up and down, like
+    # glabellar lines, on the subject's right (image left)
+    size = (256, 256)
+    turn = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    vs, f = uv_sphere(200, 200)
+    vg, _ = uv_sphere(200, 200, groove_depth=0.001)
+    smooth = render(vs @ turn.T, f, size=size, background=BG)
+    grooved = render(vg @ turn.T, f, size=size, background=BG)
+    cam = frame_mesh(vs, size=size)
+    band = np.array([[x, 0.0, np.sqrt(0.1**2 - x**2)] for x in (-0.07, -0.02)])
+    (left, row), (right, _) = cam.project(band, size)[0]
+    cols = np.arange(int(left), int(right))
+
+    def profile(img):
+        p = img[int(row), cols].astype(float).mean(axis=1)
+        t = np.arange(p.size)
+        return p - np.polyval(np.polyfit(t, p, 3), t)
+
+    g, s = profile(grooved), profile(smooth)
+    assert np.ptp(g) > 8 and g.std() > 4.0 * max(s.std(), 0.5), (np.ptp(g), g.std(), s.std())
+
+
 @pytest.mark.parametrize(
     ("direction", "view", "where"),
     [

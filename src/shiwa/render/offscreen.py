@@ -7,11 +7,13 @@ ambient. Shading uses per-pixel normals interpolated from the vertex normals, so
 wrinkles read even where the mesh is only a little finer than they are.
 
 The lights are placed in the *camera's* frame, so every view is lit alike. The key light comes
-from above the camera, slightly to its left, at a grazing angle to the forehead (about 50
-to 65 degrees from its normal): a 1 mm furrow tilts its walls by roughly +-15 degrees, which then
-changes their brightness by a large fraction, so horizontal forehead lines and vertical
-glabellar lines show plainly. A weak fill from the lower right keeps the shadow side readable
-and a rim light from behind separates the silhouette from the background.
+from above the camera, a little to its left, about 64 degrees above the horizontal: it reaches
+the forehead (whose normal tilts up by 15-30 degrees) 40-55 degrees off its normal, where the
+diffuse term is still bright yet changes quickly with the normal. A 1 mm furrow 10 mm wide tilts its walls by
+about +-15 degrees, enough to change their brightness by a large fraction, so horizontal
+forehead lines show plainly (vertical lines less so: the key's sideways component is smaller).
+A weak fill from the lower right keeps the shadow side readable and a rim light from behind
+separates the silhouette from the background.
 """
 
 from __future__ import annotations
