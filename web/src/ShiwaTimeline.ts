@@ -41,6 +41,9 @@ export class ShiwaTimeline implements Performance {
   private readonly keys: Keyframe[];
   /** once any keyframe turns the head, a keyframe without one means straight ahead */
   private readonly headDefault: boolean;
+  /** per keyframe pair: whether both n_s (n_t) records have the same regions */
+  private readonly sameS: Uint8Array;
+  private readonly sameT: Uint8Array;
   private readonly mixS: Record<string, number> = {};
   private readonly mixT: Record<string, number> = {};
 
@@ -61,6 +64,10 @@ export class ShiwaTimeline implements Performance {
       if (!(b.time > a.time)) throw new TimelineFormatError(`keyframes[${i}].time: expected times increasing, got ${b.time} s after ${a.time} s`);
     }
     this.headDefault = this.keys.some((k) => k.head !== null);
+    const pairs = (f: (a: Keyframe, b: Keyframe) => boolean) =>
+      Uint8Array.from(this.keys.map((k, i) => (i + 1 < this.keys.length && f(k, this.keys[i + 1] as Keyframe) ? 1 : 0)));
+    this.sameS = pairs((a, b) => ShiwaTimeline.sameKeys(a.nS, b.nS));
+    this.sameT = pairs((a, b) => ShiwaTimeline.sameKeys(a.nT, b.nT));
     this.duration = (this.keys[this.keys.length - 1] as Keyframe).time;
     const names = new Set<string>();
     for (const k of this.keys) for (const n of Object.keys(k.controls)) names.add(n);
@@ -95,8 +102,8 @@ export class ShiwaTimeline implements Performance {
       const x = (1 - w) * (a.controls[n] ?? 0) + w * (b.controls[n] ?? 0);
       out.controls[n] = Math.min(1, Math.max(0, x));
     }
-    out.nS = ShiwaTimeline.mix(a.nS, b.nS, w, this.mixS);
-    out.nT = ShiwaTimeline.mix(a.nT, b.nT, w, this.mixT);
+    out.nS = ShiwaTimeline.mix(a.nS, b.nS, w, this.sameS[i] === 1, this.mixS);
+    out.nT = ShiwaTimeline.mix(a.nT, b.nT, w, this.sameT[i] === 1, this.mixT);
     this.headInto(a.head, b.head, w, out);
   }
 
@@ -116,20 +123,24 @@ export class ShiwaTimeline implements Performance {
     out.head = h;
   }
 
-  /** (1 - w) a + w b for numbers or same-keyed records, else a held (as Python's `_mix`). */
-  private static mix(a: HomotopyParam, b: HomotopyParam, w: number, scratch: Record<string, number>): HomotopyParam {
+  /** (1 - w) a + w b for numbers or same-keyed records, else a held (as Python's `_mix`).
+   * `sameKeys` is precomputed per keyframe pair, so sampling allocates nothing. */
+  private static mix(a: HomotopyParam, b: HomotopyParam, w: number, sameKeys: boolean, scratch: Record<string, number>): HomotopyParam {
     if (w <= 0) return a;
     if (w >= 1) return b;
     if (typeof a === "number" && typeof b === "number") return (1 - w) * a + w * b;
-    if (a !== null && b !== null && typeof a === "object" && typeof b === "object") {
-      const ka = Object.keys(a);
-      if (ka.length === Object.keys(b).length && ka.every((k) => k in b)) {
-        for (const k in scratch) if (!(k in a)) delete scratch[k];
-        for (const k of ka) scratch[k] = (1 - w) * (a[k] as number) + w * (b[k] as number);
-        return scratch;
-      }
+    if (sameKeys && a !== null && b !== null && typeof a === "object" && typeof b === "object") {
+      for (const k in scratch) if (!(k in a)) delete scratch[k];
+      for (const k in a) scratch[k] = (1 - w) * (a[k] as number) + w * (b[k] as number);
+      return scratch;
     }
     return a;
+  }
+
+  private static sameKeys(a: HomotopyParam, b: HomotopyParam): boolean {
+    if (a === null || b === null || typeof a !== "object" || typeof b !== "object") return false;
+    const ka = Object.keys(a);
+    return ka.length === Object.keys(b).length && ka.every((k) => k in b);
   }
 
   private static object(x: unknown, where: string): Record<string, unknown> {

@@ -213,8 +213,8 @@ export class Viewer {
         this.performance.sampleInto(this.playTime, pf);
         this.frame.controls = pf.controls;
         this.frame.head = pf.head;
-        this.applyRegionValues(pf.nS, this.frame.nS, "nS");
-        this.applyRegionValues(pf.nT, this.frame.nT, "nT");
+        this.applyRegionValues(pf.nS, this.frame.nS);
+        this.applyRegionValues(pf.nT, this.frame.nT);
       } else {
         this.frame.controls = this.controls;
       }
@@ -230,7 +230,7 @@ export class Viewer {
   }
 
   /** A performance's n_s / n_t onto the per-region arrays (null keeps the panel's values). */
-  private applyRegionValues(v: number | Record<string, number> | null, out: Float64Array, _which: "nS" | "nT"): void {
+  private applyRegionValues(v: number | Record<string, number> | null, out: Float64Array): void {
     if (v === null || this.asset === null) return;
     const regions = this.asset.rig.wrinkles;
     for (let r = 0; r < out.length; r++) {
