@@ -26,10 +26,10 @@ __all__ = ["BuiltinHead", "builtin_head", "QUALITIES"]
 CM = 0.01  # head_shape works in centimetres
 
 QUALITIES: dict[str, dict[str, float]] = {
-    # target vertex spacing (cm) in the wrinkle areas, on the rest of the face, elsewhere
-    "high": {"fine": 0.095, "face": 0.25, "coarse": 0.6, "eye_rings": 40},
-    "medium": {"fine": 0.2, "face": 0.3, "coarse": 0.7, "eye_rings": 24},
-    "low": {"fine": 0.6, "face": 0.8, "coarse": 1.6, "eye_rings": 10},
+    # target vertex spacing (cm) in the wrinkle areas, on the rest of the face, on the ears, elsewhere
+    "high": {"fine": 0.095, "face": 0.25, "ear": 0.36, "coarse": 0.6, "eye_rings": 40},
+    "medium": {"fine": 0.2, "face": 0.3, "ear": 0.45, "coarse": 0.7, "eye_rings": 24},
+    "low": {"fine": 0.6, "face": 0.8, "ear": 1.0, "coarse": 1.6, "eye_rings": 10},
 }
 """Quality levels: target spacing (cm) and eyeball resolution. "high" keeps every grid edge in
 the wrinkle areas at or under 1.5 mm (see docs/head.md for measured figures)."""
@@ -93,8 +93,9 @@ def _target_spacing(p, q):
         | ((np.hypot(ax - 4.6, y - 0.0) < 2.6))  # eye corners (crow's feet)
         | ((ax < 5.0) & (y > -8.6) & (y <= 0.8) & (z > 5.0))  # nose, nasolabial, lids, lips
     )
+    ear = (ax > 5.0) & (np.hypot(y - hs.EAR_CENTER[1], z - hs.EAR_CENTER[2]) < 4.0)
     face = front & (ax < 7.5) & (y > -13.0) & (y < 9.5)
-    return np.where(wrinkle, q["fine"], np.where(face, q["face"], q["coarse"]))
+    return np.where(wrinkle, q["fine"], np.where(face, q["face"], np.where(ear, q["ear"], q["coarse"])))
 
 
 def _place(grid, density, n_min):

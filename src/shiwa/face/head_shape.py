@@ -226,7 +226,7 @@ def _ear(ax, y, z):
     b = -dz * np.sin(tilt) + dy * np.cos(tilt)  # up the ear
     half_w = np.where(b > 0, 1.75, 1.75 - 0.45 * np.clip(-b / 3.0, 0, 1))
     rho = np.sqrt((a / half_w) ** 2 + (b / 3.1) ** 2)
-    outline = _smoothstep((0.97 - rho) / 0.07)
+    outline = _smoothstep((0.96 - rho) / 0.1)
     flare = 0.45 + 1.0 * np.clip((0.6 - a / 1.75) / 1.4, 0, 1) + 0.35 * np.clip(b / 3.1, 0, 1)
     lobe = np.clip((-b / 3.1 - 0.45) / 0.55, 0, 1)
     h = outline * (flare * (1.0 - 0.3 * lobe) + 0.3 * np.exp(-((rho - 0.86) / 0.07) ** 2))
