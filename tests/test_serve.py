@@ -185,6 +185,7 @@ def test_shiwa_serve_end_to_end():
         doc = json.loads(body[20 : 20 + int.from_bytes(body[12:16], "little")])
         ext = doc["extensions"]["SHIWA_rig"]
         assert [m["name"] for m in ext["muscles"]][:2] == ["frontalis_inner_left", "frontalis_inner_right"]
+        assert [a["name"] for a in doc["animations"]] == ["performance"]  # the demo, baked
         assert json.loads(_get(url + "api/info.json")[2])["mesh"] == "builtin"
     finally:
         proc.terminate()

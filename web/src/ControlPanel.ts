@@ -114,6 +114,7 @@ export class ControlPanel {
     const tl = gui.addFolder("Timeline");
     tl.add({ demo: () => this.actions.playDemo() }, "demo").name("play the demo sequence");
     tl.add({ open: () => this.actions.openFile() }, "open").name("open CSV / timeline / .glb…");
+    tl.add({ download: () => window.open("rig.glb", "_blank") }, "download").name("download the served rig (.glb)");
     tl.add(this.player, "source").name("playing").disable().listen();
     this.timeSlider = tl.add(this.player, "time", 0, 1, 0.001).name("time (s)").disable().listen();
     tl.add({ pause: () => this.togglePause() }, "pause").name("pause / resume");

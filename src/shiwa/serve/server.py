@@ -10,7 +10,8 @@ Routes::
 
     /                     the viewer (index.html)
     /assets/...           its scripts and styles
-    /rig.glb              the rig (model/gltf-binary), as ``shiwa.export.gltf.export_gltf`` writes it
+    /rig.glb              the rig (model/gltf-binary), as ``shiwa.export.gltf.export_gltf`` writes it,
+                          with the demo sequence baked in (``shiwa export --timeline``)
     /timeline/demo.json   the demo sequence (``shiwa.anim.timeline.demo_timeline``), shiwa timeline JSON
     /api/info.json        what is served (mesh, vertex count, quality)
 
@@ -191,9 +192,11 @@ def _build_rig(mesh: str | None, landmarks: str | None, quality: str):
     return build_rig(mesh, landmarks, quality=quality)
 
 
-def _rig_glb(mesh: str | None, landmarks: str | None, quality: str, *, animation=None, use_cache: bool = True) -> bytes:
+def _rig_glb(mesh: str | None, landmarks: str | None, quality: str, *, demo: bool = True, use_cache: bool = True) -> bytes:
+    """The rig's .glb; with ``demo`` the demo sequence is baked in as the clip "performance", so
+    the file also plays in any glTF player (the viewer evaluates the rig itself)."""
     key = hashlib.sha256(
-        "|".join([_source_digest(), _file_digest(mesh), _file_digest(landmarks), quality]).encode()
+        "|".join([_source_digest(), _file_digest(mesh), _file_digest(landmarks), quality, str(demo)]).encode()
     ).hexdigest()[:24]
     cached = _cache_dir() / f"rig-{key}.glb"
     if use_cache and cached.is_file():
@@ -201,6 +204,11 @@ def _rig_glb(mesh: str | None, landmarks: str | None, quality: str, *, animation
     from ..export.gltf import export_gltf
 
     rig = _build_rig(mesh, landmarks, quality)
+    animation = None
+    if demo:
+        from ..anim.timeline import demo_timeline
+
+        animation = demo_timeline()
     export_gltf(rig, cached, animation=animation)
     return cached.read_bytes()
 
