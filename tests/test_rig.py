@@ -179,6 +179,23 @@ def test_shape_and_time_parameters(head):
     assert np.abs(late - half).max() > 1e-6
     act = rig.activations({"AU1": 1.0, "AU2": 1.0})
     np.testing.assert_allclose(sharp, rig.runtime.evaluate(act, n_s=3.0), atol=1e-12)
+    act = rig.activations({"AU1": 0.5, "AU2": 0.5})
+    n_t = {w.name: -0.5 for w in rig.wrinkle_regions}
+    np.testing.assert_allclose(late, rig.runtime.evaluate(act, n_t=n_t), atol=1e-12)
+    # normals stay exact off the stored fields (another n_s) and on them (another n_t)
+    for kwargs in ({"n_s": 3.0}, {"n_t": n_t}, {"n_s": {"forehead_left": 0.5}}):
+        x, n = rig.evaluate_with_normals({"AU1": 0.5, "AU2": 0.5, "AU12": 0.3}, **kwargs)
+        np.testing.assert_allclose(n, vertex_normals(x, rig.faces), atol=1e-9)
+
+
+def test_scalar_time_weight_is_eq_8():
+    from shiwa.blend import blend
+    from shiwa.face.stream import _time_weight
+
+    for t in np.linspace(0.0, 1.0, 11):
+        for n in (-1.0, -0.5, 0.0, 2.0):
+            for k in (1, 2, 3):
+                assert _time_weight(float(t), n, k) == pytest.approx(blend(float(t), n, order=k), abs=1e-15)
 
 
 # -- frames of reference ---------------------------------------------------------------------

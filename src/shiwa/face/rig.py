@@ -310,7 +310,8 @@ def assemble_rig(vertices, faces, landmarks, fields, regions, skeleton, drives, 
     supports = [m.indices for m in fields] + [w.indices for w in regions]
     for j in range(1, len(skeleton.names)):
         supports.append(np.flatnonzero(((skeleton.joints == j) & (skeleton.weights > 0)).any(axis=1)))
-    order = streaming_order(len(v), supports)
+    # order by each support grown by one ring of faces: the normals' work covers that ring
+    order = streaming_order(len(v), [_grow(s, f, len(v)) for s in supports])
     inverse = np.empty_like(order)
     inverse[order] = np.arange(len(order))
     faces_r = inverse[f]
@@ -351,6 +352,15 @@ def _refine(v, f, normals, landmarks, spacing, scale):
     if len(rv) < len(v) or not np.allclose(rv[: len(v)], v):
         raise ShiwaError("refinement must keep the mesh's vertices first, in order")
     return rv, np.asarray(rf, dtype=np.int64), parent_map
+
+
+def _grow(indices: np.ndarray, faces: np.ndarray, n: int) -> np.ndarray:
+    """The vertices of the faces touching ``indices``."""
+    moved = np.zeros(n, dtype=bool)
+    moved[indices] = True
+    ring = np.zeros(n, dtype=bool)
+    ring[faces[moved[faces].any(axis=1)]] = True
+    return np.flatnonzero(ring | moved)
 
 
 def _permute_muscle(m: MuscleField, inverse: np.ndarray) -> MuscleField:

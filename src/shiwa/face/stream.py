@@ -152,6 +152,7 @@ class StreamEvaluator:
             self._acc_rest[:, c] = np.bincount(flat, weights=np.repeat(self._fn_rest[:, c], 3), minlength=n)
         self.rest_normals = _unit(self._acc_rest.copy())
         self._plans: dict = {}
+        self._expansion = None
 
     def _all_blocks(self):
         return list(self.muscles.values()) + list(self.wrinkles.values()) + list(self.joints.values())
@@ -181,7 +182,7 @@ class StreamEvaluator:
             a = activations.get(name, 0.0)
             if a:
                 blocks.axpy(float(a), out, self._scratch)
-                touched.append(blocks)
+                touched.append((blocks, float(a), name))
         for w in rt.wrinkles:
             t = w.activation(activations)
             if t <= 0.0:
@@ -194,9 +195,10 @@ class StreamEvaluator:
             ns = _pick(n_s, w.name)
             if ns is None or ns == w.n_s:
                 blocks.axpy(float(weight), out, self._scratch)
+                touched.append((blocks, float(weight), w.name))
             else:
                 out[w.indices] += weight * w.compute_displacement(ns)
-            touched.append(blocks)
+                touched.append((blocks, float(weight), None))  # not the stored field
         local = rt.local_rotations(activations)
         sk = rt.skeleton
         eye = np.eye(3)
@@ -214,7 +216,7 @@ class StreamEvaluator:
                 np.matmul(rel, delta.T, out=move)
                 move *= blocks.data[off:off + hi - lo, None]
                 x += move
-            touched.append(blocks)
+            touched.append((blocks, 1.0, None))  # a rotation: not a linear field
         head_rot = None
         if head is not None and any(head):
             head_rot = head_rotation_matrix(*head)
@@ -233,14 +235,24 @@ class StreamEvaluator:
 
     def normals(self, x: np.ndarray, touched, *, out=None) -> np.ndarray:
         """(V, 3) unit vertex normals of ``x`` (bind pose, before the head's turn): the rest
-        normals, recomputed where the touched fields moved vertices (incremental: only the
-        faces around those vertices are recomputed, their change added to the rest sums)."""
+        normals, updated where the touched fields moved vertices.
+
+        When every touched field is a stored morph (no joint turned, wrinkles at their default
+        ``n_s``), the normal sums are a polynomial of degree two in the activations, since a
+        face normal ``(x_b - x_a) x (x_c - x_a)`` is bilinear in positions: they are then
+        streamed from precomputed per-field terms (``_NormalExpansion``), exactly. Otherwise
+        the faces around the moved vertices are recomputed and their change added to the
+        rest sums."""
         if out is None:
             out = np.empty_like(x)
         np.copyto(out, self.rest_normals)
         if not touched:
             return out
-        plan = self._plan(tuple(touched))
+        if all(key is not None for _, _, key in touched):
+            if self._expansion is None:
+                self._expansion = _NormalExpansion(self)
+            return self._expansion.normals({key: c for _, c, key in touched}, out)
+        plan = self._plan(tuple(b for b, _, _ in touched))
         # gather the plan's vertices once, as coordinate rows (structure of arrays): the face
         # gathers then hit a small, cache-resident array
         xs = x.take(plan.vertices, axis=0).T.copy()
@@ -287,6 +299,113 @@ class _NormalPlan:
         runs = tuple((int(a), int(b), int(o)) for (a, b), o in zip(r, offsets))
         return _NormalPlan(corners, np.ascontiguousarray(fn_rest[ids].T), vertices, inc,
                            np.ascontiguousarray(acc_rest[vertices].T), runs)
+
+
+class _NormalExpansion:
+    """Normal sums as ``acc = acc_rest + sum_i c_i L_i + sum_i c_i^2 Q_ii + sum_{i<j} c_i c_j Q_ij``
+    over the stored morph fields ``D_i`` (coefficient ``c_i``: a muscle's activation or a
+    wrinkle region's time weight), per vertex, with (summed over the faces around a vertex)
+
+    - ``L_i = D_i,ba x r_ca + r_ba x D_i,ca`` (``r`` the rest positions, ``_ba = _b - _a``),
+    - ``Q_ii = D_i,ba x D_i,ca``, ``Q_ij = D_i,ba x D_j,ca + D_j,ba x D_i,ca``.
+
+    Each term is stored as ``Blocks`` over the vertices of the faces its fields move."""
+
+    def __init__(self, ev: "StreamEvaluator") -> None:
+        rt = ev.runtime
+        v, f = rt.rest_vertices, rt.faces
+        n, n_f = len(v), len(f)
+        fields = [(m.name, m.indices, m.displacement) for m in rt.muscles]
+        fields += [(w.name, w.indices, w.displacement()) for w in rt.wrinkles]
+        self.linear, self.square = {}, {}
+        face_sets, dense = {}, {}
+        r_ba, r_ca = v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]
+        for name, idx, d in fields:
+            moved = np.zeros(n, dtype=bool)
+            moved[idx] = True
+            ids = np.flatnonzero(moved[f].any(axis=1))
+            full = np.zeros((n, 3))
+            full[idx] = d
+            sub = f[ids]
+            d_ba, d_ca = full[sub[:, 1]] - full[sub[:, 0]], full[sub[:, 2]] - full[sub[:, 0]]
+            lin = np.cross(d_ba, r_ca[ids]) + np.cross(r_ba[ids], d_ca)
+            self.linear[name] = _scatter_blocks(sub, lin, n)
+            self.square[name] = _scatter_blocks(sub, np.cross(d_ba, d_ca), n)
+            face_sets[name] = ids
+            dense[name] = (d_ba, d_ca, ids)
+        self.pairs = {}
+        names = [name for name, _, _ in fields]
+        in_face = np.zeros(n_f, dtype=np.int64)
+        for i, a in enumerate(names):
+            in_face[:] = -1
+            in_face[face_sets[a]] = np.arange(len(face_sets[a]))
+            for b in names[i + 1:]:
+                common = face_sets[b][in_face[face_sets[b]] >= 0]
+                if common.size == 0:
+                    continue
+                da_ba, da_ca, _ = dense[a]
+                db_ba, db_ca, ids_b = dense[b]
+                pa = in_face[common]
+                pb = np.searchsorted(ids_b, common)
+                q = np.cross(da_ba[pa], db_ca[pb]) + np.cross(db_ba[pb], da_ca[pa])
+                if not np.any(q):
+                    continue
+                self.pairs[(a, b)] = _scatter_blocks(f[common], q, n)
+        self.acc_rest = ev._acc_rest
+        self.acc = np.empty_like(self.acc_rest)
+        self._ranges: dict = {}
+
+    def normals(self, coefs: dict, out: np.ndarray) -> np.ndarray:
+        names = tuple(sorted(coefs))
+        terms = [(self.linear[k], coefs[k]) for k in names] + [(self.square[k], coefs[k] ** 2) for k in names]
+        for i, a in enumerate(names):
+            for b in names[i + 1:]:
+                q = self.pairs.get((a, b)) or self.pairs.get((b, a))
+                if q is not None:
+                    terms.append((q, coefs[a] * coefs[b]))
+        ranges = self._ranges.get(names)
+        if ranges is None:
+            ranges = _merge_ranges([(lo, hi) for blocks, _ in terms
+                                    for lo, hi in zip(blocks.starts.tolist(), blocks.stops.tolist())])
+            if len(self._ranges) > 256:
+                self._ranges.clear()
+            self._ranges[names] = ranges
+        acc = self.acc
+        for lo, hi in ranges:
+            np.copyto(acc[lo:hi], self.acc_rest[lo:hi])
+        scratch = np.empty((max(hi - lo for lo, hi in ranges), 3))
+        for blocks, c in terms:
+            blocks.axpy(c, acc, scratch)
+        for lo, hi in ranges:
+            a = acc[lo:hi]
+            length = np.sqrt(np.einsum("ij,ij->i", a, a))
+            zero = length == 0
+            np.maximum(length, 1e-300, out=length)
+            np.divide(a, length[:, None], out=out[lo:hi])
+            if zero.any():
+                out[lo:hi][zero] = (0.0, 0.0, 1.0)
+        return out
+
+
+def _scatter_blocks(faces: np.ndarray, per_face: np.ndarray, n: int) -> Blocks:
+    """Sum ``per_face (f, 3)`` onto the faces' vertices; the result as ``Blocks``."""
+    vertices, local = np.unique(faces, return_inverse=True)
+    local = local.reshape(-1)
+    acc = np.empty((len(vertices), 3))
+    for c in range(3):
+        acc[:, c] = np.bincount(local, weights=np.repeat(per_face[:, c], 3), minlength=len(vertices))
+    return Blocks.from_sparse(vertices, acc)
+
+
+def _merge_ranges(ranges: list[tuple[int, int]], gap: int = 512) -> list[tuple[int, int]]:
+    """Union of ranges, bridging gaps of at most ``gap`` (cheaper than another slice)."""
+    out: list[list[int]] = []
+    for lo, hi in sorted(ranges):
+        if out and lo <= out[-1][1] + gap:
+            out[-1][1] = max(out[-1][1], hi)
+        else:
+            out.append([lo, hi])
+    return [(lo, hi) for lo, hi in out]
 
 
 def _cross_soa(xs: np.ndarray, corners: np.ndarray) -> np.ndarray:
