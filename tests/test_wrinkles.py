@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from shiwa.errors import LandmarkError, MeshError, ShiwaError
 from shiwa.face.actuators import MUSCLES, mirror_name
@@ -390,3 +392,29 @@ def test_fig9_shows_the_furrows_forming(tmp_path):
     with Image.open(path) as im:
         a = np.asarray(im.convert("RGB"))
     assert a.shape[1] > 300 and a.std() > 10
+
+
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), scale=st.floats(0.7, 1.4))
+def test_any_plausible_face_gives_finite_bounded_fields(seed, scale):
+    """Landmarks moved by up to 3 mm and sizes scaled: fields stay finite, two slots per
+    vertex, offsets bounded by the sizes, and zero at the borders."""
+    V, F, N, lm, _ = fitted()
+    rng = np.random.default_rng(seed)
+    moved = {k: p + rng.uniform(-0.003, 0.003, 3) * [1, 1, 0.3] for k, p in lm.items()}
+    regions = fit_wrinkle_regions(V, F, N, moved, scale=scale)
+    assert len(regions) >= 7
+    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    count = np.zeros(len(V), dtype=int)
+    for r in regions:
+        D = r.displacement()
+        assert np.all(np.isfinite(D))
+        assert np.abs(np.sum(D * r.normal, axis=1)).max() <= 0.0012 * scale * 1.05
+        count[r.indices] += 1
+        inside = np.zeros(len(V), dtype=bool)
+        inside[r.indices] = True
+        border = np.unique(e[inside[e[:, 0]] & ~inside[e[:, 1]], 0])
+        mag = np.zeros(len(V))
+        mag[r.indices] = np.linalg.norm(D, axis=1)
+        assert mag[border].max() <= 0.02 * mag.max(), r.name
+    assert count.max() <= 2

@@ -150,8 +150,10 @@ def _forehead(lm, fr: FaceFrame, p, scale):
         R = float(np.clip(R, 0.5 * fr.iod, 5.0 * fr.iod))
         cx, cz = 0.0, z3 - R
 
+    s_mid = R * np.arctan2(0.0 - cx, z3 - cz)  # s = 0 on the face's midline, not the axis's
+
     def arc(q):
-        return R * np.arctan2(q[..., 0] - cx, q[..., 2] - cz)
+        return R * np.arctan2(q[..., 0] - cx, q[..., 2] - cz) - s_mid
 
     # The contours follow the brows' arch half-way: h(s) = c0 + c1 s^2 + c2 s^4 fitted.
     names = [f"brow_{k}_{side}" for k in ("inner", "mid", "outer") for side in ("left", "right")]
@@ -177,7 +179,7 @@ def _forehead(lm, fr: FaceFrame, p, scale):
     u = np.linspace(0.0, 1.0, 2 * k + 1)
     # Skin pushed up by the brows: low contours slide most, the top one not at all.
     slide = p.shift * scale * smoother(u / 0.2) * np.clip((1.0 - u) / 0.8, 0.0, 1.0)
-    m = max(0.2 * s_inner, 0.0025 * scale)  # half-width of the halves' cross-fade
+    m = max(0.1 * s_inner, 0.0015 * scale)  # half-width of the halves' cross-fade
     s_out = 1.05 * s_outer
     # Lines vary in strength along their length, each with its own wavelength, so that they
     # break up as real forehead lines do instead of running as uniform stripes.
@@ -209,21 +211,24 @@ def _forehead(lm, fr: FaceFrame, p, scale):
                      (0.0, 0.5 * (a_lo + a_hi), float(np.hypot(1.1 * s_out, 0.5 * (a_hi - a_lo) + 0.5 * H))),
                      modulate)
 
-    return [make(+1.0), make(-1.0)], (a_lo, m, H)
+    return [make(+1.0), make(-1.0)], (a_lo, m, H, arc)
 
 
-def _glabella(lm, fr: FaceFrame, p, scale, forehead):
+def _glabella(lm, fr: FaceFrame, p, scale, forehead, edge):
     """Vertical lines between the brows, reaching up into the forehead's lowest lines; there
     they leave the forehead halves' cross-fade band free (a vertex has two region slots)."""
-    a_lo, m, H = forehead
+    a_lo, m, H, arc = forehead
     L = {k: fr.local(lm[k]) for k in lm}
     P = p.period * scale
-    contours = np.array([-1.3, -0.95, -0.6, 0.0, 0.6, 0.95, 1.3]) * P
-    radii = np.array([0.0, 0.5 * p.ridge, -p.depth, p.ridge, -p.depth, 0.5 * p.ridge, 0.0]) * scale
+    contours = np.array([-1.4, -1.05, -0.7, 0.0, 0.7, 1.05, 1.4]) * P
+    radii = np.array([0.0, p.ridge, -p.depth, 0.0, -p.depth, p.ridge, 0.0]) * scale
     slide = -p.shift * scale * np.sin(np.pi * contours / contours[-1])
     y_bot = 0.75 * float(L["glabella"][1])
-    y_top = float(a_lo + 0.3 * H)
-    y_gap, gap_x, ramp = a_lo - 0.006 * scale, 1.2 * m + 0.001 * scale, 0.002 * scale
+    y_top = float(a_lo + 0.2 * H)
+    # The gap keeps the glabella's support (and its ring of zero offset) two edges clear of the
+    # forehead halves' cross-fade band (and theirs), so no vertex needs three regions.
+    ramp = 0.0015 * scale
+    y_gap, gap_x = a_lo - 2.0 * edge - ramp - 0.001 * scale, 1.1 * m + 2.2 * edge + 0.0005 * scale
     if y_top - y_bot < 0.5 * P:
         y_bot = y_top - 1.5 * P
     length = y_top - y_bot
@@ -236,7 +241,7 @@ def _glabella(lm, fr: FaceFrame, p, scale, forehead):
         w = band(q[:, 1], y_bot - margin, y_top + margin, 0.3 * length, 0.35 * length)
         w *= _fade(n, fr.ez)
         w *= q[:, 2] > -0.2 * fr.iod
-        w *= 1.0 - smoother((q[:, 1] - y_gap) / ramp) * (1.0 - smoother((np.abs(q[:, 0]) - gap_x) / ramp))
+        w *= 1.0 - smoother((q[:, 1] - y_gap) / ramp) * (1.0 - smoother((np.abs(arc(q)) - gap_x) / ramp))
         return a, q[:, 1], w
 
     def direction(x, n):
@@ -410,15 +415,28 @@ def _bunny(lm, fr: FaceFrame, p, scale):
     return out
 
 
-def build_charts(vertices, normals, lm, params, scale):
-    """[(Chart, RegionParams)] of every enabled region, in ``REGION_NAMES`` order."""
+def _local_spacing(vertices, fr: FaceFrame) -> float:
+    """About the longest edge length (m) between the brows, from nearest-neighbour distances."""
+    from scipy.spatial import cKDTree
+
+    near = vertices[np.linalg.norm(vertices - fr.origin, axis=1) < 0.25 * fr.iod]
+    if len(near) < 8:
+        return 0.1 * fr.iod
+    d, _ = cKDTree(near).query(near, k=2)
+    return float(1.5 * np.median(d[:, 1]))
+
+
+def build_charts(vertices, normals, lm, params, scale, *, edge: float | None = None):
+    """[(Chart, RegionParams)] of every enabled region, in ``REGION_NAMES`` order. ``edge``:
+    the mesh's edge length between the brows (m), estimated from ``vertices`` when None."""
     fr = FaceFrame.from_landmarks(lm)
     out = []
     fh, fh_geometry = _forehead(lm, fr, params.forehead, scale)
     if params.forehead.enabled:
         out += [(c, params.forehead) for c in fh]
     if params.glabella.enabled:
-        out.append((_glabella(lm, fr, params.glabella, scale, fh_geometry), params.glabella))
+        out.append((_glabella(lm, fr, params.glabella, scale, fh_geometry,
+                             _local_spacing(vertices, fr) if edge is None else float(edge)), params.glabella))
     if params.crows_feet.enabled:
         out += [(c, params.crows_feet) for c in _crows_feet(lm, fr, params.crows_feet, scale, vertices, normals)]
     if params.nasolabial.enabled:

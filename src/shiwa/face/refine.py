@@ -157,7 +157,8 @@ def refine_wrinkle_areas(vertices, faces, landmarks, *, spacing: float = 0.0015,
     from .wrinkles import _check_params, _check_scale
 
     n0 = vertex_normals(v0, f)
-    charts = build_charts(v0, n0, lm, _check_params(params), _check_scale(scale))
+    # the regions as they will be fitted on the refined mesh (its edges: ``spacing``)
+    charts = build_charts(v0, n0, lm, _check_params(params), _check_scale(scale), edge=spacing)
     n_orig = v0.shape[0]
     tri = np.repeat(np.arange(n_orig)[:, None], 3, axis=1)
     bw = np.zeros((n_orig, 3))
