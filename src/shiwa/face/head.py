@@ -240,7 +240,6 @@ def _build(quality: str) -> BuiltinHead:
     lattice = np.concatenate([grid.reshape(-1, 3), eye_up, mouth_up, pole, neck_center])
     pocket_v, pocket_f, pocket_twin = mouth_pocket(lattice[cycle], cycle, k, mcols.size)
     skin_v = np.concatenate([lattice, pocket_v])
-    faces = np.concatenate([grid_faces(idx, idx_up, i_pole, i_neck, np.roll(u, -1) <= 0), pocket_f])
     i_pocket = np.arange(k, k + pocket_v.shape[0])
     k += pocket_v.shape[0]
 
@@ -254,6 +253,7 @@ def _build(quality: str) -> BuiltinHead:
     skin_v[np.abs(skin_v[:, 0]) < 1e-9, 0] = 0.0  # the midline columns (u = 0, pi)
     pos = np.flatnonzero(skin_v[:, 0] > 0)
     skin_v[mirror[pos]] = skin_v[pos] * np.array([-1.0, 1.0, 1.0])  # exact bilateral symmetry
+    faces = np.concatenate([grid_faces(skin_v, idx, idx_up, i_pole, i_neck, np.roll(u, -1) <= 0), pocket_f])
 
     # Eyeballs.
     parts: dict[str, np.ndarray] = {}

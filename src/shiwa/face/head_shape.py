@@ -30,7 +30,7 @@ RHO_CAP = 9.3
 """Arc-length scale (cm per radian) of the cranial sweep, so rows keep their spacing across."""
 Y_VERTEX = 11.2
 """Height of the top of the head (cm)."""
-Y_NECK_BASE = -21.0
+Y_NECK_BASE = -19.5
 """Height of the neck's base, where the skin is closed by a flat disc (cm)."""
 
 EYE_CENTER = np.array([3.1, 0.0, 7.15])
@@ -90,15 +90,16 @@ def _arc(y, y0, v0, y1, p=2.0):
 _W = _pchip([(-14, 5.0), (-11, 5.4), (-8.5, 6.1), (-5, 6.85), (-2, 7.2), (0.5, 7.35), (3.2, 7.6), (3.7, 7.6)])
 _ZF = _pchip([(-14, 8.4), (-12, 8.95), (-10, 9.25), (-7, 9.4), (-4.5, 9.15), (-2, 8.85),
               (0, 9.15), (1.2, 9.45), (2.3, 9.72), (2.8, 9.72)])
-_ZB = _pchip([(-14, 8.8), (-5, 9.3), (-2.5, 9.8), (0.5, 10.05), (1.0, 10.05)])
+_ZB = _pchip([(-14, 8.4), (-5, 9.0), (-2.5, 9.75), (0.5, 10.05), (1.0, 10.05)])
 _NF = _pchip([(-14, 2.1), (-9, 2.2), (-5, 2.4), (-1, 2.55), (3, 2.5), (8, 2.3)])
-_NECK_W = _pchip([(-22, 7.6), (-19.5, 6.5), (-16.5, 5.7), (-10, 5.6)])
-_NECK_ZF = _pchip([(-22, 6.4), (-19, 5.6), (-15, 5.2), (-10, 4.9)])
-_NECK_ZB = _pchip([(-22, 7.8), (-19, 6.9), (-15, 6.4), (-8, 6.4)])
+_NECK_W = _pchip([(-20, 7.3), (-18, 6.3), (-15.5, 5.7), (-10, 5.6)])
+_NECK_ZF = _pchip([(-20, 6.2), (-18, 5.5), (-15, 5.2), (-10, 4.9)])
+_NECK_ZB = _pchip([(-20, 7.6), (-18, 6.8), (-14, 6.5), (-9, 6.9), (-6, 7.6)])
 # Jaw line (where the head gives way to the neck) over |u| in radians: chin, jaw angle, nape.
-_JAW_Y = _pchip([(0.0, -12.55), (0.35, -12.25), (0.7, -11.4), (1.0, -10.3), (1.2, -9.5),
-                 (1.38, -7.4), (1.55, -5.2), (1.75, -4.6), (2.3, -5.0), (np.pi, -5.6)])
-_JAW_W = _pchip([(0.0, 0.7), (0.9, 0.75), (1.2, 0.85), (1.6, 1.4), (2.2, 2.6), (np.pi, 3.0)])
+_JAW_Y = _pchip([(-0.35, -12.25), (0.0, -12.55), (0.35, -12.25), (0.7, -11.4), (1.0, -10.3), (1.2, -9.5),
+                 (1.38, -7.4), (1.55, -5.2), (1.75, -4.6), (2.3, -5.0), (np.pi, -5.6),
+                 (2 * np.pi - 2.3, -5.0)])  # mirrored end points: no crease at u = 0 or pi
+_JAW_W = _pchip([(-0.9, 0.75), (0.0, 0.7), (0.9, 0.75), (1.2, 0.85), (1.6, 1.4), (2.2, 2.6), (np.pi, 3.0), (2 * np.pi - 2.2, 2.6)])
 
 
 # Nose profile below the tip, over 0 (tip) .. 1 (subnasale): the lobule rounds, the columella
@@ -122,7 +123,7 @@ def _section(u, y):
     depth = np.maximum(depth, 1e-6)
     head = (np.power(su / w, n) + np.power(np.abs(cu) / depth, n)) ** (-1.0 / n)
     yn = np.maximum(y, -22.0)
-    nw, nzf, nzb = _NECK_W(np.minimum(yn, -10)), _NECK_ZF(np.minimum(yn, -10)), _NECK_ZB(np.minimum(yn, -8))
+    nw, nzf, nzb = _NECK_W(np.minimum(yn, -10)), _NECK_ZF(np.minimum(yn, -10)), _NECK_ZB(np.minimum(yn, -6))
     ndepth = np.where(front, nzf, nzb)
     neck = ((su / nw) ** 2 + (cu / ndepth) ** 2) ** -0.5
     au = np.abs(np.arctan2(np.sin(u), np.cos(u)))
@@ -164,7 +165,7 @@ def base_radius(u, s):
 def _features(p):
     """Radial offsets (cm) of the face's features at base points ``p (..., 3)``."""
     x, y, z = p[..., 0], p[..., 1], p[..., 2]
-    ax = np.abs(x)
+    ax = np.sqrt(x * x + 0.05**2)  # a smooth |x|: no crease along the midline
     front = _smoothstep((z - 3.0) / 2.0)
     f = np.zeros(x.shape)
     # Brow ridge and the supraorbital overhang; glabella between the brows.

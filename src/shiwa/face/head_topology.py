@@ -8,15 +8,17 @@ from scipy.sparse import csr_matrix
 from scipy.spatial import cKDTree
 
 
-def grid_faces(idx: np.ndarray, idx_up: np.ndarray, pole: int, bottom: int, mirror_half: np.ndarray) -> np.ndarray:
+def grid_faces(vertices: np.ndarray, idx: np.ndarray, idx_up: np.ndarray, pole: int, bottom: int,
+               mirror_half: np.ndarray) -> np.ndarray:
     """Triangles ``(F, 3)`` of a ring grid (rows bottom to top, columns by increasing azimuth),
     counter-clockwise seen from outside, with a fan to ``pole`` above the top row and a fan to
     ``bottom`` below the first row.
 
     ``idx (R, C)`` are the vertex indices used by the quads below each row; ``idx_up (R, C)``
     those used by the quads above it. They differ along a cut, whose two lips then move apart.
-    ``mirror_half (C,)`` is True for the quads between column j and j + 1 on the -x half, so
-    that the triangulation is the mirror image of the +x half's.
+    Each quad is split along its shorter diagonal (``vertices (V, 3)``), a rule that mirrors
+    onto itself; on a tie, ``mirror_half (C,)`` (True for the quads between column j and j + 1 on
+    the -x half) picks the diagonal, so the triangulation stays the mirror image of the +x half's.
     """
     n_r, n_c = idx.shape
     j = np.arange(n_c)
@@ -25,9 +27,9 @@ def grid_faces(idx: np.ndarray, idx_up: np.ndarray, pole: int, bottom: int, mirr
     b = idx_up[:-1][:, jn]
     c = idx[1:][:, jn]
     d = idx[1:][:, j]
-    # Split each quad along the diagonal that mirrors onto itself: a-c where the columns are on
-    # the +x half, b-d on the -x half (``mirror_half`` marks the quads' columns there).
-    flip = np.broadcast_to(mirror_half, a.shape)
+    ac = np.linalg.norm(vertices[a] - vertices[c], axis=-1)
+    bd = np.linalg.norm(vertices[b] - vertices[d], axis=-1)
+    flip = (bd < ac) | ((bd == ac) & np.broadcast_to(mirror_half, a.shape))
     t1 = np.where(flip[..., None], np.stack([a, b, d], -1), np.stack([a, b, c], -1))
     t2 = np.where(flip[..., None], np.stack([b, c, d], -1), np.stack([a, c, d], -1))
     quads = np.concatenate([t1.reshape(-1, 3), t2.reshape(-1, 3)])
