@@ -68,8 +68,10 @@ def fig9_frames(rig, times, *, size=(400, 260)):
     rest_n = vertex_normals(rest, rig.faces)
     cam = forehead_camera(rig.landmarks)
     light = _grazing_light()
+    from tqdm import tqdm
+
     images, profiles = [], []
-    for t in times:
+    for t in tqdm(times, desc="fig9", leave=False, disable=None):
         v, n = rig.evaluate_with_normals({m: t for m in FRONTALIS})
         images.append(render(v, rig.faces, n, camera=cam, light=light, size=size))
         profiles.append(midline_profile(rest, v, rest_n, rig.landmarks))
