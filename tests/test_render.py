@@ -232,6 +232,45 @@ def test_zero_normals_do_not_give_nan_pixels(egl):
     np.testing.assert_array_equal(img, ref)
 
 
+@pytest.mark.parametrize("backend", ["egl", "matplotlib"])
+def test_per_vertex_colors(egl, backend):
+    v, f = uv_sphere(40, 40)
+    colors = np.zeros_like(v)
+    colors[:, 0] = 0.7
+    colors[v[:, 0] > 0, 2] = 0.7  # the subject's left half magenta: the image's right half
+    img = render(v, f, size=(96, 96), background=BG, colors=colors, backend=backend).astype(int)
+    m = mask(img.astype(np.uint8))
+    left, right = m.copy(), m.copy()
+    left[:, 48:] = False
+    right[:, :48] = False
+    assert img[..., 1][m].mean() < 0.35 * img[..., 0][m].mean()  # no green but the white sheen
+    assert img[..., 2][right].mean() > 0.7 * img[..., 0][right].mean()
+    assert img[..., 2][left].mean() < 0.2 * img[..., 0][left].mean()
+
+
+def test_rig_albedo_colours_eyes_and_lips():
+    from shiwa.render.cli import IRIS_ALBEDO, LIP_ALBEDO, PUPIL_ALBEDO, SCLERA_ALBEDO, rig_albedo
+
+    rig = FakeRig()
+    assert rig_albedo(rig) is None  # names no parts: plain skin
+    ball, fb = uv_sphere(30, 30, r=0.012, centre=(0.03, 0.0, 0.07))
+    rig.rest_vertices = np.concatenate([rig.rest_vertices, ball])
+    n0 = len(rig.rest_vertices) - len(ball)
+    rig.parts = {"eyeball_left": np.arange(n0, n0 + len(ball)), "lips_upper": np.array([0, 1, 2])}
+    rig.landmarks = {"eye_center_left": np.array([0.03, 0.0, 0.07])}
+    a = rig_albedo(rig)
+    assert a.shape == (len(rig.rest_vertices), 3)
+    np.testing.assert_allclose(a[:3], [LIP_ALBEDO] * 3)
+    rel = ball - (0.03, 0.0, 0.07)
+    off = np.hypot(rel[:, 0], rel[:, 1])
+    eye = a[n0:]
+    np.testing.assert_allclose(eye[(rel[:, 2] > 0) & (off < 0.0015)], np.broadcast_to(PUPIL_ALBEDO, eye[(rel[:, 2] > 0) & (off < 0.0015)].shape))
+    ring = (rel[:, 2] > 0) & (off > 0.003) & (off < 0.005)
+    assert ring.any()
+    np.testing.assert_allclose(eye[ring], np.broadcast_to(IRIS_ALBEDO, eye[ring].shape))
+    np.testing.assert_allclose(eye[rel[:, 2] < 0], np.broadcast_to(SCLERA_ALBEDO, eye[rel[:, 2] < 0].shape))
+
+
 @pytest.mark.parametrize(
     ("kwargs", "error", "match"),
     [
@@ -249,6 +288,8 @@ def test_zero_normals_do_not_give_nan_pixels(egl):
         ({"backend": "vulkan"}, ShiwaError, "backend"),
         ({"samples": 0}, ShiwaError, "samples"),
         ({"camera": "front"}, ShiwaError, "Camera"),
+        ({"colors": np.zeros((4, 3))}, MeshError, "colors of shape"),
+        ({"colors": np.full((5, 3), 1.5)}, MeshError, r"colors as finite values in \[0, 1\]"),
     ],
 )
 def test_bad_input_is_refused(kwargs, error, match):

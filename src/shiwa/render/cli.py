@@ -18,7 +18,7 @@ from ..errors import ShiwaError, TimelineError
 from .camera import Camera, frame_face
 from .offscreen import check_size
 
-__all__ = ["cli_render", "cli_animate", "parse_controls", "parse_size", "load_rig", "load_performance", "render_frames", "rig_camera"]
+__all__ = ["cli_render", "cli_animate", "parse_controls", "parse_size", "load_rig", "load_performance", "render_frames", "rig_camera", "rig_albedo"]
 
 EMOTIONS = ("happiness", "sadness", "surprise", "anger", "fear", "disgust")
 
@@ -78,6 +78,49 @@ def load_rig(mesh=None, landmarks=None):
     return build_rig(mesh, landmarks)
 
 
+#: Linear albedos of the parts a rig may name (skin is the material's own).
+LIP_ALBEDO = (0.50, 0.22, 0.19)
+MOUTH_ALBEDO = (0.22, 0.07, 0.07)
+SCLERA_ALBEDO = (0.78, 0.74, 0.70)
+IRIS_ALBEDO = (0.16, 0.09, 0.05)
+PUPIL_ALBEDO = (0.01, 0.01, 0.01)
+IRIS_RADIUS = 0.0058  # metres, a typical adult iris (about 11.7 mm across)
+PUPIL_RADIUS = 0.0020
+
+
+def rig_albedo(rig) -> np.ndarray | None:
+    """Per-vertex albedo ``(V, 3)`` (linear RGB) for a rig that names its parts: lips and the
+    inside of the mouth tinted, eyeballs with sclera, iris and pupil (placed about each
+    eyeball's forward (+Z) axis in the rest pose, so they turn with the eyes). None when the
+    rig names none of these parts."""
+    from .offscreen import SKIN
+
+    parts = getattr(rig, "parts", None) or {}
+    rest = np.asarray(rig.rest_vertices)
+    if not any(k.startswith(("eyeball_", "lips_")) or k == "mouth_inner" for k in parts):
+        return None
+    albedo = np.tile(np.asarray(SKIN.albedo, dtype=np.float64), (rest.shape[0], 1))
+    for name in ("lips_upper", "lips_lower"):
+        if name in parts:
+            albedo[np.asarray(parts[name])] = LIP_ALBEDO
+    if "mouth_inner" in parts:
+        albedo[np.asarray(parts["mouth_inner"])] = MOUTH_ALBEDO
+    for side in ("left", "right"):
+        idx = parts.get(f"eyeball_{side}")
+        if idx is None or len(idx) == 0:
+            continue
+        idx = np.asarray(idx)
+        p = rest[idx]
+        centre = np.asarray(getattr(rig, "landmarks", {}).get(f"eye_center_{side}", p.mean(axis=0)), dtype=np.float64)
+        rel = p - centre
+        # distance from the forward axis, on the front half of the ball only
+        off_axis = np.hypot(rel[:, 0], rel[:, 1])
+        front = rel[:, 2] > 0
+        colour = np.where(front & (off_axis < IRIS_RADIUS), 1, 0) + np.where(front & (off_axis < PUPIL_RADIUS), 1, 0)
+        albedo[idx] = np.choose(colour[:, None], [np.asarray(SCLERA_ALBEDO), np.asarray(IRIS_ALBEDO), np.asarray(PUPIL_ALBEDO)])
+    return albedo
+
+
 def rig_camera(rig, *, view: str = "front", size=(768, 768)) -> Camera:
     """The camera for pictures of ``rig``: its rest head framed from ``view`` (``frame_face``)."""
     return frame_face(rig.rest_vertices, getattr(rig, "landmarks", {}) or {}, view=view, size=size)
@@ -87,10 +130,13 @@ def render_frames(rig, frames: Iterable, *, view: str = "front", size=(768, 768)
     """Render each ``Frame`` of ``frames`` on ``rig``, one image at a time (a generator: hand it
     to ``write_video`` and no more than one frame is held). The camera is fixed for the whole
     sequence, framed on the rig's rest head (``rig_camera``), so the picture does not breathe with the face.
-    ``options`` go to ``offscreen.render`` (background, light, material, backend)."""
+    ``options`` go to ``offscreen.render`` (background, light, material, backend; ``colors``
+    defaults to ``rig_albedo(rig)``: eyes and lips coloured)."""
     from .offscreen import render
 
     cam = camera if camera is not None else rig_camera(rig, view=view, size=size)
+    if "colors" not in options:
+        options["colors"] = rig_albedo(rig)
     for frame in frames:
         vertices, normals = rig.evaluate_with_normals(dict(frame.controls), n_s=frame.n_s, n_t=frame.n_t, head=frame.head)
         yield render(vertices, rig.faces, normals, size=size, camera=cam, **options)
@@ -165,7 +211,7 @@ def cli_render(args) -> int:
         controls = {}
     rig = load_rig(getattr(args, "mesh", None), getattr(args, "landmarks", None))
     vertices, normals = rig.evaluate_with_normals(controls)
-    image = render(vertices, rig.faces, normals, size=size, camera=rig_camera(rig, view=args.view, size=size))
+    image = render(vertices, rig.faces, normals, size=size, camera=rig_camera(rig, view=args.view, size=size), colors=rig_albedo(rig))
     save_png(image, out)
     print(out)
     return 0

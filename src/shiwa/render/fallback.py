@@ -17,9 +17,10 @@ from .camera import Camera
 __all__ = ["draw", "shade"]
 
 
-def shade(normals: np.ndarray, positions: np.ndarray, cam: Camera, lighting, mat) -> np.ndarray:
+def shade(normals: np.ndarray, positions: np.ndarray, albedo: np.ndarray, cam: Camera, lighting, mat) -> np.ndarray:
     """Display (sRGB) colours ``(n, 3)`` in [0, 1] for surface points with unit ``normals``
-    ``(n, 3)`` at ``positions`` ``(n, 3)``: the same skin model as the GL fragment shader."""
+    ``(n, 3)`` at ``positions`` ``(n, 3)`` with linear ``albedo`` ``(n, 3)`` or ``(3,)``: the
+    same skin model as the GL fragment shader."""
     from .offscreen import world_lights
 
     n = normals
@@ -40,13 +41,14 @@ def shade(normals: np.ndarray, positions: np.ndarray, cam: Camera, lighting, mat
         hv /= np.maximum(np.linalg.norm(hv, axis=1, keepdims=True), 1e-12)
         spec = np.maximum(np.einsum("ij,ij->i", n, hv), 0.0) ** mat.shininess * np.maximum(ndl, 0.0)
         sheen += color * spec[:, None]
-    c = np.asarray(mat.albedo) * irradiance + mat.specular * sheen
+    c = albedo * irradiance + mat.specular * sheen
     c = c / (1.0 + 0.12 * c)
     return np.clip(c, 0.0, 1.0) ** (1.0 / 2.2)
 
 
-def draw(v: np.ndarray, f: np.ndarray, cam: Camera, lighting, mat, bg, size: tuple[int, int]) -> np.ndarray:
-    """Render validated ``v (V, 3)``, ``f (F, 3)`` to an ``(H, W, 3) uint8`` image."""
+def draw(v: np.ndarray, f: np.ndarray, albedo: np.ndarray, cam: Camera, lighting, mat, bg, size: tuple[int, int]) -> np.ndarray:
+    """Render validated ``v (V, 3)``, ``f (F, 3)`` with linear ``albedo`` (``(V, 3)`` per
+    vertex or ``(3,)``) to an ``(H, W, 3) uint8`` image."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.collections import PolyCollection
     from matplotlib.figure import Figure
@@ -58,7 +60,8 @@ def draw(v: np.ndarray, f: np.ndarray, cam: Camera, lighting, mat, bg, size: tup
     f = f[visible]
     normals = face_normals(v, f)
     centres = v[f].mean(axis=1)
-    colors = shade(normals, centres, cam, lighting, mat)
+    face_albedo = albedo[f].mean(axis=1) if albedo.ndim == 2 else albedo
+    colors = shade(normals, centres, face_albedo, cam, lighting, mat)
     order = np.argsort(-tri_depth[visible].mean(axis=1), kind="stable")  # far first
     polys = xy[f[order]]
     dpi = 100.0

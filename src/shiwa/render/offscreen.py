@@ -30,7 +30,7 @@ from ..errors import MeshError, ShiwaError
 from ..mesh import check_faces, check_vertices, vertex_normals
 from .camera import VIEWS, Camera, frame_mesh
 
-__all__ = ["Light", "Lighting", "Material", "DEFAULT_LIGHTING", "SKIN", "render", "save_png", "check_image"]
+__all__ = ["Light", "Lighting", "Material", "DEFAULT_LIGHTING", "SKIN", "render", "save_png", "check_image", "check_colors"]
 
 #: Environment variable that forces a backend: "egl" or "matplotlib".
 BACKEND_ENV = "SHIWA_RENDER_BACKEND"
@@ -106,6 +106,16 @@ def _check_color(color, name: str) -> np.ndarray:
     return c
 
 
+def check_colors(colors, n_vertices: int) -> np.ndarray:
+    """``(V, 3)`` per-vertex albedo in [0, 1], or a ``MeshError`` saying what came."""
+    c = np.asarray(colors, dtype=np.float64)
+    if c.shape != (n_vertices, 3):
+        raise MeshError(f"expected colors of shape {(n_vertices, 3)} (one RGB per vertex), got {c.shape}")
+    if not np.isfinite(c).all() or c.min() < 0.0 or c.max() > 1.0:
+        raise MeshError("expected colors as finite values in [0, 1]")
+    return c
+
+
 def prepare(vertices, faces, normals=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Validate a mesh for rendering; compute unit vertex normals when not given."""
     v = check_vertices(vertices)
@@ -147,6 +157,7 @@ def render(
     camera: Camera | None = None,
     light: Lighting | None = None,
     material: Material | None = None,
+    colors=None,
     samples: int = 4,
     backend: str | None = None,
 ) -> np.ndarray:
@@ -157,6 +168,8 @@ def render(
     view : "front", "three-quarter" or "side" (see ``camera.py``), used when ``camera`` is None
     to frame the mesh's bounding box. size : (width, height) pixels. background : RGB in [0, 1].
     light : a ``Lighting`` (default ``DEFAULT_LIGHTING``); material : a ``Material`` (``SKIN``).
+    colors : optional (V, 3) per-vertex albedo, linear RGB in [0, 1], in place of the
+    material's (e.g. eyes and lips: ``render.cli.rig_albedo``).
     samples : MSAA samples per pixel (clipped to what the context offers).
     backend : "egl" or "matplotlib"; default from the environment variable
     ``SHIWA_RENDER_BACKEND``, else EGL with a warned fallback to matplotlib.
@@ -178,6 +191,7 @@ def render(
     mat = SKIN if material is None else material
     if not isinstance(lighting, Lighting) or not isinstance(mat, Material):
         raise ShiwaError("expected light as a Lighting and material as a Material")
+    albedo = check_colors(colors, v.shape[0]) if colors is not None else np.asarray(mat.albedo, dtype=np.float64)
 
     chosen = backend if backend is not None else os.environ.get(BACKEND_ENV, "").strip().lower() or None
     if chosen not in (None, "egl", "matplotlib"):
@@ -194,10 +208,10 @@ def render(
                 stacklevel=2,
             )
         else:
-            return renderer.draw(v, f, n, cam, lighting, mat, bg, (w, h), int(samples))
+            return renderer.draw(v, f, n, albedo, cam, lighting, mat, bg, (w, h), int(samples))
     from .fallback import draw as draw_fallback
 
-    return draw_fallback(v, f, cam, lighting, mat, bg, (w, h))
+    return draw_fallback(v, f, albedo, cam, lighting, mat, bg, (w, h))
 
 
 class GLUnavailable(RuntimeError):
@@ -209,11 +223,14 @@ _VERTEX_SHADER = """
 uniform mat4 mvp;
 in vec3 in_position;
 in vec3 in_normal;
+in vec3 in_albedo;
 out vec3 v_pos;
 out vec3 v_normal;
+out vec3 v_albedo;
 void main() {
     v_pos = in_position;
     v_normal = in_normal;
+    v_albedo = in_albedo;
     gl_Position = mvp * vec4(in_position, 1.0);
 }
 """
@@ -222,13 +239,13 @@ _FRAGMENT_SHADER = """
 #version 330
 in vec3 v_pos;
 in vec3 v_normal;
+in vec3 v_albedo;
 uniform vec3 eye;
 uniform vec3 light_dir[3];
 uniform vec3 light_color[3];
 uniform vec3 sky;
 uniform vec3 ground;
 uniform vec3 world_up;
-uniform vec3 albedo;
 uniform vec3 wrap;
 uniform float specular;
 uniform float shininess;
@@ -248,7 +265,7 @@ void main() {
             sheen += light_color[i] * pow(max(dot(n, hv), 0.0), shininess) * ndl;
         }
     }
-    vec3 c = albedo * irradiance + specular * sheen;
+    vec3 c = v_albedo * irradiance + specular * sheen;
     c = c / (1.0 + 0.12 * c);  // soft shoulder instead of hard clipping
     f_color = vec4(pow(clamp(c, 0.0, 1.0), vec3(1.0 / 2.2)), 1.0);
 }
@@ -269,7 +286,7 @@ class _GLRenderer:
             raise GLUnavailable(f"could not create an EGL context: {exc}") from exc
         self.prog = self.ctx.program(vertex_shader=_VERTEX_SHADER, fragment_shader=_FRAGMENT_SHADER)
         self.framebuffers: dict[tuple[int, int, int], tuple] = {}
-        self.positions = self.normals = self.indices = self.vao = None
+        self.positions = self.normals = self.albedo = self.indices = self.vao = None
         self.faces_cached: np.ndarray | None = None
 
     def _framebuffer(self, size: tuple[int, int], samples: int):
@@ -289,20 +306,23 @@ class _GLRenderer:
             self.framebuffers[key] = (msaa, resolve)
         return self.framebuffers[key]
 
-    def _upload(self, v: np.ndarray, f: np.ndarray, n: np.ndarray) -> None:
+    def _upload(self, v: np.ndarray, f: np.ndarray, n: np.ndarray, albedo: np.ndarray) -> None:
         ctx = self.ctx
         pos = np.ascontiguousarray(v, dtype="f4")
         nrm = np.ascontiguousarray(n, dtype="f4")
+        alb = np.ascontiguousarray(np.broadcast_to(albedo, v.shape), dtype="f4")
         rebuild = False
         if self.positions is None or self.positions.size != pos.nbytes:
-            for buf in (self.positions, self.normals):
+            for buf in (self.positions, self.normals, self.albedo):
                 if buf is not None:
                     buf.release()
             self.positions = ctx.buffer(reserve=pos.nbytes)
             self.normals = ctx.buffer(reserve=nrm.nbytes)
+            self.albedo = ctx.buffer(reserve=alb.nbytes)
             rebuild = True
         self.positions.write(pos)
         self.normals.write(nrm)
+        self.albedo.write(alb)
         if self.faces_cached is None or self.faces_cached.shape != f.shape or not np.array_equal(self.faces_cached, f):
             if self.indices is not None:
                 self.indices.release()
@@ -314,17 +334,17 @@ class _GLRenderer:
                 self.vao.release()
             self.vao = ctx.vertex_array(
                 self.prog,
-                [(self.positions, "3f", "in_position"), (self.normals, "3f", "in_normal")],
+                [(self.positions, "3f", "in_position"), (self.normals, "3f", "in_normal"), (self.albedo, "3f", "in_albedo")],
                 index_buffer=self.indices,
                 index_element_size=4,
             )
 
-    def draw(self, v, f, n, cam: Camera, lighting: Lighting, mat: Material, bg, size, samples) -> np.ndarray:
+    def draw(self, v, f, n, albedo, cam: Camera, lighting: Lighting, mat: Material, bg, size, samples) -> np.ndarray:
         import moderngl
 
         samples = max(1, min(samples, int(self.ctx.max_samples)))
         msaa, resolve = self._framebuffer(size, samples)
-        self._upload(v, f, n)
+        self._upload(v, f, n, albedo)
         w, h = size
         mvp = cam.projection_matrix(w / h) @ cam.view_matrix()
         prog = self.prog
@@ -336,7 +356,6 @@ class _GLRenderer:
         prog["sky"].value = tuple(lighting.sky)
         prog["ground"].value = tuple(lighting.ground)
         prog["world_up"].value = tuple(cam.basis[1])
-        prog["albedo"].value = tuple(mat.albedo)
         prog["wrap"].value = tuple(mat.wrap)
         prog["specular"].value = float(mat.specular)
         prog["shininess"].value = float(mat.shininess)
