@@ -124,6 +124,14 @@ describe.skipIf(reason !== null)("the viewer in chromium (SwiftShader)", () => {
     });
     const box = { x: forehead.x - 60, y: forehead.y - 40, w: 120, h: 80 };
     expect(boxStats(difference(a, b), a.width, box, 4).changed).toBeGreaterThan(20);
+    // n_t is live too: halfway through the brow raise, a different timing weight
+    const half = Object.fromEntries(Object.keys(FRONTALIS).map((k) => [k, 0.5]));
+    const early = await show(half);
+    await page.evaluate(() => (window as unknown as { shiwa: Hook }).shiwa.setShape({ nT: 6 }));
+    await settle(page);
+    const late = await snapshot(page);
+    await page.evaluate(() => (window as unknown as { shiwa: Hook }).shiwa.setShape({ nT: 0 }));
+    expect(boxStats(difference(early, late), a.width, box, 4).changed).toBeGreaterThan(20);
     expect(boxStats(difference(a, off), a.width, box, 4).changed).toBeGreaterThan(20);
     const influences = await hook(page).call((s) => s.info());
     // the shader path leaves the baked wrinkle morph targets at 0 (never applied twice)
@@ -154,6 +162,26 @@ describe.skipIf(reason !== null)("the viewer in chromium (SwiftShader)", () => {
     expect(same.changed, `shader vs morph ${JSON.stringify(same)}`).toBeLessThan(Math.max(20, other.changed / 50));
     expect(same.mean).toBeLessThan(0.2);
     await show({});
+  });
+
+  it("the panel offers the presets, region groups and wrinkle settings, and its sliders drive the rig", async () => {
+    const { page: p2, errors: e2 } = await h.open("overlay=0");
+    try {
+      const text = await p2.locator("#panel").innerText();
+      for (const word of ["happiness", "sadness", "surprise", "fear", "anger", "disgust", "Forehead and brows", "Eyes", "Mouth and jaw", "Wrinkles", "Timeline"]) {
+        expect(text, word).toContain(word);
+      }
+      const input = p2.getByRole("textbox", { name: "happiness", exact: true });
+      await input.fill("1");
+      await input.press("Enter");
+      await settle(p2);
+      const info = await p2.evaluate(() => (window as unknown as { shiwa: Hook }).shiwa.info());
+      const smile = info.targets.indexOf("zygomaticus_major_left");
+      expect(info.influences[smile]).toBeGreaterThan(0.3);
+      expect(e2).toEqual([]);
+    } finally {
+      await p2.close();
+    }
   });
 
   it("each emotion preset renders and changes the face", async () => {
