@@ -8,7 +8,8 @@ Rotations are not linear morphs, so these actuators drive joints (glTF skinning)
   change smoothly across the cheeks toward the hinge and fade under the jaw into the neck.
 - ``eyelid_*`` close the upper lid by rotating it about the eye centre (+X axis), so the lid
   stays on a sphere around the eyeball. The lid margin rotates fully; the weight fades toward
-  the lid crease and the eye corners. On meshes without eyeball / lid parts (eyes covered
+  the lid crease and the eye corners. With ``lid_margin_upper_*`` / ``lid_margin_lower_*``
+  parts the angle brings the upper margin onto the lower one in the middle of the eye. On meshes without eyeball / lid parts (eyes covered
   by skin, e.g. the canonical face), the lid region is taken from the eye landmarks and the
   closure angle is smaller; the eye's skin then sweeps down over itself: a rough closure.
 - ``eye_look_*`` rotate the eyeball parts about the eye centres (no effect without them).
@@ -103,7 +104,22 @@ def _jaw_weights(v: np.ndarray, lm, piv, d: float) -> np.ndarray:
     return w
 
 
-def _lid_weights(v: np.ndarray, lm, centre: np.ndarray, side: str, part: np.ndarray | None) -> tuple[np.ndarray, float]:
+def _closure_angle(v: np.ndarray, centre: np.ndarray, mid_x: float, half: float, upper, lower) -> float | None:
+    """The rotation (rad) bringing the upper lid margin onto the lower one, measured on the
+    middle of the eye (elevations about the eye centre); None without margin parts."""
+    if upper is None or lower is None or not len(upper) or not len(lower):
+        return None
+    out = []
+    for idx in (upper, lower):
+        rel = v[np.asarray(idx, dtype=np.int64)] - centre
+        middle = np.abs(rel[:, 0] - (mid_x - centre[0])) < 0.3 * half
+        rel = rel[middle] if middle.any() else rel
+        out.append(float(np.median(np.arctan2(rel[:, 1], rel[:, 2]))))
+    return float(np.clip(out[0] - out[1], 0.2, 1.4))
+
+
+def _lid_weights(v: np.ndarray, lm, centre: np.ndarray, side: str, part: np.ndarray | None,
+                 margins=(None, None)) -> tuple[np.ndarray, float]:
     ei, eo = lm[f"eye_inner_{side}"], lm[f"eye_outer_{side}"]
     half = 0.5 * abs(eo[0] - ei[0])
     mid_x = 0.5 * (eo[0] + ei[0])
@@ -120,8 +136,10 @@ def _lid_weights(v: np.ndarray, lm, centre: np.ndarray, side: str, part: np.ndar
         span = max(hi - lo, 1e-6)
         vertical = 1.0 - _smoothstep((elevation - lo - 0.5 * span) / (0.5 * span))
         w = mask * horizontal * vertical
-        # close until the margin is about 20 degrees below the eye's axis
-        angle = float(np.clip(lo + np.radians(20.0), 0.3, 1.3))
+        angle = _closure_angle(v, centre, mid_x, half, *margins)
+        if angle is None:
+            # close until the margin is about 20 degrees below the eye's axis
+            angle = float(np.clip(lo + np.radians(20.0), 0.3, 1.3))
         return w, angle
     corner_y = 0.5 * (ei[1] + eo[1])
     h = max(float(lm[f"brow_mid_{side}"][1] - corner_y), 1e-6)
@@ -165,7 +183,8 @@ def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
     other[:, JOINTS.index("jaw")] = jaw
     drives = [JointDrive("jaw", "jaw", np.array([1.0, 0.0, 0.0]), JAW_OPEN)]
     for s, sign in (("left", 1.0), ("right", -1.0)):
-        lid, angle = _lid_weights(v, landmarks, piv[f"eye_{s}"], s, parts.get(f"lid_upper_{s}"))
+        lid, angle = _lid_weights(v, landmarks, piv[f"eye_{s}"], s, parts.get(f"lid_upper_{s}"),
+                                  (parts.get(f"lid_margin_upper_{s}"), parts.get(f"lid_margin_lower_{s}")))
         col = JOINTS.index(f"lid_upper_{s}")
         other[:, col] = np.where(other.sum(axis=1) > 0, 0.0, lid)
         drives.append(JointDrive(f"eyelid_{s}", f"lid_upper_{s}", np.array([1.0, 0.0, 0.0]), angle))
