@@ -380,14 +380,14 @@ def _nasolabial(lm, fr: FaceFrame, p, scale):
 def _bunny(lm, fr: FaceFrame, p, scale):
     L = {k: fr.local(lm[k]) for k in lm}
     out = []
-    alpha = np.radians(30.0)
+    alpha = np.radians(45.0)
     h = 0.5 * p.period * scale
     contours = np.arange(-3, 4) * h
     radii = _stack(7, p.depth * scale, p.ridge * scale)
     slide = p.shift * scale * np.sqrt(np.sin(np.pi * np.linspace(0, 1, 7)))
     for sigma, side in ((1.0, "left"), (-1.0, "right")):
         ei = L[f"eye_inner_{side}"]
-        centre = np.array([sigma * 0.35 * abs(ei[0]), ei[1] + 0.25 * (L["nose_tip"][1] - ei[1])])
+        centre = np.array([sigma * 0.42 * abs(ei[0]), ei[1] + 0.28 * (L["nose_tip"][1] - ei[1])])
         along = np.array([sigma * np.cos(alpha), -np.sin(alpha)])
         across = np.array([sigma * np.sin(alpha), np.cos(alpha)])
         z_min = float(ei[2]) - 0.06 * fr.iod
