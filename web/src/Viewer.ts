@@ -124,6 +124,11 @@ export class Viewer {
       });
     }
     const material = Viewer.skinMaterial();
+    // per-vertex albedo (COLOR_0: eyes, lips) when the file carries it, over a white base
+    if (asset.mesh.geometry.getAttribute("color") !== undefined) {
+      material.vertexColors = true;
+      material.color.setRGB(1, 1, 1);
+    }
     asset.mesh.material = material;
     asset.mesh.frustumCulled = false;
     this.asset = asset;
