@@ -197,7 +197,8 @@ def _features(p):
     along = np.sqrt(np.clip(1.0 - (ax / MOUTH_CORNER_X) ** 2, 0.0, 1.0))
     v_up = (y - MOUTH_LINE_Y) / (0.12 + 0.85 * along)  # 0 on the mouth line, 1 at the border
     v_lo = (MOUTH_LINE_Y - y) / (0.15 + 0.95 * along)
-    f += 0.26 * np.exp(-((v_up - 0.6) / 0.42) ** 2) * (v_up > 0) * lip_x * np.sqrt(along)  # upper vermilion
+    f += 0.34 * np.exp(-((v_up - 0.58) / 0.42) ** 2) * (v_up > 0) * lip_x * np.sqrt(along)
+    f += 0.06 * np.exp(-((v_up - 1.02) / 0.1) ** 2) * lip_x * along  # white roll at the border  # upper vermilion
     f += 0.3 * np.exp(-((v_lo - 0.55) / 0.5) ** 2) * (v_lo > 0) * lip_x * np.sqrt(along)  # lower vermilion
     f -= 0.28 * _bump((y - MOUTH_LINE_Y) / 0.1) * lip_x  # mouth crease
     f -= 0.18 * _bump((ax - MOUTH_CORNER_X) / 0.35, (y - MOUTH_LINE_Y) / 0.3)  # commissures
@@ -206,7 +207,7 @@ def _features(p):
     f += 0.35 * _bump(x / 1.5, (y + 10.4) / 0.9)
     # Cheekbones and the cheeks, bordered by the nasolabial folds.
     f += 0.32 * _bump((ax - 4.8) / 1.5, (y + 1.8) / 1.15, (z - 6.5) / 2.2)
-    nl = (ax - 1.75) - 0.28 * (-4.0 - y)  # signed: > 0 lateral to the fold line
+    nl = (ax - 1.85) - 0.4 * (-4.0 - y)  # signed: > 0 lateral to the fold line
     cheek = _smoothstep(nl / 0.8) * _smoothstep((y + 8.2) / 1.2) * _smoothstep((-1.0 - y) / 1.5)
     f += 0.18 * cheek * _smoothstep((5.8 - ax) / 1.0)
     f -= 0.05 * np.exp(-(nl / 0.25) ** 2) * _smoothstep((y + 7.6) / 0.6) * _smoothstep((-3.8 - y) / 0.4)
