@@ -257,3 +257,13 @@ def test_triangle_quality_stays_bounded():
     V2, F2, _ = refine_wrinkle_areas(V, F, lm, spacing=0.0015, smooth=False)
     assert len(F2) > 10 * len(F)
     assert _min_angle(V2, F2) >= 0.9 * _min_angle(V, F)
+
+
+def test_too_few_rounds_warn_and_bad_rounds_raise():
+    V, F, lm = coarse_face()
+    with pytest.warns(RuntimeWarning, match="max_rounds"):
+        V2, F2, _ = refine_wrinkle_areas(V, F, lm, spacing=0.0015, max_rounds=1)
+    assert len(V2) > len(V)
+    for bad in (0, 1.5, True):
+        with pytest.raises(ShiwaError):
+            refine_wrinkle_areas(V, F, lm, max_rounds=bad)

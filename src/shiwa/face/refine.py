@@ -151,6 +151,8 @@ def refine_wrinkle_areas(vertices, faces, landmarks, *, spacing: float = 0.0015,
     extent = float(np.ptp(v0, axis=0).max())
     if spacing < extent * 1e-4:
         raise ShiwaError(f"expected spacing >= {extent * 1e-4:.3g} m (1e-4 of the mesh's size), got {spacing!r}")
+    if isinstance(max_rounds, bool) or not isinstance(max_rounds, (int, np.integer)) or max_rounds < 1:
+        raise ShiwaError(f"expected max_rounds as an integer >= 1, got {max_rounds!r}")
     margin = 2.0 * spacing if margin is None else float(margin)
     if not np.isfinite(margin) or margin < 0:
         raise ShiwaError(f"expected a non-negative margin in metres, got {margin!r}")
@@ -206,6 +208,11 @@ def refine_wrinkle_areas(vertices, faces, landmarks, *, spacing: float = 0.0015,
         tri = np.concatenate([tri, tri_faces])
         bw = np.concatenate([bw, w_new])
         f, origin = _retriangulate(f, fe, split, new_index, longest, origin)
+    else:
+        import warnings
+
+        warnings.warn(f"refinement stopped after max_rounds={max_rounds}; some edges in the wrinkle "
+                      f"areas may still be longer than spacing={spacing}", RuntimeWarning, stacklevel=2)
     return pos, f, ParentMap(tri, bw, bool(smooth))
 
 
