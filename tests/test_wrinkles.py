@@ -211,9 +211,14 @@ def test_region_sizes():
     off = np.sum(r.displacement() * r.normal, axis=1)
     assert 0.0015 <= off.max() - off.min() <= 0.0021  # a fold: cheek bulge to furrow
     assert 0.0001 < depth["bunny_left"] <= 0.00045
-    # the forehead skin slides up by a few millimetres
-    sh = regions["forehead_left"].shift
+    # the forehead skin slides up by a few millimetres, the lower lines more: compressed
+    fl = regions["forehead_left"]
+    sh = fl.shift
     assert 0.002 < sh[:, 1].max() < 0.0045
+    y = V[fl.indices, 1]
+    mid = (np.abs(V[fl.indices, 0]) < 0.01) & (sh[:, 1] > 0)
+    upper = mid & (y > np.quantile(y[mid], 0.3))
+    assert np.corrcoef(y[upper], sh[upper, 1])[0, 1] < -0.9
 
 
 def test_n_s_changes_the_fold_and_n_t_the_timing():
