@@ -215,10 +215,14 @@ def test_region_sizes():
     fl = regions["forehead_left"]
     sh = fl.shift
     assert 0.002 < sh[:, 1].max() < 0.0045
-    y = V[fl.indices, 1]
-    mid = (np.abs(V[fl.indices, 0]) < 0.01) & (sh[:, 1] > 0)
-    upper = mid & (y > np.quantile(y[mid], 0.3))
-    assert np.corrcoef(y[upper], sh[upper, 1])[0, 1] < -0.9
+    line = np.abs(V[fl.indices, 0]) < 1e-6  # the midline column of the grid
+    y, up = V[fl.indices[line], 1], sh[line, 1]
+    order = np.argsort(y)
+    y, up = y[order], up[order]
+    peak = int(np.argmax(up))
+    assert peak < 0.4 * len(up)  # the slide peaks low on the forehead ...
+    assert np.all(np.diff(up[peak:]) <= 1e-12)  # ... and falls off above: spacing compressed
+    assert up[-1] < 0.1 * up[peak]
 
 
 def test_n_s_changes_the_fold_and_n_t_the_timing():
