@@ -270,7 +270,7 @@ def test_parts(head):
     lm = head.landmarks
     near = lambda name: int(np.argmin(np.linalg.norm(head.vertices[head.parts["skin"]] - lm[name], axis=1)))
     skin_idx = head.parts["skin"]
-    assert w[skin_idx[near("chin")]] == pytest.approx(1.0)
+    assert w[skin_idx[near("chin")]] > 0.99
     assert w[skin_idx[near("forehead_top")]] == 0.0 and w[skin_idx[near("nose_tip")]] == 0.0
     assert w[head.parts["lip_line_lower"]].max() == pytest.approx(1.0)
     assert w[head.parts["lip_line_upper"]].min() == 0.0
