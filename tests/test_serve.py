@@ -150,6 +150,14 @@ def test_rig_export_is_cached(tmp_path, monkeypatch):
     assert calls == ["low", "medium"]
 
 
+def test_unwritable_cache_still_exports(tmp_path, monkeypatch):
+    blocker = tmp_path / "file-not-folder"
+    blocker.write_text("x")
+    monkeypatch.setenv("SHIWA_CACHE", str(blocker))  # its "serve" subfolder cannot be made
+    monkeypatch.setattr(srv, "_build_rig", lambda mesh, landmarks, quality: synthetic_runtime())
+    assert srv._rig_glb(None, None, "low")[:4] == b"glTF"
+
+
 def test_demo_timeline_is_shiwa_timeline_json():
     pytest.importorskip("shiwa.anim.timeline")
     data = json.loads(srv._timeline_json())

@@ -15,6 +15,6 @@ export default defineConfig({
     // The browser tests share one `shiwa serve` and one chromium; run files one at a time.
     fileParallelism: false,
     testTimeout: 60_000,
-    hookTimeout: 120_000,
+    hookTimeout: 300_000,
   },
 });

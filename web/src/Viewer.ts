@@ -73,6 +73,7 @@ export class Viewer {
     this.scene.background = new Color(this.options.background);
     this.orbit = new OrbitControls(this.camera, this.renderer.domElement);
     this.orbit.enableDamping = false;
+    this.orbit.zoomToCursor = true;
     this.orbit.addEventListener("change", () => this.invalidate());
     this.frame = { controls: this.controls, nS: new Float64Array(0), nT: new Float64Array(0), mode: "shader", head: null };
     this.addLights();

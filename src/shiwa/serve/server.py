@@ -201,6 +201,15 @@ def _rig_glb(mesh: str | None, landmarks: str | None, quality: str, *, demo: boo
     cached = _cache_dir() / f"rig-{key}.glb"
     if use_cache and cached.is_file():
         return cached.read_bytes()
+    try:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        probe = cached.parent / f".probe-{os.getpid()}"
+        probe.touch()
+        probe.unlink()
+    except OSError:  # no writable cache: export into a temporary folder, uncached
+        import tempfile
+
+        cached = Path(tempfile.mkdtemp(prefix="shiwa-serve-")) / f"rig-{key}.glb"
     from ..export.gltf import export_gltf
 
     rig = _build_rig(mesh, landmarks, quality)
