@@ -152,6 +152,7 @@ class StreamEvaluator:
             self._acc_rest[:, c] = np.bincount(flat, weights=np.repeat(self._fn_rest[:, c], 3), minlength=n)
         self.rest_normals = _unit(self._acc_rest.copy())
         self._plans: dict = {}
+        self._joint_plans: dict = {}
         self._expansion = None
 
     def _all_blocks(self):
@@ -216,7 +217,7 @@ class StreamEvaluator:
                 np.matmul(rel, delta.T, out=move)
                 move *= blocks.data[off:off + hi - lo, None]
                 x += move
-            touched.append((blocks, 1.0, None))  # a rotation: not a linear field
+            touched.append((blocks, rot, ("joint", j)))  # a rotation: not a linear field
         head_rot = None
         if head is not None and any(head):
             head_rot = head_rotation_matrix(*head)
@@ -248,17 +249,36 @@ class StreamEvaluator:
         np.copyto(out, self.rest_normals)
         if not touched:
             return out
-        if all(key is not None for _, _, key in touched):
+        if any(key is None for _, _, key in touched):
+            plan = self._plan(tuple(b for b, _, _ in touched))
+            self._apply_plan(plan, x, out)
+            return out
+        coefs = {key: c for _, c, key in touched if isinstance(key, str)}
+        if coefs:
             if self._expansion is None:
                 self._expansion = _NormalExpansion(self)
-            return self._expansion.normals({key: c for _, c, key in touched}, out)
-        plan = self._plan(tuple(b for b, _, _ in touched))
+            self._expansion.normals(coefs, out)
+        turned = [(key[1], rot) for _, rot, key in touched if isinstance(key, tuple)]
+        if turned:
+            # rigidly turned neighbourhoods: their morphed normals, turned; the band where the
+            # weights change (and its rim) recomputed from the final positions
+            key = tuple(j for j, _ in turned)
+            plan = self._joint_plans.get(key)
+            if plan is None:
+                plan = self._joint_plans[key] = _JointPlan.build(self, key)
+            for (j, rot), rigid in zip(turned, plan.rigid):
+                rows = out[rigid]
+                out[rigid] = rows @ rot.T
+            self._apply_plan(plan.band, x, out)
+        return out
+
+    def _apply_plan(self, plan: "_NormalPlan", x: np.ndarray, out: np.ndarray) -> None:
         # gather the plan's vertices once, as coordinate rows (structure of arrays): the face
         # gathers then hit a small, cache-resident array
         xs = x.take(plan.vertices, axis=0).T.copy()
         delta = _cross_soa(xs, plan.corners)
         delta -= plan.fn_rest
-        acc = np.empty_like(xs)  # (3, k) normal sums, one coordinate per row
+        acc = np.empty((3, plan.incidence.shape[0]))  # normal sums, one coordinate per row
         for c in range(3):
             acc[c] = plan.incidence @ delta[c]
         acc += plan.acc_rest
@@ -268,10 +288,40 @@ class StreamEvaluator:
         acc /= length
         if zero.any():
             acc[:, zero] = np.array([[0.0], [0.0], [1.0]])
-        # the plan's vertices are mostly contiguous in the streaming order: write by runs
+        # the plan's rows are mostly contiguous in the streaming order: write by runs
         for lo, hi, off in plan.runs:
             out[lo:hi] = acc[:, off:off + hi - lo].T
-        return out
+
+
+@dataclass(frozen=True, eq=False)
+class _JointPlan:
+    """For a set of turned joints: each joint's rigid rows (weight 1 on it, and so on every
+    face around them) and the plan of the rest of its rows and their rim (absolute sums)."""
+
+    rigid: tuple
+    band: "_NormalPlan"
+
+    @staticmethod
+    def build(ev: "StreamEvaluator", joints: tuple) -> "_JointPlan":
+        rt = ev.runtime
+        f, n = rt.faces, len(rt.rest_vertices)
+        sk = rt.skeleton
+        rigid_all = np.zeros(n, dtype=bool)
+        skinned = np.zeros(n, dtype=bool)
+        rigid = []
+        for j in joints:
+            w = np.where(sk.joints == j, sk.weights, 0.0).sum(axis=1)
+            full = w == 1.0
+            rim = np.zeros(n, dtype=bool)
+            rim[f[~full[f].all(axis=1)]] = True
+            r = full & ~rim
+            rigid.append(np.flatnonzero(r))
+            rigid_all |= r
+            skinned |= w > 0
+        near = np.zeros(n, dtype=bool)
+        near[f[skinned[f].any(axis=1)]] = True
+        band = np.flatnonzero(near & ~rigid_all)
+        return _JointPlan(tuple(rigid), _absolute_plan(f, n, band))
 
 
 @dataclass(frozen=True, eq=False)
@@ -406,6 +456,28 @@ def _merge_ranges(ranges: list[tuple[int, int]], gap: int = 512) -> list[tuple[i
         else:
             out.append([lo, hi])
     return [(lo, hi) for lo, hi in out]
+
+
+def _absolute_plan(faces: np.ndarray, n: int, rows: np.ndarray) -> "_NormalPlan":
+    """Normal sums of ``rows`` from every face around them (no rest terms)."""
+    member = np.zeros(n, dtype=bool)
+    member[rows] = True
+    ids = np.flatnonzero(member[faces].any(axis=1))
+    vertices, local = np.unique(faces[ids], return_inverse=True)
+    local = local.reshape(-1, 3)
+    keep = member[vertices]  # incidence rows: only ``rows`` (their sums are complete)
+    row_of = np.cumsum(keep) - 1
+    flat_v = local.ravel()
+    cols = np.repeat(np.arange(len(ids)), 3)
+    sel = keep[flat_v]
+    inc = sparse.csr_matrix((np.ones(int(sel.sum())), (row_of[flat_v[sel]], cols[sel])),
+                            shape=(int(keep.sum()), len(ids)))
+    out_rows = vertices[keep]
+    r = _runs(out_rows)
+    offsets = np.concatenate([[0], np.cumsum(r[:, 1] - r[:, 0])[:-1]]) if len(r) else np.zeros(0, np.int64)
+    runs = tuple((int(a), int(b), int(o)) for (a, b), o in zip(r, offsets))
+    return _NormalPlan(np.ascontiguousarray(local.T).astype(np.intp), np.zeros((3, len(ids))), vertices, inc,
+                       np.zeros((3, int(keep.sum()))), runs)
 
 
 def _cross_soa(xs: np.ndarray, corners: np.ndarray) -> np.ndarray:
