@@ -192,47 +192,41 @@ def _build_rig(mesh: str | None, landmarks: str | None, quality: str):
     return build_rig(mesh, landmarks, quality=quality)
 
 
-def _rig_glb(mesh: str | None, landmarks: str | None, quality: str, *, demo: bool = True, use_cache: bool = True) -> bytes:
-    """The rig's .glb; with ``demo`` the demo sequence is baked in as the clip "performance", so
-    the file also plays in any glTF player (the viewer evaluates the rig itself)."""
+def _rig_glb(mesh: str | None, landmarks: str | None, quality: str, *, demo: bool = True) -> bytes:
+    """The rig's .glb, from the cache when the sources and inputs are unchanged. With ``demo``
+    the demo sequence is baked in as the clip "performance", so the file also plays in any
+    glTF player (the viewer evaluates the rig itself)."""
     key = hashlib.sha256(
         "|".join([_source_digest(), _file_digest(mesh), _file_digest(landmarks), quality, str(demo)]).encode()
     ).hexdigest()[:24]
     cached = _cache_dir() / f"rig-{key}.glb"
-    if use_cache and cached.is_file():
+    if cached.is_file():
         return cached.read_bytes()
-    try:
-        cached.parent.mkdir(parents=True, exist_ok=True)
-        probe = cached.parent / f".probe-{os.getpid()}"
-        probe.touch()
-        probe.unlink()
-    except OSError:  # no writable cache: export into a temporary folder, uncached
-        import tempfile
-
-        cached = Path(tempfile.mkdtemp(prefix="shiwa-serve-")) / f"rig-{key}.glb"
-    from ..export.gltf import export_gltf
-
     rig = _build_rig(mesh, landmarks, quality)
     animation = None
     if demo:
         from ..anim.timeline import demo_timeline
 
         animation = demo_timeline()
-    export_gltf(rig, cached, animation=animation)
-    return cached.read_bytes()
+    from ..export.gltf import export_gltf
+
+    try:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        export_gltf(rig, cached, animation=animation)
+        return cached.read_bytes()
+    except OSError:  # no writable cache: export into a temporary folder, uncached
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix="shiwa-serve-") as tmp:
+            path = export_gltf(rig, Path(tmp) / "rig.glb", animation=animation)
+            return Path(path).read_bytes()
 
 
 def _timeline_json() -> bytes:
+    """The demo sequence as shiwa timeline JSON (docs/formats.md)."""
     from ..anim.timeline import demo_timeline
 
-    tl = demo_timeline()
-    for name in ("to_json", "to_dict"):
-        method = getattr(tl, name, None)
-        if callable(method):
-            value = method()
-            text = value if isinstance(value, str) else json.dumps(value)
-            return text.encode("utf-8")
-    raise ShiwaError(f"expected a timeline with to_json() or to_dict(), got {type(tl).__name__}")
+    return json.dumps(demo_timeline().to_dict()).encode("utf-8")
 
 
 def build_content(mesh: str | None = None, landmarks: str | None = None, *, quality: str = DEFAULT_QUALITY) -> ViewerContent:
