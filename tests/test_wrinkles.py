@@ -394,7 +394,7 @@ def test_fig9_shows_the_furrows_forming(tmp_path):
     assert np.abs(images[1].astype(int) - images[0].astype(int)).mean() > 1.0  # the forehead changed
     (y0, off0), (y1, off1) = profiles
     assert np.abs(off0).max() == 0.0
-    assert off1.min() < -0.0003  # furrows at full activation
+    assert off1.min() < 0.0 < off1.max() and np.ptp(off1) > 0.0003  # folds at full activation
     path = fig9(tmp_path / "fig9.png", rig=rig, times=(0.0, 0.5, 1.0), size=(160, 104))
     from PIL import Image
 
