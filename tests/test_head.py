@@ -84,7 +84,7 @@ def test_arrays_are_finite_and_typed(head):
 def test_vertex_counts_per_quality():
     n = {q: builtin_head(q).vertices.shape[0] for q in QUALITIES}
     assert n["high"] >= 50_000
-    assert n["low"] < 12_000
+    assert n["low"] < 10_000
     assert n["low"] < n["medium"] < n["high"]
 
 

@@ -29,7 +29,7 @@ QUALITIES: dict[str, dict[str, float]] = {
     # target vertex spacing (cm) in the wrinkle areas, on the rest of the face, on the ears, elsewhere
     "high": {"fine": 0.095, "face": 0.25, "ear": 0.36, "coarse": 0.6, "eye_rings": 40},
     "medium": {"fine": 0.2, "face": 0.3, "ear": 0.45, "coarse": 0.7, "eye_rings": 24},
-    "low": {"fine": 0.6, "face": 0.8, "ear": 1.0, "coarse": 1.6, "eye_rings": 10},
+    "low": {"fine": 0.75, "face": 0.95, "ear": 1.1, "coarse": 1.8, "eye_rings": 10},
 }
 """Quality levels: target spacing (cm) and eyeball resolution. "high" keeps every grid edge in
 the wrinkle areas at or under 1.5 mm (see docs/head.md for measured figures)."""
