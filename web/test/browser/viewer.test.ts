@@ -282,6 +282,15 @@ describe.skipIf(reason !== null)("the viewer in chromium (SwiftShader)", () => {
     });
     await page.waitForFunction((k) => (window as unknown as { shiwa: Hook }).shiwa.dropped === k, before + 2, { timeout: 30_000 });
     expect((await hook(page).call((s) => s.info())).performance).toBe("take.csv");
+    // a file that is not a rig: a clear message on the page, the shown rig stays
+    await page.evaluate(() => {
+      const dt = new DataTransfer();
+      dt.items.add(new File(["hello"], "notes.glb"));
+      window.dispatchEvent(new DragEvent("drop", { dataTransfer: dt, bubbles: true, cancelable: true }));
+    });
+    await page.waitForFunction(() => (window as unknown as { shiwa: Hook }).shiwa.error !== null, null, { timeout: 30_000 });
+    expect(await page.evaluate(() => (window as unknown as { shiwa: Hook }).shiwa.error)).toMatch(/expected a binary glTF/);
+    expect((await hook(page).call((s) => s.info())).vertexCount).toBe(63);
     expect(errors).toEqual([]);
   });
 });
