@@ -135,7 +135,11 @@ def test_landmarks_present_and_on_the_surface(head):
     for side in ("left", "right"):
         c = lm[f"eye_center_{side}"]
         ball = v[head.parts[f"eyeball_{side}"]]
-        np.testing.assert_allclose(np.linalg.norm(ball - c, axis=1), head.eye_radius, atol=1e-12)
+        d = np.linalg.norm(ball - c, axis=1)
+        back = ball[:, 2] < c[2]
+        np.testing.assert_allclose(d[back], head.eye_radius, atol=1e-12)
+        assert d.max() <= head.eye_radius + 0.0008 and d.min() > 0.99 * head.eye_radius  # the cornea
+        assert np.argmax(d) == np.argmax(ball[:, 2])  # rising at the front pole (the gaze)
     # Landmarks sit where they should relative to each other.
     assert lm["nose_tip"][2] > lm["upper_lip"][2] > lm["mouth_left"][2]
     assert lm["forehead_top"][1] > lm["glabella"][1] > lm["nose_tip"][1] > lm["upper_lip"][1]

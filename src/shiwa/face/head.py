@@ -262,7 +262,8 @@ def _build(quality: str) -> BuiltinHead:
     mirror_parts = [mirror]
     n_rings = int(q["eye_rings"])
     for side, mirrored in (("left", False), ("right", True)):
-        ev, ef = sphere_mesh(hs.EYE_CENTER, hs.EYE_RADIUS, n_rings, 2 * n_rings, mirror=mirrored)
+        ev, ef = sphere_mesh(hs.EYE_CENTER, hs.EYE_RADIUS, n_rings, 2 * n_rings, mirror=mirrored,
+                             cornea=hs.CORNEA_RISE / hs.EYE_RADIUS)
         base = sum(v.shape[0] for v in verts)
         verts.append(ev)
         all_faces.append(ef + base)

@@ -37,6 +37,9 @@ EYE_CENTER = np.array([3.1, 0.0, 7.15])
 """Left eye centre (cm); the right one mirrors x."""
 EYE_RADIUS = 1.2
 """Eyeball radius (cm)."""
+CORNEA_RISE = 0.07
+"""How far the cornea rises above the eyeball's sphere at the pupil (cm): less than the lid's
+distance from the eyeball, so closed lids still clear it."""
 LID_THICKNESS = 0.13
 """The lid shell's distance from the eyeball (cm)."""
 

@@ -86,16 +86,22 @@ def mouth_pocket(rim: np.ndarray, rim_index: np.ndarray, first: int, n: int, *, 
     return v, np.concatenate(f).astype(np.int64), twin
 
 
-def sphere_mesh(center: np.ndarray, radius: float, n_lat: int, n_lon: int, *, mirror: bool = False):
+def sphere_mesh(center: np.ndarray, radius: float, n_lat: int, n_lon: int, *, mirror: bool = False,
+                cornea: float = 0.0, cornea_angle: float = 0.5):
     """A closed UV sphere with its poles on the z axis (the gaze): ``(V, 3)`` vertices and
-    ``(F, 3)`` outward faces. With ``mirror`` the sphere is the x -> -x image of the one about
-    ``center * (-1, 1, 1)``, vertex for vertex (so vertex k mirrors vertex k)."""
+    ``(F, 3)`` outward faces. ``cornea`` (a fraction of ``radius``) raises a smooth cap of
+    half-angle ``cornea_angle`` (rad) around the front pole, ringed by a faint limbus groove;
+    the rest stays on the sphere. With ``mirror`` the result is the x -> -x image of the eye
+    about ``center``, vertex for vertex (vertex k mirrors vertex k)."""
     theta = np.pi * np.arange(1, n_lat) / n_lat
     phi = 2 * np.pi * np.arange(n_lon) / n_lon
     st, ct = np.sin(theta)[:, None], np.cos(theta)[:, None]
     ring = np.stack([st * np.cos(phi), st * np.sin(phi), np.broadcast_to(ct, (n_lat - 1, n_lon))], -1)
     unit = np.concatenate([[[0.0, 0.0, 1.0]], ring.reshape(-1, 3), [[0.0, 0.0, -1.0]]])
-    v = np.asarray(center, float) + radius * unit
+    polar = np.arccos(np.clip(unit[:, 2], -1.0, 1.0))
+    t = np.clip(polar / cornea_angle, 0.0, 1.0)
+    lift = cornea * ((1.0 - t * t) ** 2 - 0.12 * np.exp(-(((polar - cornea_angle) / 0.07) ** 2)))
+    v = np.asarray(center, float) + radius * (1.0 + lift[:, None]) * unit
     back = unit.shape[0] - 1
     r = 1 + np.arange((n_lat - 1) * n_lon).reshape(n_lat - 1, n_lon)
     j = np.arange(n_lon)
