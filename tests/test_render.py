@@ -183,7 +183,7 @@ def test_fallback_forced_by_environment(monkeypatch):
     import shiwa.render.fallback as fallback
 
     real = fallback.draw
-    monkeypatch.setattr(fallback, "draw", lambda *a: called.append(1) or real(*a))
+    monkeypatch.setattr(fallback, "draw", lambda *a, **k: called.append(1) or real(*a, **k))
     monkeypatch.setenv(offscreen.BACKEND_ENV, "matplotlib")
     img = render(v, f, size=(64, 48), background=BG)
     assert called and img.shape == (48, 64, 3) and mask(img).any()
@@ -246,6 +246,19 @@ def test_per_vertex_colors(egl, backend):
     assert img[..., 1][m].mean() < 0.35 * img[..., 0][m].mean()  # no green but the white sheen
     assert img[..., 2][right].mean() > 0.7 * img[..., 0][right].mean()
     assert img[..., 2][left].mean() < 0.2 * img[..., 0][left].mean()
+
+
+def test_back_face_culling(egl):
+    v, f = uv_sphere(40, 40)
+    opts = {"size": (96, 96), "background": BG}
+    plain = render(v, f, **opts)
+    culled = render(v, f, cull_back=True, **opts)
+    differ = np.abs(plain.astype(int) - culled).max(axis=2) > 8
+    assert differ.mean() < 0.01  # a closed, outward mesh looks the same
+    # the front half alone, wound the other way: seen from behind, so culled away entirely
+    front = f[v[f].mean(axis=1)[:, 2] > 0.03][:, ::-1]
+    assert mask(render(v, front, **opts)).mean() > 0.3
+    assert not mask(render(v, front, cull_back=True, **opts)).any()
 
 
 def test_rig_albedo_colours_eyes_and_lips():

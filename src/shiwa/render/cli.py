@@ -137,6 +137,7 @@ def render_frames(rig, frames: Iterable, *, view: str = "front", size=(768, 768)
     cam = camera if camera is not None else rig_camera(rig, view=view, size=size)
     if "colors" not in options:
         options["colors"] = rig_albedo(rig)
+    options.setdefault("cull_back", True)  # a rig's mesh faces outward: its builder checks
     for frame in frames:
         vertices, normals = rig.evaluate_with_normals(dict(frame.controls), n_s=frame.n_s, n_t=frame.n_t, head=frame.head)
         yield render(vertices, rig.faces, normals, size=size, camera=cam, **options)
@@ -211,7 +212,7 @@ def cli_render(args) -> int:
         controls = {}
     rig = load_rig(getattr(args, "mesh", None), getattr(args, "landmarks", None))
     vertices, normals = rig.evaluate_with_normals(controls)
-    image = render(vertices, rig.faces, normals, size=size, camera=rig_camera(rig, view=args.view, size=size), colors=rig_albedo(rig))
+    image = render(vertices, rig.faces, normals, size=size, camera=rig_camera(rig, view=args.view, size=size), colors=rig_albedo(rig), cull_back=True)
     save_png(image, out)
     print(out)
     return 0

@@ -46,9 +46,12 @@ def shade(normals: np.ndarray, positions: np.ndarray, albedo: np.ndarray, cam: C
     return np.clip(c, 0.0, 1.0) ** (1.0 / 2.2)
 
 
-def draw(v: np.ndarray, f: np.ndarray, albedo: np.ndarray, cam: Camera, lighting, mat, bg, size: tuple[int, int]) -> np.ndarray:
+def draw(v: np.ndarray, f: np.ndarray, albedo: np.ndarray, cam: Camera, lighting, mat, bg, size: tuple[int, int], *, cull_back: bool = False) -> np.ndarray:
     """Render validated ``v (V, 3)``, ``f (F, 3)`` with linear ``albedo`` (``(V, 3)`` per
-    vertex or ``(3,)``) to an ``(H, W, 3) uint8`` image."""
+    vertex or ``(3,)``) to an ``(H, W, 3) uint8`` image.
+
+    ``cull_back`` is accepted and ignored: the triangles behind fill the hairline seams Agg
+    leaves between the ones in front, and saving time there matters little here."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.collections import PolyCollection
     from matplotlib.figure import Figure

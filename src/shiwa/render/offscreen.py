@@ -159,6 +159,7 @@ def render(
     material: Material | None = None,
     colors=None,
     samples: int = 4,
+    cull_back: bool = False,
     backend: str | None = None,
 ) -> np.ndarray:
     """Render a triangle mesh to an ``(H, W, 3) uint8`` sRGB image.
@@ -171,6 +172,10 @@ def render(
     colors : optional (V, 3) per-vertex albedo, linear RGB in [0, 1], in place of the
     material's (e.g. eyes and lips: ``render.cli.rig_albedo``).
     samples : MSAA samples per pixel (clipped to what the context offers).
+    cull_back : skip triangles seen from behind (clockwise on screen). About a third faster
+    on llvmpipe; only for meshes wound counter-clockwise seen from outside (a rig's are: its
+    builder refuses a face looking the wrong way). Off by default: with it a mesh wound the
+    other way renders inside out. The matplotlib fallback ignores it.
     backend : "egl" or "matplotlib"; default from the environment variable
     ``SHIWA_RENDER_BACKEND``, else EGL with a warned fallback to matplotlib.
 
@@ -208,10 +213,10 @@ def render(
                 stacklevel=2,
             )
         else:
-            return renderer.draw(v, f, n, albedo, cam, lighting, mat, bg, (w, h), int(samples))
+            return renderer.draw(v, f, n, albedo, cam, lighting, mat, bg, (w, h), int(samples), bool(cull_back))
     from .fallback import draw as draw_fallback
 
-    return draw_fallback(v, f, albedo, cam, lighting, mat, bg, (w, h))
+    return draw_fallback(v, f, albedo, cam, lighting, mat, bg, (w, h), cull_back=bool(cull_back))
 
 
 class GLUnavailable(RuntimeError):
@@ -339,7 +344,7 @@ class _GLRenderer:
                 index_element_size=4,
             )
 
-    def draw(self, v, f, n, albedo, cam: Camera, lighting: Lighting, mat: Material, bg, size, samples) -> np.ndarray:
+    def draw(self, v, f, n, albedo, cam: Camera, lighting: Lighting, mat: Material, bg, size, samples, cull_back=False) -> np.ndarray:
         import moderngl
 
         samples = max(1, min(samples, int(self.ctx.max_samples)))
@@ -363,7 +368,12 @@ class _GLRenderer:
         # the background is given in display (sRGB) values, like the shader's output
         msaa.clear(float(bg[0]), float(bg[1]), float(bg[2]), 1.0, depth=1.0)
         self.ctx.enable(moderngl.DEPTH_TEST)
-        self.ctx.disable(moderngl.CULL_FACE)
+        if cull_back:
+            self.ctx.front_face = "ccw"
+            self.ctx.cull_face = "back"
+            self.ctx.enable(moderngl.CULL_FACE)
+        else:
+            self.ctx.disable(moderngl.CULL_FACE)
         self.vao.render(moderngl.TRIANGLES)
         self.ctx.copy_framebuffer(resolve, msaa)
         data = resolve.read(components=3, alignment=1)
