@@ -305,5 +305,9 @@ def test_bilateral_symmetry(head):
 def test_read_only(head):
     with pytest.raises(ValueError):
         head.vertices[0, 0] = 1.0
+    with pytest.raises(ValueError):
+        head.landmarks["nose_tip"][0] = 1.0
+    with pytest.raises(ValueError):
+        head.parts["skin"][0] = 1
     with pytest.raises(AttributeError):
         head.eye_radius = 1.0

@@ -286,7 +286,7 @@ def _build(quality: str) -> BuiltinHead:
     parts["jaw"] = np.flatnonzero(jaw_weight > 0.5)
     landmarks = _landmarks(vertices, faces[:n_skin_faces], idx, idx_up,
                            row_e, row_m, eye_cols, mouth_cols, u, i_pole, i_neck)
-    for v in parts.values():
+    for v in list(parts.values()) + list(landmarks.values()):
         v.setflags(write=False)
     for a in (vertices, faces, jaw_weight, mirror_index):
         a.setflags(write=False)
