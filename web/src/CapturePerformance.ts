@@ -14,6 +14,20 @@ const TIMECODE = /^\s*(\d{1,2}):(\d{2}):(\d{2})[:;](\d+(?:\.\d*)?)\s*$/;
 const TOLERANCE = 1e-3;
 const EYE_MAX_ANGLE = (30 * Math.PI) / 180;
 
+/** A capture as arrays: what both readers produce. */
+interface CaptureData {
+  times: Float64Array;
+  names: string[];
+  /** (N, C) values per frame for `names` */
+  values: Float64Array;
+  /** (N, 3) head angles, or null; `hasHead[i]` says whether frame i carries one */
+  heads: Float64Array | null;
+  hasHead: Uint8Array | null;
+  fps: number;
+  source: "livelinkface" | "csv" | "json";
+  unknown: string[];
+}
+
 export interface CaptureOptions {
   /** the capture's frame rate; Live Link Face: inferred from the timecodes when absent */
   fps?: number;
@@ -27,7 +41,9 @@ export interface CaptureOptions {
  * a Live Link Face CSV (`Timecode,BlendShapeCount,EyeBlinkLeft,...`, columns matched by name,
  * ARKit names lower-camel-cased, head angles in radians, the eye angles turned into gaze when
  * they are not all zero) or a plain CSV with a `time` column (seconds) and control-name columns.
- * Between frames the values are interpolated linearly; outside, the first / last frame holds.
+ * Plain JSON (`{"fps", "frames": [...]}` or a list of frames, each flat or `{time, head,
+ * controls}`) is read by `fromJson`. Between frames the values are interpolated linearly;
+ * outside, the first / last frame holds.
  */
 export class CapturePerformance implements Performance {
   readonly label: string;
@@ -40,20 +56,35 @@ export class CapturePerformance implements Performance {
   private readonly values: Float64Array;
   /** (N, 3) head angles, or null */
   private readonly heads: Float64Array | null;
-  readonly source: "livelinkface" | "csv";
+  private readonly hasHead: Uint8Array | null;
+  readonly source: "livelinkface" | "csv" | "json";
 
-  constructor(text: string, options: CaptureOptions = {}) {
-    this.label = options.label ?? "capture";
+  private constructor(data: CaptureData, label: string) {
+    this.label = label;
+    const t0 = data.times[0] as number;
+    this.times = data.times.map((t) => t - t0);
+    this.values = data.values;
+    this.heads = data.heads;
+    this.hasHead = data.hasHead;
+    this.controlNames = data.names;
+    this.unknownNames = data.unknown;
+    this.duration = this.times[this.times.length - 1] as number;
+    this.fps = data.fps;
+    this.source = data.source;
+  }
+
+  /** A Live Link Face CSV or a plain CSV with a `time` column. */
+  static fromCsv(text: string, options: CaptureOptions = {}): CapturePerformance {
+    const label = options.label ?? "capture";
     const lines = text.replace(/^\uFEFF/, "").split(/\r?\n/);
     const header = CapturePerformance.cells(lines[0] ?? "");
-    if (header.length === 0 || (header.length === 1 && header[0] === "")) throw new CaptureFormatError(`${this.label}: empty file`);
+    if (header.length === 0 || (header.length === 1 && header[0] === "")) throw new CaptureFormatError(`${label}: empty file`);
     const dup = header.filter((h, i) => header.indexOf(h) !== i);
-    if (dup.length > 0) throw new CaptureFormatError(`${this.label}: line 1: duplicate columns ${JSON.stringify([...new Set(dup)])}`);
+    if (dup.length > 0) throw new CaptureFormatError(`${label}: line 1: duplicate columns ${JSON.stringify([...new Set(dup)])}`);
     const col = new Map(header.map((h, i) => [h, i]));
     const live = col.has("Timecode");
-    this.source = live ? "livelinkface" : "csv";
     if (!live && !col.has("time") && options.fps === undefined) {
-      throw new CaptureFormatError(`${this.label}: line 1: expected a 'Timecode' (Live Link Face) or 'time' column, got ${JSON.stringify(header.slice(0, 4))}...`);
+      throw new CaptureFormatError(`${label}: line 1: expected a 'Timecode' (Live Link Face) or 'time' column, got ${JSON.stringify(header.slice(0, 4))}...`);
     }
     const known = options.knownControls ?? (() => true);
     const nameOf = (h: string): string => (live ? h.charAt(0).toLowerCase() + h.slice(1) : h);
@@ -70,7 +101,7 @@ export class CapturePerformance implements Performance {
       const raw = lines[li] ?? "";
       if (raw.trim() === "") continue;
       const cells = CapturePerformance.cells(raw);
-      const where = `${this.label}: line ${li + 1}`;
+      const where = `${label}: line ${li + 1}`;
       if (cells.length !== header.length) throw new CaptureFormatError(`${where}: expected ${header.length} cells, got ${cells.length}`);
       const cell = (name: string): number => CapturePerformance.number(cells[col.get(name) ?? -1], `${where}: ${name}`);
       let time: number[];
@@ -96,7 +127,7 @@ export class CapturePerformance implements Performance {
       };
       rows.push({ line: li + 1, time, controls, head: hasHead ? headCols.map(angle) : null, eye: hasEyes ? EYE_COLUMNS.map(angle) : null });
     }
-    if (rows.length === 0) throw new CaptureFormatError(`${this.label}: no frames`);
+    if (rows.length === 0) throw new CaptureFormatError(`${label}: no frames`);
 
     let rate = options.fps ?? 0;
     if (live && options.fps === undefined) rate = CapturePerformance.inferFps(rows.map((r) => r.time));
@@ -114,7 +145,7 @@ export class CapturePerformance implements Performance {
     rows.forEach((r, i) => {
       const t = live ? (r.time[0] as number) * 3600 + (r.time[1] as number) * 60 + (r.time[2] as number) + (r.time[3] as number) / rate : (r.time[0] as number);
       times[i] = t;
-      if (i > 0 && !(t > (times[i - 1] as number))) throw new CaptureFormatError(`${this.label}: line ${r.line}: time ${t} s is not after the previous line's (${times[i - 1]} s)`);
+      if (i > 0 && !(t > (times[i - 1] as number))) throw new CaptureFormatError(`${label}: line ${r.line}: time ${t} s is not after the previous line's (${times[i - 1]} s)`);
       for (let k = 0; k < r.controls.length; k++) values[i * C + k] = useAngles && eyeLook[k] ? 0 : (r.controls[k] as number);
       if (useAngles && r.eye !== null) {
         const [yl, pl, yr, pr] = r.eye as [number, number, number, number];
@@ -128,15 +159,85 @@ export class CapturePerformance implements Performance {
       }
       if (heads !== null && r.head !== null) heads.set(r.head, 3 * i);
     });
-    const t0 = times[0] as number;
-    for (let i = 0; i < N; i++) times[i] = (times[i] as number) - t0;
-    this.times = times;
-    this.values = values;
-    this.heads = heads;
-    this.controlNames = names;
-    this.unknownNames = unknown.map(nameOf);
-    this.duration = times[N - 1] as number;
-    this.fps = live ? rate : options.fps ?? (N > 1 ? 1 / CapturePerformance.median(times) : 30);
+    const fps = live ? rate : options.fps ?? (N > 1 ? 1 / CapturePerformance.median(times) : 30);
+    const headFlags = heads === null ? null : new Uint8Array(N).fill(1);
+    return new CapturePerformance({ times, names, values, heads, hasHead: headFlags, fps, source: live ? "livelinkface" : "csv", unknown: unknown.map(nameOf) }, label);
+  }
+
+  /** Plain JSON frames (docs/formats.md): a list, or `{"fps", "frames"}`. */
+  static fromJson(data: unknown, options: CaptureOptions = {}): CapturePerformance {
+    const label = options.label ?? "capture";
+    let fps = options.fps;
+    let items: unknown = data;
+    if (data !== null && typeof data === "object" && !Array.isArray(data)) {
+      const d = data as Record<string, unknown>;
+      if (d["fps"] !== undefined && fps === undefined) {
+        const f = d["fps"];
+        if (typeof f !== "number" || !(f > 0) || !Number.isFinite(f)) throw new CaptureFormatError(`${label}: fps: expected a positive frame rate, got ${JSON.stringify(f)}`);
+        fps = f;
+      }
+      items = d["frames"];
+      if (!Array.isArray(items)) throw new CaptureFormatError(`${label}: expected 'frames': a list of frame objects`);
+    }
+    if (!Array.isArray(items) || items.length === 0) throw new CaptureFormatError(`${label}: expected a non-empty list of frames`);
+    const known = options.knownControls ?? (() => true);
+    const frames = items.map((item, i) => {
+      const where = `${label}: frames[${i}]`;
+      if (item === null || typeof item !== "object" || Array.isArray(item)) throw new CaptureFormatError(`${where}: expected an object`);
+      const o = item as Record<string, unknown>;
+      let values: Record<string, unknown>;
+      if ("controls" in o) {
+        const extra = Object.keys(o).filter((k) => k !== "time" && k !== "head" && k !== "controls");
+        const c = o["controls"];
+        if (extra.length > 0 || c === null || typeof c !== "object" || Array.isArray(c)) throw new CaptureFormatError(`${where}: expected keys time, head, controls (an object), got ${JSON.stringify(Object.keys(o).sort())}`);
+        values = c as Record<string, unknown>;
+      } else {
+        values = Object.fromEntries(Object.entries(o).filter(([k]) => k !== "time" && k !== "head"));
+      }
+      let t: number;
+      if (o["time"] !== undefined) t = CapturePerformance.number(o["time"] as string, `${where}: time`);
+      else if (fps !== undefined) t = i / fps;
+      else throw new CaptureFormatError(`${where}: no 'time'; give every frame a time, or the file an fps`);
+      const controls: Record<string, number> = {};
+      for (const [n, v] of Object.entries(values)) {
+        if (typeof v !== "number" || !Number.isFinite(v)) throw new CaptureFormatError(`${where}: ${n}: expected a number, got ${JSON.stringify(v)}`);
+        if (v < -TOLERANCE || v > 1 + TOLERANCE) throw new CaptureFormatError(`${where}: ${n}: expected a value in [0, 1], got ${v}`);
+        controls[n] = Math.min(1, Math.max(0, v));
+      }
+      let head: number[] | null = null;
+      if (o["head"] !== undefined && o["head"] !== null) {
+        const h = o["head"];
+        if (!Array.isArray(h) || h.length !== 3) throw new CaptureFormatError(`${where}: head: expected [yaw, pitch, roll], got ${JSON.stringify(h)}`);
+        head = h.map((x) => {
+          const a = CapturePerformance.number(x as string, `${where}: head`);
+          if (Math.abs(a) > Math.PI) throw new CaptureFormatError(`${where}: head: ${a} is not a head angle (|angle| > pi rad)`);
+          return a;
+        });
+      }
+      return { t, controls, head };
+    });
+    const all = new Set<string>();
+    for (const f of frames) for (const n of Object.keys(f.controls)) all.add(n);
+    const names = [...all].filter(known);
+    const unknown = [...all].filter((n) => !known(n));
+    const N = frames.length;
+    const C = names.length;
+    const times = new Float64Array(N);
+    const values = new Float64Array(N * C);
+    const anyHead = frames.some((f) => f.head !== null);
+    const heads = anyHead ? new Float64Array(N * 3) : null;
+    const hasHead = anyHead ? new Uint8Array(N) : null;
+    frames.forEach((f, i) => {
+      times[i] = f.t;
+      if (i > 0 && !(f.t > (times[i - 1] as number))) throw new CaptureFormatError(`${label}: frames[${i}]: time ${f.t} s is not after the previous frame's (${times[i - 1]} s)`);
+      names.forEach((n, k) => (values[i * C + k] = f.controls[n] ?? 0));
+      if (heads !== null && hasHead !== null && f.head !== null) {
+        heads.set(f.head, 3 * i);
+        hasHead[i] = 1;
+      }
+    });
+    const rate = fps ?? (N > 1 ? 1 / CapturePerformance.median(times) : 30);
+    return new CapturePerformance({ times, names, values, heads, hasHead, fps: rate, source: "json", unknown }, label);
   }
 
   createFrame(): PerformanceFrame {
@@ -170,8 +271,12 @@ export class CapturePerformance implements Performance {
       out.controls[this.controlNames[k] as string] = Math.min(1, Math.max(0, x));
     }
     const h = this.heads;
-    if (h !== null && out.head !== null) {
-      for (let c = 0; c < 3; c++) out.head[c] = (1 - w) * (h[3 * a + c] as number) + w * (h[3 * b + c] as number);
+    const has = this.hasHead;
+    if (h !== null && has !== null && out.head !== null) {
+      // as Capture.at: a frame without a head takes its neighbour's
+      const ia = has[a] === 1 ? a : b;
+      const ib = has[b] === 1 ? b : a;
+      for (let c = 0; c < 3; c++) out.head[c] = (1 - w) * (h[3 * ia + c] as number) + w * (h[3 * ib + c] as number);
     }
   }
 

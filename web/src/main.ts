@@ -47,11 +47,14 @@ async function openFile(file: File): Promise<void> {
     await loadRig(await file.arrayBuffer());
     say(`loaded ${file.name}`);
   } else if (name.endsWith(".csv")) {
-    start(new CapturePerformance(await file.text(), { label: file.name, knownControls: known }));
+    start(CapturePerformance.fromCsv(await file.text(), { label: file.name, knownControls: known }));
   } else if (name.endsWith(".json")) {
-    start(new ShiwaTimeline(JSON.parse(await file.text()), { label: file.name, knownControls: known }));
+    // a shiwa timeline has keyframes; plain capture JSON has frames (docs/formats.md)
+    const data: unknown = JSON.parse(await file.text());
+    const isCapture = Array.isArray(data) || (typeof data === "object" && data !== null && "frames" in data && !("keyframes" in data));
+    start(isCapture ? CapturePerformance.fromJson(data, { label: file.name, knownControls: known }) : new ShiwaTimeline(data, { label: file.name, knownControls: known }));
   } else {
-    throw new Error(`expected a .glb rig, a .csv capture or a .json shiwa timeline, got ${file.name}`);
+    throw new Error(`expected a .glb rig, a .csv capture, or a .json shiwa timeline or capture, got ${file.name}`);
   }
 }
 

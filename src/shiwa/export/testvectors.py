@@ -303,6 +303,38 @@ def _rig_glb(rt: RigRuntime) -> str | None:
         return base64.b64encode(Path(path).read_bytes()).decode("ascii")
 
 
+_JSON_CAPTURE = {
+    "fps": 25,
+    "frames": [
+        {"jawOpen": 0.2, "AU1": 0.1},
+        {"jawOpen": 0.4, "head": [0.0, 0.1, 0.0]},
+        {"controls": {"mouthSmileLeft": 0.7, "AU1": 0.9}, "head": [0.2, -0.1, 0.05]},
+        {"jawOpen": 0.0, "AU1": 1.0},
+        {"time": 0.3, "controls": {"browInnerUp": 0.5}, "head": [-0.1, 0.0, 0.3]},
+    ],
+}
+
+
+def _json_capture_section() -> dict | None:
+    """A plain JSON capture and what ``load_capture`` reads from it."""
+    try:
+        from ..anim.capture import load_capture
+    except ImportError:
+        return None
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "take.json"
+        path.write_text(json.dumps(_JSON_CAPTURE))
+        cap = load_capture(path)
+    samples = []
+    for t in np.linspace(-0.05, cap.duration + 0.05, 41):
+        f = cap.at(float(t))
+        samples.append({"time": float(t), "controls": {k: float(v) for k, v in f.controls.items()},
+                        "head": None if f.head is None else [float(x) for x in f.head]})
+    return {"data": _JSON_CAPTURE, "fps": float(cap.fps), "times": [float(t) for t in cap.times], "samples": samples}
+
+
 def _param(value):
     if value is None or isinstance(value, (int, float)):
         return value
@@ -347,6 +379,9 @@ def reference_vectors(seed: int = 0) -> dict:
     capture_section = _capture_section()
     if capture_section is not None:
         out["capture"] = capture_section
+    json_capture = _json_capture_section()
+    if json_capture is not None:
+        out["captureJson"] = json_capture
     timeline_section = _timeline_section()
     if timeline_section is not None:
         out["timeline"] = timeline_section

@@ -260,7 +260,7 @@ describe.skipIf(reason !== null)("the viewer in chromium (SwiftShader)", () => {
     await show({});
   });
 
-  it("a dropped .glb from another mesh loads, and a dropped CSV plays", async () => {
+  it("a dropped .glb from another mesh loads, dropped CSV and JSON captures play", async () => {
     const dir = join(tmpdir(), `shiwa-drop-${process.pid}`);
     mkdirSync(dir, { recursive: true });
     const glb = join(dir, "grid.glb");
@@ -282,6 +282,13 @@ describe.skipIf(reason !== null)("the viewer in chromium (SwiftShader)", () => {
     });
     await page.waitForFunction((k) => (window as unknown as { shiwa: Hook }).shiwa.dropped === k, before + 2, { timeout: 30_000 });
     expect((await hook(page).call((s) => s.info())).performance).toBe("take.csv");
+    await page.evaluate(() => {
+      const dt = new DataTransfer();
+      dt.items.add(new File([JSON.stringify({ fps: 10, frames: [{ AU1: 0 }, { AU1: 1 }, { AU1: 0 }] })], "take.json", { type: "application/json" }));
+      window.dispatchEvent(new DragEvent("drop", { dataTransfer: dt, bubbles: true, cancelable: true }));
+    });
+    await page.waitForFunction((k) => (window as unknown as { shiwa: Hook }).shiwa.dropped === k, before + 3, { timeout: 30_000 });
+    expect((await hook(page).call((s) => s.info())).performance).toBe("take.json");
     // a file that is not a rig: a clear message on the page, the shown rig stays
     await page.evaluate(() => {
       const dt = new DataTransfer();

@@ -9,7 +9,7 @@ describe("CapturePerformance against shiwa.anim.capture.load_capture", () => {
   it.skipIf(vectors.capture === undefined)("Live Link Face: frame times, fps, controls, head, gaze", () => {
     const c = vectors.capture;
     if (c === undefined) return;
-    const cap = new CapturePerformance(c.csv, { knownControls: known });
+    const cap = CapturePerformance.fromCsv(c.csv, { knownControls: known });
     expect(cap.source).toBe("livelinkface");
     expect(cap.fps).toBe(c.fps);
     expect(cap.times.length).toBe(c.times.length);
@@ -29,9 +29,45 @@ describe("CapturePerformance against shiwa.anim.capture.load_capture", () => {
   });
 });
 
+describe("CapturePerformance.fromJson against load_capture (plain JSON)", () => {
+  it.skipIf(vectors.captureJson === undefined)("times, fps, controls and head at every sample", () => {
+    const c = vectors.captureJson;
+    if (c === undefined) return;
+    const cap = CapturePerformance.fromJson(c.data, { knownControls: known });
+    expect(cap.source).toBe("json");
+    expect(cap.fps).toBe(c.fps);
+    c.times.forEach((t, i) => expect(cap.times[i] as number).toBeCloseTo(t, 12));
+    const frame = cap.createFrame();
+    for (const s of c.samples) {
+      cap.sampleInto(s.time, frame);
+      for (const n of cap.controlNames) expect(frame.controls[n] as number, `t=${s.time} ${n}`).toBeCloseTo(s.controls[n] ?? 0, 12);
+      // Python's None (no head anywhere near) is the viewer's straight-ahead head
+      const want = s.head ?? [0, 0, 0];
+      want.forEach((h, k) => expect(frame.head?.[k] as number, `t=${s.time} head`).toBeCloseTo(h, 12));
+    }
+  });
+  const bad: Array<[unknown, RegExp]> = [
+    [[], /non-empty list of frames/],
+    [{ frames: "x" }, /'frames': a list/],
+    [{ fps: -2, frames: [{}] }, /fps: expected a positive frame rate/],
+    [[{ AU1: 0.5 }], /frames\[0\]: no 'time'/],
+    [{ fps: 30, frames: [{ AU1: "high" }] }, /frames\[0\]: AU1: expected a number/],
+    [{ fps: 30, frames: [{ AU1: 3 }] }, /AU1: expected a value in \[0, 1\]/],
+    [{ fps: 30, frames: [{ controls: { AU1: 0.1 }, extra: 1 }] }, /expected keys time, head, controls/],
+    [{ fps: 30, frames: [{ AU1: 0.1, head: [1, 2] }] }, /head: expected \[yaw, pitch, roll\]/],
+    [[{ time: 1, AU1: 0 }, { time: 0.5, AU1: 0 }], /frames\[1\]: time 0.5 s is not after/],
+  ];
+  bad.forEach(([data, message], i) => {
+    it(`rejects case ${i}: ${message.source}`, () => {
+      expect(() => CapturePerformance.fromJson(data)).toThrow(CaptureFormatError);
+      expect(() => CapturePerformance.fromJson(data)).toThrow(message);
+    });
+  });
+});
+
 describe("CapturePerformance reads plain CSVs and rejects bad files", () => {
   it("plain CSV with a time column", () => {
-    const cap = new CapturePerformance("time,AU1,jawOpen\n0,0,0\n0.5,1,0.5\n1.0,0,1\n");
+    const cap = CapturePerformance.fromCsv("time,AU1,jawOpen\n0,0,0\n0.5,1,0.5\n1.0,0,1\n");
     const f = cap.createFrame();
     cap.sampleInto(0.25, f);
     expect(f.controls["AU1"]).toBeCloseTo(0.5, 12);
@@ -55,12 +91,12 @@ describe("CapturePerformance reads plain CSVs and rejects bad files", () => {
   ];
   bad.forEach(([text, message], i) => {
     it(`case ${i}: ${message.source}`, () => {
-      expect(() => new CapturePerformance(text)).toThrow(CaptureFormatError);
-      expect(() => new CapturePerformance(text)).toThrow(message);
+      expect(() => CapturePerformance.fromCsv(text)).toThrow(CaptureFormatError);
+      expect(() => CapturePerformance.fromCsv(text)).toThrow(message);
     });
   });
   it("reports the columns the rig does not know", () => {
-    const cap = new CapturePerformance("time,AU1,tongueOut\n0,0.5,1\n", { knownControls: (n) => n === "AU1" });
+    const cap = CapturePerformance.fromCsv("time,AU1,tongueOut\n0,0.5,1\n", { knownControls: (n) => n === "AU1" });
     expect(cap.unknownNames).toEqual(["tongueOut"]);
     expect(cap.controlNames).toEqual(["AU1"]);
   });

@@ -39,6 +39,12 @@ export interface Vectors {
     times: number[];
     samples: Array<{ time: number; controls: Record<string, number>; head: [number, number, number] | null }>;
   };
+  captureJson?: {
+    data: unknown;
+    fps: number;
+    times: number[];
+    samples: Array<{ time: number; controls: Record<string, number>; head: [number, number, number] | null }>;
+  };
   controls?: {
     map: Record<string, Record<string, number>>;
     examples: Array<{ controls: Record<string, number>; actuators: Record<string, number> }>;
