@@ -52,6 +52,8 @@ _LAZY = {
     "export_gltf": ("shiwa.export.gltf", "export_gltf"),
     "write_frames": ("shiwa.export.frames", "write_frames"),
     "render": ("shiwa.render.offscreen", "render"),
+    "save_png": ("shiwa.render.offscreen", "save_png"),
+    "write_video": ("shiwa.render.video", "write_video"),
 }
 __all__ += sorted(_LAZY)
 
