@@ -13,7 +13,7 @@ and jaw can move apart.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -21,7 +21,7 @@ from ..errors import ShiwaError
 from . import head_shape as hs
 from .head_topology import closest_points, grid_faces, mouth_pocket, sphere_mesh
 
-__all__ = ["BuiltinHead", "builtin_head", "QUALITIES"]
+__all__ = ["QUALITIES", "BuiltinHead", "builtin_head"]
 
 CM = 0.01  # head_shape works in centimetres
 
@@ -90,7 +90,7 @@ def _target_spacing(p, q):
     front = z > 2.5
     wrinkle = front & (
         ((ax < 6.8) & (y > 0.4) & (y < 8.0))  # forehead and glabella
-        | ((np.hypot(ax - 4.6, y - 0.0) < 2.6))  # eye corners (crow's feet)
+        | (np.hypot(ax - 4.6, y - 0.0) < 2.6)  # eye corners (crow's feet)
         | ((ax < 5.0) & (y > -8.6) & (y <= 0.8) & (z > 5.0))  # nose, nasolabial, lids, lips
     )
     ear = (ax > 5.0) & (np.hypot(y - hs.EAR_CENTER[1], z - hs.EAR_CENTER[2]) < 4.0)
@@ -197,7 +197,7 @@ def _warp_rows(u, s, u_in, u_out):
     return warped, h_up, h_lo, inside
 
 
-@lru_cache(maxsize=None)
+@cache
 def _build(quality: str) -> BuiltinHead:
     q = QUALITIES[quality]
     u_half, s_rows, (u_in, u_out, u_mouth) = _grid(q)
@@ -207,7 +207,7 @@ def _build(quality: str) -> BuiltinHead:
     row_e = int(np.flatnonzero(s_rows == hs.EYE_LINE_Y)[0])
     row_m = int(np.flatnonzero(s_rows == hs.MOUTH_LINE_Y)[0])
 
-    s_grid, h_up, h_lo, eye_cols = _warp_rows(u, s_rows, u_in, u_out)
+    s_grid, h_up, _, eye_cols = _warp_rows(u, s_rows, u_in, u_out)
     grid = hs.surface(np.broadcast_to(u, s_grid.shape), s_grid)
     # Upper copies along the eye fissures (opened) and the mouth line (closed).
     eye_up = hs.surface(u[eye_cols], np.full(int(eye_cols.sum()), hs.EYE_LINE_Y) + h_up[eye_cols])

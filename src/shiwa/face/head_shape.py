@@ -184,7 +184,6 @@ def _features(p):
     t = np.clip((1.2 - y) / 4.3, 0.0, 1.0)  # 0 at the nasion, 1 at the tip
     height = 0.2 + 2.45 * t ** 0.9
     width = 0.62 + 0.55 * t
-    below = np.clip((-3.1 - y) / 1.6, 0.0, 1.0)  # 0 at the tip, 1 at the subnasale
     profile = np.where(y > -3.1, height, 2.65 * _NOSE_UNDER(np.clip((-3.1 - y) / 1.6, 0.0, 1.3)))
     nasion_fade = _smoothstep((1.3 - y) / 0.6)
     f += profile * np.exp(-(x / width) ** 2) * nasion_fade

@@ -20,7 +20,7 @@ def grid_faces(vertices: np.ndarray, idx: np.ndarray, idx_up: np.ndarray, pole: 
     onto itself; on a tie, ``mirror_half (C,)`` (True for the quads between column j and j + 1 on
     the -x half) picks the diagonal, so the triangulation stays the mirror image of the +x half's.
     """
-    n_r, n_c = idx.shape
+    n_c = idx.shape[1]
     j = np.arange(n_c)
     jn = (j + 1) % n_c
     a = idx_up[:-1][:, j]
