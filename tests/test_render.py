@@ -204,6 +204,31 @@ def test_fallback_used_with_a_warning_when_egl_fails(monkeypatch):
         render(v, f, size=(64, 64), backend="egl")
 
 
+def test_context_failure_is_named_and_remembered(monkeypatch):
+    import moderngl
+
+    def no_display(**kwargs):
+        raise Exception("eglGetDisplay failed")
+
+    monkeypatch.setattr(moderngl, "create_standalone_context", no_display)
+    with pytest.raises(offscreen.GLUnavailable, match="could not create an EGL context: eglGetDisplay failed"):
+        offscreen._GLRenderer()
+    made = []
+
+    class Failing:
+        def __init__(self):
+            made.append(1)
+            raise offscreen.GLUnavailable("no EGL")
+
+    monkeypatch.setattr(offscreen, "_RENDERER", None)
+    monkeypatch.setattr(offscreen, "_FAILURE", None)
+    monkeypatch.setattr(offscreen, "_GLRenderer", Failing)
+    for _ in range(3):
+        with pytest.raises(offscreen.GLUnavailable, match="no EGL"):
+            offscreen._gl_renderer()
+    assert made == [1]  # tried once, not once per frame
+
+
 def test_no_warning_on_the_egl_path(egl):
     v, f = uv_sphere(20, 20)
     with warnings.catch_warnings():
