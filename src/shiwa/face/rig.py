@@ -27,7 +27,7 @@ from .landmarks import Similarity, check_landmarks, load_landmarks, mesh_to_rig,
 from .muscles import muscle_fields
 from .runtime import MuscleField, RigRuntime, WrinkleField
 from .skinning import build_skeleton
-from .stream import StreamEvaluator, streaming_order
+from .stream import StreamEvaluator, rotate, streaming_order
 
 __all__ = ["FaceRig", "build_rig", "default_rig", "assemble_rig", "QUALITY_SPACING"]
 
@@ -129,7 +129,7 @@ class FaceRig:
         normals = self.stream.normals(x, touched, out=out_normals)
         if head_rot is not None:
             self.stream.apply_head(x, head_rot)
-            normals[:] = normals @ head_rot.T
+            normals[:] = rotate(normals, head_rot)
         return x, normals
 
     def _check_params(self, n_s, n_t, head):

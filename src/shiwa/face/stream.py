@@ -26,7 +26,14 @@ from scipy import sparse
 
 from .runtime import RigRuntime, _pick, head_rotation_matrix
 
-__all__ = ["streaming_order", "Blocks", "StreamEvaluator"]
+__all__ = ["streaming_order", "Blocks", "StreamEvaluator", "rotate"]
+
+
+def rotate(points: np.ndarray, matrix: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
+    """``points @ matrix.T`` for (n, 3) rows and a (3, 3) matrix, without BLAS: a product with
+    an inner size of 3 gains nothing from it, and threaded BLAS can be far slower on a busy
+    machine."""
+    return np.einsum("ij,kj->ik", points, matrix, out=out)
 
 _GAP = 64
 """Gaps of at most this many vertices inside a support are padded with zeros."""
@@ -144,7 +151,7 @@ class StreamEvaluator:
                 self.joints[j] = Blocks.from_sparse(idx, w[idx])
         longest = max([int((b.stops - b.starts).max(initial=0)) for b in self._all_blocks()] + [1])
         self._scratch = np.empty((longest, 3))
-        self._scratch2 = np.empty((longest, 3))
+        self._columns = np.empty((5, longest))
         self._fn_rest = _cross(v, f)
         flat = f.ravel()
         self._acc_rest = np.empty((n, 3))
@@ -209,14 +216,31 @@ class StreamEvaluator:
                 continue
             delta = rot - eye
             p = sk.pivots[j]
+            # x += w (R - I)(x - p), one coordinate at a time: only the non-zero entries of
+            # R - I cost anything (a turn about X leaves the x coordinates alone)
+            terms = [[(c, float(delta[k, c])) for c in range(3) if delta[k, c] != 0.0] for k in range(3)]
+            used = sorted({c for row in terms for c, _ in row})
             for lo, hi, off in zip(blocks.starts.tolist(), blocks.stops.tolist(), blocks.offsets.tolist()):
+                n = hi - lo
                 x = out[lo:hi]
-                rel = scratch[: hi - lo]
-                move = self._scratch2[: hi - lo]
-                np.subtract(x, p, out=rel)
-                np.matmul(rel, delta.T, out=move)
-                move *= blocks.data[off:off + hi - lo, None]
-                x += move
+                rel = {}
+                for i, c in enumerate(used):
+                    r = self._columns[i, :n]
+                    np.subtract(x[:, c], p[c], out=r)
+                    rel[c] = r
+                w = blocks.data[off:off + n]
+                move = self._columns[3, :n]
+                tmp = self._columns[4, :n]
+                for k in range(3):
+                    if not terms[k]:
+                        continue
+                    (c0, d0), *rest = terms[k]
+                    np.multiply(rel[c0], d0, out=move)
+                    for c, dk in rest:
+                        np.multiply(rel[c], dk, out=tmp)
+                        move += tmp
+                    move *= w
+                    x[:, k] += move
             touched.append((blocks, rot, ("joint", j)))  # a rotation: not a linear field
         head_rot = None
         if head is not None and any(head):
@@ -230,7 +254,7 @@ class StreamEvaluator:
         sk = self.runtime.skeleton
         p = sk.pivots[sk.index("head")]
         x -= p
-        x[:] = x @ head_rot.T
+        x[:] = rotate(x, head_rot)
         x += p
         return x
 
@@ -268,7 +292,7 @@ class StreamEvaluator:
                 plan = self._joint_plans[key] = _JointPlan.build(self, key)
             for (j, rot), rigid in zip(turned, plan.rigid):
                 rows = out[rigid]
-                out[rigid] = rows @ rot.T
+                out[rigid] = rotate(rows, rot)
             self._apply_plan(plan.band, x, out)
         return out
 
