@@ -324,7 +324,7 @@ def test_bad_options_are_rejected(synth):
     with pytest.raises(ControlError):
         rig.evaluate({"AU12": 1.5})
     with pytest.raises(ShiwaError, match="n_s"):
-        rig.evaluate({"AU1": 1.0}, n_s=-1.0)
+        rig.evaluate({"AU1": 1.0}, n_s=-1.5)
     with pytest.raises(ShiwaError, match="n_t"):
         rig.evaluate({"AU1": 1.0}, n_t={"no_such_region": 0.0})
     with pytest.raises(ControlError, match="head"):

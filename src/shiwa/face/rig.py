@@ -180,15 +180,21 @@ def _check_count(vertices, n: int) -> np.ndarray:
 def _check_shape_param(value, what: str, names: set[str]):
     def one(x, key):
         if isinstance(x, bool) or not isinstance(x, (int, float, np.floating, np.integer)):
-            raise ShiwaError(f"expected {what}{key} as a number > -1, got {x!r}")
+            raise ShiwaError(f"expected {what}{key} as a number >= -1, got {x!r}")
         x = float(x)
-        if not np.isfinite(x) or x <= -1.0:
-            raise ShiwaError(f"expected {what}{key} as a finite number > -1, got {x!r}")
+        if not np.isfinite(x) or x < -1.0:
+            raise ShiwaError(f"expected {what}{key} as a finite number >= -1, got {x!r}")
         return x
 
     if value is None:
         return None
     if isinstance(value, Mapping):
+        try:  # any region the fitter knows: a rig may lack one its mesh had no room for
+            from .wrinkles import REGION_NAMES
+
+            names = names | set(REGION_NAMES)
+        except ImportError:
+            pass
         unknown = sorted(set(value) - names)
         if unknown:
             raise ShiwaError(f"expected {what} keys among the wrinkle regions {sorted(names)}, got {unknown}")
