@@ -9,8 +9,11 @@ export class ControlMap {
   private readonly table: Map<string, { index: Int32Array; coefficient: Float64Array }>;
   /** actuator activations of the last `resolve`, by actuator index (reused, no allocation) */
   readonly activations: Float64Array;
-  /** the same as a record actuator -> activation (reused object, keys fixed at construction) */
-  readonly record: Record<string, number>;
+  /** the controls object `resolve` last read, with its known names and their table rows:
+   * looked up once per object, so resolving a frame allocates nothing (no for-in) */
+  private bound: object | null = null;
+  private boundNames: string[] = [];
+  private boundRows: Array<{ index: Int32Array; coefficient: Float64Array }> = [];
 
   constructor(actuators: readonly string[], table: Readonly<Record<string, Readonly<Record<string, number>>>>) {
     this.actuators = actuators;
@@ -30,7 +33,6 @@ export class ControlMap {
     }
     this.names = [...this.table.keys()];
     this.activations = new Float64Array(actuators.length);
-    this.record = Object.fromEntries(actuators.map((a) => [a, 0]));
   }
 
   has(name: string): boolean {
@@ -45,26 +47,41 @@ export class ControlMap {
   }
 
   /**
-   * Sum the controls' linear maps, clip to [0, 1]; fills `activations` and `record`.
-   * Unknown names are ignored here (the panel and the file parsers report them).
+   * Sum the controls' linear maps, clip to [0, 1]; fills and returns `activations`.
+   * Unknown names are ignored here (the panel and the file parsers report them). The names of
+   * a controls object are read once; after adding names to the same object call `unbind()`.
    */
   resolve(controls: Readonly<Record<string, number>>): Float64Array {
+    if (controls !== this.bound) this.bind(controls);
     const act = this.activations;
     act.fill(0);
-    for (const name in controls) {
-      const r = this.table.get(name);
-      const value = controls[name];
-      if (r === undefined || value === undefined || value === 0) continue;
+    const names = this.boundNames;
+    for (let j = 0; j < names.length; j++) {
+      const value = controls[names[j] as string];
+      if (value === undefined || value === 0) continue;
+      const r = this.boundRows[j] as { index: Int32Array; coefficient: Float64Array };
       for (let k = 0; k < r.index.length; k++) {
         const i = r.index[k] as number;
         act[i] = (act[i] as number) + value * (r.coefficient[k] as number);
       }
     }
-    for (let i = 0; i < act.length; i++) {
-      const a = Math.min(Math.max(act[i] as number, 0), 1);
-      act[i] = a;
-      this.record[this.actuators[i] as string] = a;
-    }
+    for (let i = 0; i < act.length; i++) act[i] = Math.min(Math.max(act[i] as number, 0), 1);
     return act;
+  }
+
+  /** Forget the names read from the last controls object (it gained or lost names). */
+  unbind(): void {
+    this.bound = null;
+  }
+
+  /** The last `resolve` as actuator -> activation (allocates: not for the per-frame path). */
+  toRecord(): Record<string, number> {
+    return Object.fromEntries(this.actuators.map((a, i) => [a, this.activations[i] as number]));
+  }
+
+  private bind(controls: Readonly<Record<string, number>>): void {
+    this.boundNames = Object.keys(controls).filter((n) => this.table.has(n));
+    this.boundRows = this.boundNames.map((n) => this.table.get(n) as { index: Int32Array; coefficient: Float64Array });
+    this.bound = controls;
   }
 }

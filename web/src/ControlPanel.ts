@@ -129,6 +129,7 @@ export class ControlPanel {
     if (viewer.performance !== null) viewer.stop();
     for (const k of Object.keys(viewer.controls)) viewer.controls[k] = 0;
     for (const [k, v] of Object.entries(values)) viewer.controls[k] = v;
+    viewer.driver?.controlMap.unbind(); // the record may have gained names
     for (const s of this.sliders) s.updateDisplay();
     viewer.invalidate();
   }

@@ -82,16 +82,24 @@ describe("ControlMap against shiwa.face.controls.resolve", () => {
     const map = new ControlMap(actuators, c.map);
     for (const e of c.examples) {
       map.resolve(e.controls);
-      for (const a of actuators) expect(map.record[a], `${a} from ${JSON.stringify(e.controls)}`).toBeCloseTo(e.actuators[a] ?? 0, 12);
+      const record = map.toRecord();
+      for (const a of actuators) expect(record[a], `${a} from ${JSON.stringify(e.controls)}`).toBeCloseTo(e.actuators[a] ?? 0, 12);
     }
   });
   it("clips sums to [0, 1] and ignores unknown names", () => {
     const map = new ControlMap(["a", "b"], { up: { a: 0.7, b: -0.5 }, both: { a: 0.6, b: 0.2 } });
     map.resolve({ up: 1, both: 1, nonsense: 1 });
-    expect(map.record["a"]).toBe(1);
-    expect(map.record["b"]).toBe(0);
+    expect(map.toRecord()).toEqual({ a: 1, b: 0 });
     map.resolve({ both: 0.5, b: 0.4 });
-    expect(map.record["a"]).toBeCloseTo(0.3, 15);
-    expect(map.record["b"]).toBeCloseTo(0.5, 15);
+    expect(map.toRecord()["a"]).toBeCloseTo(0.3, 15);
+    expect(map.toRecord()["b"]).toBeCloseTo(0.5, 15);
+    // the same object, values changed: still read; a name added: read after unbind()
+    const controls: Record<string, number> = { both: 1 };
+    map.resolve(controls);
+    controls["both"] = 0.25;
+    expect(map.resolve(controls)[0]).toBeCloseTo(0.15, 15);
+    controls["a"] = 0.5;
+    map.unbind();
+    expect(map.resolve(controls)[0]).toBeCloseTo(0.65, 15);
   });
 });
