@@ -331,3 +331,13 @@ def test_bad_options_are_rejected(synth):
         rig.evaluate({}, head=(0.1, np.inf, 0.0))
     with pytest.raises(ControlError, match="head"):
         rig.evaluate({}, head=(0.1, 0.2))
+    n = len(rig.rest_vertices)
+    with pytest.raises(MeshError, match="out as a C-contiguous"):
+        rig.evaluate({}, out=np.empty((n, 2)))
+    with pytest.raises(MeshError, match="out_normals"):
+        rig.evaluate_with_normals({}, out_normals=np.empty((n, 3), dtype=np.float32))
+    same = np.empty((n, 3))
+    with pytest.raises(MeshError, match="separate"):
+        rig.evaluate_with_normals({}, out=same, out_normals=same)
+    buf = np.empty((n, 3))
+    assert rig.evaluate({"AU12": 0.5}, out=buf) is buf

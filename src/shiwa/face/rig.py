@@ -48,6 +48,9 @@ class FaceRig:
     parent_map : the refinement's map (refined mesh order), or None when not refined
     n_mesh_vertices : the input mesh's vertex count (the first ones of the refined mesh)
     eye_radius : metres
+
+    Evaluation reuses scratch buffers held by the rig: evaluate one rig from one thread at a
+    time (build one rig per thread otherwise).
     """
 
     runtime: RigRuntime
@@ -114,7 +117,7 @@ class FaceRig:
     def evaluate_actuators(self, activations: Mapping[str, float], *, n_s=None, n_t=None, head=None, out=None) -> np.ndarray:
         """As ``evaluate``, from actuator activations (``actuators.ACTUATORS``)."""
         n_s, n_t, head = self._check_params(n_s, n_t, head)
-        x, _, _ = self.stream.positions(activations, n_s=n_s, n_t=n_t, head=head, out=out)
+        x, _, _ = self.stream.positions(activations, n_s=n_s, n_t=n_t, head=head, out=self._check_out(out))
         return x
 
     def evaluate_with_normals(self, controls: Mapping[str, float], *, n_s=None, n_t=None, head=None,
@@ -125,12 +128,24 @@ class FaceRig:
 
     def evaluate_actuators_with_normals(self, activations, *, n_s=None, n_t=None, head=None, out=None, out_normals=None):
         n_s, n_t, head = self._check_params(n_s, n_t, head)
+        out, out_normals = self._check_out(out), self._check_out(out_normals, "out_normals")
+        if out is not None and out is out_normals:
+            raise MeshError("expected separate arrays for out and out_normals, got the same one")
         x, touched, head_rot = self.stream.positions(activations, n_s=n_s, n_t=n_t, head=head, out=out, apply_head=False)
         normals = self.stream.normals(x, touched, out=out_normals)
         if head_rot is not None:
             self.stream.apply_head(x, head_rot)
             normals[:] = rotate(normals, head_rot)
         return x, normals
+
+    def _check_out(self, out, what: str = "out"):
+        if out is not None:
+            n = len(self.runtime.rest_vertices)
+            if not isinstance(out, np.ndarray) or out.shape != (n, 3) or out.dtype != np.float64 \
+                    or not out.flags.c_contiguous:
+                got = f"{out.dtype} {out.shape}" if isinstance(out, np.ndarray) else type(out).__name__
+                raise MeshError(f"expected {what} as a C-contiguous ({n}, 3) float64 array, got {got}")
+        return out
 
     def _check_params(self, n_s, n_t, head):
         names = {w.name for w in self.runtime.wrinkles}
