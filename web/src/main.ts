@@ -32,6 +32,9 @@ async function loadRig(data: ArrayBuffer | string): Promise<void> {
   viewer.setAsset(asset);
   panel.build();
   if (params.get("panel") === "0") document.getElementById("panel")?.remove();
+  const overfull = viewer.driver?.wrinkles?.overfull ?? 0;
+  say("");
+  if (overfull > 0) say(`${overfull} wrinkle-region memberships beyond the two slots per vertex are not shown`);
 }
 
 async function playDemo(): Promise<void> {
@@ -45,7 +48,7 @@ async function openFile(file: File): Promise<void> {
   const name = file.name.toLowerCase();
   if (name.endsWith(".glb")) {
     await loadRig(await file.arrayBuffer());
-    say(`loaded ${file.name}`);
+    if (status?.textContent === "") say(`loaded ${file.name}`);
   } else if (name.endsWith(".csv")) {
     start(CapturePerformance.fromCsv(await file.text(), { label: file.name, knownControls: known }));
   } else if (name.endsWith(".json")) {
@@ -106,7 +109,6 @@ const rigUrl = params.get("rig") ?? "rig.glb";
 say("loading the rig…");
 loadRig(rigUrl)
   .then(() => {
-    say("");
     hook.ready = true;
   })
   .catch(report);
