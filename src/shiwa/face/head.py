@@ -299,23 +299,31 @@ def _tuck(p, u, weight):
     c = hs.EYE_CENTER * np.stack([np.sign(u), np.ones_like(u), np.ones_like(u)], axis=-1)
     d = p - c
     dist = np.linalg.norm(d, axis=-1, keepdims=True)
-    on_ball = c + d / dist * (hs.EYE_RADIUS + 0.025)
+    on_ball = c + d / dist * (hs.EYE_RADIUS + hs.CORNEA_RISE + 0.01)
     w = weight[:, None]
     return p + (on_ball - p) * w
 
 
 def _lid_parts(parts, v, idx, idx_up, row_e, eye_cols, u):
+    """The lids: skin in front of each eye, between the corners, from the fissure's margin up
+    to the crease (upper) or down to the cheek (lower), bounded by elevations about the eye
+    centre so that a weight fading with elevation reaches zero along a smooth line."""
     skin = parts["skin"]
     for side, sign in (("left", 1.0), ("right", -1.0)):
         c = hs.EYE_CENTER * np.array([sign, 1.0, 1.0])
-        d = np.linalg.norm(v[skin] - c, axis=1)
-        near = skin[d < hs.EYE_RADIUS + hs.LID_THICKNESS + 0.06]
+        rel = v[skin] - c
+        elevation = np.arctan2(rel[:, 1], rel[:, 2])
+        lateral = sign * v[skin, 0]
+        region = ((lateral > hs.CANTHUS_INNER_X - 0.15) & (lateral < hs.CANTHUS_OUTER_X + 0.15)
+                  & (rel[:, 2] > 0) & (np.linalg.norm(rel, axis=1) < hs.EYE_RADIUS + hs.LID_THICKNESS + 0.06))
         side_cols = eye_cols & (np.sign(u) == sign)
-        upper_rows = v[near, 1] > hs.EYE_LINE_Y
-        upper = set(near[upper_rows].tolist()) | set(idx_up[row_e, side_cols].tolist())
-        lower = set(near[~upper_rows].tolist()) | set(idx[row_e, side_cols].tolist())
-        upper -= set(idx[row_e, side_cols].tolist())
-        lower -= set(idx_up[row_e, side_cols].tolist())
+        margin_up = set(idx_up[row_e, side_cols].tolist())
+        margin_lo = set(idx[row_e, side_cols].tolist())
+        above = rel[:, 1] > 0
+        upper = set(skin[region & above & (elevation <= hs.LID_CREASE_ELEVATION + 0.02)].tolist())
+        lower = set(skin[region & ~above & (elevation >= hs.LID_LOWER_ELEVATION - 0.02)].tolist())
+        upper = (upper | margin_up) - margin_lo
+        lower = (lower | margin_lo) - margin_up - upper
         parts[f"lid_upper_{side}"] = np.array(sorted(upper), dtype=np.int64)
         parts[f"lid_lower_{side}"] = np.array(sorted(lower), dtype=np.int64)
         parts[f"lid_margin_upper_{side}"] = idx_up[row_e, side_cols].astype(np.int64)

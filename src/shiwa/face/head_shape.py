@@ -22,7 +22,8 @@ the mid-sagittal plane at the eyes' height and the ear canals' depth.
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
+from scipy.interpolate import CubicSpline, PchipInterpolator
+from scipy.ndimage import gaussian_filter1d
 
 Y_CAP = 4.0
 """Height (cm) where the cylindrical sweep hands over to the spherical sweep of the cranium."""
@@ -37,7 +38,7 @@ EYE_CENTER = np.array([3.1, 0.0, 7.15])
 """Left eye centre (cm); the right one mirrors x."""
 EYE_RADIUS = 1.2
 """Eyeball radius (cm)."""
-CORNEA_RISE = 0.07
+CORNEA_RISE = 0.045
 """How far the cornea rises above the eyeball's sphere at the pupil (cm): less than the lid's
 distance from the eyeball, so closed lids still clear it."""
 LID_THICKNESS = 0.13
@@ -47,6 +48,11 @@ EYE_LINE_Y = 0.0
 """Height of the canthal line (cm): the row along which each palpebral fissure opens."""
 CANTHUS_INNER_X = 1.86
 CANTHUS_OUTER_X = 4.45
+LID_CREASE_ELEVATION = np.radians(50.0)
+"""Elevation about the eye centre (up from the gaze axis) of the upper lid's crease: between
+the corners, the lid rests on the eyeball from its margin up to here."""
+LID_LOWER_ELEVATION = np.radians(-40.0)
+"""Elevation of the lower lid's edge on the cheek side."""
 LID_UPPER_OPEN = 0.57
 """Height of the upper lid margin above the canthal line at its highest (cm)."""
 LID_LOWER_OPEN = 0.42
@@ -111,12 +117,32 @@ _NOSE_UNDER = _pchip([(-0.1, 1.0), (0.0, 1.0), (0.25, 0.93), (0.45, 0.8), (0.7, 
                       (1.0, 0.03), (1.1, 0.0), (1.3, 0.0)])
 
 
+def _c2_profile(raw, lo, hi, sigma, keep_above):
+    """``raw`` (a function of y) made curvature-continuous: tabulated on [lo, hi], smoothed
+    with a Gaussian of ``sigma`` (cm) below ``keep_above`` and splined, so the joints between
+    control points and arcs leave no shading bands."""
+    y = np.arange(lo, hi + 1e-9, 0.02)
+    v = raw(y)
+    smooth = gaussian_filter1d(v, sigma / 0.02, mode="nearest")
+    keep = _smoothstep((y - keep_above) / 1.0)
+    spline = CubicSpline(y, smooth + (v - smooth) * keep)
+    return lambda q: spline(np.clip(q, lo, hi))
+
+
+_W_C2 = _c2_profile(lambda y: np.where(y > 3.2, _arc(y, 3.2, 7.6, Y_VERTEX, 2.4), _W(np.minimum(y, 3.2))),
+                    -22.0, Y_VERTEX, 0.45, Y_VERTEX - 3.0)
+_ZF_C2 = _c2_profile(lambda y: np.where(y > 2.3, _arc(y, 2.3, 9.72, Y_VERTEX + 0.1), _ZF(np.minimum(y, 2.3))),
+                     -22.0, Y_VERTEX, 0.45, Y_VERTEX - 3.0)
+_ZB_C2 = _c2_profile(lambda y: np.where(y > 0.5, _arc(y, 0.5, 10.05, Y_VERTEX + 0.2), _ZB(np.minimum(y, 0.5))),
+                     -22.0, Y_VERTEX, 0.45, Y_VERTEX - 3.0)
+
+
 def _section(u, y):
     """Radius (cm) of the head's cross-section at height ``y`` toward azimuth ``u``."""
     yc = np.minimum(y, Y_VERTEX)
-    w = np.where(yc > 3.2, _arc(yc, 3.2, 7.6, Y_VERTEX, 2.4), _W(np.minimum(yc, 3.2)))
-    zf = np.where(yc > 2.3, _arc(yc, 2.3, 9.72, Y_VERTEX + 0.1), _ZF(np.minimum(yc, 2.3)))
-    zb = np.where(yc > 0.5, _arc(yc, 0.5, 10.05, Y_VERTEX + 0.2), _ZB(np.minimum(yc, 0.5)))
+    w = _W_C2(yc)
+    zf = _ZF_C2(yc)
+    zb = _ZB_C2(yc)
     n_f = _NF(np.clip(yc, -14, 8))
     su, cu = np.abs(np.sin(u)), np.cos(u)
     front = cu >= 0
@@ -259,6 +285,16 @@ def surface(u, s):
     r = r0 + _features(p0)
     for sign in (1.0, -1.0):
         c = EYE_CENTER * np.array([sign, 1.0, 1.0])
+        # Between the corners the socket gives way to the lid shell from the lower lid's edge
+        # up to the crease, both at fixed elevations about the eye centre.
+        rel = p0 - c
+        elevation = np.arctan2(rel[..., 1], rel[..., 2])
+        t = (sign * p0[..., 0] - CANTHUS_INNER_X) / (CANTHUS_OUTER_X - CANTHUS_INNER_X)
+        across = _smoothstep((t - 0.02) / 0.1) * _smoothstep((0.98 - t) / 0.1)
+        band = _smoothstep((LID_CREASE_ELEVATION - elevation) / 0.1) * _smoothstep(
+            (elevation - LID_LOWER_ELEVATION) / 0.25)
+        near = _smoothstep((2.1 - np.linalg.norm(rel, axis=-1)) / 0.4) * _smoothstep(rel[..., 2] / 0.3)
+        r = r - 0.35 * across * band * near
         shell = eye_shell(origin, d, c)
         near = np.isfinite(shell)
         r = np.where(near, _smax(r, np.where(near, shell, 0.0), 0.18), r)
