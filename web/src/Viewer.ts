@@ -200,11 +200,17 @@ export class Viewer {
     this.dirty = true;
   }
 
+  /** CSS pixels on the right covered by the panel: the picture is centred left of them. */
+  rightInset = 0;
+
   resize(): void {
     const w = Math.max(1, this.container.clientWidth);
     const h = Math.max(1, this.container.clientHeight);
     this.renderer.setSize(w, h, false);
     this.camera.aspect = w / h;
+    const inset = w > 2.5 * this.rightInset ? this.rightInset : 0;
+    if (inset > 0) this.camera.setViewOffset(w, h, inset / 2, 0, w, h);
+    else this.camera.clearViewOffset();
     this.camera.updateProjectionMatrix();
     this.invalidate();
   }

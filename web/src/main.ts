@@ -31,7 +31,10 @@ async function loadRig(data: ArrayBuffer | string): Promise<void> {
   viewer.stop();
   viewer.setAsset(asset);
   panel.build();
-  if (params.get("panel") === "0") document.getElementById("panel")?.remove();
+  const panelElement = document.getElementById("panel");
+  if (params.get("panel") === "0") panelElement?.remove();
+  viewer.rightInset = params.get("panel") === "0" || panelElement === null ? 0 : panelElement.offsetWidth;
+  viewer.resize();
   const overfull = viewer.driver?.wrinkles?.overfull ?? 0;
   say("");
   if (overfull > 0) say(`${overfull} wrinkle-region memberships beyond the two slots per vertex are not shown`);
