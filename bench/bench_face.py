@@ -183,6 +183,7 @@ def _measure(rig, preset: str, repeats: int) -> dict:
         "speedup_vs_dense": t_dense / t_pos,
         "positions_vs_bound": t_pos / t_bound,
         "normals_vs_positions": t_nrm / t_pos,
+        "normals_only_vs_positions": (t_nrm - t_pos) / t_pos,
         "max_error_vs_reference_m": float(np.abs(x - ref).max()),
     }
 
@@ -210,7 +211,7 @@ def main(quick: bool = False) -> dict:
             print(f"{label:>16s} {preset:>10s}  V={r['vertices']:>8d}  pos {r['positions_ms']:7.3f} ms  "
                   f"pos+n {r['positions_normals_ms']:7.3f} ms  bound {r['memory_bound_ms']:7.3f} ms  "
                   f"dense {r['dense_ms']:7.3f} ms  | x{r['speedup_vs_dense']:.1f} vs dense, "
-                  f"{r['positions_vs_bound']:.2f}x bound, normals {r['normals_vs_positions']:.2f}x", flush=True)
+                  f"{r['positions_vs_bound']:.2f}x bound, pos+n / pos {r['normals_vs_positions']:.2f}x", flush=True)
     return results
 
 
