@@ -8,7 +8,7 @@ const { chromium } = await import(pathToFileURL(join(webDir, "node_modules/playw
 const browser = await chromium.launch({
   executablePath: chromiumPath, headless: true,
   args: ["--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--disable-background-networking",
-    "--disable-component-update", "--disable-sync", "--no-first-run"],
+    "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-dev-shm-usage"],
 });
 try {
   const page = await browser.newPage({ viewport: { width: 800, height: 600 }, deviceScaleFactor: 1 });

@@ -10,7 +10,7 @@ export const WEB = fileURLToPath(new URL("../../", import.meta.url));
 export const CHROMIUM = process.env["SHIWA_CHROMIUM"] ?? "/usr/bin/chromium";
 export const STATIC_INDEX = `${REPO}src/shiwa/serve/static/index.html`;
 const ARGS = ["--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--disable-background-networking",
-  "--disable-component-update", "--disable-sync", "--no-first-run"];
+  "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-dev-shm-usage"];
 
 /** Why the browser tests cannot run here, or null when they can. */
 export function cannotRun(): string | null {
