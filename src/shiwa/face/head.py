@@ -213,13 +213,11 @@ def _build(quality: str) -> BuiltinHead:
     eye_up = hs.surface(u[eye_cols], np.full(int(eye_cols.sum()), hs.EYE_LINE_Y) + h_up[eye_cols])
     mouth_cols = np.abs(u) < u_mouth - 1e-12
     mouth_up = grid[row_m, mouth_cols]
-    # Lid margins tuck onto the eyeball.
     # Lid margins and the eye corners tuck onto the eyeball, leaving no gap to see through.
-    ones = np.ones(int(eye_cols.sum()))
-    eye_up = _tuck(eye_up, u[eye_cols], ones)
-    grid[row_e, eye_cols] = _tuck(grid[row_e, eye_cols], u[eye_cols], ones)
+    eye_up = _tuck(eye_up, u[eye_cols])
+    grid[row_e, eye_cols] = _tuck(grid[row_e, eye_cols], u[eye_cols])
     corners = np.flatnonzero(np.isin(np.abs(u), [u_in, u_out]))
-    grid[row_e, corners] = _tuck(grid[row_e, corners], u[corners], np.ones(corners.size))
+    grid[row_e, corners] = _tuck(grid[row_e, corners], u[corners])
 
     pole = hs.surface(np.array([0.0]), np.array([_S_POLE]))
     neck_center = np.array([[0.0, _S_BOTTOM, 0.0]])
@@ -294,14 +292,11 @@ def _build(quality: str) -> BuiltinHead:
                        parts=parts, jaw_weight=jaw_weight, mirror_index=mirror_index, quality=quality)
 
 
-def _tuck(p, u, weight):
-    """Pull lid margin points toward the eyeball surface (weight 1: just on the eyeball)."""
+def _tuck(p, u):
+    """Lid margin points ``(k, 3)`` (cm) moved onto a sphere just clear of the cornea."""
     c = hs.EYE_CENTER * np.stack([np.sign(u), np.ones_like(u), np.ones_like(u)], axis=-1)
     d = p - c
-    dist = np.linalg.norm(d, axis=-1, keepdims=True)
-    on_ball = c + d / dist * (hs.EYE_RADIUS + hs.CORNEA_RISE + 0.01)
-    w = weight[:, None]
-    return p + (on_ball - p) * w
+    return c + d / np.linalg.norm(d, axis=-1, keepdims=True) * (hs.EYE_RADIUS + hs.CORNEA_RISE + 0.01)
 
 
 def _lid_parts(parts, v, idx, idx_up, row_e, eye_cols, u):
