@@ -61,7 +61,7 @@ export class RigLoader {
     if (ext === undefined) throw new RigFormatError("expected a .glb exported by shiwa (root extension SHIWA_rig), got a glTF without it");
     if (ext.version !== 1) throw new RigFormatError(`expected SHIWA_rig version 1, got ${String(ext.version)}`);
     const mesh = RigLoader.findFace(gltf.scene);
-    if (mesh === null) throw new RigFormatError("expected a mesh with morph targets (node 'face'), found none");
+    if (mesh === null) throw new RigFormatError("expected a mesh (node 'face'), found none");
     const targets = new Map<string, number>(Object.entries(mesh.morphTargetDictionary ?? {}));
     const geometry = mesh.geometry;
     const position = geometry.getAttribute("position") as BufferAttribute;
@@ -123,13 +123,13 @@ export class RigLoader {
     return { gltf, scene: gltf.scene, mesh, extension: ext, rig, targets, perVertexWrinkles: perVertex && wrinkles.length > 0, animations: gltf.animations };
   }
 
+  /** The rig's mesh: the one with morph targets, else the one named "face", else the first. */
   static findFace(root: Object3D): SkinnedMesh | Mesh | null {
-    let found: Mesh | null = null;
+    const meshes: Mesh[] = [];
     root.traverse((o) => {
-      const m = o as Mesh;
-      if (found === null && m.isMesh && m.morphTargetDictionary !== undefined) found = m;
+      if ((o as Mesh).isMesh) meshes.push(o as Mesh);
     });
-    return found;
+    return meshes.find((m) => m.morphTargetDictionary !== undefined) ?? meshes.find((m) => m.name === "face") ?? meshes[0] ?? null;
   }
 
   /** A dense morph target as (indices, displacement) over its nonzero rows. */

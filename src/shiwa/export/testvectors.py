@@ -289,6 +289,16 @@ def _capture_section() -> dict | None:
     return {"csv": text, "fps": float(cap.fps), "times": [float(t) for t in cap.times], "samples": samples}
 
 
+def _bare_runtime(rt: RigRuntime) -> RigRuntime:
+    """The same mesh with no muscles, no wrinkle regions and only the head joint."""
+    n = len(rt.rest_vertices)
+    joints = np.zeros((n, 4), dtype=np.int64)
+    weights = np.zeros((n, 4))
+    weights[:, 0] = 1.0
+    skeleton = Skeleton(("head",), (-1,), np.zeros((1, 3)), joints, weights)
+    return RigRuntime(rt.rest_vertices, rt.faces, (), (), skeleton, ())
+
+
 def _rig_glb(rt: RigRuntime) -> str | None:
     """The synthetic rig as ``shiwa.export.gltf`` writes it (base64), for the viewer's loader."""
     try:
@@ -376,6 +386,7 @@ def reference_vectors(seed: int = 0) -> dict:
     glb = _rig_glb(rt)
     if glb is not None:
         out["glb"] = glb
+        out["glbBare"] = _rig_glb(_bare_runtime(rt))
     capture_section = _capture_section()
     if capture_section is not None:
         out["capture"] = capture_section

@@ -114,6 +114,20 @@ describe.skipIf(glb === undefined)("GPU path (emulated) against RigRuntime.evalu
     expect(inf[asset.targets.get("frontalis_inner_left") ?? -1]).toBeCloseTo(0.7, 6);
   });
 
+  it("loads a rig without morph targets (head joint only) and drives it", async () => {
+    const asset = await new RigLoader().parse(bytes(vectors.glbBare ?? ""));
+    expect(asset.rig.muscles).toEqual([]);
+    expect(asset.rig.wrinkles).toEqual([]);
+    expect(asset.perVertexWrinkles).toBe(false);
+    const driver = new RigDriver(asset);
+    expect(driver.wrinkles).toBeNull();
+    const d = driver.defaultShape();
+    driver.update({ controls: { happiness: 1 }, nS: d.nS, nT: d.nT, mode: "morph", head: [0.3, 0, 0] });
+    const head = (asset.mesh as SkinnedMesh).skeleton.bones[0];
+    expect(head?.name).toBe("head");
+    expect(head?.quaternion.y).toBeCloseTo(Math.sin(0.15), 12);
+  });
+
   it("rejects files that are not shiwa rigs, saying what came", async () => {
     const loader = new RigLoader();
     await expect(loader.parse(new TextEncoder().encode("not a glb at all").buffer as ArrayBuffer)).rejects.toThrow(/expected a binary glTF/);

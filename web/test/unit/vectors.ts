@@ -33,6 +33,8 @@ export interface Vectors {
   timeline?: Record<"demo" | "mixed", TimelineVectors>;
   /** the synthetic rig exported by shiwa.export.gltf, base64 */
   glb?: string;
+  /** the same mesh with no morph targets and the head joint only */
+  glbBare?: string;
   capture?: {
     csv: string;
     fps: number;
