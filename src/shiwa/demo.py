@@ -17,31 +17,28 @@ def run_demo(out="out", *, fps: float = DEMO_FPS, size=(640, 640)) -> dict[str, 
     from .export.gltf import export_gltf
     from .face.rig import default_rig
     from .figures import write_figures
-    from .render.offscreen import render
-    from .render.video import write_video
+    from .render.cli import render_frames
+    from .render.video import write_videos
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written: dict[str, Path] = {}
 
-    figures = write_figures(out / "figures")
-    for p in figures:
-        written[p.stem] = Path(p)
+    for p in write_figures(out / "figures"):
+        written[Path(p).stem] = Path(p)
 
     rig = default_rig()
     timeline = demo_timeline()
-
-    def frames(rate: float):
-        for frame in timeline.sample(rate):
-            vertices, normals = rig.evaluate_with_normals(
-                frame.controls, n_s=frame.n_s, n_t=frame.n_t, head=frame.head
-            )
-            yield render(vertices, rig.faces, normals, view="three-quarter", size=size)
-
-    n_mp4 = len(timeline.sample(fps))
-    written["mp4"] = write_video(frames(fps), out / "demo.mp4", fps=fps, n_frames=n_mp4)
-    n_gif = len(timeline.sample(GIF_FPS))
-    written["gif"] = write_video(frames(GIF_FPS), out / "demo.gif", fps=GIF_FPS, n_frames=n_gif)
+    frames = timeline.sample(fps)
+    # One camera for the whole clip; each frame rendered once, the GIF takes every other one.
+    step = max(1, round(fps / GIF_FPS))
+    mp4, gif = write_videos(
+        render_frames(rig, frames, view="three-quarter", size=size),
+        {out / "demo.mp4": 1, out / "demo.gif": step},
+        fps=fps,
+        n_frames=len(frames),
+    )
+    written["mp4"], written["gif"] = Path(mp4), Path(gif)
     written["glb"] = Path(export_gltf(rig, out / "demo.glb", animation=timeline, fps=fps))
     return written
 
