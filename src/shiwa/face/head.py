@@ -349,7 +349,7 @@ def _jaw_weight(v, n_skin, parts):
     corner_z = 8.6
     slope = (hinge_y - hs.MOUTH_LINE_Y) / (hinge_z - corner_z)
     line = np.where(z > corner_z, hs.MOUTH_LINE_Y, hs.MOUTH_LINE_Y + slope * (z - corner_z))
-    w = hs._smoothstep((line - y) / 0.9)
+    w = hs._smoothstep((line - y) / 1.7)  # a wide band: the cheeks stretch as the jaw opens
     w *= hs._smoothstep((z - 0.0) / 1.2)  # behind the ramus the head stays still
     au = np.arctan2(np.abs(x), z)
     w *= hs._smoothstep((y - hs._JAW_Y(au) + 1.0) / 1.5)  # the neck below the jaw line stays still
