@@ -209,6 +209,16 @@ def test_normals_point_outward(head):
     assert (n[skin][top][:, 1] > 0).all()
 
 
+def test_outer_skin_has_no_folds(head):
+    # Every face agrees with the smooth normals at its corners: the sweep never folds over.
+    from shiwa.mesh import face_normals, vertex_normals
+
+    v, f = head.vertices, head.faces
+    outer = ~np.isin(f, head.parts["mouth_inner"]).any(axis=1)
+    agree = np.einsum("ij,ij->i", face_normals(v, f), vertex_normals(v, f)[f].mean(axis=1))
+    assert agree[outer].min() > 0
+
+
 def test_skin_is_closed_except_the_eye_openings(head):
     f = head.faces[np.isin(head.faces, head.parts["skin"]).all(axis=1)]
     e = _edges(f)
