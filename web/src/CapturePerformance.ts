@@ -241,7 +241,7 @@ export class CapturePerformance implements Performance {
   }
 
   createFrame(): PerformanceFrame {
-    return { controls: Object.fromEntries(this.controlNames.map((n) => [n, 0])), nS: null, nT: null, head: this.heads === null ? null : [0, 0, 0] };
+    return { controls: new Float64Array(this.controlNames.length), nS: null, nT: null, head: this.heads === null ? null : [0, 0, 0] };
   }
 
   sampleInto(time: number, out: PerformanceFrame): void {
@@ -268,7 +268,7 @@ export class CapturePerformance implements Performance {
     }
     for (let k = 0; k < C; k++) {
       const x = (1 - w) * (this.values[a * C + k] as number) + w * (this.values[b * C + k] as number);
-      out.controls[this.controlNames[k] as string] = Math.min(1, Math.max(0, x));
+      out.controls[k] = Math.min(1, Math.max(0, x));
     }
     const h = this.heads;
     const has = this.hasHead;

@@ -9,11 +9,9 @@ export class ControlMap {
   private readonly table: Map<string, { index: Int32Array; coefficient: Float64Array }>;
   /** actuator activations of the last `resolve`, by actuator index (reused, no allocation) */
   readonly activations: Float64Array;
-  /** the controls object `resolve` last read, with its known names and their table rows:
-   * looked up once per object, so resolving a frame allocates nothing (no for-in) */
-  private bound: object | null = null;
-  private boundNames: string[] = [];
-  private boundRows: Array<{ index: Int32Array; coefficient: Float64Array }> = [];
+  /** the table rows in the order of `names` (the per-frame path reads them by index) */
+  private readonly rows: Array<{ index: Int32Array; coefficient: Float64Array }>;
+  private readonly position: Map<string, number>;
 
   constructor(actuators: readonly string[], table: Readonly<Record<string, Readonly<Record<string, number>>>>) {
     this.actuators = actuators;
@@ -32,6 +30,8 @@ export class ControlMap {
       if (!this.table.has(a)) this.table.set(a, { index: Int32Array.of(i), coefficient: Float64Array.of(1) });
     }
     this.names = [...this.table.keys()];
+    this.rows = this.names.map((n) => this.table.get(n) as { index: Int32Array; coefficient: Float64Array });
+    this.position = new Map(this.names.map((n, i) => [n, i]));
     this.activations = new Float64Array(actuators.length);
   }
 
@@ -46,20 +46,33 @@ export class ControlMap {
     return Array.from(r.index, (i, k) => [this.actuators[i] ?? "", r.coefficient[k] ?? 0]);
   }
 
+  /** The position of a control in `names` (and in a values array), or -1. */
+  indexOf(name: string): number {
+    return this.position.get(name) ?? -1;
+  }
+
+  /** A values array (aligned with `names`) for the known names of `controls` (allocates). */
+  valuesOf(controls: Readonly<Record<string, number>>): Float64Array {
+    const values = new Float64Array(this.names.length);
+    for (const [name, v] of Object.entries(controls)) {
+      const i = this.indexOf(name);
+      if (i >= 0) values[i] = v;
+    }
+    return values;
+  }
+
   /**
-   * Sum the controls' linear maps, clip to [0, 1]; fills and returns `activations`.
-   * Unknown names are ignored here (the panel and the file parsers report them). The names of
-   * a controls object are read once; after adding names to the same object call `unbind()`.
+   * The per-frame path: `values[j]` is the value of control `names[j]`. Sums the linear maps,
+   * clips each actuator to [0, 1]; fills and returns `activations`. Allocates nothing.
    */
-  resolve(controls: Readonly<Record<string, number>>): Float64Array {
-    if (controls !== this.bound) this.bind(controls);
+  resolveValues(values: Float64Array): Float64Array {
     const act = this.activations;
     act.fill(0);
-    const names = this.boundNames;
-    for (let j = 0; j < names.length; j++) {
-      const value = controls[names[j] as string];
-      if (value === undefined || value === 0) continue;
-      const r = this.boundRows[j] as { index: Int32Array; coefficient: Float64Array };
+    const n = Math.min(values.length, this.rows.length);
+    for (let j = 0; j < n; j++) {
+      const value = values[j] as number;
+      if (value === 0) continue;
+      const r = this.rows[j] as { index: Int32Array; coefficient: Float64Array };
       for (let k = 0; k < r.index.length; k++) {
         const i = r.index[k] as number;
         act[i] = (act[i] as number) + value * (r.coefficient[k] as number);
@@ -69,19 +82,13 @@ export class ControlMap {
     return act;
   }
 
-  /** Forget the names read from the last controls object (it gained or lost names). */
-  unbind(): void {
-    this.bound = null;
+  /** `resolveValues` for a record of control values (unknown names ignored; allocates). */
+  resolve(controls: Readonly<Record<string, number>>): Float64Array {
+    return this.resolveValues(this.valuesOf(controls));
   }
 
-  /** The last `resolve` as actuator -> activation (allocates: not for the per-frame path). */
+  /** The last resolve as actuator -> activation (allocates: not for the per-frame path). */
   toRecord(): Record<string, number> {
     return Object.fromEntries(this.actuators.map((a, i) => [a, this.activations[i] as number]));
-  }
-
-  private bind(controls: Readonly<Record<string, number>>): void {
-    this.boundNames = Object.keys(controls).filter((n) => this.table.has(n));
-    this.boundRows = this.boundNames.map((n) => this.table.get(n) as { index: Int32Array; coefficient: Float64Array });
-    this.bound = controls;
   }
 }

@@ -20,7 +20,7 @@ export interface ControlPanelActions {
 /**
  * The panel: emotion presets, action-unit and muscle sliders grouped by face region, n_s and
  * n_t per wrinkle region, wrinkles on/off, the timeline player. It edits the viewer's
- * `controls` record and `frame` arrays in place.
+ * `controls` values and `frame` arrays in place.
  */
 export class ControlPanel {
   private gui: GUI | null = null;
@@ -52,8 +52,20 @@ export class ControlPanel {
     const gui = new GUI({ title: "shiwa" });
     gui.domElement.id = "panel";
     this.gui = gui;
-    const controls = viewer.controls;
     const map = driver.controlMap;
+    // lil-gui edits object properties: one accessor per control onto the values array
+    const controls: Record<string, number> = {};
+    const bind = (name: string) => {
+      const i = map.indexOf(name);
+      Object.defineProperty(controls, name, {
+        get: () => viewer.controls[i] ?? 0,
+        set: (v: number) => {
+          viewer.controls[i] = v;
+        },
+        enumerable: true,
+        configurable: true,
+      });
+    };
     const onTouch = () => {
       if (viewer.performance !== null) viewer.stop();
       viewer.invalidate();
@@ -61,7 +73,8 @@ export class ControlPanel {
 
     const expr = gui.addFolder("Expression");
     for (const p of asset.extension.presets) {
-      controls[p] = 0;
+      if (map.indexOf(p) < 0) continue;
+      bind(p);
       this.sliders.push(expr.add(controls, p, 0, 1, 0.01).onChange(onTouch));
     }
     expr.add({ neutral: () => this.setControls({}) }, "neutral");
@@ -83,11 +96,11 @@ export class ControlPanel {
       if (aus.length + muscles.length === 0) continue;
       const f = gui.addFolder(region).close();
       for (const n of aus) {
-        controls[n] = 0;
+        bind(n);
         this.sliders.push(f.add(controls, n, 0, 1, 0.01).onChange(onTouch));
       }
       for (const n of muscles) {
-        controls[n] = 0;
+        bind(n);
         this.sliders.push(f.add(controls, n, 0, 1, 0.01).name(n.replace(/_/g, " ")).onChange(onTouch));
       }
     }
@@ -127,9 +140,8 @@ export class ControlPanel {
   setControls(values: Readonly<Record<string, number>>): void {
     const viewer = this.viewer;
     if (viewer.performance !== null) viewer.stop();
-    for (const k of Object.keys(viewer.controls)) viewer.controls[k] = 0;
-    for (const [k, v] of Object.entries(values)) viewer.controls[k] = v;
-    viewer.driver?.controlMap.unbind(); // the record may have gained names
+    viewer.controls.fill(0);
+    for (const [k, v] of Object.entries(values)) viewer.setControl(k, v);
     for (const s of this.sliders) s.updateDisplay();
     viewer.invalidate();
   }

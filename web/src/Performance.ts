@@ -1,7 +1,7 @@
 /** One sampled frame of a performance, written in place by `Performance.sampleInto`. */
 export interface PerformanceFrame {
-  /** control name -> value; keys fixed for a given performance (values reset each sample) */
-  controls: Record<string, number>;
+  /** the value of each of the performance's `controlNames`, in that order */
+  controls: Float64Array;
   /** n_s / n_t: one value for all regions, region name -> value, or null (the rig's own) */
   nS: number | Record<string, number> | null;
   nT: number | Record<string, number> | null;
@@ -13,7 +13,7 @@ export interface PerformanceFrame {
 export interface Performance {
   readonly label: string;
   readonly duration: number;
-  /** control names the performance may set (the keys of its frames' `controls`) */
+  /** control names the performance sets (the order of its frames' `controls`) */
   readonly controlNames: readonly string[];
   /** names it carried that the rig does not know (reported, then ignored) */
   readonly unknownNames: readonly string[];

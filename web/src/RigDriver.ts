@@ -1,18 +1,27 @@
-import { Quaternion, Vector3, type Bone, type Mesh, type SkinnedMesh } from "three";
+import { Vector3, type Bone, type Mesh, type SkinnedMesh } from "three";
 import { Blend } from "./Blend";
 import { ControlMap } from "./ControlMap";
 import type { RigAsset } from "./RigLoader";
 import { WrinkleMaterial, type WrinkleMode } from "./WrinkleMaterial";
 
-const _q = new Quaternion();
-const _head = new Quaternion();
-const _axis = new Vector3();
-const _euler = new Quaternion();
+const _headQ = new Float64Array(4);
+const _q = new Float64Array(4);
+
+/** out[o..o+4] = l[i..i+4] * r[j..j+4], Hamilton product of (x, y, z, w) quaternions (out may
+ * alias l or r). Arrays and offsets only: no numbers are passed, so none are boxed. */
+function mulQuat(l: Float64Array, i: number, r: Float64Array, j: number, out: Float64Array, o: number): void {
+  const lx = l[i] as number, ly = l[i + 1] as number, lz = l[i + 2] as number, lw = l[i + 3] as number;
+  const rx = r[j] as number, ry = r[j + 1] as number, rz = r[j + 2] as number, rw = r[j + 3] as number;
+  out[o] = lx * rw + lw * rx + ly * rz - lz * ry;
+  out[o + 1] = ly * rw + lw * ry + lz * rx - lx * rz;
+  out[o + 2] = lz * rw + lw * rz + lx * ry - ly * rx;
+  out[o + 3] = lw * rw - lx * rx - ly * ry - lz * rz;
+}
 
 /** What one frame asks of the rig. */
 export interface FrameInput {
-  /** control name -> value (muscles, AUs, ARKit names, presets) */
-  controls: Readonly<Record<string, number>>;
+  /** control values aligned with `ControlMap.names` (muscles, AUs, ARKit names, presets) */
+  controls: Float64Array;
   /** per region n_s (eq. 5) and n_t (eq. 6), indexed like the rig's wrinkles */
   nS: Float64Array;
   nT: Float64Array;
@@ -42,11 +51,11 @@ export class RigDriver {
   readonly regionT: Float64Array;
   readonly regionWeight: Float64Array;
   private readonly bones: Bone[];
-  private readonly boneRest: Quaternion[];
+  /** (J, 4) rest and current bone quaternions (x, y, z, w) */
+  private readonly rest: Float64Array;
+  private readonly pose: Float64Array;
   private readonly headBone: number;
   private readonly drives: Array<{ actuator: number; bone: number; axis: Vector3; angle: number }>;
-  /** milliseconds of the last update (performance.now around it) */
-  lastUpdateMs = 0;
 
   constructor(asset: RigAsset, options: { gpuWrinkles?: boolean } = {}) {
     this.asset = asset;
@@ -73,7 +82,8 @@ export class RigDriver {
     }
     const skinned = asset.mesh as SkinnedMesh;
     this.bones = skinned.isSkinnedMesh ? skinned.skeleton.bones : [];
-    this.boneRest = this.bones.map((b) => b.quaternion.clone());
+    this.rest = Float64Array.from(this.bones.flatMap((b) => [b.quaternion.x, b.quaternion.y, b.quaternion.z, b.quaternion.w]));
+    this.pose = Float64Array.from(this.rest);
     const boneIndex = new Map(this.bones.map((b, i) => [b.name, i]));
     this.headBone = boneIndex.get("head") ?? -1;
     this.drives = ext.drives
@@ -88,8 +98,7 @@ export class RigDriver {
   }
 
   update(frame: FrameInput): void {
-    const t0 = performance.now();
-    const act = this.controlMap.resolve(frame.controls);
+    const act = this.controlMap.resolveValues(frame.controls);
     const influences = (this.asset.mesh as Mesh).morphTargetInfluences;
     if (influences !== undefined) {
       for (let m = 0; m < this.muscleTarget.length; m++) {
@@ -118,23 +127,44 @@ export class RigDriver {
       if (influences !== undefined && target >= 0) influences[target] = shaderOn ? 0 : w;
     }
     if (gpu !== null) gpu.enabled = shaderOn;
-    for (let b = 0; b < this.bones.length; b++) (this.bones[b] as Bone).quaternion.copy(this.boneRest[b] as Quaternion);
-    for (const d of this.drives) {
+    // Rotations are composed in a flat (J, 4) array of quaternions (x, y, z, w), then set on a
+    // bone only when they changed (each change of a bone's quaternion also updates its Euler).
+    const pose = this.pose;
+    pose.set(this.rest);
+    for (let k = 0; k < this.drives.length; k++) {
+      const d = this.drives[k] as { actuator: number; bone: number; axis: Vector3; angle: number };
       const a = act[d.actuator] as number;
       if (a === 0) continue;
       // rot_j = rot_j @ R(axis, angle * a): right-multiplied, as RigRuntime.local_rotations
-      _q.setFromAxisAngle(d.axis, d.angle * a);
-      (this.bones[d.bone] as Bone).quaternion.multiply(_q);
+      const half = 0.5 * d.angle * a;
+      const sn = Math.sin(half);
+      _q[0] = d.axis.x * sn;
+      _q[1] = d.axis.y * sn;
+      _q[2] = d.axis.z * sn;
+      _q[3] = Math.cos(half);
+      mulQuat(pose, 4 * d.bone, _q, 0, pose, 4 * d.bone);
     }
     if (frame.head !== null && this.headBone >= 0) {
       // R = Ry(yaw) Rx(pitch) Rz(roll), premultiplied on the head joint
-      _head.setFromAxisAngle(_axis.set(0, 1, 0), frame.head[0]);
-      _euler.setFromAxisAngle(_axis.set(1, 0, 0), frame.head[1]);
-      _head.multiply(_euler);
-      _euler.setFromAxisAngle(_axis.set(0, 0, 1), frame.head[2]);
-      _head.multiply(_euler);
-      (this.bones[this.headBone] as Bone).quaternion.premultiply(_head);
+      const o = 4 * this.headBone;
+      const ry = 0.5 * frame.head[0];
+      const rx = 0.5 * frame.head[1];
+      const rz = 0.5 * frame.head[2];
+      const h = _headQ;
+      h[0] = 0; h[1] = Math.sin(ry); h[2] = 0; h[3] = Math.cos(ry);
+      _q[0] = Math.sin(rx); _q[1] = 0; _q[2] = 0; _q[3] = Math.cos(rx);
+      mulQuat(h, 0, _q, 0, h, 0);
+      _q[0] = 0; _q[1] = 0; _q[2] = Math.sin(rz); _q[3] = Math.cos(rz);
+      mulQuat(h, 0, _q, 0, h, 0);
+      mulQuat(h, 0, pose, o, pose, o);
     }
-    this.lastUpdateMs = performance.now() - t0;
+    for (let b = 0; b < this.bones.length; b++) {
+      const q = (this.bones[b] as Bone).quaternion;
+      const x = pose[4 * b] as number;
+      const y = pose[4 * b + 1] as number;
+      const z = pose[4 * b + 2] as number;
+      const w = pose[4 * b + 3] as number;
+      if (q.x !== x || q.y !== y || q.z !== z || q.w !== w) q.set(x, y, z, w);
+    }
   }
 }

@@ -12,6 +12,8 @@ interface Transition {
 interface Keyframe {
   time: number;
   controls: Record<string, number>;
+  /** the same values aligned with the timeline's controlNames (filled at construction) */
+  values: Float64Array;
   nS: HomotopyParam;
   nT: HomotopyParam;
   head: [number, number, number] | null;
@@ -73,22 +75,22 @@ export class ShiwaTimeline implements Performance {
     for (const k of this.keys) for (const n of Object.keys(k.controls)) names.add(n);
     const known = options.knownControls ?? (() => true);
     this.controlNames = [...names];
+    for (const k of this.keys) k.values = Float64Array.from(this.controlNames, (n) => k.controls[n] ?? 0);
     this.unknownNames = this.controlNames.filter((n) => !known(n));
     this.label = options.label ?? "timeline";
   }
 
   createFrame(): PerformanceFrame {
-    return { controls: Object.fromEntries(this.controlNames.map((n) => [n, 0])), nS: null, nT: null, head: null };
+    return { controls: new Float64Array(this.controlNames.length), nS: null, nT: null, head: null };
   }
 
   sampleInto(time: number, out: PerformanceFrame): void {
     const keys = this.keys;
     let i = -1;
     for (let k = 0; k < keys.length; k++) if ((keys[k] as Keyframe).time <= time) i = k;
-    for (const n in out.controls) out.controls[n] = 0;
     if (i < 0 || i >= keys.length - 1) {
       const k = (i < 0 ? keys[0] : keys[keys.length - 1]) as Keyframe;
-      for (const n in k.controls) out.controls[n] = k.controls[n] as number;
+      out.controls.set(k.values);
       out.nS = k.nS;
       out.nT = k.nT;
       this.headInto(k.head, k.head, 0, out);
@@ -98,9 +100,10 @@ export class ShiwaTimeline implements Performance {
     const b = keys[i + 1] as Keyframe;
     const tau = (time - a.time) / (b.time - a.time);
     const w = ShiwaTimeline.weight(a.transition, tau);
-    for (const n in out.controls) {
-      const x = (1 - w) * (a.controls[n] ?? 0) + w * (b.controls[n] ?? 0);
-      out.controls[n] = Math.min(1, Math.max(0, x));
+    const c = out.controls;
+    for (let j = 0; j < c.length; j++) {
+      const x = (1 - w) * (a.values[j] as number) + w * (b.values[j] as number);
+      c[j] = Math.min(1, Math.max(0, x));
     }
     out.nS = ShiwaTimeline.mix(a.nS, b.nS, w, this.sameS[i] === 1, this.mixS);
     out.nT = ShiwaTimeline.mix(a.nT, b.nT, w, this.sameT[i] === 1, this.mixT);
@@ -178,7 +181,7 @@ export class ShiwaTimeline implements Performance {
       if (!Array.isArray(h) || h.length !== 3) throw new TimelineFormatError(`${where}.head: expected [yaw, pitch, roll] radians, got ${JSON.stringify(h)}`);
       head = [ShiwaTimeline.number(h[0], `${where}.head[0]`), ShiwaTimeline.number(h[1], `${where}.head[1]`), ShiwaTimeline.number(h[2], `${where}.head[2]`)];
     }
-    return { time, controls, nS: ShiwaTimeline.homotopy(d["n_s"], `${where}.n_s`), nT: ShiwaTimeline.homotopy(d["n_t"], `${where}.n_t`), head, transition: ShiwaTimeline.transition(d["transition"], `${where}.transition`) };
+    return { time, controls, values: new Float64Array(0), nS: ShiwaTimeline.homotopy(d["n_s"], `${where}.n_s`), nT: ShiwaTimeline.homotopy(d["n_t"], `${where}.n_t`), head, transition: ShiwaTimeline.transition(d["transition"], `${where}.transition`) };
   }
 
   private static transition(x: unknown, where: string): Transition {

@@ -121,7 +121,7 @@ export class TestHook {
         const e = viewer.evaluator;
         if (d === null || e === null) return NaN;
         const out = new Float32Array(e.rig.vertexCount * 3);
-        d.controlMap.resolve(viewer.frame.controls);
+        d.controlMap.resolveValues(viewer.frame.controls);
         const acts = d.controlMap.toRecord();
         const t0 = performance.now();
         for (let i = 0; i < n; i++) e.evaluate(acts, out, { nS: null, nT: null, head: viewer.frame.head });

@@ -40,10 +40,13 @@ export class Viewer {
   evaluator: RigEvaluator | null = null;
   /** the state the panel edits and the update reads; never replaced, only written */
   readonly frame: FrameInput;
-  /** panel controls (control name -> value) */
-  readonly controls: Record<string, number> = {};
+  /** the panel's control values, aligned with the rig's `ControlMap.names` */
+  controls: Float64Array = new Float64Array(0);
   performance: Performance | null = null;
   private performanceFrame: PerformanceFrame | null = null;
+  /** a performance's values mapped onto the rig's controls, and where each one goes */
+  private performanceValues: Float64Array = new Float64Array(0);
+  private performanceIndex: Int32Array = new Int32Array(0);
   playing = false;
   loop = true;
   playTime = 0;
@@ -139,7 +142,9 @@ export class Viewer {
     this.frame.nS = shape.nS;
     this.frame.nT = shape.nT;
     this.frame.mode = this.driver.wrinkles !== null ? "shader" : "morph";
-    for (const k of Object.keys(this.controls)) delete this.controls[k];
+    this.controls = new Float64Array(this.driver.controlMap.names.length);
+    this.performanceValues = new Float64Array(this.controls.length);
+    this.frame.controls = this.controls;
     this.scene.add(asset.scene);
     this.frameCamera();
     this.invalidate();
@@ -178,10 +183,21 @@ export class Viewer {
     this.invalidate();
   }
 
+  /** Set one panel control by name; false if the rig does not know it. */
+  setControl(name: string, value: number): boolean {
+    const i = this.driver?.controlMap.indexOf(name) ?? -1;
+    if (i < 0) return false;
+    this.controls[i] = value;
+    this.invalidate();
+    return true;
+  }
+
   /** Start a performance from its beginning. */
   play(p: Performance): void {
+    const map = this.driver?.controlMap;
     this.performance = p;
     this.performanceFrame = p.createFrame();
+    this.performanceIndex = Int32Array.from(p.controlNames, (n) => map?.indexOf(n) ?? -1);
     this.playTime = 0;
     this.playing = true;
     this.lastTick = -1;
@@ -223,7 +239,13 @@ export class Viewer {
       const pf = this.performanceFrame;
       if (pf !== null && this.performance !== null) {
         this.performance.sampleInto(this.playTime, pf);
-        this.frame.controls = pf.controls;
+        const values = this.performanceValues;
+        values.fill(0);
+        for (let k = 0; k < this.performanceIndex.length; k++) {
+          const i = this.performanceIndex[k] as number;
+          if (i >= 0) values[i] = (values[i] as number) + (pf.controls[k] as number);
+        }
+        this.frame.controls = values;
         this.frame.head = pf.head;
         this.applyRegionValues(pf.nS, this.frame.nS);
         this.applyRegionValues(pf.nT, this.frame.nT);

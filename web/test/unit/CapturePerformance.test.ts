@@ -18,7 +18,7 @@ describe("CapturePerformance against shiwa.anim.capture.load_capture", () => {
     let nonzero = 0;
     for (const s of c.samples) {
       cap.sampleInto(s.time, frame);
-      for (const n of cap.controlNames) expect(frame.controls[n] as number, `t=${s.time} ${n}`).toBeCloseTo(s.controls[n] ?? 0, 9);
+      cap.controlNames.forEach((n, k) => expect(frame.controls[k] as number, `t=${s.time} ${n}`).toBeCloseTo(s.controls[n] ?? 0, 9));
       for (const n of Object.keys(s.controls)) {
         expect(cap.controlNames, n).toContain(n);
         nonzero++;
@@ -40,7 +40,7 @@ describe("CapturePerformance.fromJson against load_capture (plain JSON)", () => 
     const frame = cap.createFrame();
     for (const s of c.samples) {
       cap.sampleInto(s.time, frame);
-      for (const n of cap.controlNames) expect(frame.controls[n] as number, `t=${s.time} ${n}`).toBeCloseTo(s.controls[n] ?? 0, 12);
+      cap.controlNames.forEach((n, k) => expect(frame.controls[k] as number, `t=${s.time} ${n}`).toBeCloseTo(s.controls[n] ?? 0, 12));
       // Python's None (no head anywhere near) is the viewer's straight-ahead head
       const want = s.head ?? [0, 0, 0];
       want.forEach((h, k) => expect(frame.head?.[k] as number, `t=${s.time} head`).toBeCloseTo(h, 12));
@@ -69,11 +69,12 @@ describe("CapturePerformance reads plain CSVs and rejects bad files", () => {
   it("plain CSV with a time column", () => {
     const cap = CapturePerformance.fromCsv("time,AU1,jawOpen\n0,0,0\n0.5,1,0.5\n1.0,0,1\n");
     const f = cap.createFrame();
+    expect(cap.controlNames).toEqual(["AU1", "jawOpen"]);
     cap.sampleInto(0.25, f);
-    expect(f.controls["AU1"]).toBeCloseTo(0.5, 12);
-    expect(f.controls["jawOpen"]).toBeCloseTo(0.25, 12);
+    expect(f.controls[0]).toBeCloseTo(0.5, 12);
+    expect(f.controls[1]).toBeCloseTo(0.25, 12);
     cap.sampleInto(5, f);
-    expect(f.controls["jawOpen"]).toBe(1);
+    expect(f.controls[1]).toBe(1);
     expect(cap.duration).toBe(1);
   });
   const bad: Array<[string, RegExp]> = [

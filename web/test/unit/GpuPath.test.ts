@@ -60,7 +60,7 @@ describe.skipIf(glb === undefined)("GPU path (emulated) against RigRuntime.evalu
     for (let i = 0; i < vectors.rig.rest.length; i++) scale = Math.max(scale, Math.abs(vectors.rig.rest[i] as number));
     for (const [fi, f] of vectors.frames.entries()) {
       driver.update({
-        controls: f.activations,
+        controls: driver.controlMap.valuesOf(f.activations),
         nS: regionArray(f.n_s, names, defaults.nS),
         nT: regionArray(f.n_t, names, defaults.nT),
         mode: "shader",
@@ -102,7 +102,7 @@ describe.skipIf(glb === undefined)("GPU path (emulated) against RigRuntime.evalu
     const asset = await new RigLoader().parse(bytes(glb ?? ""));
     const driver = new RigDriver(asset);
     const d = driver.defaultShape();
-    const frame = { controls: { frontalis_inner_left: 0.7 }, nS: d.nS, nT: d.nT, mode: "morph" as const, head: null };
+    const frame = { controls: driver.controlMap.valuesOf({ frontalis_inner_left: 0.7 }), nS: d.nS, nT: d.nT, mode: "morph" as const, head: null };
     driver.update(frame);
     const inf = asset.mesh.morphTargetInfluences ?? [];
     const forehead = asset.rig.wrinkles[0];
@@ -122,10 +122,32 @@ describe.skipIf(glb === undefined)("GPU path (emulated) against RigRuntime.evalu
     const driver = new RigDriver(asset);
     expect(driver.wrinkles).toBeNull();
     const d = driver.defaultShape();
-    driver.update({ controls: { happiness: 1 }, nS: d.nS, nT: d.nT, mode: "morph", head: [0.3, 0, 0] });
+    driver.update({ controls: driver.controlMap.valuesOf({ happiness: 1 }), nS: d.nS, nT: d.nT, mode: "morph", head: [0.3, 0, 0] });
     const head = (asset.mesh as SkinnedMesh).skeleton.bones[0];
     expect(head?.name).toBe("head");
     expect(head?.quaternion.y).toBeCloseTo(Math.sin(0.15), 12);
+  });
+
+  it("a frame's update allocates nothing: no garbage collection over 3 million updates", async () => {
+    const { PerformanceObserver } = await import("node:perf_hooks");
+    const asset = await new RigLoader().parse(bytes(glb ?? ""));
+    const driver = new RigDriver(asset);
+    const d = driver.defaultShape();
+    const frame = {
+      controls: driver.controlMap.valuesOf({ frontalis_inner_left: 0.6, jaw: 0.4, zygomaticus_major_right: 0.3, eyelid_left: 0.5 }),
+      nS: d.nS, nT: d.nT, mode: "shader" as const, head: [0.1, -0.2, 0.05] as const,
+    };
+    for (let i = 0; i < 50_000; i++) driver.update(frame); // warm up: compile, optimise
+    let collections = 0;
+    const observer = new PerformanceObserver((list) => (collections += list.getEntries().length));
+    observer.observe({ entryTypes: ["gc"] });
+    await new Promise((r) => setTimeout(r, 20));
+    collections = 0;
+    for (let i = 0; i < 3_000_000; i++) driver.update(frame);
+    await new Promise((r) => setTimeout(r, 100)); // the observer reports asynchronously
+    observer.disconnect();
+    // 16 bytes per update would be 48 MB of garbage: several collections
+    expect(collections).toBeLessThanOrEqual(1);
   });
 
   it("rejects files that are not shiwa rigs, saying what came", async () => {

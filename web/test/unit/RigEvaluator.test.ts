@@ -93,13 +93,13 @@ describe("ControlMap against shiwa.face.controls.resolve", () => {
     map.resolve({ both: 0.5, b: 0.4 });
     expect(map.toRecord()["a"]).toBeCloseTo(0.3, 15);
     expect(map.toRecord()["b"]).toBeCloseTo(0.5, 15);
-    // the same object, values changed: still read; a name added: read after unbind()
-    const controls: Record<string, number> = { both: 1 };
-    map.resolve(controls);
-    controls["both"] = 0.25;
-    expect(map.resolve(controls)[0]).toBeCloseTo(0.15, 15);
-    controls["a"] = 0.5;
-    map.unbind();
-    expect(map.resolve(controls)[0]).toBeCloseTo(0.65, 15);
+    // the per-frame path: values aligned with map.names
+    const values = new Float64Array(map.names.length);
+    values[map.indexOf("both")] = 0.25;
+    expect(map.resolveValues(values)[0]).toBeCloseTo(0.15, 15);
+    values[map.indexOf("a")] = 0.5;
+    expect(map.resolveValues(values)[0]).toBeCloseTo(0.65, 15);
+    expect(map.indexOf("nonsense")).toBe(-1);
+    expect(map.names).toEqual(["up", "both", "a", "b"]);
   });
 });

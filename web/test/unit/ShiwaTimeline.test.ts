@@ -27,7 +27,7 @@ describe("ShiwaTimeline against shiwa.anim.timeline.Timeline.at", () => {
       for (const s of tv.samples) {
         tl.sampleInto(s.time, frame);
         const where = `${which} t=${s.time}`;
-        for (const n of tl.controlNames) expect(frame.controls[n] as number, `${where} ${n}`).toBeCloseTo(s.controls[n] ?? 0, 12);
+        tl.controlNames.forEach((n, k) => expect(frame.controls[k] as number, `${where} ${n}`).toBeCloseTo(s.controls[n] ?? 0, 12));
         close(frame.nS, s.n_s, `${where} n_s`);
         close(frame.nT, s.n_t, `${where} n_t`);
         if (s.head === null) expect(frame.head, where).toBeNull();
