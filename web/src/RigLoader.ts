@@ -21,6 +21,8 @@ export interface ShiwaRigExtension {
   }>;
   drives: DriveData[];
   joints: Array<{ name: string; parent: string | null; pivot: [number, number, number]; node?: number }>;
+  /** optional: named landmarks of the rest mesh, metres (rig frame) */
+  landmarks?: Record<string, [number, number, number]>;
 }
 
 /** A loaded rig: the three.js scene plus the run-time data the viewer evaluates. */

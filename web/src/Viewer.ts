@@ -314,11 +314,14 @@ export class Viewer {
     return { x: rect.left + ((_v.x + 1) / 2) * rect.width, y: rect.top + ((1 - _v.y) / 2) * rect.height };
   }
 
-  /** A named point at rest: a joint's pivot, or the centroid of a muscle's or region's vertices
-   * (weighted by the displacement, so it sits where the muscle acts). */
+  /** A named point at rest: a landmark (when the file carries them), a joint's pivot, or the
+   * centroid of a muscle's or region's vertices (weighted by the displacement, so it sits
+   * where the muscle acts). */
   pointOf(name: string): Vector3 | null {
     const a = this.asset;
     if (a === null) return null;
+    const lm = a.extension.landmarks?.[name];
+    if (lm !== undefined) return new Vector3(lm[0], lm[1], lm[2]);
     const rig = a.rig;
     const j = rig.skeleton.names.indexOf(name);
     if (j >= 0) return new Vector3(rig.skeleton.pivots[3 * j], rig.skeleton.pivots[3 * j + 1], rig.skeleton.pivots[3 * j + 2]);
