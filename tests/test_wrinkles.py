@@ -211,10 +211,11 @@ def test_region_sizes():
     off = np.sum(r.displacement() * r.normal, axis=1)
     assert 0.0015 <= off.max() - off.min() <= 0.0021  # a fold: cheek bulge to furrow
     assert 0.0001 < depth["bunny_left"] <= 0.00045
-    # the forehead skin slides up by a few millimetres, the lower lines more: compressed
+    # the forehead skin slides up (about a millimetre on top of the frontalis' own lift), the
+    # lower lines more: compressed
     fl = regions["forehead_left"]
     sh = fl.shift
-    assert 0.002 < sh[:, 1].max() < 0.0045
+    assert 0.0006 < sh[:, 1].max() < 0.0015
     line = np.abs(V[fl.indices, 0]) < 1e-6  # the midline column of the grid
     y, up = V[fl.indices[line], 1], sh[line, 1]
     order = np.argsort(y)

@@ -127,7 +127,7 @@ def _stack(n_contours: int, depth: float, ridge: float, env=None):
     return r
 
 
-def _forehead(lm, fr: FaceFrame, p, scale):
+def _forehead(lm, fr: FaceFrame, p, scale, edge):
     L = {k: fr.local(lm[k]) for k in lm}
     H = float(L["forehead_top"][1])
     if H <= 0:
@@ -171,7 +171,12 @@ def _forehead(lm, fr: FaceFrame, p, scale):
         # a gentle waviness shared by all lines (even in s: the two sides mirror)
         return coef[1] * s**2 + coef[2] * s**4 + wobble * np.cos(2.0 * np.pi * s / (0.7 * s_outer))
 
-    a_lo, a_hi = 0.18 * H, 0.92 * H
+    # The lines start just above the brows (the frontalis lifts the lowest with the brows and
+    # compresses the rest toward the hairline) and reach most of the way up.
+    a_lo, a_hi = 0.02 * H, 0.88 * H
+    # Over the midline the two halves cross-fade; there the lines start higher (at a_mid),
+    # leaving the glabella's lines room below (a vertex has two region slots).
+    a_mid = 0.18 * H
     k = max(3, int(round((a_hi - a_lo) / (p.period * scale))))
     contours = np.linspace(a_lo, a_hi, 2 * k + 1)
     radii = _stack(2 * k + 1, p.depth * scale, p.ridge * scale,
@@ -180,13 +185,15 @@ def _forehead(lm, fr: FaceFrame, p, scale):
     # Skin pushed up by the brows: low contours slide most, the top one not at all.
     slide = p.shift * scale * smoother(u / 0.2) * np.clip((1.0 - u) / 0.8, 0.0, 1.0)
     m = max(0.1 * s_inner, 0.0015 * scale)  # half-width of the halves' cross-fade
+    # the lowest lines fade out toward the midline over these (m): a soft break, not a notch
+    ramp_a, ramp_s = 0.15 * H, 0.6 * s_inner
     s_out = 1.05 * s_outer
     # Lines vary in strength along their length, each with its own wavelength, so that they
     # break up as real forehead lines do instead of running as uniform stripes.
     wavelength = s_out * (0.55 + 0.5 * np.abs(np.sin(1.7 * np.arange(len(contours)) + 0.4)))
 
     def modulate(i, s):
-        return 1.0 - 0.45 * (0.5 - 0.5 * np.cos(2.0 * np.pi * s / wavelength[i]))
+        return 1.0 - 0.3 * (0.5 - 0.5 * np.cos(2.0 * np.pi * s / wavelength[i]))
 
     def make(sigma):
         def evaluate(x, n, margin):
@@ -199,6 +206,7 @@ def _forehead(lm, fr: FaceFrame, p, scale):
             w *= smoother((sigma * s + m + margin) / (2.0 * m + 2 * margin)) if margin else smoother((sigma * s + m) / (2.0 * m))
             w *= _fade(n, radial)
             w *= (r > 0.7 * R) & (np.abs(s / R) < 1.6)
+            w *= 1.0 - (1.0 - smoother((a - a_mid) / ramp_a)) * (1.0 - smoother((np.abs(s) - m - 2.2 * edge) / ramp_s))
             return a, s, w
 
         def direction(x, n):
@@ -211,7 +219,7 @@ def _forehead(lm, fr: FaceFrame, p, scale):
                      (0.0, 0.5 * (a_lo + a_hi), float(np.hypot(1.1 * s_out, 0.5 * (a_hi - a_lo) + 0.5 * H))),
                      modulate)
 
-    return [make(+1.0), make(-1.0)], (a_lo, m, H, arc)
+    return [make(+1.0), make(-1.0)], (a_mid, m, H, arc)
 
 
 def _glabella(lm, fr: FaceFrame, p, scale, forehead, edge):
@@ -431,12 +439,12 @@ def build_charts(vertices, normals, lm, params, scale, *, edge: float | None = N
     the mesh's edge length between the brows (m), estimated from ``vertices`` when None."""
     fr = FaceFrame.from_landmarks(lm)
     out = []
-    fh, fh_geometry = _forehead(lm, fr, params.forehead, scale)
+    edge = _local_spacing(vertices, fr) if edge is None else float(edge)
+    fh, fh_geometry = _forehead(lm, fr, params.forehead, scale, edge)
     if params.forehead.enabled:
         out += [(c, params.forehead) for c in fh]
     if params.glabella.enabled:
-        out.append((_glabella(lm, fr, params.glabella, scale, fh_geometry,
-                             _local_spacing(vertices, fr) if edge is None else float(edge)), params.glabella))
+        out.append((_glabella(lm, fr, params.glabella, scale, fh_geometry, edge), params.glabella))
     if params.crows_feet.enabled:
         out += [(c, params.crows_feet) for c in _crows_feet(lm, fr, params.crows_feet, scale, vertices, normals)]
     if params.nasolabial.enabled:

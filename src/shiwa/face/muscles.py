@@ -36,6 +36,8 @@ from .runtime import MuscleField
 __all__ = [
     "LinearMuscle",
     "SphincterMuscle",
+    "SheetMuscle",
+    "sheet_displacement",
     "place_muscles",
     "muscle_fields",
     "linear_displacement",
@@ -77,6 +79,93 @@ class SphincterMuscle:
     k: float
     push: float = 0.0
     inner: float = 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class SheetMuscle:
+    """One of the frontalis' four parts: a sheet that lifts the brow and the skin above it.
+
+    The frontalis is a broad sheet running from the galea (at the hairline) down into the
+    brows, so it is not placed as a Waters cone: its lift is ``k * lift(y) * lateral(|x|)`` along
+    the skin's tangent toward +Y, with
+
+    - ``lift`` 1 on the brow line ``brow_y(x)`` (piecewise linear through ``brow`` ``(3, 2)``:
+      the inner, mid and outer brow as (|x|, y)), decaying smoothly and monotonically (a C2
+      step) to 0 at ``top`` (y of the hairline, where the galea holds the skin: the forehead
+      between compresses), and falling to 0 ``below`` metres under the brow line;
+    - ``lateral`` 1 out to ``reach[0]`` (|x|), 0 from ``reach[1]``; ``back`` the z behind which
+      nothing moves (the temples' sides), faded over ``0.5 * back_ramp``..``back_ramp``;
+    - a partition of that one field among the four parts: left / right cross-fade over
+      ``|x| < midline``, inner / outer over ``split = (x_inner, x_outer)``, so that the four
+      parts at activation 1 sum to one smooth lift with no seam, hump or rim.
+
+    ``sign`` is +1 for the subject's left (+X), -1 for the right; ``part`` "inner" or "outer".
+    """
+
+    name: str
+    sign: float
+    part: str
+    brow: np.ndarray
+    top: float
+    below: float
+    reach: tuple[float, float]
+    split: tuple[float, float]
+    midline: float
+    back: float
+    back_ramp: float
+    k: float
+
+
+def _smoother(x):
+    """C2 step 0 -> 1 on [0, 1], clamped outside."""
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * x * (x * (6.0 * x - 15.0) + 10.0)
+
+
+def sheet_displacement(vertices: np.ndarray, normals: np.ndarray, muscle: SheetMuscle, *,
+                       movable: np.ndarray) -> np.ndarray:
+    """(V, 3) displacement (m) of one frontalis part at activation 1 (see ``SheetMuscle``):
+    along the local tangent toward +Y, exactly zero above ``top``, below the brow band,
+    beyond the lateral reach and behind ``back``, and on vertices not ``movable``."""
+    m = muscle
+    x, y, z = vertices[:, 0], vertices[:, 1], vertices[:, 2]
+    ax = np.abs(x)
+    bx, by = m.brow[:, 0], m.brow[:, 1]
+    brow_y = np.interp(ax, bx, by)
+    span = np.maximum(m.top - brow_y, 1e-6)
+    above = 1.0 - _smoother((y - brow_y) / span)
+    under = _smoother((y - brow_y + m.below) / m.below)
+    lift = np.where(y >= brow_y, above, under)
+    lateral = 1.0 - _smoother((ax - m.reach[0]) / (m.reach[1] - m.reach[0]))
+    depth = _smoother((z - m.back) / m.back_ramp)
+    xs = m.sign * x
+    side = _smoother((xs + m.midline) / (2.0 * m.midline))
+    inner = 1.0 - _smoother((xs - m.split[0]) / (m.split[1] - m.split[0]))
+    share = inner if m.part == "inner" else 1.0 - inner
+    weight = m.k * lift * lateral * depth * side * share * movable
+    up = np.broadcast_to(np.array([0.0, 1.0, 0.0]), normals.shape)
+    t = up - np.sum(up * normals, axis=1, keepdims=True) * normals
+    length = np.linalg.norm(t, axis=1, keepdims=True)
+    t = np.divide(t, length, out=np.zeros_like(t), where=length > 1e-9)
+    return weight[:, None] * t
+
+
+def _onto_skin(vertices: np.ndarray, normals: np.ndarray, disp: np.ndarray, movable: np.ndarray) -> np.ndarray:
+    """``disp`` (V, 3) corrected so that moved vertices land back on the rest skin: a step along
+    a vertex's own tangent leaves a convex surface (the brow ridge) by about ``|d|^2 / 2R``;
+    each target is put back on the tangent plane of the rest vertex nearest to it."""
+    from scipy.spatial import cKDTree
+
+    moved = np.flatnonzero(np.linalg.norm(disp, axis=1) > NEGLIGIBLE)
+    skin = np.flatnonzero(movable)
+    if moved.size == 0 or skin.size == 0:
+        return disp
+    target = vertices[moved] + disp[moved]
+    j = skin[cKDTree(vertices[skin]).query(target)[1]]
+    target -= np.sum((target - vertices[j]) * normals[j], axis=1, keepdims=True) * normals[j]
+    out = disp.copy()
+    out[moved] = target - vertices[moved]
+    return out
 
 
 def _raised_cos(x: np.ndarray) -> np.ndarray:
@@ -200,7 +289,7 @@ def _lip_region(vertices, landmarks, eye_distance) -> np.ndarray:
     return _raised_cos((np.maximum(ex, ey) - 1.0) / 0.3)
 
 
-def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple[LinearMuscle | SphincterMuscle, ...]:
+def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple[LinearMuscle | SphincterMuscle | SheetMuscle, ...]:
     """The rig's muscles (``actuators.MUSCLES``) placed from landmarks in the rig frame."""
     lm = {k: np.asarray(v, dtype=np.float64) for k, v in landmarks.items()}
     X, Y, Z = np.eye(3)
@@ -214,12 +303,16 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple[LinearMuscle | S
         corner = lm[f"mouth_{s}"]
         lateral = sign * X
         top = lm["forehead_top"][1]
-        ins = bi + 0.15 * (bm - bi)
-        out.append(LinearMuscle(f"frontalis_inner_{s}", ins + Y * 1.1 * max(top - ins[1], 0.5 * d), ins,
-                                np.radians(32), 0.3 * d, 0.009))
-        ins = 0.5 * (bm + bo)
-        out.append(LinearMuscle(f"frontalis_outer_{s}", ins + Y * 1.1 * max(top - ins[1], 0.5 * d), ins,
-                                np.radians(32), 0.3 * d, 0.009))
+        # the frontalis: one sheet over the whole brow, shared among its four parts
+        brow = np.array([[0.0, bi[1]], [abs(bi[0]), bi[1]], [abs(bm[0]), bm[1]], [abs(bo[0]), bo[1]]])
+        h = max(lm["forehead_top"][1] - bi[1], 0.3 * d)
+        eye_y = 0.5 * (ei[1] + eo[1])
+        for part in ("inner", "outer"):
+            out.append(SheetMuscle(f"frontalis_{part}_{s}", sign, part, brow, bi[1] + 1.4 * h,
+                                   0.55 * max(bi[1] - eye_y, 0.2 * d),
+                                   (0.85 * abs(bo[0]), abs(bo[0]) + 0.4 * d),
+                                   (abs(bi[0]), abs(bo[0])), 0.5 * abs(bi[0]),
+                                   bo[2] - 0.5 * d, 0.3 * d, 0.0085))
         ins = bi + 0.4 * (bm - bi)
         att = lm["glabella"] + lateral * 0.08 * d - Y * 0.12 * d
         out.append(LinearMuscle(f"corrugator_{s}", att, ins, np.radians(45), 0.35 * d, 0.006, bulge=0.0015))
@@ -274,6 +367,8 @@ def muscle_fields(vertices: np.ndarray, normals: np.ndarray, landmarks: Mapping[
     for m in place_muscles(landmarks):
         if isinstance(m, LinearMuscle):
             disp = linear_displacement(v, n, m, movable=mov, lip_weight=None if m.lip is None else masks[m.lip])
+        elif isinstance(m, SheetMuscle):
+            disp = _onto_skin(v, n, sheet_displacement(v, n, m, movable=mov), mov)
         else:
             disp = sphincter_displacement(v, n, m, movable=mov)
         disp *= scale
