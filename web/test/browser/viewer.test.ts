@@ -3,6 +3,7 @@
  * `shiwa serve` started here. Regenerate the golden image with `npm run golden`.
  */
 import { execFileSync } from "node:child_process";
+import { createHash } from "node:crypto";
 import { existsSync, mkdirSync, readFileSync, writeFileSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join } from "node:path";
@@ -36,6 +37,8 @@ const FRONTALIS = { frontalis_inner_left: 1, frontalis_inner_right: 1, frontalis
 const BACKGROUND = [29, 32, 36];
 const GOLDEN = join(WEB, "test/golden/surprise.png");
 const GOLDEN_OUT = join(WEB, "test/golden/out");
+/** which rig the golden image shows (the served rig.glb's SHA-256), to explain a mismatch */
+const GOLDEN_RIG = join(WEB, "test/golden/surprise.rig.json");
 /** golden tolerance: a pixel counts as different above 24 levels; at most 0.5 % may, mean <= 1.5 */
 const GOLDEN_TOL = { level: 24, fraction: 0.005, mean: 1.5 };
 
@@ -201,8 +204,10 @@ describe.skipIf(reason !== null)("the viewer in chromium (SwiftShader)", () => {
   it("matches the golden image of 'surprise' within tolerance", async () => {
     const img = await show({ surprise: 1 });
     await show({});
+    const rig = createHash("sha256").update(Buffer.from(await (await fetch(`${h.url}rig.glb`)).arrayBuffer())).digest("hex");
     if (process.env["SHIWA_UPDATE_GOLDEN"] === "1") {
       writeFileSync(GOLDEN, encodePng(img));
+      writeFileSync(GOLDEN_RIG, `${JSON.stringify({ rigSha256: rig }, null, 2)}\n`);
       console.warn(`wrote ${GOLDEN}`);
       return;
     }
@@ -216,7 +221,11 @@ describe.skipIf(reason !== null)("the viewer in chromium (SwiftShader)", () => {
       writeFileSync(join(GOLDEN_OUT, "surprise.actual.png"), encodePng(img));
       writeFileSync(join(GOLDEN_OUT, "surprise.diff.png"), encodePng(diffImage(golden, diff, GOLDEN_TOL.level)));
     }
-    expect(ok, `golden mismatch (${s.changed} of ${s.count} pixels > ${GOLDEN_TOL.level}, mean ${s.mean.toFixed(2)}); see ${GOLDEN_OUT}`).toBe(true);
+    const goldenRig = existsSync(GOLDEN_RIG) ? (JSON.parse(readFileSync(GOLDEN_RIG, "utf-8")) as { rigSha256?: string }).rigSha256 : undefined;
+    const why = goldenRig !== undefined && goldenRig !== rig
+      ? " The served rig differs from the one the golden image was made with: if the head or the rig changed on purpose, regenerate it (`make web && cd web && npm run golden`) and look at it."
+      : "";
+    expect(ok, `golden mismatch (${s.changed} of ${s.count} pixels > ${GOLDEN_TOL.level}, mean ${s.mean.toFixed(2)}); see ${GOLDEN_OUT}.${why}`).toBe(true);
   });
 
   it("plays the demo timeline", async () => {
