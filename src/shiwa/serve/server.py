@@ -189,7 +189,7 @@ def _build_rig(mesh: str | None, landmarks: str | None, quality: str):
         return default_rig(quality=quality)
     from ..face.rig import build_rig
 
-    return build_rig(mesh, landmarks, quality=quality)
+    return build_rig(mesh, landmarks, quality=quality, progress=True)
 
 
 def _rig_glb(mesh: str | None, landmarks: str | None, quality: str, *, demo: bool = True) -> bytes:
