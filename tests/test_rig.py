@@ -149,6 +149,30 @@ def test_jaw_is_a_rotation_with_smooth_weights(head):
     assert ((w > 0.05) & (w < 0.95)).sum() > 50  # a band of partial weights: smooth, not a cut
 
 
+def test_jaw_leaves_the_neck_behind_it_and_the_nape_still(head):
+    h, rig = head
+    lm, rest = rig.landmarks, rig.rest_vertices
+    x = rig.evaluate({"AU27": 1.0})
+    pivot = rig.skeleton.pivots[rig.skeleton.index("jaw")]
+    d = np.linalg.norm(0.5 * (lm["eye_inner_left"] + lm["eye_outer_left"])
+                       - 0.5 * (lm["eye_inner_right"] + lm["eye_outer_right"]))
+    behind = rest[:, 2] < pivot[2] - 0.2 * d  # ears, the neck behind the jaw, the nape
+    assert behind.sum() > 100
+    np.testing.assert_array_equal(x[behind], rest[behind])
+    throat = rest[:, 1] < lm["chin"][1] - 0.8 * d
+    np.testing.assert_array_equal(x[throat], rest[throat])
+    # and across the back of the ramus the motion grows gradually (no step between neighbours):
+    # under 0.6 mm per mm (a weight step across the ramus gives about 2)
+    moved = np.linalg.norm(x - rest, axis=1)
+    f = rig.faces
+    side = ((np.abs(rest[f, 0]).min(axis=1) > 0.03) & (rest[f, 2].max(axis=1) < pivot[2] + 0.5 * d)
+            & (rest[f, 1].min(axis=1) > lm["chin"][1] + 0.3 * d))
+    tri = rest[f[side]]
+    edge = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
+    assert side.sum() > 100
+    assert (np.ptp(moved[f[side]], axis=1) / edge).max() < 0.6
+
+
 def test_eyelids_close_on_the_eyeball_and_eyes_turn_rigidly(head):
     h, rig = head
     rest = rig.rest_vertices

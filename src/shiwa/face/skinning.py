@@ -6,6 +6,8 @@ Rotations are not linear morphs, so these actuators drive joints (glTF skinning)
   ``jaw_hinge_left/right``, estimated from the face when absent) by up to ``JAW_OPEN`` rad.
   The lower lip, chin and jaw follow; the upper lip and everything above do not; the weights
   change smoothly across the cheeks toward the hinge and fade under the jaw into the neck.
+  Whatever their source (derived here, or the mesh's own ``jaw_weight``), they are zero
+  behind the hinge plane (ears, the neck behind the jaw, the nape) and on the throat.
 - ``eyelid_*`` close the upper lid by rotating it about the eye centre (+X axis), so the lid
   stays on a sphere around the eyeball. The lid margin rotates fully; the weight fades toward
   the lid crease and the eye corners. With ``lid_margin_upper_*`` / ``lid_margin_lower_*``
@@ -99,9 +101,20 @@ def _jaw_weights(v: np.ndarray, lm, piv, d: float) -> np.ndarray:
     f = np.clip((v[:, 2] - angle[2]) / (chin[2] - angle[2]), 0.0, 1.0)
     border = angle[1] + f * (chin[1] - angle[1])
     w *= _smoothstep((v[:, 1] - border) / (0.4 * d) + 1.0)
-    # nothing behind the hinge follows the jaw (ears, the back of the head)
-    w *= _smoothstep((v[:, 2] - (hinge[2] - 0.2 * d)) / (0.3 * d))
-    return w
+    return w * _jaw_region(v, lm, piv, d)
+
+
+def _jaw_region(v: np.ndarray, lm, piv, d: float) -> np.ndarray:
+    """(V,) in [0, 1]: where the jaw may move the skin, and how much at most. Nothing behind
+    the hinge follows the jaw (the ears, the neck behind the jaw, the nape, the back of the
+    head): the factor is zero from ``0.2 d`` behind the hinge plane and rises smoothly to 1
+    ``0.9 d`` in front of it, so the skin over the ramus shears over centimetres; and below the chin it fades
+    into the neck, reaching zero ``0.8 d`` under it (the throat stays put)."""
+    hinge = piv["jaw"]
+    behind = _smoothstep((v[:, 2] - (hinge[2] - 0.2 * d)) / (1.1 * d))
+    chin_y = float(lm["chin"][1])
+    neck = _smoothstep((v[:, 1] - (chin_y - 0.8 * d)) / (0.5 * d))
+    return behind * neck
 
 
 def _closure_angle(v: np.ndarray, centre: np.ndarray, mid_x: float, half: float, upper, lower) -> float | None:
@@ -180,6 +193,10 @@ def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
                         ("teeth_lower", 1.0), ("tongue", 1.0)):
         if name in parts:
             jaw[np.asarray(parts[name], dtype=np.int64)] = value
+    # kept to the jaw's region, whatever the source (a neck or nape vertex a mesh's weights or
+    # parts give the jaw by mistake does not swing with the mouth), and graded smoothly behind
+    # the ramus, where the rotation moves the skin most
+    jaw *= _jaw_region(v, landmarks, piv, d)
     other[:, JOINTS.index("jaw")] = jaw
     drives = [JointDrive("jaw", "jaw", np.array([1.0, 0.0, 0.0]), JAW_OPEN)]
     for s, sign in (("left", 1.0), ("right", -1.0)):
