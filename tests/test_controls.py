@@ -82,10 +82,22 @@ def test_table_is_linear_onto_actuators():
         ("AU23", {"orbicularis_oris"}),
         ("AU43", {"eyelid_left", "eyelid_right"}),
         ("AU45", {"eyelid_left", "eyelid_right"}),
+        ("AU5", {"levator_palpebrae_left", "levator_palpebrae_right"}),
+        ("AU5L", {"levator_palpebrae_left"}),
+        ("eyeWideRight", {"levator_palpebrae_right"}),
     ],
 )
 def test_action_units_drive_their_muscles(au, expected):
     assert set(C.resolve({au: 1.0})) == expected
+
+
+def test_surprise_and_fear_widen_the_eyes():
+    for preset in ("surprise", "fear"):
+        out = C.resolve({preset: 1.0})
+        for side in ("left", "right"):
+            assert out.get(f"levator_palpebrae_{side}", 0.0) >= 0.5, preset
+    for name in ("AU5", "AU5L", "AU5R", "eyeWideLeft", "eyeWideRight"):
+        assert name not in C.IGNORED_CONTROLS
 
 
 def test_jaw_aus_open_increasingly():

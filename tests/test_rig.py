@@ -193,6 +193,22 @@ def test_eyelids_close_on_the_eyeball_and_eyes_turn_rigidly(head):
     assert x[front, 1] > rest[front, 1] + 0.002
 
 
+def test_levator_raises_the_upper_lid_on_the_eyeball(head):
+    h, rig = head
+    rest = rig.rest_vertices
+    sk = rig.skeleton
+    lid = sk.index("lid_upper_left")
+    w = np.where(sk.joints == lid, sk.weights, 0.0).sum(axis=1)
+    full = w > 0.999
+    x = rig.evaluate({"eyeWideLeft": 1.0})
+    centre = sk.pivots[lid]
+    # the margin rises (about 2 mm) and stays on its sphere about the eye centre
+    np.testing.assert_allclose(np.linalg.norm(x[full] - centre, axis=1), np.linalg.norm(rest[full] - centre, axis=1), atol=1e-9)
+    front = full & (rest[:, 2] > centre[2])
+    assert (x[front, 1] > rest[front, 1] + 0.001).all()
+    np.testing.assert_array_equal(rig.evaluate({"AU5R": 1.0})[w > 0], rest[w > 0])  # the other eye's lid only
+
+
 def test_shape_and_time_parameters(head):
     rig = head[1]
     base = rig.evaluate({"AU1": 1.0, "AU2": 1.0})

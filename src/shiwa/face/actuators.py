@@ -5,8 +5,9 @@ MediaPipe blendshape names, emotion presets) is turned into activations of these
 each in [0, 1] (``shiwa.face.controls.resolve``). Left and right are the subject's own.
 
 - Linear and sphincter muscles (Waters) drive sparse displacement fields (morph targets).
-- ``jaw`` (opening), ``eyelid_*`` (closure) and the ``eye_look_*`` gaze channels drive joint
-  rotations (skinning), because rotations are not linear morphs.
+- ``jaw`` (opening), ``eyelid_*`` (closure), ``levator_palpebrae_*`` (upper lid raised) and
+  the ``eye_look_*`` gaze channels drive joint rotations (skinning), because rotations are
+  not linear morphs.
 - Wrinkle regions are driven by weighted sums of muscle activations (``WrinkleField.drivers``).
 """
 
@@ -47,8 +48,11 @@ JOINT_ACTUATORS: tuple[str, ...] = (
     "eye_look_out_right",
     "eye_look_up_right",
     "eye_look_down_right",
+    "levator_palpebrae_left",
+    "levator_palpebrae_right",
 )
-"""Actuators that rotate joints: jaw opening, eyelid closure, gaze."""
+"""Actuators that rotate joints: jaw opening, eyelid closure, gaze, upper-lid raising
+(``levator_palpebrae_*``: the lids open wider than at rest, as in surprise and fear)."""
 
 ACTUATORS: tuple[str, ...] = MUSCLES + JOINT_ACTUATORS
 

@@ -78,9 +78,8 @@ _AU_BILATERAL: dict[str, _Map] = {
     # brow lowerer: corrugator supercilii + procerus (depressor supercilii acts with the
     # procerus; the rig folds it into the procerus)
     "AU4": {**_both("corrugator"), "procerus": 0.6},
-    # upper lid raiser (levator palpebrae superioris): the lids cannot open past rest, since
-    # the eyelid actuator is closure in [0, 1]; accepted, no effect (IGNORED_CONTROLS)
-    "AU5": {},
+    # upper lid raiser: levator palpebrae superioris (the lid joint turned up)
+    "AU5": _both("levator_palpebrae"),
     # cheek raiser: orbicularis oculi, pars orbitalis
     "AU6": _both("orbicularis_oculi"),
     # lid tightener: orbicularis oculi, pars palpebralis: narrows the aperture
@@ -178,7 +177,7 @@ def _sided(side: str) -> dict[str, _Map]:
         f"eyeLookOut{s}": {f"eye_look_out_{side}": 1.0},
         f"eyeLookUp{s}": {f"eye_look_up_{side}": 1.0},
         f"eyeSquint{s}": one("AU7"),
-        f"eyeWide{s}": {},
+        f"eyeWide{s}": {f"levator_palpebrae_{side}": 1.0},
         f"mouthSmile{s}": one("AU12"),
         f"mouthFrown{s}": one("AU15"),
         f"mouthDimple{s}": one("AU14"),
@@ -220,11 +219,6 @@ assert set(_ARKIT) == set(ARKIT_BLENDSHAPES) | {"_neutral"}
 
 IGNORED_CONTROLS: Mapping[str, str] = MappingProxyType(
     {
-        "AU5": "upper lid raiser: eyelids cannot open past rest (eyelid actuators are closure in [0, 1])",
-        "AU5L": "upper lid raiser: eyelids cannot open past rest",
-        "AU5R": "upper lid raiser: eyelids cannot open past rest",
-        "eyeWideLeft": "as AU5: eyelids cannot open past rest",
-        "eyeWideRight": "as AU5: eyelids cannot open past rest",
         "jawForward": "no actuator for jaw protrusion (the jaw joint only opens)",
         "jawLeft": "no actuator for lateral jaw motion (the jaw joint only opens)",
         "jawRight": "no actuator for lateral jaw motion (the jaw joint only opens)",
@@ -242,8 +236,8 @@ PRESET_ACTION_UNITS: Mapping[str, Mapping[str, float]] = MappingProxyType(
     {
         "happiness": {"AU6": 0.8, "AU12": 1.0},
         "sadness": {"AU1": 1.0, "AU4": 0.6, "AU15": 0.8},
-        "surprise": {"AU1": 1.0, "AU2": 1.0, "AU5": 0.4, "AU26": 0.6},
-        "fear": {"AU1": 1.0, "AU2": 0.6, "AU4": 0.6, "AU5": 0.8, "AU7": 0.4, "AU20": 0.8, "AU26": 0.4},
+        "surprise": {"AU1": 1.0, "AU2": 1.0, "AU5": 0.8, "AU26": 0.6},
+        "fear": {"AU1": 1.0, "AU2": 0.6, "AU4": 0.6, "AU5": 1.0, "AU7": 0.2, "AU20": 0.8, "AU26": 0.4},
         "anger": {"AU4": 1.0, "AU5": 0.6, "AU7": 0.8, "AU23": 0.8},
         "disgust": {"AU9": 1.0, "AU15": 0.6, "AU16": 0.6},
     }

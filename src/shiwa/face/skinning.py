@@ -14,6 +14,8 @@ Rotations are not linear morphs, so these actuators drive joints (glTF skinning)
   parts the angle brings the upper margin onto the lower one in the middle of the eye. On meshes without eyeball / lid parts (eyes covered
   by skin, e.g. the canonical face), the lid region is taken from the eye landmarks and the
   closure angle is smaller; the eye's skin then sweeps down over itself: a rough closure.
+- ``levator_palpebrae_*`` raise the upper lid by rotating the same lid joint the other way
+  (``LID_RAISE``; ``LID_RAISE_COVERED`` on covered eyes), for wide-open eyes.
 - ``eye_look_*`` rotate the eyeball parts about the eye centres (no effect without them).
 - ``head`` is the root; every vertex not otherwise weighted follows it with weight 1.
 """
@@ -38,6 +40,11 @@ GAZE_VERTICAL = 0.4
 """Eye rotation for eye_look_up / eye_look_down at 1, radians."""
 LID_CLOSE_COVERED = 0.45
 """Lid closure angle (rad) on meshes whose eyes are covered (no lid parts)."""
+LID_RAISE = 0.2
+"""Upper-lid raise (``levator_palpebrae_*`` at 1), radians about the eye centre (about 11
+degrees: the margin rises ~2.5 mm and bares more sclera above the iris)."""
+LID_RAISE_COVERED = 0.1
+"""Upper-lid raise (rad) on meshes whose eyes are covered (no lid parts)."""
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
@@ -205,6 +212,10 @@ def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
         col = JOINTS.index(f"lid_upper_{s}")
         other[:, col] = np.where(other.sum(axis=1) > 0, 0.0, lid)
         drives.append(JointDrive(f"eyelid_{s}", f"lid_upper_{s}", np.array([1.0, 0.0, 0.0]), angle))
+        # the levator lifts the same lid the other way (its weights fade toward the crease,
+        # so the lid folds up under it)
+        raise_angle = LID_RAISE if parts.get(f"lid_upper_{s}") is not None else LID_RAISE_COVERED
+        drives.append(JointDrive(f"levator_palpebrae_{s}", f"lid_upper_{s}", np.array([1.0, 0.0, 0.0]), -raise_angle))
         up_axis = np.array([0.0, 1.0, 0.0])
         x_axis = np.array([1.0, 0.0, 0.0])
         # the left eye looks out toward +X (rotation +angle about +Y); the right one toward -X
