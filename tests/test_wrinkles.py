@@ -204,7 +204,7 @@ def test_region_sizes():
     V, F, N, lm, regions = fitted()
     depth = {n: -np.min(np.sum(r.displacement() * r.normal, axis=1)) for n, r in regions.items()}
     assert 0.0005 < depth["forehead_left"] <= 0.0011
-    assert 0.0004 < depth["glabella"] <= 0.0008
+    assert 0.0005 < depth["glabella"] <= 0.001
     assert 0.0002 < depth["crows_feet_left"] <= 0.0005
     assert 0.0008 < depth["nasolabial_left"] <= 0.0012
     r = regions["nasolabial_left"]

@@ -228,9 +228,13 @@ def _glabella(lm, fr: FaceFrame, p, scale, forehead, edge):
     a_lo, m, H, arc = forehead
     L = {k: fr.local(lm[k]) for k in lm}
     P = p.period * scale
-    contours = np.array([-1.4, -1.05, -0.7, 0.0, 0.7, 1.05, 1.4]) * P
-    radii = np.array([0.0, p.ridge, -p.depth, 0.0, -p.depth, p.ridge, 0.0]) * scale
-    slide = -p.shift * scale * np.sin(np.pi * contours / contours[-1])
+    # One furrow each side, ~0.85 P from the midline (the "11" lines), ridges outside them; the
+    # middle (|a| < 0.55 P) stays flat, so the strip the forehead halves need above the brows
+    # cuts nothing visible.
+    contours = np.array([-1.5, -1.2, -0.85, -0.55, 0.55, 0.85, 1.2, 1.5]) * P
+    radii = np.array([0.0, p.ridge, -p.depth, 0.0, 0.0, -p.depth, p.ridge, 0.0]) * scale
+    # the skin is pushed toward the midline (the furrows most), not at all in the flat middle
+    slide = -p.shift * scale * np.sign(contours) * np.array([0.0, 0.6, 1.0, 0.0, 0.0, 1.0, 0.6, 0.0])
     y_bot = 0.75 * float(L["glabella"][1])
     y_top = float(a_lo + 0.2 * H)
     # The gap keeps the glabella's support (and its ring of zero offset) two edges clear of the

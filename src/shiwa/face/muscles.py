@@ -313,9 +313,11 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple[LinearMuscle | S
                                    (0.85 * abs(bo[0]), abs(bo[0]) + 0.4 * d),
                                    (abs(bi[0]), abs(bo[0])), 0.5 * abs(bi[0]),
                                    bo[2] - 0.5 * d, 0.3 * d, 0.0085))
+        # the corrugator runs from the nasal end of the brow ridge out into the brow's skin and
+        # pulls the inner brow in toward the midline and down (the vertical glabellar lines)
         ins = bi + 0.4 * (bm - bi)
-        att = lm["glabella"] + lateral * 0.08 * d - Y * 0.12 * d
-        out.append(LinearMuscle(f"corrugator_{s}", att, ins, np.radians(45), 0.35 * d, 0.006, bulge=0.0015))
+        att = lm["glabella"] + lateral * 0.03 * d - Y * 0.05 * d
+        out.append(LinearMuscle(f"corrugator_{s}", att, ins, np.radians(45), 0.35 * d, 0.0075, bulge=0.0015))
         out.append(SphincterMuscle(f"orbicularis_oculi_{s}", eye[s], (1.1 * ew, 0.95 * ew), 0.005, inner=0.28))
         att = 0.6 * ei + 0.4 * eye[s] - Y * 0.3 * d
         ins = 0.55 * lm["upper_lip"] + 0.45 * corner + Y * 0.03 * d
@@ -330,7 +332,7 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple[LinearMuscle | S
         out.append(LinearMuscle(f"depressor_anguli_oris_{s}", att, corner, np.radians(25), 0.2 * d, 0.007))
     glabella, nose = lm["glabella"], lm["nose_tip"]
     out.append(LinearMuscle("procerus", glabella + 0.45 * (nose - glabella), glabella + Y * 0.3 * d,
-                            np.radians(30), 0.3 * d, 0.005))
+                            np.radians(40), 0.3 * d, 0.006))
     mouth = 0.5 * (lm["upper_lip"] + lm["lower_lip"])
     half = 0.5 * abs(lm["mouth_left"][0] - lm["mouth_right"][0])
     gap = abs(lm["upper_lip"][1] - lm["lower_lip"][1])

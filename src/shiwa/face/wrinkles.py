@@ -95,7 +95,7 @@ class WrinkleParams:
     """Parameters of every kind of region; the defaults are typical of an adult face."""
 
     forehead: RegionParams = RegionParams(depth=0.0010, ridge=0.0004, period=0.011, shift=0.001)
-    glabella: RegionParams = RegionParams(depth=0.0007, ridge=0.0003, period=0.010, shift=0.0015)
+    glabella: RegionParams = RegionParams(depth=0.0009, ridge=0.0003, period=0.010, shift=0.0015)
     crows_feet: RegionParams = RegionParams(depth=0.00045, ridge=0.00015, period=0.0065, shift=0.001, n_t=-0.5)
     nasolabial: RegionParams = RegionParams(depth=0.0011, ridge=0.0007, period=0.010, shift=0.001, n_t=0.0)
     bunny: RegionParams = RegionParams(depth=0.0004, ridge=0.00015, period=0.005, shift=0.0008, n_t=-0.4)
