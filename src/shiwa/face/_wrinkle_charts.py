@@ -351,16 +351,20 @@ def _nasolabial(lm, fr: FaceFrame, p, scale):
     mw = 0.5 * abs(L["mouth_left"][0] - L["mouth_right"][0])
     nt, ul = L["nose_tip"], L["upper_lip"]
     w = p.period * scale
-    contours = np.array([-0.8, -0.35, 0.0, 0.35, 0.8, 1.4]) * w
-    radii = np.array([0.0, 0.15 * p.ridge, -p.depth, p.ridge, 0.6 * p.ridge, 0.0]) * scale
+    # A soft fold: a broad furrow with the cheek's bulge rolling over it from the lateral side
+    # (the medial side, by the lip, stays nearly flat).
+    contours = np.array([-1.0, -0.45, 0.0, 0.55, 1.15, 1.9]) * w
+    radii = np.array([0.0, 0.1 * p.ridge, -p.depth, p.ridge, 0.55 * p.ridge, 0.0]) * scale
     slide = -p.shift * scale * np.array([0.0, 0.0, 0.3, 1.0, 0.7, 0.0])
     for sigma, side in ((1.0, "left"), (-1.0, "right")):
         mouth = L[f"mouth_{side}"]
-        A = np.array([sigma * 0.23 * fr.iod, nt[1] - 0.2 * (nt[1] - ul[1])])
-        B = np.array([sigma * 1.3 * mw, mouth[1] - 0.2 * mw])
+        # from the nose wing, curving out around the mouth corner, ending beside and a little
+        # below it
+        A = np.array([sigma * 0.22 * fr.iod, nt[1] - 0.25 * (nt[1] - ul[1])])
+        B = np.array([sigma * 1.2 * mw, mouth[1] - 0.12 * mw])
         d = B - A
         perp = sigma * np.array([-d[1], d[0]]) / np.linalg.norm(d)
-        C = 0.5 * (A + B) + 0.12 * np.linalg.norm(d) * perp
+        C = 0.5 * (A + B) + 0.2 * np.linalg.norm(d) * perp
         tt = np.linspace(0.0, 1.0, 64)[:, None]
         curve = (1 - tt) ** 2 * A + 2 * (1 - tt) * tt * C + tt**2 * B
         # signed distance positive toward the cheek (lateral)
@@ -371,7 +375,7 @@ def _nasolabial(lm, fr: FaceFrame, p, scale):
         def evaluate(x, n, margin, curve=curve, sign=sign, z_min=z_min, outward=outward):
             q = fr.local(x)
             s, dd, _, total = _polyline_coords(q[:, :2], curve)
-            win = band(s, -margin, total + margin, 0.2 * total, 0.35 * total)
+            win = band(s, -margin, total + margin, 0.25 * total, 0.45 * total)
             win *= _fade(n, outward, 0.05, 0.4)
             win *= q[:, 2] > z_min
             return sign * dd, s, win

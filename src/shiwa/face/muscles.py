@@ -318,14 +318,18 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple[LinearMuscle | S
         ins = bi + 0.4 * (bm - bi)
         att = lm["glabella"] + lateral * 0.03 * d - Y * 0.05 * d
         out.append(LinearMuscle(f"corrugator_{s}", att, ins, np.radians(45), 0.35 * d, 0.0075, bulge=0.0015))
-        out.append(SphincterMuscle(f"orbicularis_oculi_{s}", eye[s], (1.1 * ew, 0.95 * ew), 0.005, inner=0.28))
+        # the orbital part only: the lids (inside ``inner``) stay on the eyeball; the ring lifts
+        # the cheek toward the eye and draws the skin at the eye corner in (crow's feet)
+        out.append(SphincterMuscle(f"orbicularis_oculi_{s}", eye[s], (1.35 * ew, 1.15 * ew), 0.005, inner=0.35))
         att = 0.6 * ei + 0.4 * eye[s] - Y * 0.3 * d
         ins = 0.55 * lm["upper_lip"] + 0.45 * corner + Y * 0.03 * d
         out.append(LinearMuscle(f"levator_labii_superioris_{s}", att, ins, np.radians(25), 0.2 * d, 0.006,
                                 lip="upper"))
         att = eo + lateral * 0.25 * d - Y * 0.45 * d
-        out.append(LinearMuscle(f"zygomaticus_major_{s}", att, corner, np.radians(22), 0.25 * d, 0.010,
-                                bulge=0.002))
+        # a broad cone: the whole cheek mass rides up with the corner (a narrow one creases the
+        # cheek along the muscle's line)
+        out.append(LinearMuscle(f"zygomaticus_major_{s}", att, corner, np.radians(38), 0.3 * d, 0.010,
+                                bulge=0.0015))
         att = corner + lateral * 1.0 * d - Z * 0.35 * d
         out.append(LinearMuscle(f"risorius_{s}", att, corner, np.radians(20), 0.2 * d, 0.007))
         att = corner + lateral * 0.2 * d - Y * 0.65 * d
