@@ -331,7 +331,7 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple[LinearMuscle | S
         out.append(LinearMuscle(f"zygomaticus_major_{s}", att, corner, np.radians(38), 0.3 * d, 0.010,
                                 bulge=0.0015))
         att = corner + lateral * 1.0 * d - Z * 0.35 * d
-        out.append(LinearMuscle(f"risorius_{s}", att, corner, np.radians(20), 0.2 * d, 0.007))
+        out.append(LinearMuscle(f"risorius_{s}", att, corner, np.radians(30), 0.25 * d, 0.007))
         att = corner + lateral * 0.2 * d - Y * 0.65 * d
         out.append(LinearMuscle(f"depressor_anguli_oris_{s}", att, corner, np.radians(25), 0.2 * d, 0.007))
     glabella, nose = lm["glabella"], lm["nose_tip"]
