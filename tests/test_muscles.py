@@ -10,10 +10,12 @@ from shiwa.face.actuators import MUSCLES, mirror_name
 from shiwa.face.landmarks import mesh_to_rig
 from shiwa.face.muscles import (
     LinearMuscle,
+    SheetMuscle,
     SphincterMuscle,
     linear_displacement,
     muscle_fields,
     place_muscles,
+    sheet_displacement,
     sphincter_displacement,
 )
 from shiwa.mesh import vertex_normals
@@ -81,6 +83,44 @@ def test_sphincter_pulls_toward_its_centre_inside_its_ellipse_only():
     assert (toward > 0).all()
     assert np.linalg.norm(d[:, :2], axis=1).max() == pytest.approx(0.004, rel=0.01)
     assert d[np.argmin(e), 2] == pytest.approx(0.002)  # the pucker at the centre
+
+
+def test_frontalis_parts_sum_to_one_smooth_lift_that_decays_to_the_hairline():
+    v, normals = _plane(n=121, size=0.16)
+    brow = np.array([[0.0, 0.0], [0.014, 0.0], [0.04, 0.001], [0.057, -0.008]])
+    top, k = 0.045, 0.0085
+    parts = [SheetMuscle(f"frontalis_{p}_{s}", sign, p, brow, top, 0.012, (0.048, 0.082), (0.014, 0.057),
+                         0.007, -1.0, 0.3, k)
+             for s, sign in (("left", 1.0), ("right", -1.0)) for p in ("inner", "outer")]
+    movable = np.ones(len(v), bool)
+    each = [sheet_displacement(v, normals, m, movable=movable) for m in parts]
+    total = sum(each)
+    np.testing.assert_array_equal(total[:, [0, 2]], 0.0)  # straight up the (flat) skin
+    lift = total[:, 1]
+    brow_y = np.interp(np.abs(v[:, 0]), brow[:, 0], brow[:, 1])
+    # on the brow line, inside the lateral reach, the four parts add up to exactly k: no seam
+    # between left and right, no dip between inner and outer
+    bx = np.linspace(-0.048, 0.048, 97)
+    line = np.column_stack([bx, np.interp(np.abs(bx), brow[:, 0], brow[:, 1]), np.zeros_like(bx)])
+    up = np.tile([0.0, 0.0, 1.0], (len(bx), 1))
+    on_brow = sum(sheet_displacement(line, up, m, movable=np.ones(len(bx), bool)) for m in parts)
+    np.testing.assert_allclose(on_brow[:, 1], k, rtol=1e-12)
+    inside = np.abs(v[:, 0]) <= 0.048
+    near = (np.abs(v[:, 1] - brow_y) < 0.0014) & inside
+    above_brow = v[:, 1] >= brow_y
+    assert near.sum() > 20
+    assert lift[near & above_brow].min() > 0.99 * k
+    # up each column the lift falls monotonically to zero at the hairline: no rim, no bump
+    xs = np.unique(v[:, 0])
+    for x in xs[np.abs(xs) < 0.07]:
+        col = (v[:, 0] == x) & above_brow
+        order = np.argsort(v[col, 1])
+        assert np.all(np.diff(lift[col][order]) <= 1e-12), x
+    np.testing.assert_array_equal(lift[v[:, 1] >= top], 0.0)
+    # each part alone lifts only its own share, and one side's parts stay off the other side
+    for m, d in zip(parts, each):
+        assert d[:, 1].max() <= k + 1e-12
+        assert np.all(d[m.sign * v[:, 0] < -m.midline, 1] == 0.0), m.name
 
 
 def test_every_muscle_is_placed():

@@ -8,7 +8,9 @@ Waters (1987) models a muscle of expression by where it acts on the skin, not by
   ``α`` the angle between ``p - A`` and ``I - A`` and ``D = |p - A|``. ``radial`` rises from 0
   at the attachment to 1 at ``r_s = |I - A|`` and falls back to 0 at ``r_f``;
 - a **sphincter** (orbicularis oris, orbicularis oculi) pulls the skin toward its centre with an
-  elliptical falloff about the centre (semi-axes along the face's X and Y).
+  elliptical falloff about the centre (semi-axes along the face's X and Y);
+- the **frontalis** is a sheet (``SheetMuscle``): its four parts share one smooth lift of the
+  brows that decays to zero at the hairline, so the forehead compresses between.
 
 Here every falloff is a C1 raised cosine that reaches exactly zero, so each muscle's support is
 compact (the frontalis leaves the chin exactly still), and the motion is kept on the skin by
@@ -18,8 +20,9 @@ the vertices it moves at activation 1, in metres. At run time a muscle costs one
 fields are summed on the rest mesh, so their order never matters.
 
 Magnitudes at full activation (``k``, metres) follow measured facial motion: the frontalis
-lifts the brows about 9 mm, the zygomaticus major pulls the mouth corner about 10 mm up and
-out, the others move the skin 4 to 7 mm.
+lifts the brows about 8.5 mm, the corrugator pulls the inner brow about 6 mm in and down, the
+zygomaticus major pulls the mouth corner about 10 mm up and out, the others move the skin 4 to
+7 mm.
 """
 
 from __future__ import annotations
