@@ -209,6 +209,29 @@ def test_levator_raises_the_upper_lid_on_the_eyeball(head):
     np.testing.assert_array_equal(rig.evaluate({"AU5R": 1.0})[w > 0], rest[w > 0])  # the other eye's lid only
 
 
+def test_cheek_raiser_lifts_the_lower_lid_on_the_eyeball(head):
+    h, rig = head
+    rest = rig.rest_vertices
+    if "lid_lower_left" not in rig.parts:
+        pytest.skip("the built-in head names no lower lid")
+    field = {m.name: m for m in rig.muscle_fields}["orbicularis_oculi_left"]
+    moved = np.zeros_like(rest)
+    moved[field.indices] = field.displacement
+    centre = rig.skeleton.pivots[rig.skeleton.index("eye_left")]
+    lower = np.asarray(rig.parts["lid_lower_left"])
+    lower = lower[np.linalg.norm(moved[lower], axis=1) > 1e-4]
+    assert len(lower) >= 5
+    assert moved[lower, 1].max() > 0.001  # the lower lid rises over a millimetre
+    before = np.linalg.norm(rest[lower] - centre, axis=1)
+    after = np.linalg.norm(rest[lower] + moved[lower] - centre, axis=1)
+    # turned about the eye: the lid keeps (within the ring's pull at its edge) its distance to
+    # the centre, and never sinks into the eyeball
+    np.testing.assert_allclose(after, before, atol=5e-4)
+    assert after.min() > h.eye_radius
+    upper = np.asarray(rig.parts["lid_upper_left"])
+    assert np.abs(moved[upper]).max() < 1e-4  # the upper lid stays (the ring acts outside the lids)
+
+
 def test_shape_and_time_parameters(head):
     rig = head[1]
     base = rig.evaluate({"AU1": 1.0, "AU2": 1.0})

@@ -74,7 +74,10 @@ class SphincterMuscle:
     """A Waters sphincter: ``centre``, semi-axes ``(a_x, a_y)`` in the face plane (m), ``k``
     the largest pull toward the centre, ``push`` motion along the face's forward axis at
     the centre (lip pucker), ``inner`` the fraction of the semi-axes inside which the skin
-    stays still (the eyelids inside the orbicularis oculi's orbital ring)."""
+    stays still (the eyelids inside the orbicularis oculi's orbital ring). ``lid_lift`` (m):
+    the lower lid, inside that still part, rises this much on the sphere about ``ball`` (the
+    eyeball's centre), so it stays on the eye: the pars palpebralis narrowing the eye from
+    below, as in a smile."""
 
     name: str
     centre: np.ndarray
@@ -82,6 +85,8 @@ class SphincterMuscle:
     k: float
     push: float = 0.0
     inner: float = 0.0
+    ball: np.ndarray | None = None
+    lid_lift: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -264,6 +269,30 @@ def sphincter_displacement(vertices: np.ndarray, normals: np.ndarray, muscle: Sp
     out = (muscle.k * weight * ring)[:, None] * inward
     if muscle.push:
         out[:, 2] += muscle.push * weight * _raised_cos(e)
+    if muscle.lid_lift and muscle.ball is not None and muscle.inner > 0:
+        out += _lower_lid_lift(vertices, muscle, e, weight)
+    return out
+
+
+def _lower_lid_lift(vertices, muscle: SphincterMuscle, e, weight) -> np.ndarray:
+    """(V, 3): the lower lid turned up about the eyeball's centre (a rotation about +X, so
+    each lid vertex keeps its distance to the centre), by ``lid_lift`` at the margin, fading
+    out toward the still part's border and toward the eye corners."""
+    ax, ay = muscle.semi_axes
+    rel_c = vertices - muscle.centre
+    below = _smoother(-rel_c[:, 1] / (0.12 * ay))  # zero at the corners' level and above
+    fade = 1.0 - _smoother((e / muscle.inner - 0.55) / 0.45)
+    rel = vertices - muscle.ball
+    r = np.linalg.norm(rel, axis=1)
+    front = rel[:, 2] > 0
+    w = weight * below * fade * front
+    theta = -muscle.lid_lift * w / np.maximum(r, 1e-6)  # negative about +X turns the front up
+    c, s_ = np.cos(theta), np.sin(theta)
+    y = rel[:, 1] * c - rel[:, 2] * s_
+    z = rel[:, 1] * s_ + rel[:, 2] * c
+    out = np.zeros_like(vertices)
+    out[:, 1] = y - rel[:, 1]
+    out[:, 2] = z - rel[:, 2]
     return out
 
 
@@ -323,7 +352,9 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple[LinearMuscle | S
         out.append(LinearMuscle(f"corrugator_{s}", att, ins, np.radians(45), 0.35 * d, 0.0075, bulge=0.0015))
         # the orbital part only: the lids (inside ``inner``) stay on the eyeball; the ring lifts
         # the cheek toward the eye and draws the skin at the eye corner in (crow's feet)
-        out.append(SphincterMuscle(f"orbicularis_oculi_{s}", eye[s], (1.35 * ew, 1.15 * ew), 0.005, inner=0.35))
+        ball = lm.get(f"eye_center_{s}", eye[s] - Z * 0.25 * ew)
+        out.append(SphincterMuscle(f"orbicularis_oculi_{s}", eye[s], (1.35 * ew, 1.15 * ew), 0.005, inner=0.35,
+                                   ball=ball, lid_lift=0.0015))
         att = 0.6 * ei + 0.4 * eye[s] - Y * 0.3 * d
         ins = 0.55 * lm["upper_lip"] + 0.45 * corner + Y * 0.03 * d
         out.append(LinearMuscle(f"levator_labii_superioris_{s}", att, ins, np.radians(25), 0.2 * d, 0.006,
