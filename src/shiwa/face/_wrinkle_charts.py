@@ -186,7 +186,7 @@ def _forehead(lm, fr: FaceFrame, p, scale, edge):
     slide = p.shift * scale * smoother(u / 0.2) * np.clip((1.0 - u) / 0.8, 0.0, 1.0)
     m = max(0.1 * s_inner, 0.0015 * scale)  # half-width of the halves' cross-fade
     # the lowest lines fade out toward the midline over these (m): a soft break, not a notch
-    ramp_a, ramp_s = 0.15 * H, 0.6 * s_inner
+    ramp_a, ramp_s = 0.2 * H, 1.0 * s_inner
     s_out = 1.05 * s_outer
     # Lines vary in strength along their length, each with its own wavelength, so that they
     # break up as real forehead lines do instead of running as uniform stripes.
