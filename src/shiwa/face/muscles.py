@@ -28,7 +28,7 @@ zygomaticus major pulls the mouth corner about 10 mm up and out, the others move
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -158,10 +158,12 @@ def sheet_displacement(vertices: np.ndarray, normals: np.ndarray, muscle: SheetM
     return weight[:, None] * t
 
 
-def _onto_skin(vertices: np.ndarray, normals: np.ndarray, disp: np.ndarray, movable: np.ndarray) -> np.ndarray:
+def _onto_skin(vertices: np.ndarray, normals: np.ndarray, disp: np.ndarray, movable: np.ndarray,
+               tree=None) -> np.ndarray:
     """``disp`` (V, 3) corrected so that moved vertices land back on the rest skin: a step along
-    a vertex's own tangent leaves a convex surface (the brow ridge) by about ``|d|^2 / 2R``;
-    each target is put back on the tangent plane of the rest vertex nearest to it."""
+    a tangent leaves a curved surface (the brow ridge, the cheek) by about ``|d|^2 / 2R``;
+    each target is put back on the tangent plane of the rest vertex nearest to it. ``tree``:
+    a ``cKDTree`` of ``vertices[movable]`` (built here when None)."""
     from scipy.spatial import cKDTree
 
     moved = np.flatnonzero(np.linalg.norm(disp, axis=1) > NEGLIGIBLE)
@@ -169,7 +171,8 @@ def _onto_skin(vertices: np.ndarray, normals: np.ndarray, disp: np.ndarray, mova
     if moved.size == 0 or skin.size == 0:
         return disp
     target = vertices[moved] + disp[moved]
-    j = skin[cKDTree(vertices[skin]).query(target)[1]]
+    tree = cKDTree(vertices[skin]) if tree is None else tree
+    j = skin[tree.query(target)[1]]
     target -= np.sum((target - vertices[j]) * normals[j], axis=1, keepdims=True) * normals[j]
     out = disp.copy()
     out[moved] = target - vertices[moved]
@@ -403,12 +406,23 @@ def muscle_fields(vertices: np.ndarray, normals: np.ndarray, landmarks: Mapping[
     below = below_mouth_line(v, landmarks, band=0.04 * d)
     region = _lip_region(v, landmarks, d)
     masks = {"upper": 1.0 - region * below, "lower": 1.0 - region * (1.0 - below)}
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(v[mov]) if mov.any() else None
     fields = []
     for m in place_muscles(landmarks):
         if isinstance(m, LinearMuscle):
-            disp = linear_displacement(v, n, m, movable=mov, lip_weight=None if m.lip is None else masks[m.lip])
+            lip = None if m.lip is None else masks[m.lip]
+            # the pull slides on the skin (kept on the rest surface, so a pull across a curved
+            # cheek neither dents nor lifts it; not on the lips, whose nearest skin may be the
+            # other lip); the bulge is added on top
+            flat = replace(m, bulge=0.0)
+            slide = linear_displacement(v, n, flat, movable=mov, lip_weight=lip)
+            disp = slide + (_onto_skin(v, n, slide, mov, tree) - slide) * (1.0 - region)[:, None]
+            if m.bulge:
+                disp += linear_displacement(v, n, m, movable=mov, lip_weight=lip) - slide
         elif isinstance(m, SheetMuscle):
-            disp = _onto_skin(v, n, sheet_displacement(v, n, m, movable=mov), mov)
+            disp = _onto_skin(v, n, sheet_displacement(v, n, m, movable=mov), mov, tree)
         else:
             disp = sphincter_displacement(v, n, m, movable=mov)
         disp *= scale
