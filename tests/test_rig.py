@@ -193,6 +193,32 @@ def test_eyelids_close_on_the_eyeball_and_eyes_turn_rigidly(head):
     assert x[front, 1] > rest[front, 1] + 0.002
 
 
+def test_closed_lid_meets_the_lower_one_out_toward_the_corners(head):
+    h, rig = head
+    if "lid_margin_upper_left" not in rig.parts or "lid_margin_lower_left" not in rig.parts:
+        pytest.skip("the built-in head names no lid margins")
+    rest = rig.rest_vertices
+    x = rig.evaluate({"eyeBlinkLeft": 1.0})
+    centre = rig.skeleton.pivots[rig.skeleton.index("lid_upper_left")]
+    lm = rig.landmarks
+    mid, half = 0.5 * (lm["eye_inner_left"][0] + lm["eye_outer_left"][0]), 0.5 * abs(lm["eye_outer_left"][0] - lm["eye_inner_left"][0])
+    up, low = np.asarray(rig.parts["lid_margin_upper_left"]), np.asarray(rig.parts["lid_margin_lower_left"])
+
+    def elevation(p):
+        rel = p - centre
+        return np.arctan2(rel[:, 1], rel[:, 2])
+
+    for lo_q, hi_q in ((0.0, 0.3), (0.45, 0.65), (0.65, 0.8)):  # was 0.5-0.6 rad at 0.65-0.8
+        for sign in (-1.0, 1.0):
+            a, b = mid + sign * lo_q * half, mid + sign * hi_q * half
+            sel_u = up[(np.minimum(a, b) <= rest[up, 0]) & (rest[up, 0] <= np.maximum(a, b))]
+            sel_l = low[(np.minimum(a, b) <= rest[low, 0]) & (rest[low, 0] <= np.maximum(a, b))]
+            if len(sel_u) == 0 or len(sel_l) == 0:
+                continue
+            gap = np.median(elevation(x[sel_u])) - np.median(elevation(rest[sel_l]))
+            assert abs(gap) < 0.25, (lo_q, hi_q, sign, gap)  # within ~3 mm on the eyeball
+
+
 def test_levator_raises_the_upper_lid_on_the_eyeball(head):
     h, rig = head
     rest = rig.rest_vertices

@@ -138,6 +138,40 @@ def _closure_angle(v: np.ndarray, centre: np.ndarray, mid_x: float, half: float,
     return float(np.clip(out[0] - out[1], 0.2, 1.4))
 
 
+def _closure_profile(v: np.ndarray, centre: np.ndarray, x_inner: float, x_outer: float, upper, lower,
+                     bins: int = 24):
+    """(x (k,), angle (k,)): along the eye, the rotation (rad) that brings the upper lid margin
+    down onto the lower one (elevations about the eye centre), smoothed, zero at the corners
+    and beyond; None without margin parts."""
+    if upper is None or lower is None or not len(upper) or not len(lower):
+        return None
+    lo_x, hi_x = sorted((float(x_inner), float(x_outer)))
+    edges = np.linspace(lo_x, hi_x, bins + 1)
+    mid = 0.5 * (edges[:-1] + edges[1:])
+    elev = []
+    for idx in (upper, lower):
+        p = v[np.asarray(idx, dtype=np.int64)]
+        rel = p - centre
+        e = np.arctan2(rel[:, 1], rel[:, 2])
+        k = np.clip(np.searchsorted(edges, p[:, 0]) - 1, 0, bins - 1)
+        inside = (p[:, 0] >= lo_x) & (p[:, 0] <= hi_x)
+        med = np.full(bins, np.nan)
+        for b in range(bins):
+            sel = inside & (k == b)
+            if sel.any():
+                med[b] = np.median(e[sel])
+        elev.append(med)
+    need = elev[0] - elev[1]
+    ok = np.isfinite(need)
+    if ok.sum() < 3:
+        return None
+    need = np.interp(mid, mid[ok], need[ok])
+    need = np.convolve(np.pad(need, 1, mode="edge"), np.ones(3) / 3.0, mode="valid")
+    x = np.concatenate([[lo_x], mid, [hi_x]])
+    a = np.clip(np.concatenate([[0.0], need, [0.0]]), 0.0, None)
+    return x, a
+
+
 def _lid_weights(v: np.ndarray, lm, centre: np.ndarray, side: str, part: np.ndarray | None,
                  margins=(None, None)) -> tuple[np.ndarray, float]:
     ei, eo = lm[f"eye_inner_{side}"], lm[f"eye_outer_{side}"]
@@ -155,11 +189,21 @@ def _lid_weights(v: np.ndarray, lm, centre: np.ndarray, side: str, part: np.ndar
         lo, hi = float(e.min()), float(e.max())
         span = max(hi - lo, 1e-6)
         vertical = 1.0 - _smoothstep((elevation - lo - 0.5 * span) / (0.5 * span))
-        w = mask * horizontal * vertical
         angle = _closure_angle(v, centre, mid_x, half, *margins)
         if angle is None:
             # close until the margin is about 20 degrees below the eye's axis
             angle = float(np.clip(lo + np.radians(20.0), 0.3, 1.3))
+        else:
+            # across the eye each column of the lid turns just as far as its margin needs to
+            # meet the lower one, so the lid closes out to the corners instead of leaving the
+            # sclera bare there
+            need = _closure_profile(v, centre, ei[0], eo[0], *margins)
+            if need is not None:
+                # (the angle itself stays the middle's: a weight under 1 blends linearly
+                # between rest and turned, which cuts the chord into the eyeball, so the middle
+                # keeps weight 1; where a corner would need more it gets 1 as well)
+                horizontal = np.clip(np.interp(v[:, 0], *need) / angle, 0.0, 1.0)
+        w = mask * horizontal * vertical
         return w, angle
     corner_y = 0.5 * (ei[1] + eo[1])
     h = max(float(lm[f"brow_mid_{side}"][1] - corner_y), 1e-6)
