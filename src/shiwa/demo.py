@@ -40,7 +40,30 @@ def run_demo(out="out", *, fps: float = DEMO_FPS, size=(640, 640)) -> dict[str, 
     )
     written["mp4"], written["gif"] = Path(mp4), Path(gif)
     written["glb"] = Path(export_gltf(rig, out / "demo.glb", animation=timeline, fps=fps))
+    written["sheet"] = write_expression_sheet(rig, out / "expressions.png")
     return written
+
+
+SHEET = ("neutral", "happiness", "sadness", "surprise", "anger", "fear", "disgust")
+
+
+def write_expression_sheet(rig, path, *, tile: int = 384, view: str = "three-quarter") -> Path:
+    """One PNG with the rest face and the six emotion presets side by side, labelled."""
+    import numpy as np
+    from PIL import Image, ImageDraw
+
+    from .frame import Frame
+    from .render.cli import render_frames
+    from .render.offscreen import save_png
+
+    frames = [Frame({} if name == "neutral" else {name: 1.0}) for name in SHEET]
+    sheet = Image.new("RGB", (tile * 4, tile * 2), (24, 26, 30))
+    draw = ImageDraw.Draw(sheet)
+    for k, (name, image) in enumerate(zip(SHEET, render_frames(rig, frames, view=view, size=(tile, tile)))):
+        x, y = (k % 4) * tile, (k // 4) * tile
+        sheet.paste(Image.fromarray(image), (x, y))
+        draw.text((x + 10, y + 8), name, fill=(235, 235, 235))
+    return save_png(np.asarray(sheet), path)
 
 
 def cli_demo(args) -> int:
