@@ -39,11 +39,13 @@ system:
 	fi
 
 # The web viewer, built into the Python package so `shiwa serve` needs no Node at run time.
+# npm packages are (re)installed whenever the lock file changes.
 web: $(WEB_STATIC)
-$(WEB_STATIC): $(shell find web/src web/index.html web/package.json web/vite.config.ts 2>/dev/null)
-	@if [ -f web/package.json ]; then \
-	  cd web && ( [ -d node_modules ] || npm ci --no-audit --no-fund ) && npm run build; \
-	else echo "no web viewer yet"; fi
+web/node_modules/.installed: web/package-lock.json
+	cd web && npm ci --no-audit --no-fund
+	@touch $@
+$(WEB_STATIC): web/node_modules/.installed $(shell find web/src web/index.html web/package.json web/vite.config.ts web/tsconfig.json 2>/dev/null)
+	cd web && npm run build
 
 # Test vectors shared by the Python reference and the viewer's TypeScript (checked by vitest).
 testvectors: setup
