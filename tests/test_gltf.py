@@ -393,6 +393,72 @@ def test_bad_input_raises(tmp_path):
     assert not (tmp_path / "x.glb").exists()  # nothing half-written
 
 
+class PartedRig:
+    """A FaceRig stand-in: the tiny run time with named parts (lips, an eyeball) and landmarks."""
+
+    def __init__(self):
+        self.runtime = tiny_runtime()
+        self.rest_vertices = self.runtime.rest_vertices
+        self.faces = self.runtime.faces
+        self.parts = {"lips_upper": np.array([0, 1, 2]), "eyeball_left": np.array([40, 41, 49, 50])}
+        self.landmarks = {"nose_tip": np.array([0.0, 0.0, 0.06]), "eye_center_left": self.rest_vertices[40] - (0, 0, 0.002)}
+
+
+def test_vertex_colors_and_landmarks(tmp_path, node_dir):
+    """A rig naming its parts: COLOR_0 is ``rig_albedo`` (linear), the base colour is white,
+    SHIWA_rig.landmarks the rig's landmarks; the validator still finds nothing wrong."""
+    import pygltflib
+
+    from shiwa.face.albedo import LIP_ALBEDO, SKIN_ALBEDO, rig_albedo
+
+    rig = PartedRig()
+    path = export_gltf(rig, tmp_path / "parted.glb", animation=tiny_samples(), fps=10)
+    report = validate(node_dir, path)
+    assert errors_of(report) == [] and report["issues"]["numWarnings"] == 0
+    gltf = pygltflib.GLTF2().load(str(path))
+    prim = gltf.meshes[0].primitives[0]
+    acc = gltf.accessors[prim.attributes.COLOR_0]
+    assert (acc.type, acc.componentType, acc.count) == ("VEC3", 5126, len(rig.rest_vertices))
+    colors = _accessor(gltf, gltf.binary_blob(), prim.attributes.COLOR_0)
+    np.testing.assert_allclose(colors, rig_albedo(rig), atol=1e-7)
+    np.testing.assert_allclose(colors[:3], [LIP_ALBEDO] * 3, atol=1e-7)
+    np.testing.assert_allclose(colors[5], SKIN_ALBEDO, atol=1e-7)
+    assert gltf.materials[0].pbrMetallicRoughness.baseColorFactor == [1.0, 1.0, 1.0, 1.0]
+    ext = gltf.extensions[EXTENSION]
+    assert set(ext["landmarks"]) == {"nose_tip", "eye_center_left"}
+    np.testing.assert_allclose(ext["landmarks"]["eye_center_left"], rig.landmarks["eye_center_left"])
+    # colours given outright, or none at all
+    own = np.full((len(rig.rest_vertices), 3), 0.25)
+    gltf = pygltflib.GLTF2().load(str(export_gltf(rig, tmp_path / "own.glb", colors=own)))
+    np.testing.assert_allclose(_accessor(gltf, gltf.binary_blob(), gltf.meshes[0].primitives[0].attributes.COLOR_0), own)
+    gltf = pygltflib.GLTF2().load(str(export_gltf(rig, tmp_path / "plain.glb", colors=None)))
+    assert gltf.meshes[0].primitives[0].attributes.COLOR_0 is None
+    assert gltf.materials[0].pbrMetallicRoughness.baseColorFactor == [0.80, 0.62, 0.52, 1.0]
+
+
+def test_plain_runtime_has_no_vertex_colors_or_landmarks(tiny):
+    import pygltflib
+
+    gltf = pygltflib.GLTF2().load(str(tiny[2]))
+    assert gltf.meshes[0].primitives[0].attributes.COLOR_0 is None
+    assert "landmarks" not in gltf.extensions[EXTENSION]
+
+
+def test_bad_vertex_colors_or_landmarks_raise(tmp_path):
+    rig = PartedRig()
+    n_v = len(rig.rest_vertices)
+    with pytest.raises(ExportError, match=rf"colors of shape \({n_v}, 3\).*got \(4, 3\)"):
+        export_gltf(rig, tmp_path / "x.glb", colors=np.zeros((4, 3)))
+    with pytest.raises(ExportError, match=r"linear RGB values in \[0, 1\]"):
+        export_gltf(rig, tmp_path / "x.glb", colors=np.full((n_v, 3), 1.5))
+    with pytest.raises(ExportError, match=r"linear RGB values in \[0, 1\]"):
+        export_gltf(rig, tmp_path / "x.glb", colors=np.full((n_v, 3), np.nan))
+    rig.landmarks = {"nose_tip": np.array([0.0, np.inf, 0.0])}
+    with pytest.raises(ExportError, match="landmark 'nose_tip' as a finite"):
+        export_gltf(rig, tmp_path / "x.glb")
+    assert not (tmp_path / "x.glb").exists()
+
+
 def test_constant_n_s_override_is_baked_into_the_target(tmp_path, node_dir):
     rt = tiny_runtime()
     samples = [Sample(i * 0.1, {"frontalis_inner_left": i / 3}, n_s=0.25) for i in range(4)]
@@ -427,6 +493,14 @@ def test_real_rig_exports_valid_and_matches(real_rig, node_dir, tmp_path):
     report = validate(node_dir, path)
     assert errors_of(report) == []
     assert report["issues"]["numWarnings"] == 0, [m for m in report["issues"]["messages"] if m["severity"] == 1][:5]
+    import pygltflib
+
+    from shiwa.face.albedo import rig_albedo
+
+    gltf = pygltflib.GLTF2().load(str(path))  # eyes and lips coloured, landmarks for the viewer
+    colors = _accessor(gltf, gltf.binary_blob(), gltf.meshes[0].primitives[0].attributes.COLOR_0)
+    np.testing.assert_allclose(colors, rig_albedo(real_rig), atol=1e-6)
+    assert set(gltf.extensions[EXTENSION]["landmarks"]) == set(real_rig.landmarks)
     r = three_load(node_dir, path)
     rt = real_rig.runtime
     names = [m.name for m in rt.muscles] + [f"wrinkle_{w.name}" for w in rt.wrinkles]

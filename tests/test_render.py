@@ -307,6 +307,11 @@ def test_rig_albedo_colours_eyes_and_lips():
     assert ring.any()
     np.testing.assert_allclose(eye[ring], np.broadcast_to(IRIS_ALBEDO, eye[ring].shape))
     np.testing.assert_allclose(eye[rel[:, 2] < 0], np.broadcast_to(SCLERA_ALBEDO, eye[rel[:, 2] < 0].shape))
+    from shiwa.face.albedo import rig_albedo as face_albedo
+
+    np.testing.assert_allclose(face_albedo(rig, skin=(0.5, 0.4, 0.3))[n0 - 1], (0.5, 0.4, 0.3))
+    with pytest.raises(ShiwaError, match=r"skin as linear RGB.*\[0, 1\]"):
+        face_albedo(rig, skin=(1.5, 0.4, 0.3))
 
 
 @pytest.mark.parametrize(

@@ -1,7 +1,8 @@
 """The rig (and an animation) as a binary glTF 2.0 file (.glb) that any glTF player shows.
 
 Layout (docs/export.md): one mesh node ``face`` whose primitive carries POSITION, NORMAL,
-JOINTS_0, WEIGHTS_0 and indices; one morph target per muscle field (POSITION deltas at
+JOINTS_0, WEIGHTS_0, indices and, for a rig that names its parts, COLOR_0 (the linear
+per-vertex albedo of ``face.albedo.rig_albedo``: eyes and lips); one morph target per muscle field (POSITION deltas at
 activation 1) and per wrinkle region (its ``D(n_s)``, eq. 4-5), as sparse accessors; a skin
 with one joint node per skeleton joint; an optional animation ``performance`` of sampled
 morph weights (a muscle's activation, a region's time weight ``R(t; n_t)``, eq. 6) and joint
@@ -273,12 +274,51 @@ def _check_runtime(rt: RigRuntime) -> None:
         raise ExportError(f"expected unique muscle and wrinkle region names, got {names}")
 
 
-def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name: str = MESH_NODE) -> Path:
+def _vertex_colors(rig_or_runtime, colors, n_v: int) -> np.ndarray | None:
+    """COLOR_0 ``(V, 3)`` float32 linear RGB, or None: ``"auto"`` takes ``rig_albedo`` of a
+    rig that names its parts (a bare ``RigRuntime`` has none)."""
+    if isinstance(colors, str) and colors == "auto":
+        if isinstance(rig_or_runtime, RigRuntime):
+            return None
+        from ..face.albedo import rig_albedo
+
+        colors = rig_albedo(rig_or_runtime)
+    if colors is None:
+        return None
+    c = np.asarray(colors, dtype=np.float64)
+    if c.shape != (n_v, 3):
+        raise ExportError(f"expected colors of shape {(n_v, 3)} (linear RGB per vertex), got {c.shape}")
+    if not np.all(np.isfinite(c)) or c.min() < 0.0 or c.max() > 1.0:
+        raise ExportError("expected colors as finite linear RGB values in [0, 1]")
+    return c.astype(np.float32)
+
+
+def _landmarks(rig_or_runtime) -> dict[str, list[float]] | None:
+    """The rig's named rest points (rig frame, metres) as plain lists, or None."""
+    lm = getattr(rig_or_runtime, "landmarks", None)
+    if isinstance(rig_or_runtime, RigRuntime) or not lm:
+        return None
+    out = {}
+    for key, p in lm.items():
+        q = np.asarray(p, dtype=np.float64)
+        if q.shape != (3,) or not np.all(np.isfinite(q)):
+            raise ExportError(f"expected landmark {key!r} as a finite (3,) point, got shape {q.shape}")
+        out[str(key)] = [float(x) for x in q]
+    return out
+
+
+def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name: str = MESH_NODE,
+                colors="auto") -> Path:
     """Write the rig (a ``FaceRig`` or ``RigRuntime``) as a .glb at ``path``; return the path.
 
     animation : None, a Timeline (sampled at ``fps``), a Capture, or a list of Frames (or of
         ``Sample``) baked as the clip ``performance``.
     name : the mesh node's name (the viewer looks for ``face``).
+    colors : vertex colours COLOR_0: "auto" (``face.albedo.rig_albedo`` of a rig that names
+        its parts: eyes and lips), None (none), or ``(V, 3)`` linear RGB in [0, 1]. With
+        colours the material's base colour is white, so COLOR_0 is the albedo.
+
+    A ``FaceRig``'s ``landmarks`` go into ``SHIWA_rig.landmarks`` (rig frame, metres).
 
     Units metres, glTF frame. Written atomically.
     """
@@ -294,12 +334,16 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     normals = vertex_normals(rest, faces.astype(np.int64)).astype(np.float32)
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     joints, weights = _skin_attributes(rt)
+    vertex_colors = _vertex_colors(rig_or_runtime, colors, n_v)
+    landmarks = _landmarks(rig_or_runtime)
     attributes = {
         "POSITION": buf.accessor(rest.astype(np.float32), "VEC3", target=_ARRAY_BUFFER, bounds=True),
         "NORMAL": buf.accessor(normals, "VEC3", target=_ARRAY_BUFFER),
         "JOINTS_0": buf.accessor(joints, "VEC4", target=_ARRAY_BUFFER),
         "WEIGHTS_0": buf.accessor(weights, "VEC4", target=_ARRAY_BUFFER),
     }
+    if vertex_colors is not None:
+        attributes["COLOR_0"] = buf.accessor(vertex_colors, "VEC3", target=_ARRAY_BUFFER)
     itype = np.uint16 if n_v <= 0xFFFF else np.uint32
     indices = buf.accessor(faces.astype(itype).ravel(), "SCALAR", target=_ELEMENT_ARRAY_BUFFER)
 
@@ -346,7 +390,7 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
         "meshes": [mesh],
         "skins": [skin],
         "materials": [{"name": "skin", "pbrMetallicRoughness": {
-            "baseColorFactor": [0.80, 0.62, 0.52, 1.0], "metallicFactor": 0.0, "roughnessFactor": 0.6}}],
+            "baseColorFactor": [1.0, 1.0, 1.0, 1.0] if vertex_colors is not None else [0.80, 0.62, 0.52, 1.0], "metallicFactor": 0.0, "roughnessFactor": 0.6}}],
     }
     primitive["material"] = 0
 
@@ -385,6 +429,8 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
         "joints": [{"name": jn, "parent": None if p < 0 else sk.names[p], "node": 1 + j,
                     "pivot": [float(x) for x in pivots[j]]} for j, (jn, p) in enumerate(zip(sk.names, sk.parents))],
     }}
+    if landmarks is not None:
+        doc["extensions"][EXTENSION]["landmarks"] = landmarks
 
     blob = buf.blob()
     doc["buffers"] = [{"byteLength": len(blob)}]

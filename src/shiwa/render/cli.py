@@ -15,6 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ShiwaError, TimelineError
+from ..face.albedo import (  # noqa: F401  (re-exported: rig_albedo lived here)
+    IRIS_ALBEDO, IRIS_RADIUS, LIP_ALBEDO, MOUTH_ALBEDO, PUPIL_ALBEDO, PUPIL_RADIUS, SCLERA_ALBEDO, rig_albedo,
+)
 from .camera import Camera, frame_face
 from .offscreen import check_size
 
@@ -76,49 +79,6 @@ def load_rig(mesh=None, landmarks=None):
     from ..face.rig import build_rig
 
     return build_rig(mesh, landmarks)
-
-
-#: Linear albedos of the parts a rig may name (skin is the material's own).
-LIP_ALBEDO = (0.50, 0.22, 0.19)
-MOUTH_ALBEDO = (0.22, 0.07, 0.07)
-SCLERA_ALBEDO = (0.78, 0.74, 0.70)
-IRIS_ALBEDO = (0.16, 0.09, 0.05)
-PUPIL_ALBEDO = (0.01, 0.01, 0.01)
-IRIS_RADIUS = 0.0058  # metres, a typical adult iris (about 11.7 mm across)
-PUPIL_RADIUS = 0.0020
-
-
-def rig_albedo(rig) -> np.ndarray | None:
-    """Per-vertex albedo ``(V, 3)`` (linear RGB) for a rig that names its parts: lips and the
-    inside of the mouth tinted, eyeballs with sclera, iris and pupil (placed about each
-    eyeball's forward (+Z) axis in the rest pose, so they turn with the eyes). None when the
-    rig names none of these parts."""
-    from .offscreen import SKIN
-
-    parts = getattr(rig, "parts", None) or {}
-    rest = np.asarray(rig.rest_vertices)
-    if not any(k.startswith(("eyeball_", "lips_")) or k == "mouth_inner" for k in parts):
-        return None
-    albedo = np.tile(np.asarray(SKIN.albedo, dtype=np.float64), (rest.shape[0], 1))
-    for name in ("lips_upper", "lips_lower"):
-        if name in parts:
-            albedo[np.asarray(parts[name])] = LIP_ALBEDO
-    if "mouth_inner" in parts:
-        albedo[np.asarray(parts["mouth_inner"])] = MOUTH_ALBEDO
-    for side in ("left", "right"):
-        idx = parts.get(f"eyeball_{side}")
-        if idx is None or len(idx) == 0:
-            continue
-        idx = np.asarray(idx)
-        p = rest[idx]
-        centre = np.asarray(getattr(rig, "landmarks", {}).get(f"eye_center_{side}", p.mean(axis=0)), dtype=np.float64)
-        rel = p - centre
-        # distance from the forward axis, on the front half of the ball only
-        off_axis = np.hypot(rel[:, 0], rel[:, 1])
-        front = rel[:, 2] > 0
-        colour = np.where(front & (off_axis < IRIS_RADIUS), 1, 0) + np.where(front & (off_axis < PUPIL_RADIUS), 1, 0)
-        albedo[idx] = np.choose(colour[:, None], [np.asarray(SCLERA_ALBEDO), np.asarray(IRIS_ALBEDO), np.asarray(PUPIL_ALBEDO)])
-    return albedo
 
 
 def rig_camera(rig, *, view: str = "front", size=(768, 768)) -> Camera:
