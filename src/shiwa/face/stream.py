@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
+from scipy.linalg.blas import daxpy as _daxpy
 
 from .runtime import RigRuntime, _pick, head_rotation_matrix
 
@@ -85,12 +86,18 @@ class Blocks:
         return Blocks(starts, stops, offsets, data, idx)
 
     def axpy(self, a: float, out: np.ndarray, scratch: np.ndarray) -> None:
-        """``out[support] += a * field`` block by block, through ``scratch`` (no allocation)."""
+        """``out[support] += a * field`` block by block, in place (BLAS ``daxpy``: one pass
+        over each block, no temporary); through ``scratch`` where ``out`` is not contiguous."""
+        direct = out.flags.c_contiguous and out.dtype == np.float64 and self.data.ndim == 2
         for lo, hi, off in zip(self.starts.tolist(), self.stops.tolist(), self.offsets.tolist()):
             dst = out[lo:hi]
-            tmp = scratch[: hi - lo]
-            np.multiply(self.data[off:off + hi - lo], a, out=tmp)
-            np.add(dst, tmp, out=dst)
+            src = self.data[off:off + hi - lo]
+            if direct:
+                _daxpy(src.reshape(-1), dst.reshape(-1), a=a)
+            else:
+                tmp = scratch[: hi - lo]
+                np.multiply(src, a, out=tmp)
+                np.add(dst, tmp, out=dst)
 
 
 def _runs(idx: np.ndarray) -> np.ndarray:
@@ -290,23 +297,34 @@ class StreamEvaluator:
             plan = self._joint_plans.get(key)
             if plan is None:
                 plan = self._joint_plans[key] = _JointPlan.build(self, key)
-            for (j, rot), rigid in zip(turned, plan.rigid):
-                rows = out[rigid]
-                out[rigid] = rotate(rows, rot)
+            for (j, rot), rigid, (rows, turned_rows) in zip(turned, plan.rigid, plan.scratch):
+                np.take(out, rigid, axis=0, out=rows, mode="clip")
+                np.matmul(rows, rot.T, out=turned_rows)
+                out[rigid] = turned_rows
             self._apply_plan(plan.band, x, out)
         return out
 
     def _apply_plan(self, plan: "_NormalPlan", x: np.ndarray, out: np.ndarray) -> None:
         # gather the plan's vertices once, as coordinate rows (structure of arrays): the face
-        # gathers then hit a small, cache-resident array
-        xs = x.take(plan.vertices, axis=0).T.copy()
-        delta = _cross_soa(xs, plan.corners)
-        delta -= plan.fn_rest
-        acc = np.empty((3, plan.incidence.shape[0]))  # normal sums, one coordinate per row
+        # gathers then hit a small, cache-resident array; every temporary is the plan's scratch
+        s = plan.scratch
+        np.take(x, plan.vertices, axis=0, out=s.rows, mode="clip")
+        np.copyto(s.xs, s.rows.T)
+        fn = _cross_gathered(s.xs, plan.gather, s)
+        if not plan.absolute:
+            fn -= plan.fn_rest
+        acc = s.acc  # normal sums, one coordinate per row
         for c in range(3):
-            acc[c] = plan.incidence @ delta[c]
-        acc += plan.acc_rest
-        length = np.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2])
+            acc[c] = plan.incidence @ fn[c]
+        if not plan.absolute:
+            acc += plan.acc_rest
+        length = s.length
+        np.multiply(acc[0], acc[0], out=length)
+        np.multiply(acc[1], acc[1], out=s.length2)
+        length += s.length2
+        np.multiply(acc[2], acc[2], out=s.length2)
+        length += s.length2
+        np.sqrt(length, out=length)
         zero = length == 0
         np.maximum(length, 1e-300, out=length)
         acc /= length
@@ -324,6 +342,11 @@ class _JointPlan:
 
     rigid: tuple
     band: "_NormalPlan"
+    scratch: tuple = ()  # per joint: two (len(rigid), 3) arrays, its rows before and after the turn
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "scratch", tuple((np.empty((len(r), 3)), np.empty((len(r), 3)))
+                                                  for r in self.rigid))
 
     @staticmethod
     def build(ev: "StreamEvaluator", joints: tuple) -> "_JointPlan":
@@ -349,6 +372,20 @@ class _JointPlan:
 
 
 @dataclass(frozen=True, eq=False)
+class _PlanScratch:
+    """Preallocated temporaries of one plan (a frame allocates nothing of the plan's size)."""
+
+    rows: np.ndarray    # (k, 3) gathered positions
+    xs: np.ndarray      # (3, k) the same, one coordinate per row
+    g: np.ndarray       # (3, 3, f) corner coordinates of the faces
+    fn: np.ndarray      # (3, f) face normals
+    tmp: np.ndarray     # (f,)
+    acc: np.ndarray     # (3, rows) normal sums
+    length: np.ndarray  # (rows,)
+    length2: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
 class _NormalPlan:
     corners: np.ndarray      # (3, f) intp: the faces touching moved vertices, local indices
     fn_rest: np.ndarray      # (3, f) their rest area-weighted normals
@@ -356,6 +393,18 @@ class _NormalPlan:
     incidence: object        # (k, f) CSR: vertex-face incidence
     acc_rest: np.ndarray     # (3, k) rest normal sums of those vertices
     runs: tuple              # (lo, hi, offset): ``vertices`` as contiguous runs
+    absolute: bool = False   # no rest terms: the sums are recomputed whole
+    gather: np.ndarray = None  # (3, 3, f) intp: [corner, coordinate] flat indices into (3, k)
+    scratch: "_PlanScratch" = None
+
+    def __post_init__(self) -> None:
+        k, f = len(self.vertices), self.corners.shape[1]
+        rows = self.incidence.shape[0]
+        gather = self.corners[:, None, :] + (k * np.arange(3))[None, :, None]
+        object.__setattr__(self, "gather", np.ascontiguousarray(gather, dtype=np.intp))
+        object.__setattr__(self, "scratch", _PlanScratch(
+            rows=np.empty((k, 3)), xs=np.empty((3, k)), g=np.empty((3, 3, f)), fn=np.empty((3, f)),
+            tmp=np.empty(f), acc=np.empty((3, rows)), length=np.empty(rows), length2=np.empty(rows)))
 
     @staticmethod
     def build(faces, n_vertices, touched, fn_rest, acc_rest) -> "_NormalPlan":
@@ -427,6 +476,8 @@ class _NormalExpansion:
                 self.pairs[(a, b)] = _scatter_blocks(f[common], q, n)
         self.acc_rest = ev._acc_rest
         self.acc = np.empty_like(self.acc_rest)
+        self._scratch = np.empty((0, 3))  # axpy's fallback only: ``acc`` is contiguous
+        self._length = np.empty((2, n))
         self._ranges: dict = {}
 
     def normals(self, coefs: dict, out: np.ndarray) -> np.ndarray:
@@ -447,17 +498,10 @@ class _NormalExpansion:
         acc = self.acc
         for lo, hi in ranges:
             np.copyto(acc[lo:hi], self.acc_rest[lo:hi])
-        scratch = np.empty((max(hi - lo for lo, hi in ranges), 3))
         for blocks, c in terms:
-            blocks.axpy(c, acc, scratch)
+            blocks.axpy(c, acc, self._scratch)
         for lo, hi in ranges:
-            a = acc[lo:hi]
-            length = np.sqrt(np.einsum("ij,ij->i", a, a))
-            zero = length == 0
-            np.maximum(length, 1e-300, out=length)
-            np.divide(a, length[:, None], out=out[lo:hi])
-            if zero.any():
-                out[lo:hi][zero] = (0.0, 0.0, 1.0)
+            _unit_rows(acc[lo:hi], out[lo:hi], self._length[:, : hi - lo])
         return out
 
 
@@ -501,26 +545,22 @@ def _absolute_plan(faces: np.ndarray, n: int, rows: np.ndarray) -> "_NormalPlan"
     offsets = np.concatenate([[0], np.cumsum(r[:, 1] - r[:, 0])[:-1]]) if len(r) else np.zeros(0, np.int64)
     runs = tuple((int(a), int(b), int(o)) for (a, b), o in zip(r, offsets))
     return _NormalPlan(np.ascontiguousarray(local.T).astype(np.intp), np.zeros((3, len(ids))), vertices, inc,
-                       np.zeros((3, int(keep.sum()))), runs)
+                       np.zeros((3, int(keep.sum()))), runs, absolute=True)
 
 
-def _cross_soa(xs: np.ndarray, corners: np.ndarray) -> np.ndarray:
-    """(3, f) area-weighted face normals from coordinate rows ``xs (3, k)`` and corner
-    indices ``corners (3, f)``."""
-    X, Y, Z = xs
-    i0, i1, i2 = corners
-    ax, ay, az = X.take(i0), Y.take(i0), Z.take(i0)
-    bx = X.take(i1); bx -= ax
-    by = Y.take(i1); by -= ay
-    bz = Z.take(i1); bz -= az
-    cx = X.take(i2); cx -= ax
-    cy = Y.take(i2); cy -= ay
-    cz = Z.take(i2); cz -= az
-    out = np.empty((3, len(i0)))
-    np.multiply(by, cz, out=out[0]); bz_cy = bz * cy; out[0] -= bz_cy
-    np.multiply(bz, cx, out=out[1]); bx_cz = bx * cz; out[1] -= bx_cz
-    np.multiply(bx, cy, out=out[2]); by_cx = by * cx; out[2] -= by_cx
-    return out
+def _cross_gathered(xs: np.ndarray, gather: np.ndarray, s: "_PlanScratch") -> np.ndarray:
+    """``s.fn (3, f)``: area-weighted face normals from coordinate rows ``xs (3, k)`` and the
+    flat corner indices ``gather (3, 3, f)``, by components into the plan's scratch."""
+    g = s.g
+    np.take(xs.reshape(-1), gather, out=g, mode="clip")
+    e = g[1:]
+    e -= g[0]
+    (bx, by, bz), (cx, cy, cz) = e
+    fn, tmp = s.fn, s.tmp
+    np.multiply(by, cz, out=fn[0]); np.multiply(bz, cy, out=tmp); fn[0] -= tmp
+    np.multiply(bz, cx, out=fn[1]); np.multiply(bx, cz, out=tmp); fn[1] -= tmp
+    np.multiply(bx, cy, out=fn[2]); np.multiply(by, cx, out=tmp); fn[2] -= tmp
+    return fn
 
 
 def _cross(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -541,6 +581,26 @@ def _time_weight(t: float, n: float, order: int) -> float:
         return 1.0 if t == 1.0 else 0.0
     p = a * t**order
     return p / (p + (1.0 - t) ** order)
+
+
+def _unit_rows(acc: np.ndarray, out: np.ndarray, scratch: np.ndarray) -> np.ndarray:
+    """``out (n, 3)``: the rows of ``acc (n, 3)`` normalised, zero rows (0, 0, 1) (never NaN).
+    Works column by column (long loops) with ``scratch (2, >= n)``; no allocation of the
+    rows' size."""
+    length, sq = scratch[0, : len(acc)], scratch[1, : len(acc)]
+    np.multiply(acc[:, 0], acc[:, 0], out=length)
+    np.multiply(acc[:, 1], acc[:, 1], out=sq)
+    length += sq
+    np.multiply(acc[:, 2], acc[:, 2], out=sq)
+    length += sq
+    np.sqrt(length, out=length)
+    zero = length == 0
+    np.maximum(length, 1e-300, out=length)
+    for c in range(3):
+        np.divide(acc[:, c], length, out=out[:, c])
+    if zero.any():
+        out[zero] = (0.0, 0.0, 1.0)
+    return out
 
 
 def _unit(acc: np.ndarray) -> np.ndarray:
