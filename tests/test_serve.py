@@ -150,6 +150,22 @@ def test_rig_export_is_cached(tmp_path, monkeypatch):
     assert calls == ["low", "medium"]
 
 
+def test_cached_export_is_stale_when_the_sources_change(tmp_path, monkeypatch):
+    """The cache key covers every Python source of the package (the exporter, the albedo of
+    face.albedo, ...): a changed source means a fresh export, never yesterday's file."""
+    monkeypatch.setenv("SHIWA_CACHE", str(tmp_path / "cache"))
+    calls = []
+    monkeypatch.setattr(srv, "_build_rig", lambda mesh, landmarks, quality: calls.append(quality) or synthetic_runtime())
+    srv._rig_glb(None, None, "low")
+    digest = srv._source_digest()
+    package = Path(srv.__file__).resolve().parents[1]
+    assert (package / "face" / "albedo.py").is_file() and (package / "export" / "gltf.py").is_file()
+    monkeypatch.setattr(srv, "_source_digest", lambda: digest[::-1])  # as after an edit of any source
+    srv._rig_glb(None, None, "low")
+    assert calls == ["low", "low"]
+    assert len(list((tmp_path / "cache" / "serve").glob("rig-*.glb"))) == 2
+
+
 def test_unwritable_cache_still_exports(tmp_path, monkeypatch):
     blocker = tmp_path / "file-not-folder"
     blocker.write_text("x")

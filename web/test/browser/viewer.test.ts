@@ -110,6 +110,29 @@ describe.skipIf(reason !== null)("the viewer in chromium (SwiftShader)", () => {
     await show({});
   });
 
+  it("open eyes show their pupils (the file's vertex colours), closed lids cover them with skin", async () => {
+    /** mean of the three channels over a 3x3 box about a point */
+    const level = (img: Image, p: { x: number; y: number }) => {
+      let sum = 0;
+      for (let dy = -1; dy <= 1; dy++) {
+        for (let dx = -1; dx <= 1; dx++) {
+          const i = 4 * ((Math.round(p.y) + dy) * img.width + Math.round(p.x) + dx);
+          sum += (img.data[i] as number) + (img.data[i + 1] as number) + (img.data[i + 2] as number);
+        }
+      }
+      return sum / 27;
+    };
+    for (const side of ["left", "right"]) {
+      const eye = await page.evaluate((n) => (window as unknown as { shiwa: Hook }).shiwa.project(n), `eye_center_${side}`);
+      if (eye === null) throw new Error(`no screen position for eye_center_${side} (SHIWA_rig.landmarks)`);
+      const open = level(neutral, eye);
+      const closed = level(await show({ eyeBlinkLeft: 1, eyeBlinkRight: 1 }), eye);
+      expect(open, `pupil ${side}`).toBeLessThan(70);
+      expect(closed - open, `lid over the pupil ${side}`).toBeGreaterThan(60);
+    }
+    await show({});
+  });
+
   it("n_s is live: a different fold profile changes the raised forehead", async () => {
     const forehead = await hook(page).call((s) => s.project("frontalis_inner_left"));
     if (forehead === null) throw new Error("no forehead position");
