@@ -327,12 +327,14 @@ class StreamEvaluator:
         np.sqrt(length, out=length)
         zero = length == 0
         np.maximum(length, 1e-300, out=length)
-        acc /= length
+        unit = s.unit  # (rows, 3): the division writes the rows' layout
+        for c in range(3):
+            np.divide(acc[c], length, out=unit[:, c])
         if zero.any():
-            acc[:, zero] = np.array([[0.0], [0.0], [1.0]])
+            unit[zero] = (0.0, 0.0, 1.0)
         # the plan's rows are mostly contiguous in the streaming order: write by runs
         for lo, hi, off in plan.runs:
-            out[lo:hi] = acc[:, off:off + hi - lo].T
+            out[lo:hi] = unit[off:off + hi - lo]
 
 
 @dataclass(frozen=True, eq=False)
@@ -383,6 +385,7 @@ class _PlanScratch:
     acc: np.ndarray     # (3, rows) normal sums
     length: np.ndarray  # (rows,)
     length2: np.ndarray
+    unit: np.ndarray    # (rows, 3) unit normals
 
 
 @dataclass(frozen=True, eq=False)
@@ -404,7 +407,8 @@ class _NormalPlan:
         object.__setattr__(self, "gather", np.ascontiguousarray(gather, dtype=np.intp))
         object.__setattr__(self, "scratch", _PlanScratch(
             rows=np.empty((k, 3)), xs=np.empty((3, k)), g=np.empty((3, 3, f)), fn=np.empty((3, f)),
-            tmp=np.empty(f), acc=np.empty((3, rows)), length=np.empty(rows), length2=np.empty(rows)))
+            tmp=np.empty(f), acc=np.empty((3, rows)), length=np.empty(rows), length2=np.empty(rows),
+            unit=np.empty((rows, 3))))
 
     @staticmethod
     def build(faces, n_vertices, touched, fn_rest, acc_rest) -> "_NormalPlan":
