@@ -168,6 +168,7 @@ class StreamEvaluator:
         self._plans: dict = {}
         self._joint_plans: dict = {}
         self._expansion = None
+        self._pool: dict = {}  # the normal plans' temporaries (``_NormalPlan.scratch``)
 
     def _all_blocks(self):
         return list(self.muscles.values()) + list(self.wrinkles.values()) + list(self.joints.values())
@@ -307,7 +308,7 @@ class StreamEvaluator:
     def _apply_plan(self, plan: "_NormalPlan", x: np.ndarray, out: np.ndarray) -> None:
         # gather the plan's vertices once, as coordinate rows (structure of arrays): the face
         # gathers then hit a small, cache-resident array; every temporary is the plan's scratch
-        s = plan.scratch
+        s = plan.scratch(self._pool)
         np.take(x, plan.vertices, axis=0, out=s.rows, mode="clip")
         np.copyto(s.xs, s.rows.T)
         fn = _cross_gathered(s.xs, plan.gather, s)
@@ -398,17 +399,27 @@ class _NormalPlan:
     runs: tuple              # (lo, hi, offset): ``vertices`` as contiguous runs
     absolute: bool = False   # no rest terms: the sums are recomputed whole
     gather: np.ndarray = None  # (3, 3, f) intp: [corner, coordinate] flat indices into (3, k)
-    scratch: "_PlanScratch" = None
 
     def __post_init__(self) -> None:
-        k, f = len(self.vertices), self.corners.shape[1]
-        rows = self.incidence.shape[0]
+        k = len(self.vertices)
         gather = self.corners[:, None, :] + (k * np.arange(3))[None, :, None]
         object.__setattr__(self, "gather", np.ascontiguousarray(gather, dtype=np.intp))
-        object.__setattr__(self, "scratch", _PlanScratch(
-            rows=np.empty((k, 3)), xs=np.empty((3, k)), g=np.empty((3, 3, f)), fn=np.empty((3, f)),
-            tmp=np.empty(f), acc=np.empty((3, rows)), length=np.empty(rows), length2=np.empty(rows),
-            unit=np.empty((rows, 3))))
+
+    def scratch(self, pool: dict) -> "_PlanScratch":
+        """Temporaries of this plan's sizes, as views of ``pool``'s buffers (grown as needed,
+        shared by every plan of an evaluator: plans are cached, their temporaries are not)."""
+        k, f, rows = len(self.vertices), self.corners.shape[1], self.incidence.shape[0]
+        sizes = {"rows": 3 * k, "xs": 3 * k, "g": 9 * f, "fn": 3 * f, "tmp": f, "acc": 3 * rows,
+                 "length": rows, "length2": rows, "unit": 3 * rows}
+        for name, size in sizes.items():
+            if pool.get(name) is None or pool[name].size < size:
+                pool[name] = np.empty(size)
+        return _PlanScratch(
+            rows=pool["rows"][: 3 * k].reshape(k, 3), xs=pool["xs"][: 3 * k].reshape(3, k),
+            g=pool["g"][: 9 * f].reshape(3, 3, f), fn=pool["fn"][: 3 * f].reshape(3, f),
+            tmp=pool["tmp"][:f], acc=pool["acc"][: 3 * rows].reshape(3, rows),
+            length=pool["length"][:rows], length2=pool["length2"][:rows],
+            unit=pool["unit"][: 3 * rows].reshape(rows, 3))
 
     @staticmethod
     def build(faces, n_vertices, touched, fn_rest, acc_rest) -> "_NormalPlan":
