@@ -8,7 +8,7 @@ RUN     := $(UV) run --frozen
 APT_PKGS := libegl1 libgl1 libgl1-mesa-dri chromium
 WEB_STATIC := src/shiwa/serve/static/index.html
 
-.PHONY: demo test test-python test-web bench setup system web testvectors clean
+.PHONY: demo test test-python bench serve setup system web testvectors clean
 
 demo: setup web
 	$(RUN) shiwa demo --out out
@@ -20,8 +20,11 @@ test: setup web testvectors
 test-python: setup
 	$(RUN) pytest
 
-bench: setup
+bench: setup web
 	$(RUN) shiwa bench
+
+serve: setup web
+	$(RUN) shiwa serve
 
 setup: .venv/.installed system
 

@@ -73,5 +73,5 @@ def cli_demo(args) -> int:
     for kind, path in written.items():
         print(f"  {kind:>6}  {path}")
     print(f"in {time.perf_counter() - start:.0f} s.")
-    print("See it live in the browser:  uv run shiwa serve   then open http://127.0.0.1:8765/")
+    print("See it live in the browser:  make serve   (or: shiwa serve), then open http://127.0.0.1:8765/")
     return 0
