@@ -5,10 +5,7 @@ subdivided to about a million vertices (its fields remapped onto the new vertice
 measures:
 
 - ``positions``: ``FaceRig.evaluate`` (muscle and wrinkle morphs, skinning);
-- ``positions+normals``: ``FaceRig.evaluate_with_normals`` with its default ``normals="fast"``
-  (first-order morph normals, skinned with the joints' rotations: what a glTF player shades), the
-  target figure; ``normals="exact"`` (incremental exact vertex normals) is reported beside it,
-  with the angle between the two;
+- ``positions+normals``: ``FaceRig.evaluate_with_normals`` (incremental vertex normals);
 - ``memory bound``: ``np.copyto`` moving exactly the bytes a frame must read and write (rest
   vertices + the active fields' data + the skinned rows, read and written, with their weights +
   the output), half read, half written;
@@ -135,11 +132,6 @@ def _measure(rig, preset: str, repeats: int) -> dict:
     normals = np.empty_like(rest)
     t_pos = _best(lambda: rig.evaluate_actuators(act, out=out), repeats)
     t_nrm = _best(lambda: rig.evaluate_actuators_with_normals(act, out=out, out_normals=normals), repeats)
-    t_exact = _best(lambda: rig.evaluate_actuators_with_normals(act, out=out, out_normals=normals, normals="exact"),
-                    repeats)
-    fast = rig.evaluate_actuators_with_normals(act)[1]
-    exact = rig.evaluate_actuators_with_normals(act, normals="exact")[1]
-    angle = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", fast, exact), -1.0, 1.0)))
     # the active fields, dense, for the blendshape baseline; their sparse bytes for the bound
     active = [(a, m.indices, m.displacement) for m in rt.muscles if (a := act.get(m.name, 0.0))]
     for w in rt.wrinkles:
@@ -190,12 +182,8 @@ def _measure(rig, preset: str, repeats: int) -> dict:
         "full_normals_ms": t_full_normals * 1e3,
         "speedup_vs_dense": t_dense / t_pos,
         "positions_vs_bound": t_pos / t_bound,
-        "positions_exact_normals_ms": t_exact * 1e3,
         "normals_vs_positions": t_nrm / t_pos,
-        "exact_normals_vs_positions": t_exact / t_pos,
         "normals_only_vs_positions": (t_nrm - t_pos) / t_pos,
-        "fast_vs_exact_normal_angle_deg": {"mean": float(angle.mean()), "p99": float(np.percentile(angle, 99)),
-                                           "max": float(angle.max())},
         "max_error_vs_reference_m": float(np.abs(x - ref).max()),
     }
 
@@ -221,10 +209,9 @@ def main(quick: bool = False) -> dict:
             r = _measure(rig, preset, repeats if len(rig.rest_vertices) < 5e5 else max(5, repeats // 3))
             results[f"{label}/{preset}"] = r
             print(f"{label:>16s} {preset:>10s}  V={r['vertices']:>8d}  pos {r['positions_ms']:7.3f} ms  "
-                  f"pos+n {r['positions_normals_ms']:7.3f} ms  (exact {r['positions_exact_normals_ms']:7.3f} ms)  bound {r['memory_bound_ms']:7.3f} ms  "
+                  f"pos+n {r['positions_normals_ms']:7.3f} ms  bound {r['memory_bound_ms']:7.3f} ms  "
                   f"dense {r['dense_ms']:7.3f} ms  | x{r['speedup_vs_dense']:.1f} vs dense, "
-                  f"{r['positions_vs_bound']:.2f}x bound, pos+n / pos {r['normals_vs_positions']:.2f}x "
-                  f"(exact {r['exact_normals_vs_positions']:.2f}x)", flush=True)
+                  f"{r['positions_vs_bound']:.2f}x bound, pos+n / pos {r['normals_vs_positions']:.2f}x", flush=True)
     return results
 
 

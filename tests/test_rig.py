@@ -43,72 +43,9 @@ def test_zero_controls_give_the_rest_mesh_exactly(synth, head):
     for rig in (synth[-1], head[1]):
         np.testing.assert_array_equal(rig.evaluate({}), rig.rest_vertices)
         np.testing.assert_array_equal(rig.evaluate({"happiness": 0.0, "AU1": 0.0}), rig.rest_vertices)
-        for mode in ("fast", "exact"):
-            x, n = rig.evaluate_with_normals({}, normals=mode)
-            np.testing.assert_array_equal(x, rig.rest_vertices)
-            np.testing.assert_array_equal(n, rig.stream.rest_normals)
-            np.testing.assert_allclose(n, vertex_normals(rig.rest_vertices, rig.faces), atol=1e-12)
-
-
-def _angles(a, b):
-    return np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", a, b), -1.0, 1.0)))
-
-
-# bounds measured on the built-in head ("low" and "medium"): the morph presets stay within a
-# fraction of a degree on average; a turned jaw differs most in the band of varying skin weights,
-# where skinned normals (what a glTF player shades) are not the normals of the skinned surface
-FAST_BOUNDS = {"morph": (0.25, 6.0), "jaw": (2.0, 60.0)}  # (mean, 99th percentile) degrees
-FAST_CASES = [{p: 1.0} for p in PRESETS] + [{"AU26": 1.0}, {"AU43": 1.0, "AU12": 0.5}]
-
-
-@pytest.fixture(scope="module")
-def medium_rig():
-    pytest.importorskip("shiwa.face.head", reason="the built-in head module is not there")
-    return default_rig("medium")
-
-
-@pytest.mark.parametrize("controls", FAST_CASES)
-def test_fast_normals_are_unit_and_near_the_exact_ones(head, controls):
-    _check_fast_normals(head[1], controls)
-
-
-@pytest.mark.parametrize("controls", [{"happiness": 1.0}, {"surprise": 1.0}, {"AU26": 1.0}])
-def test_fast_normals_near_the_exact_ones_on_the_medium_head(medium_rig, controls):
-    _check_fast_normals(medium_rig, controls)
-
-
-def _check_fast_normals(rig, controls):
-    act = rig.activations(controls)
-    mean_bound, p99_bound = FAST_BOUNDS["jaw" if act.get("jaw", 0.0) else "morph"]
-    for turn in (None, (0.3, -0.1, 0.05)):
-        x, n = rig.evaluate_with_normals(controls, head=turn)
-        xe, ne = rig.evaluate_with_normals(controls, head=turn, normals="exact")
-        np.testing.assert_array_equal(x, xe)
-        assert np.isfinite(n).all()
-        np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-12)
-        a = _angles(n, ne)
-        assert a.mean() < mean_bound and np.percentile(a, 99) < p99_bound, (a.mean(), np.percentile(a, 99))
-        assert a.max() > 0.0 or not act  # the modes do differ where something moved
-
-
-def test_fast_normals_of_a_head_turn_alone_are_the_rest_normals_turned(head):
-    from shiwa.face.runtime import head_rotation_matrix
-
-    rig = head[1]
-    turn = (0.3, -0.2, 0.1)
-    _, n = rig.evaluate_with_normals({}, head=turn)
-    np.testing.assert_allclose(n, rig.stream.rest_normals @ head_rotation_matrix(*turn).T, atol=1e-12)
-
-
-def test_fast_normals_off_the_default_n_s_are_the_exact_ones(head):
-    rig = head[1]
-    x, n = rig.evaluate_with_normals({"AU1": 0.7, "AU2": 0.7}, n_s=3.0)
-    np.testing.assert_allclose(n, vertex_normals(x, rig.faces), atol=1e-9)
-
-
-def test_normals_mode_is_checked(head):
-    with pytest.raises(ControlError, match="normals as 'fast' or 'exact'"):
-        head[1].evaluate_with_normals({}, normals="smooth")
+        x, n = rig.evaluate_with_normals({})
+        np.testing.assert_array_equal(x, rig.rest_vertices)
+        np.testing.assert_allclose(n, vertex_normals(rig.rest_vertices, rig.faces), atol=1e-12)
 
 
 @pytest.mark.parametrize("controls", [{p: 1.0} for p in PRESETS] + [{"AU27": 1.0, "AU43": 1.0, "eyeLookOutLeft": 0.7}])
@@ -116,7 +53,7 @@ def test_streaming_evaluation_matches_the_reference(head, controls):
     rig = head[1]
     act = rig.activations(controls)
     for turn in (None, (0.3, -0.1, 0.05)):
-        x, n = rig.evaluate_with_normals(controls, head=turn, normals="exact")
+        x, n = rig.evaluate_with_normals(controls, head=turn)
         np.testing.assert_allclose(x, rig.runtime.evaluate(act, head=turn), atol=1e-12)
         np.testing.assert_allclose(n, vertex_normals(x, rig.faces), atol=1e-9)
         np.testing.assert_array_equal(rig.evaluate(controls, head=turn), x)
@@ -336,7 +273,7 @@ def test_shape_and_time_parameters(head):
     np.testing.assert_allclose(late, rig.runtime.evaluate(act, n_t=n_t), atol=1e-12)
     # normals stay exact off the stored fields (another n_s) and on them (another n_t)
     for kwargs in ({"n_s": 3.0}, {"n_t": n_t}, {"n_s": {"forehead_left": 0.5}}):
-        x, n = rig.evaluate_with_normals({"AU1": 0.5, "AU2": 0.5, "AU12": 0.3}, normals="exact", **kwargs)
+        x, n = rig.evaluate_with_normals({"AU1": 0.5, "AU2": 0.5, "AU12": 0.3}, **kwargs)
         np.testing.assert_allclose(n, vertex_normals(x, rig.faces), atol=1e-9)
 
 

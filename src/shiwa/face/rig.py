@@ -121,28 +121,18 @@ class FaceRig:
         return x
 
     def evaluate_with_normals(self, controls: Mapping[str, float], *, n_s=None, n_t=None, head=None,
-                              out=None, out_normals=None, normals: str = "fast") -> tuple[np.ndarray, np.ndarray]:
-        """((V, 3) vertices, (V, 3) unit vertex normals) of the deformed mesh.
-
-        normals : "fast" (default: morph normals first order per field, then skinned with the
-            joints' rotations, as a glTF player shades the exported file) or "exact" (the
-            normals of the deformed mesh, as ``mesh.vertex_normals`` computes them)
-        """
+                              out=None, out_normals=None) -> tuple[np.ndarray, np.ndarray]:
+        """((V, 3) vertices, (V, 3) unit vertex normals) of the deformed mesh."""
         return self.evaluate_actuators_with_normals(self.activations(controls), n_s=n_s, n_t=n_t, head=head,
-                                                    out=out, out_normals=out_normals, normals=normals)
+                                                    out=out, out_normals=out_normals)
 
-    def evaluate_actuators_with_normals(self, activations, *, n_s=None, n_t=None, head=None, out=None, out_normals=None,
-                                        normals: str = "fast"):
-        """As ``evaluate_with_normals``, from actuator activations."""
-        if normals not in ("fast", "exact"):
-            raise ControlError(f"expected normals as 'fast' or 'exact', got {normals!r}")
+    def evaluate_actuators_with_normals(self, activations, *, n_s=None, n_t=None, head=None, out=None, out_normals=None):
         n_s, n_t, head = self._check_params(n_s, n_t, head)
         out, out_normals = self._check_out(out), self._check_out(out_normals, "out_normals")
         if out is not None and out is out_normals:
             raise MeshError("expected separate arrays for out and out_normals, got the same one")
         x, touched, head_rot = self.stream.positions(activations, n_s=n_s, n_t=n_t, head=head, out=out, apply_head=False)
-        normal_of = self.stream.fast_normals if normals == "fast" else self.stream.normals
-        normals = normal_of(x, touched, out=out_normals)
+        normals = self.stream.normals(x, touched, out=out_normals)
         if head_rot is not None:
             self.stream.apply_head(x, head_rot)
             normals[:] = rotate(normals, head_rot)

@@ -168,8 +168,6 @@ class StreamEvaluator:
         self._plans: dict = {}
         self._joint_plans: dict = {}
         self._expansion = None
-        self._first_order = None
-        self._partial: dict = {}
         self._pool: dict = {}  # the normal plans' temporaries (``_NormalPlan.scratch``)
 
     def _all_blocks(self):
@@ -306,67 +304,6 @@ class StreamEvaluator:
                 out[rigid] = turned_rows
             self._apply_plan(plan.band, x, out)
         return out
-
-    def fast_normals(self, x: np.ndarray, touched, *, out=None) -> np.ndarray:
-        """(V, 3) unit vertex normals as a glTF player shades them (bind pose, before the head's
-        turn): morphs first order, ``n = normalize(n_rest + sum_i c_i dN_i)`` (``dN_i``: the exact
-        normal with field ``i`` alone at coefficient 1, less the rest normal), then skinned with
-        the joints' rotations, ``n' = normalize(n + sum_k w_k (R_k - I) n)``. A wrinkle region
-        off its default ``n_s`` (no stored ``dN``) makes the frame fall back to ``normals``."""
-        if any(key is None for _, _, key in touched):
-            return self.normals(x, touched, out=out)
-        if out is None:
-            out = np.empty_like(x)
-        np.copyto(out, self.rest_normals)
-        coefs = {key: c for _, c, key in touched if isinstance(key, str)}
-        if coefs:
-            if self._first_order is None:
-                self._first_order = _FirstOrderNormals(self)
-            self._first_order.normals(coefs, out)
-        eye = np.eye(3)
-        for blocks, rot, key in touched:
-            if not isinstance(key, tuple):
-                continue
-            delta = rot - eye
-            # n += w (R - I) n, one coordinate at a time over the non-zero entries of R - I
-            # (as the positions), from the normals before this joint's turn
-            terms = [[(c, float(delta[k, c])) for c in range(3) if delta[k, c] != 0.0] for k in range(3)]
-            used = sorted({c for row in terms for c, _ in row})
-            for lo, hi, off in zip(blocks.starts.tolist(), blocks.stops.tolist(), blocks.offsets.tolist()):
-                m = hi - lo
-                n = out[lo:hi]
-                before = {}
-                for i, c in enumerate(used):
-                    before[c] = self._columns[i, :m]
-                    np.copyto(before[c], n[:, c])
-                w = blocks.data[off:off + m]
-                move, tmp = self._columns[3, :m], self._columns[4, :m]
-                for k in range(3):
-                    if not terms[k]:
-                        continue
-                    (c0, d0), *rest = terms[k]
-                    np.multiply(before[c0], d0, out=move)
-                    for c, dk in rest:
-                        np.multiply(before[c], dk, out=tmp)
-                        move += tmp
-                    move *= w
-                    n[:, k] += move
-            # rows of weight 1 turned rigidly (still unit): normalise the rest of the block
-            for lo, hi in self._partial_runs(key[1], blocks):
-                _unit_rows(out[lo:hi], out[lo:hi], self._columns[:2, : hi - lo])
-        return out
-
-    def _partial_runs(self, j: int, blocks: Blocks) -> list:
-        """Vertex ranges of joint ``j``'s rows whose weight is strictly between 0 and 1."""
-        runs = self._partial.get(j)
-        if runs is None:
-            w = np.zeros(len(self.rest_normals))
-            w[blocks.support] = blocks.data[blocks.offsets[np.searchsorted(blocks.stops, blocks.support, side="right")]
-                                            + blocks.support - blocks.starts[np.searchsorted(blocks.stops, blocks.support,
-                                                                                             side="right")]]
-            rows = np.flatnonzero((w > 0.0) & (w < 1.0))
-            runs = self._partial[j] = _merge_ranges([(int(a), int(b)) for a, b in _runs(rows)], gap=64)
-        return runs
 
     def _apply_plan(self, plan: "_NormalPlan", x: np.ndarray, out: np.ndarray) -> None:
         # gather the plan's vertices once, as coordinate rows (structure of arrays): the face
@@ -580,55 +517,6 @@ class _NormalExpansion:
             blocks.axpy(c, acc, self._scratch)
         for lo, hi in ranges:
             _unit_rows(acc[lo:hi], out[lo:hi], self._length[:, : hi - lo])
-        return out
-
-
-class _FirstOrderNormals:
-    """Per stored morph field ``i``: ``dN_i = unit(acc_rest + L_i + Q_ii) - n_rest`` (the
-    ``_NormalExpansion`` terms of the field alone at coefficient 1) as ``Blocks`` over the
-    vertices of the faces it moves; a frame is one axpy per active field and the touched rows
-    normalised."""
-
-    def __init__(self, ev: "StreamEvaluator") -> None:
-        rt = ev.runtime
-        v, f = rt.rest_vertices, rt.faces
-        n = len(v)
-        fields = [(m.name, m.indices, m.displacement) for m in rt.muscles]
-        fields += [(w.name, w.indices, w.displacement()) for w in rt.wrinkles]
-        self.fields = {}
-        moved = np.zeros(n, dtype=bool)
-        for name, idx, d in fields:
-            moved[:] = False
-            moved[idx] = True
-            sub = f[np.flatnonzero(moved[f].any(axis=1))]
-            vertices, local = np.unique(sub, return_inverse=True)
-            local = local.reshape(-1)
-            x = v.copy()
-            x[idx] += d
-            fn = _cross(x, sub) - _cross(v, sub)
-            acc = ev._acc_rest[vertices].copy()
-            for c in range(3):
-                acc[:, c] += np.bincount(local, weights=np.repeat(fn[:, c], 3), minlength=len(vertices))
-            self.fields[name] = Blocks.from_sparse(vertices, _unit(acc) - ev.rest_normals[vertices])
-        self.rest = ev.rest_normals
-        self.acc = np.empty_like(self.rest)
-        self._scratch = np.empty((0, 3))
-        self._length = np.empty((2, n))
-        self._ranges: dict = {}
-
-    def normals(self, coefs: dict, out: np.ndarray) -> np.ndarray:
-        names = tuple(sorted(coefs))
-        ranges = self._ranges.get(names)
-        if ranges is None:
-            ranges = _merge_ranges([(lo, hi) for k in names
-                                    for lo, hi in zip(self.fields[k].starts.tolist(), self.fields[k].stops.tolist())])
-            if len(self._ranges) > 256:
-                self._ranges.clear()
-            self._ranges[names] = ranges
-        for k in names:
-            self.fields[k].axpy(coefs[k], out, self._scratch)
-        for lo, hi in ranges:
-            _unit_rows(out[lo:hi], out[lo:hi], self._length[:, : hi - lo])
         return out
 
 
