@@ -14,7 +14,7 @@ import numpy as np
 
 from .errors import MeshError
 
-__all__ = ["Mesh", "check_vertices", "check_faces", "face_normals", "vertex_normals", "load_mesh"]
+__all__ = ["Mesh", "check_vertices", "check_faces", "check_normals", "face_normals", "vertex_normals", "load_mesh"]
 
 
 def check_vertices(vertices, *, name: str = "vertices") -> np.ndarray:
@@ -46,6 +46,16 @@ def check_faces(faces, n_vertices: int) -> np.ndarray:
     if lo < 0 or hi >= n_vertices:
         raise MeshError(f"expected face indices in [0, {n_vertices - 1}], got values in [{lo}, {hi}]")
     return f
+
+
+def check_normals(normals, n_vertices: int) -> np.ndarray:
+    """``(V, 3)`` finite float64 normals, one per vertex (not necessarily unit length)."""
+    n = np.asarray(normals, dtype=np.float64)
+    if n.shape != (n_vertices, 3):
+        raise MeshError(f"expected normals of shape {(n_vertices, 3)} (one per vertex), got {n.shape}")
+    if not np.isfinite(n).all():
+        raise MeshError("expected finite normals, got non-finite values")
+    return n
 
 
 def face_normals(vertices: np.ndarray, faces: np.ndarray, *, unit: bool = True) -> np.ndarray:

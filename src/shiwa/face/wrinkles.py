@@ -37,7 +37,7 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 from ..errors import LandmarkError, MeshError, ShiwaError
-from ..mesh import check_faces, check_vertices
+from ..mesh import check_faces, check_normals, check_vertices
 from .runtime import WrinkleField
 from ._wrinkle_charts import Chart, build_charts
 
@@ -191,11 +191,7 @@ def _check_scale(scale) -> float:
 
 
 def _check_normals(normals, n_vertices: int) -> np.ndarray:
-    n = np.asarray(normals, dtype=np.float64)
-    if n.shape != (n_vertices, 3):
-        raise MeshError(f"expected ({n_vertices}, 3) normals, got shape {n.shape}")
-    if not np.all(np.isfinite(n)):
-        raise MeshError("expected finite normals, got non-finite values")
+    n = check_normals(normals, n_vertices)
     length = np.linalg.norm(n, axis=1)
     if np.any(length < 1e-9):
         raise MeshError(f"expected non-zero normals, got {int((length < 1e-9).sum())} zero vectors")

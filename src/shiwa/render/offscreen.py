@@ -27,7 +27,7 @@ import numpy as np
 
 from ..atomic import atomic_path
 from ..errors import MeshError, ShiwaError
-from ..mesh import check_faces, check_vertices, vertex_normals
+from ..mesh import check_faces, check_normals, check_vertices, vertex_normals
 from .camera import VIEWS, Camera, frame_mesh
 
 __all__ = ["Light", "Lighting", "Material", "DEFAULT_LIGHTING", "SKIN", "render", "save_png", "check_image", "check_colors"]
@@ -123,11 +123,7 @@ def prepare(vertices, faces, normals=None) -> tuple[np.ndarray, np.ndarray, np.n
     if normals is None:
         n = vertex_normals(v, f)
     else:
-        n = np.asarray(normals, dtype=np.float64)
-        if n.shape != v.shape:
-            raise MeshError(f"expected normals of shape {v.shape} (one per vertex), got {n.shape}")
-        if not np.isfinite(n).all():
-            raise MeshError("expected finite normals, got non-finite values")
+        n = check_normals(normals, v.shape[0])
         length = np.linalg.norm(n, axis=1)
         if (length == 0).any():  # a zero normal would shade as NaN: use the mesh's own there
             n = n.copy()
