@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import json
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,24 +12,12 @@ from shiwa.face.refine import refine_wrinkle_areas
 from shiwa.face.wrinkles import wrinkle_support
 from shiwa.mesh import face_normals, vertex_normals
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes" / "mediapipe-canonical-face"
+from canonical import canonical_face
 
 
-@lru_cache(maxsize=1)
+
 def canonical():
-    if not DATA.is_dir():
-        pytest.skip(f"canonical face data not found at {DATA}")
-    V, F = [], []
-    for line in (DATA / "canonical_face_model.obj").read_text().splitlines():
-        t = line.split()
-        if t and t[0] == "v":
-            V.append([float(x) for x in t[1:4]])
-        elif t and t[0] == "f":
-            F.append([int(x.split("/")[0]) - 1 for x in t[1:4]])
-    V = np.array(V) * 0.01
-    F = np.array(F)
-    spec = json.loads((DATA / "landmarks.json").read_text())["landmarks"]
-    return V, F, {k: V[v["vertex"]] for k, v in spec.items()}
+    return canonical_face()
 
 
 @lru_cache(maxsize=4)

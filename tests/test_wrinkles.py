@@ -16,6 +16,8 @@ from shiwa.face.actuators import MUSCLES, mirror_name
 from shiwa.face.wrinkles import REGION_NAMES, REQUIRED_LANDMARKS, WrinkleParams, fit_wrinkle_regions
 from shiwa.mesh import vertex_normals
 
+from canonical import canonical_face
+
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes" / "mediapipe-canonical-face"
 
 # Landmark (x, y) in cm, proportions of an adult face (symmetric); z is put on the surface.
@@ -59,21 +61,9 @@ def synthetic_face(step: float = 0.0015):
 
 @lru_cache(maxsize=1)
 def canonical_refined():
-    if not DATA.is_dir():
-        pytest.skip(f"canonical face data not found at {DATA}")
     from shiwa.face.refine import refine_wrinkle_areas
 
-    V, F = [], []
-    for line in (DATA / "canonical_face_model.obj").read_text().splitlines():
-        t = line.split()
-        if t and t[0] == "v":
-            V.append([float(x) for x in t[1:4]])
-        elif t and t[0] == "f":
-            F.append([int(x.split("/")[0]) - 1 for x in t[1:4]])
-    V = np.array(V) * 0.01
-    F = np.array(F)
-    spec = json.loads((DATA / "landmarks.json").read_text())["landmarks"]
-    lm = {k: V[v["vertex"]] for k, v in spec.items()}
+    V, F, lm = canonical_face()
     V2, F2, _ = refine_wrinkle_areas(V, F, lm, spacing=0.0015)
     return V2, F2, lm
 
