@@ -5,7 +5,9 @@ subdivided to about a million vertices (its fields remapped onto the new vertice
 measures:
 
 - ``positions``: ``FaceRig.evaluate`` (muscle and wrinkle morphs, skinning);
-- ``positions+normals``: ``FaceRig.evaluate_with_normals`` (incremental vertex normals);
+- ``positions+normals``: ``FaceRig.evaluate_with_normals`` (exact vertex normals, float32 as
+  returned by default; float64 normals are timed too), with how many rows of each kind the
+  frame had (``shiwa.face.normals``) and the largest difference from a float64 recompute;
 - ``memory bound``: ``np.copyto`` moving exactly the bytes a frame must read and write (rest
   vertices + the active fields' data + the skinned rows, read and written, with their weights +
   the output), half read, half written;
@@ -129,9 +131,12 @@ def _measure(rig, preset: str, repeats: int) -> dict:
     rt = rig.runtime
     rest = rt.rest_vertices
     out = np.empty_like(rest)
-    normals = np.empty_like(rest)
+    normals = np.empty(rest.shape, dtype=np.float32)  # the normals' type (float64 on request)
+    normals64 = np.empty_like(rest)
     t_pos = _best(lambda: rig.evaluate_actuators(act, out=out), repeats)
     t_nrm = _best(lambda: rig.evaluate_actuators_with_normals(act, out=out, out_normals=normals), repeats)
+    t_nrm64 = _best(lambda: rig.evaluate_actuators_with_normals(act, out=out, out_normals=normals64), repeats)
+    kinds = rig.stream._normals.plan_counts(act)
     # the active fields, dense, for the blendshape baseline; their sparse bytes for the bound
     active = [(a, m.indices, m.displacement) for m in rt.muscles if (a := act.get(m.name, 0.0))]
     for w in rt.wrinkles:
@@ -168,7 +173,7 @@ def _measure(rig, preset: str, repeats: int) -> dict:
     t_dense = _best(dense_eval, repeats)
     t_full_normals = _best(lambda: vertex_normals(out, rt.faces), max(2, repeats // 4))
     ref = rt.evaluate(act)
-    x = rig.evaluate_actuators(act)
+    x, normals = rig.evaluate_actuators_with_normals(act)
     return {
         "preset": preset,
         "vertices": int(len(rest)),
@@ -184,6 +189,10 @@ def _measure(rig, preset: str, repeats: int) -> dict:
         "positions_vs_bound": t_pos / t_bound,
         "normals_vs_positions": t_nrm / t_pos,
         "normals_only_vs_positions": (t_nrm - t_pos) / t_pos,
+        "positions_normals64_ms": t_nrm64 * 1e3,
+        "normals64_vs_positions": t_nrm64 / t_pos,
+        "normal_rows": kinds,
+        "max_normal_error": float(np.abs(normals - vertex_normals(x, rt.faces)).max()),
         "max_error_vs_reference_m": float(np.abs(x - ref).max()),
     }
 
@@ -211,7 +220,9 @@ def main(quick: bool = False) -> dict:
             print(f"{label:>16s} {preset:>10s}  V={r['vertices']:>8d}  pos {r['positions_ms']:7.3f} ms  "
                   f"pos+n {r['positions_normals_ms']:7.3f} ms  bound {r['memory_bound_ms']:7.3f} ms  "
                   f"dense {r['dense_ms']:7.3f} ms  | x{r['speedup_vs_dense']:.1f} vs dense, "
-                  f"{r['positions_vs_bound']:.2f}x bound, pos+n / pos {r['normals_vs_positions']:.2f}x", flush=True)
+                  f"{r['positions_vs_bound']:.2f}x bound, pos+n / pos {r['normals_vs_positions']:.2f}x "
+                  f"(float64 normals {r['normals64_vs_positions']:.2f}x)", flush=True)
+            print(f"{'':>28s} normal rows {r['normal_rows']}, max error {r['max_normal_error']:.1e}", flush=True)
     return results
 
 

@@ -27,6 +27,7 @@ from .landmarks import Similarity, check_landmarks, load_landmarks, mesh_to_rig,
 from .muscles import muscle_fields
 from .runtime import MuscleField, RigRuntime, WrinkleField
 from .skinning import build_skeleton
+from .normals import NORMAL_DTYPES
 from .stream import StreamEvaluator, rotate, streaming_order
 
 __all__ = ["FaceRig", "build_rig", "default_rig", "assemble_rig", "QUALITY_SPACING"]
@@ -122,13 +123,24 @@ class FaceRig:
 
     def evaluate_with_normals(self, controls: Mapping[str, float], *, n_s=None, n_t=None, head=None,
                               out=None, out_normals=None) -> tuple[np.ndarray, np.ndarray]:
-        """((V, 3) vertices, (V, 3) unit vertex normals) of the deformed mesh."""
+        """((V, 3) float64 vertices, (V, 3) unit vertex normals) of the deformed mesh.
+
+        The normals are float32 (within about 1e-6 of a float64 recompute), or float64 when
+        ``out_normals`` is a float64 array."""
         return self.evaluate_actuators_with_normals(self.activations(controls), n_s=n_s, n_t=n_t, head=head,
                                                     out=out, out_normals=out_normals)
 
     def evaluate_actuators_with_normals(self, activations, *, n_s=None, n_t=None, head=None, out=None, out_normals=None):
         n_s, n_t, head = self._check_params(n_s, n_t, head)
-        out, out_normals = self._check_out(out), self._check_out(out_normals, "out_normals")
+        out = self._check_out(out)
+        if out_normals is not None:
+            n = len(self.runtime.rest_vertices)
+            ok = isinstance(out_normals, np.ndarray) and out_normals.shape == (n, 3) \
+                and out_normals.dtype in NORMAL_DTYPES and out_normals.flags.c_contiguous
+            if not ok:
+                got = f"{out_normals.dtype} {out_normals.shape}" if isinstance(out_normals, np.ndarray) \
+                    else type(out_normals).__name__
+                raise MeshError(f"expected out_normals as a C-contiguous ({n}, 3) float32 or float64 array, got {got}")
         if out is not None and out is out_normals:
             raise MeshError("expected separate arrays for out and out_normals, got the same one")
         x, touched, head_rot = self.stream.positions(activations, n_s=n_s, n_t=n_t, head=head, out=out, apply_head=False)
