@@ -70,7 +70,7 @@ def _copy(typingctx, dst, dst_at, src, src_at, count):  # pragma: no cover
 @numba.njit(cache=True, boundscheck=False, fastmath=_FLAGS)
 def _frame_kernel(out, rest_n, acc_rest, run_lo, run_hi, run_code, run_off, run_bptr, run_blk, blk_lo, blk_hi,
                   blk_off, blk_coef, terms, rot, axes, band_joints, jpar, jterms, x, fan_ptr, fan_b, fan_c,
-                  tile, inv, stage):  # pragma: no cover
+                  fan6, tile, inv, inv32, single, stage):  # pragma: no cover
     # (compiled; every normals test runs it, coverage does not see it). Every per-row array is
     # read flat, three (or nine) numbers a row, so that each term block is one stream, summed
     # into ``tile`` by a plain vectorised multiply-add.
@@ -81,29 +81,38 @@ def _frame_kernel(out, rest_n, acc_rest, run_lo, run_hi, run_code, run_off, run_
         lo, hi, code = run_lo[k], run_hi[k], run_code[k]
         if code == _REST:
             _copy(of, 3 * lo, rf, 3 * lo, 3 * (hi - lo))
-        elif code == _EXACT:
-            for r in range(lo, hi):
-                px, py, pz = x[r, 0], x[r, 1], x[r, 2]
-                ax = 0.0
-                ay = 0.0
-                az = 0.0
-                for e in range(fan_ptr[r], fan_ptr[r + 1]):
-                    i, j = fan_b[e], fan_c[e]
-                    ux, uy, uz = x[i, 0] - px, x[i, 1] - py, x[i, 2] - pz
-                    vx, vy, vz = x[j, 0] - px, x[j, 1] - py, x[j, 2] - pz
-                    ax += uy * vz - uz * vy
-                    ay += uz * vx - ux * vz
-                    az += ux * vy - uy * vx
-                n = 1.0 / np.sqrt(max(ax * ax + ay * ay + az * az, 1e-300))
-                of[3 * r], of[3 * r + 1] = ax * n, ay * n
-                of[3 * r + 2] = az * n + (1.0 if n >= 1e150 else 0.0)
         else:
             for t0 in range(lo, hi, _TILE):
                 t1 = min(t0 + _TILE, hi)
                 m = t1 - t0
                 acc = tile[:3 * m]
                 rest = af[3 * t0:3 * t1]
-                if code >= _BAND:
+                if code == _EXACT:
+                    xf = x.reshape(-1)
+                    for i in range(m):
+                        r, q = t0 + i, run_off[k] + t0 + i - lo
+                        px, py, pz = xf[3 * r], xf[3 * r + 1], xf[3 * r + 2]
+                        ax = 0.0
+                        ay = 0.0
+                        az = 0.0
+                        if fan6[q, 0] >= 0:  # six faces or fewer (padded with empty ones): a fixed loop
+                            for e in range(6):
+                                b, c = 3 * fan6[q, 2 * e], 3 * fan6[q, 2 * e + 1]
+                                ux, uy, uz = xf[b] - px, xf[b + 1] - py, xf[b + 2] - pz
+                                vx, vy, vz = xf[c] - px, xf[c + 1] - py, xf[c + 2] - pz
+                                ax += uy * vz - uz * vy
+                                ay += uz * vx - ux * vz
+                                az += ux * vy - uy * vx
+                        else:
+                            for e in range(fan_ptr[r], fan_ptr[r + 1]):
+                                b, c = 3 * fan_b[e], 3 * fan_c[e]
+                                ux, uy, uz = xf[b] - px, xf[b + 1] - py, xf[b + 2] - pz
+                                vx, vy, vz = xf[c] - px, xf[c + 1] - py, xf[c + 2] - pz
+                                ax += uy * vz - uz * vy
+                                ay += uz * vx - ux * vz
+                                az += ux * vy - uy * vx
+                        acc[3 * i], acc[3 * i + 1], acc[3 * i + 2] = ax, ay, az
+                elif code >= _BAND:
                     j = code - _BAND
                     s, c1 = jpar[j, 0], jpar[j, 1]
                     jt = jterms.reshape(-1)[6 * (run_off[k] + t0 - lo):6 * (run_off[k] + t1 - lo)]
@@ -135,21 +144,37 @@ def _frame_kernel(out, rest_n, acc_rest, run_lo, run_hi, run_code, run_off, run_
                             acc[3 * i] = r00 * ax + r01 * ay + r02 * az
                             acc[3 * i + 1] = r10 * ax + r11 * ay + r12 * az
                             acc[3 * i + 2] = r20 * ax + r21 * ay + r22 * az
-                _write_units(stage, acc, inv[:m])  # in cache, then copied out
+                _write_units(stage, acc, m, inv, inv32, single)  # in cache, then copied out
                 _copy(of, 3 * t0, stage, 0, 3 * m)
 
 
 @numba.njit(inline="always", fastmath=_FLAGS)
-def _write_units(dst, acc, inv):  # pragma: no cover
-    """``dst`` (flat, three numbers a row): the sums ``acc`` normalised; a zero sum (a vertex in
-    no face, or only degenerate ones) gives (0, 0, 1), as ``mesh.vertex_normals``."""
-    for i in range(inv.shape[0]):
-        ax, ay, az = acc[3 * i], acc[3 * i + 1], acc[3 * i + 2]
-        inv[i] = 1.0 / np.sqrt(max(ax * ax + ay * ay + az * az, 1e-300))
-    for i in range(inv.shape[0]):
-        dst[3 * i] = acc[3 * i] * inv[i]
-        dst[3 * i + 1] = acc[3 * i + 1] * inv[i]
-        dst[3 * i + 2] = acc[3 * i + 2] * inv[i] + (1.0 if inv[i] >= 1e150 else 0.0)
+def _write_units(dst, acc, m, inv, inv32, single):  # pragma: no cover
+    """``dst`` (flat, three numbers a row): the ``m`` sums ``acc`` normalised; a zero sum (a
+    vertex in no face, or only degenerate ones) gives (0, 0, 1), as ``mesh.vertex_normals``.
+    For float32 normals (``single``) the root is taken in float32, where it vectorises fully
+    (``x ** -0.5``), on the squared length scaled by 1e12 (m^2 -> mm^2, far from float32's
+    limits); sums under 1e-20 m^2 count as zero there."""
+    if single:
+        for i in range(m):
+            ax, ay, az = acc[3 * i], acc[3 * i + 1], acc[3 * i + 2]
+            inv32[i] = max((ax * ax + ay * ay + az * az) * 1e12, 1e-28)
+        for i in range(m):
+            inv32[i] = inv32[i] ** np.float32(-0.5)
+        for i in range(m):
+            n = inv32[i] * np.float32(1e6)
+            zero = inv32[i] >= np.float32(1e14)
+            dst[3 * i] = 0.0 if zero else acc[3 * i] * n
+            dst[3 * i + 1] = 0.0 if zero else acc[3 * i + 1] * n
+            dst[3 * i + 2] = 1.0 if zero else acc[3 * i + 2] * n
+    else:
+        for i in range(m):
+            ax, ay, az = acc[3 * i], acc[3 * i + 1], acc[3 * i + 2]
+            inv[i] = 1.0 / np.sqrt(max(ax * ax + ay * ay + az * az, 1e-300))
+        for i in range(m):
+            dst[3 * i] = acc[3 * i] * inv[i]
+            dst[3 * i + 1] = acc[3 * i + 1] * inv[i]
+            dst[3 * i + 2] = acc[3 * i + 2] * inv[i] + (1.0 if inv[i] >= 1e150 else 0.0)
 
 
 @numba.njit(inline="always", fastmath=_FLAGS)
@@ -315,7 +340,8 @@ class FrameNormals:
             if joint.axis is not None:
                 self._axes[j] = joint.axis
         self._no_fans = (np.zeros(1, np.int64), np.zeros(0, np.int32), np.zeros(0, np.int32))
-        self._tile, self._inv = np.empty(3 * _TILE), np.empty(_TILE)
+        self._no_fan6 = np.zeros((0, 12), np.int32)
+        self._tile, self._inv, self._inv32 = np.empty(3 * _TILE), np.empty(_TILE), np.empty(_TILE, np.float32)
         self._stage = {np.dtype(t): np.empty(3 * _TILE, dtype=t) for t in NORMAL_DTYPES}
         self._rest_normals = {np.dtype(np.float32): self._rest32, np.dtype(np.float64): ev.rest_normals}
         self._fan = None
@@ -376,8 +402,8 @@ class FrameNormals:
         fan = self._fans() if plan.needs_fans else self._no_fans
         _frame_kernel(out, self._rest_normals[out.dtype], self._acc_rest, plan.run_lo, plan.run_hi, plan.run_code, plan.run_off,
                       plan.run_bptr, plan.run_blk, plan.blk_lo, plan.blk_hi, plan.blk_off, blk_coef, self.terms.data,
-                      self._rot, self._axes, plan.band_joints, self._jpar, self._jterms, x, *fan, self._tile, self._inv,
-                      self._stage[out.dtype])
+                      self._rot, self._axes, plan.band_joints, self._jpar, self._jterms, x, *fan, plan.fan6, self._tile, self._inv, self._inv32,
+                      out.dtype == np.float32,                       self._stage[out.dtype])
         return out
 
 
@@ -445,6 +471,22 @@ class _Plan:
         for k in np.flatnonzero(run_code >= _BAND):
             joint = fn.joints[int(run_code[k]) - _BAND]
             run_off[k] = fn._jterm_offset[joint.index] + np.searchsorted(joint.band, run_lo[k])
+        # exact rows: their fans, six faces a row (padded with empty ones, from the vertex to
+        # itself), or -1 where a vertex has more and the CSR fan is read
+        fan6 = fn._no_fan6
+        exact_runs = np.flatnonzero(run_code == _EXACT)
+        if exact_runs.size:
+            ptr, fan_b, fan_c = fn._fans()
+            rows = np.concatenate([np.arange(run_lo[k], run_hi[k]) for k in exact_runs])
+            run_off[exact_runs] = np.concatenate([[0], np.cumsum(run_hi[exact_runs] - run_lo[exact_runs])[:-1]])
+            count = ptr[rows + 1] - ptr[rows]
+            at = ptr[rows][:, None] + np.arange(6)
+            used = np.arange(6) < count[:, None]
+            safe = np.minimum(at, len(fan_b) - 1)
+            fan6 = np.empty((len(rows), 12), dtype=np.int32)
+            fan6[:, 0::2] = np.where(used, fan_b[safe], rows[:, None])
+            fan6[:, 1::2] = np.where(used, fan_c[safe], rows[:, None])
+            fan6[count > 6, 0] = -1
         # the blocks that meet each run of summed rows (morph or rigid), as CSR
         summed = (run_code != _REST) & (run_code != _EXACT) & (run_code < _BAND)
         meets = summed[:, None] & (blk_lo[None, :] < run_hi[:, None]) & (blk_hi[None, :] > run_lo[:, None])
@@ -455,7 +497,7 @@ class _Plan:
                      run_bptr=run_bptr, run_blk=run_blk,
                      blk_lo=blk_lo, blk_hi=blk_hi, blk_off=blk_off, blk_term=blk_term,
                      term_i=np.asarray(ti, dtype=np.int64), term_j=np.asarray(tj, dtype=np.int64),
-                     band_joints=np.asarray(band_joints, dtype=np.int64), needs_fans=bool(np.any(run_code == _EXACT)),
+                     band_joints=np.asarray(band_joints, dtype=np.int64), needs_fans=bool(exact_runs.size), fan6=fan6,
                      counts={kind: int((run_hi - run_lo)[_kind(run_code) == kind].sum())
                              for kind in ("rest", "morph", "rigid", "band", "exact")})
 
