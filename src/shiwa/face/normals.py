@@ -44,7 +44,7 @@ NORMAL_DTYPES = (np.float32, np.float64)
 
 _REST, _MORPH, _EXACT = 0, 1, 2
 _RIGID, _BAND = 16, 64  # + the joint's index
-_TILE = 4096  # rows summed together in a small buffer that stays in cache
+_TILE = 2048  # rows summed together in a small buffer that stays in cache
 _FLAGS = {"nsz", "arcp", "contract", "afn", "reassoc"}  # no assumptions about NaN or infinity
 
 
@@ -69,13 +69,29 @@ def _copy(typingctx, dst, dst_at, src, src_at, count):  # pragma: no cover
 
 @numba.njit(cache=True, boundscheck=False, fastmath=_FLAGS)
 def _frame_kernel(out, rest_n, acc_rest, run_lo, run_hi, run_code, run_off, run_bptr, run_blk, blk_lo, blk_hi,
-                  blk_off, blk_coef, terms, rot, axes, band_joints, jpar, jterms, x, fan_ptr, fan_b, fan_c,
-                  fan6, tile, inv, inv32, single, stage):  # pragma: no cover
+                  blk_off, blk_coef, terms, rot, axes, band_joints, jpar, jterms, x, ex_faces, ex_slots,
+                  ex_acc, tile, inv, inv32, single, stage):  # pragma: no cover
     # (compiled; every normals test runs it, coverage does not see it). Every per-row array is
     # read flat, three (or nine) numbers a row, so that each term block is one stream, summed
     # into ``tile`` by a plain vectorised multiply-add.
     for j in band_joints:
         _joint_params(rot[j], axes[j], jpar[j])
+    # exact rows: each face around them once, its normal added to those of its corners that
+    # are exact rows (``ex_slots``: the row's place in ``ex_acc``, or -1)
+    ex_acc[:] = 0.0
+    xf = x.reshape(-1)
+    for f in range(ex_faces.shape[0]):
+        a, b, c = 3 * ex_faces[f, 0], 3 * ex_faces[f, 1], 3 * ex_faces[f, 2]
+        px, py, pz = xf[a], xf[a + 1], xf[a + 2]
+        ux, uy, uz = xf[b] - px, xf[b + 1] - py, xf[b + 2] - pz
+        vx, vy, vz = xf[c] - px, xf[c + 1] - py, xf[c + 2] - pz
+        nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        for e in range(3):
+            q = ex_slots[f, e]
+            if q >= 0:
+                ex_acc[3 * q] += nx
+                ex_acc[3 * q + 1] += ny
+                ex_acc[3 * q + 2] += nz
     of, rf, af, tf = out.reshape(-1), rest_n.reshape(-1), acc_rest.reshape(-1), terms.reshape(-1)
     for k in range(run_lo.shape[0]):
         lo, hi, code = run_lo[k], run_hi[k], run_code[k]
@@ -88,30 +104,9 @@ def _frame_kernel(out, rest_n, acc_rest, run_lo, run_hi, run_code, run_off, run_
                 acc = tile[:3 * m]
                 rest = af[3 * t0:3 * t1]
                 if code == _EXACT:
-                    xf = x.reshape(-1)
-                    for i in range(m):
-                        r, q = t0 + i, run_off[k] + t0 + i - lo
-                        px, py, pz = xf[3 * r], xf[3 * r + 1], xf[3 * r + 2]
-                        ax = 0.0
-                        ay = 0.0
-                        az = 0.0
-                        if fan6[q, 0] >= 0:  # six faces or fewer (padded with empty ones): a fixed loop
-                            for e in range(6):
-                                b, c = 3 * fan6[q, 2 * e], 3 * fan6[q, 2 * e + 1]
-                                ux, uy, uz = xf[b] - px, xf[b + 1] - py, xf[b + 2] - pz
-                                vx, vy, vz = xf[c] - px, xf[c + 1] - py, xf[c + 2] - pz
-                                ax += uy * vz - uz * vy
-                                ay += uz * vx - ux * vz
-                                az += ux * vy - uy * vx
-                        else:
-                            for e in range(fan_ptr[r], fan_ptr[r + 1]):
-                                b, c = 3 * fan_b[e], 3 * fan_c[e]
-                                ux, uy, uz = xf[b] - px, xf[b + 1] - py, xf[b + 2] - pz
-                                vx, vy, vz = xf[c] - px, xf[c + 1] - py, xf[c + 2] - pz
-                                ax += uy * vz - uz * vy
-                                ay += uz * vx - ux * vz
-                                az += ux * vy - uy * vx
-                        acc[3 * i], acc[3 * i + 1], acc[3 * i + 2] = ax, ay, az
+                    q = 3 * (run_off[k] + t0 - lo)
+                    for e in range(3 * m):
+                        acc[e] = ex_acc[q + e]
                 elif code >= _BAND:
                     j = code - _BAND
                     s, c1 = jpar[j, 0], jpar[j, 1]
@@ -156,9 +151,10 @@ def _write_units(dst, acc, m, inv, inv32, single):  # pragma: no cover
     (``x ** -0.5``), on the squared length scaled by 1e12 (m^2 -> mm^2, far from float32's
     limits); sums under 1e-20 m^2 count as zero there."""
     if single:
+        big = np.float32(1e6)
         for i in range(m):
-            ax, ay, az = acc[3 * i], acc[3 * i + 1], acc[3 * i + 2]
-            inv32[i] = max((ax * ax + ay * ay + az * az) * 1e12, 1e-28)
+            ax, ay, az = acc[3 * i] * big, acc[3 * i + 1] * big, acc[3 * i + 2] * big
+            inv32[i] = max(ax * ax + ay * ay + az * az, np.float32(1e-28))
         for i in range(m):
             inv32[i] = inv32[i] ** np.float32(-0.5)
         for i in range(m):
@@ -334,31 +330,17 @@ class FrameNormals:
                 size += len(joint.terms)
         self._jterms = np.concatenate(chunks) if chunks else np.zeros((1, 6), np.float32)
         self._rot = np.repeat(np.eye(3)[None], max(len(sk.names), 1), axis=0)
-        self._jpar = np.zeros((max(len(sk.names), 1), 2))
         self._axes = np.zeros((max(len(sk.names), 1), 3))
         for j, joint in self.joints.items():
             if joint.axis is not None:
                 self._axes[j] = joint.axis
-        self._no_fans = (np.zeros(1, np.int64), np.zeros(0, np.int32), np.zeros(0, np.int32))
-        self._no_fan6 = np.zeros((0, 12), np.int32)
-        self._tile, self._inv, self._inv32 = np.empty(3 * _TILE), np.empty(_TILE), np.empty(_TILE, np.float32)
+        self._inv, self._inv32 = np.empty(_TILE), np.empty(_TILE, np.float32)
+        # the sums' type follows the normals': float32 sums of float32 terms, or float64
+        self._tile = {np.dtype(t): np.empty(3 * _TILE, dtype=t) for t in NORMAL_DTYPES}
+        self._jpars = {np.dtype(t): np.zeros((max(len(sk.names), 1), 2), dtype=t) for t in NORMAL_DTYPES}
         self._stage = {np.dtype(t): np.empty(3 * _TILE, dtype=t) for t in NORMAL_DTYPES}
         self._rest_normals = {np.dtype(np.float32): self._rest32, np.dtype(np.float64): ev.rest_normals}
-        self._fan = None
         self._plans: dict = {}
-
-    # -- the fans, for exact rows (built on first need) ---------------------------------------
-    def _fans(self):
-        if self._fan is None:
-            f = self.faces
-            owner = f.ravel()
-            order = np.argsort(owner, kind="stable")
-            ptr = np.zeros(self.n + 1, dtype=np.int64)
-            np.cumsum(np.bincount(owner, minlength=self.n), out=ptr[1:])
-            b = f[:, [1, 2, 0]].ravel()[order].astype(np.int32)
-            c = f[:, [2, 0, 1]].ravel()[order].astype(np.int32)
-            self._fan = (ptr, b, c)
-        return self._fan
 
     # -- a frame's plan (cached per set of moved fields) --------------------------------------
     def _plan(self, morphs: tuple, custom: tuple, joints: tuple) -> "_Plan":
@@ -398,11 +380,12 @@ class FrameNormals:
         c = np.ones(len(plan.morphs) + 1)
         for i, name in enumerate(plan.morphs):
             c[i] = coefs[name]
-        blk_coef = (c[plan.term_i] * c[plan.term_j])[plan.blk_term]
-        fan = self._fans() if plan.needs_fans else self._no_fans
+        blk_coef = (c[plan.term_i] * c[plan.term_j])[plan.blk_term].astype(out.dtype)
         _frame_kernel(out, self._rest_normals[out.dtype], self._acc_rest, plan.run_lo, plan.run_hi, plan.run_code, plan.run_off,
                       plan.run_bptr, plan.run_blk, plan.blk_lo, plan.blk_hi, plan.blk_off, blk_coef, self.terms.data,
-                      self._rot, self._axes, plan.band_joints, self._jpar, self._jterms, x, *fan, plan.fan6, self._tile, self._inv, self._inv32,
+                      self._rot, self._axes, plan.band_joints, self._jpars[out.dtype], self._jterms, x, plan.ex_faces, plan.ex_slots,
+                      plan.ex_acc, self._tile[out.dtype],
+                      self._inv, self._inv32,
                       out.dtype == np.float32,                       self._stage[out.dtype])
         return out
 
@@ -471,22 +454,18 @@ class _Plan:
         for k in np.flatnonzero(run_code >= _BAND):
             joint = fn.joints[int(run_code[k]) - _BAND]
             run_off[k] = fn._jterm_offset[joint.index] + np.searchsorted(joint.band, run_lo[k])
-        # exact rows: their fans, six faces a row (padded with empty ones, from the vertex to
-        # itself), or -1 where a vertex has more and the CSR fan is read
-        fan6 = fn._no_fan6
+        # exact rows: the faces around them, each with its corners' places among them
         exact_runs = np.flatnonzero(run_code == _EXACT)
+        slot = np.full(fn.n, -1, dtype=np.int64)
         if exact_runs.size:
-            ptr, fan_b, fan_c = fn._fans()
             rows = np.concatenate([np.arange(run_lo[k], run_hi[k]) for k in exact_runs])
             run_off[exact_runs] = np.concatenate([[0], np.cumsum(run_hi[exact_runs] - run_lo[exact_runs])[:-1]])
-            count = ptr[rows + 1] - ptr[rows]
-            at = ptr[rows][:, None] + np.arange(6)
-            used = np.arange(6) < count[:, None]
-            safe = np.minimum(at, len(fan_b) - 1)
-            fan6 = np.empty((len(rows), 12), dtype=np.int32)
-            fan6[:, 0::2] = np.where(used, fan_b[safe], rows[:, None])
-            fan6[:, 1::2] = np.where(used, fan_c[safe], rows[:, None])
-            fan6[count > 6, 0] = -1
+            slot[rows] = np.arange(len(rows))
+        near = slot[fn.faces]
+        ex = np.flatnonzero((near >= 0).any(axis=1))
+        ex = ex[np.argsort(np.where(near[ex] >= 0, near[ex], fn.n).min(axis=1), kind="stable")]
+        ex_faces, ex_slots = fn.faces[ex].astype(np.int32), near[ex].astype(np.int32)
+        ex_acc = np.zeros(3 * int((slot >= 0).sum()))
         # the blocks that meet each run of summed rows (morph or rigid), as CSR
         summed = (run_code != _REST) & (run_code != _EXACT) & (run_code < _BAND)
         meets = summed[:, None] & (blk_lo[None, :] < run_hi[:, None]) & (blk_hi[None, :] > run_lo[:, None])
@@ -497,7 +476,7 @@ class _Plan:
                      run_bptr=run_bptr, run_blk=run_blk,
                      blk_lo=blk_lo, blk_hi=blk_hi, blk_off=blk_off, blk_term=blk_term,
                      term_i=np.asarray(ti, dtype=np.int64), term_j=np.asarray(tj, dtype=np.int64),
-                     band_joints=np.asarray(band_joints, dtype=np.int64), needs_fans=bool(exact_runs.size), fan6=fan6,
+                     band_joints=np.asarray(band_joints, dtype=np.int64), ex_faces=ex_faces, ex_slots=ex_slots, ex_acc=ex_acc,
                      counts={kind: int((run_hi - run_lo)[_kind(run_code) == kind].sum())
                              for kind in ("rest", "morph", "rigid", "band", "exact")})
 
