@@ -29,15 +29,24 @@ from dataclasses import replace
 import numpy as np
 
 PRESETS = ("happiness", "surprise")
+EMOTIONS = ("happiness", "sadness", "surprise", "anger", "fear", "disgust")
 
 
 def _best(fn, repeats: int) -> float:
-    fn()
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+    return _best_of({"": fn}, repeats)[""]
+
+
+def _best_of(fns: dict, repeats: int) -> dict:
+    """The minimum time of each function, run in turn within each repeat, so that a slow
+    stretch of a shared machine falls on all of them alike."""
+    for fn in fns.values():
         fn()
-        best = min(best, time.perf_counter() - t0)
+    best = dict.fromkeys(fns, np.inf)
+    for _ in range(repeats):
+        for key, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            best[key] = min(best[key], time.perf_counter() - t0)
     return best
 
 
@@ -133,10 +142,7 @@ def _measure(rig, preset: str, repeats: int) -> dict:
     out = np.empty_like(rest)
     normals = np.empty(rest.shape, dtype=np.float32)  # the normals' type (float64 on request)
     normals64 = np.empty_like(rest)
-    t_pos = _best(lambda: rig.evaluate_actuators(act, out=out), repeats)
-    t_nrm = _best(lambda: rig.evaluate_actuators_with_normals(act, out=out, out_normals=normals), repeats)
-    t_nrm64 = _best(lambda: rig.evaluate_actuators_with_normals(act, out=out, out_normals=normals64), repeats)
-    kinds = rig.stream._normals.plan_counts(act)
+    kinds = rig.stream.normal_rows(act)
     # the active fields, dense, for the blendshape baseline; their sparse bytes for the bound
     active = [(a, m.indices, m.displacement) for m in rt.muscles if (a := act.get(m.name, 0.0))]
     for w in rt.wrinkles:
@@ -151,7 +157,6 @@ def _measure(rig, preset: str, repeats: int) -> dict:
     traffic = rest.nbytes + field_bytes + joint_bytes + out.nbytes
     src = np.ones(traffic // 16)
     dst = np.empty_like(src)
-    t_bound = _best(lambda: np.copyto(dst, src), repeats)
     dense = []
     for a, idx, d in active:
         B = np.zeros_like(rest)
@@ -170,7 +175,11 @@ def _measure(rig, preset: str, repeats: int) -> dict:
             np.multiply(B, a, out=scratch)
             np.add(out, scratch, out=out)
 
-    t_dense = _best(dense_eval, repeats)
+    t = _best_of({"pos": lambda: rig.evaluate_actuators(act, out=out),
+                  "nrm": lambda: rig.evaluate_actuators_with_normals(act, out=out, out_normals=normals),
+                  "nrm64": lambda: rig.evaluate_actuators_with_normals(act, out=out, out_normals=normals64),
+                  "bound": lambda: np.copyto(dst, src), "dense": dense_eval}, repeats)
+    t_pos, t_nrm, t_nrm64, t_bound, t_dense = t["pos"], t["nrm"], t["nrm64"], t["bound"], t["dense"]
     t_full_normals = _best(lambda: vertex_normals(out, rt.faces), max(2, repeats // 4))
     ref = rt.evaluate(act)
     x, normals = rig.evaluate_actuators_with_normals(act)
@@ -223,6 +232,18 @@ def main(quick: bool = False) -> dict:
                   f"{r['positions_vs_bound']:.2f}x bound, pos+n / pos {r['normals_vs_positions']:.2f}x "
                   f"(float64 normals {r['normals64_vs_positions']:.2f}x)", flush=True)
             print(f"{'':>28s} normal rows {r['normal_rows']}, max error {r['max_normal_error']:.1e}", flush=True)
+        # the normals' ratio for every emotion preset (the heaviest moves 18 fields and 3 joints)
+        by_preset = {}
+        for preset in EMOTIONS:
+            act = rig.activations({preset: 1.0})
+            out = np.empty_like(rig.rest_vertices)
+            normals = np.empty(out.shape, dtype=np.float32)
+            t = _best_of({"pos": lambda: rig.evaluate_actuators(act, out=out),
+                          "nrm": lambda: rig.evaluate_actuators_with_normals(act, out=out, out_normals=normals)},
+                         repeats if len(out) < 5e5 else max(5, repeats // 3))
+            by_preset[preset] = t["nrm"] / t["pos"]
+        results[f"{label}/normals_vs_positions_by_preset"] = by_preset
+        print(f"{label:>16s} pos+n / pos by preset: " + ", ".join(f"{k} {v:.2f}x" for k, v in by_preset.items()), flush=True)
     return results
 
 

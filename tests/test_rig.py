@@ -45,7 +45,7 @@ def test_zero_controls_give_the_rest_mesh_exactly(synth, head):
         np.testing.assert_array_equal(rig.evaluate({"happiness": 0.0, "AU1": 0.0}), rig.rest_vertices)
         x, n = rig.evaluate_with_normals({})
         np.testing.assert_array_equal(x, rig.rest_vertices)
-        np.testing.assert_allclose(n, vertex_normals(rig.rest_vertices, rig.faces), atol=1e-12)
+        np.testing.assert_allclose(n, vertex_normals(rig.rest_vertices, rig.faces), atol=1e-7)  # float32
 
 
 @pytest.mark.parametrize("controls", [{p: 1.0} for p in PRESETS] + [{"AU27": 1.0, "AU43": 1.0, "eyeLookOutLeft": 0.7}])
@@ -55,7 +55,7 @@ def test_streaming_evaluation_matches_the_reference(head, controls):
     for turn in (None, (0.3, -0.1, 0.05)):
         x, n = rig.evaluate_with_normals(controls, head=turn)
         np.testing.assert_allclose(x, rig.runtime.evaluate(act, head=turn), atol=1e-12)
-        np.testing.assert_allclose(n, vertex_normals(x, rig.faces), atol=1e-9)
+        np.testing.assert_allclose(n, vertex_normals(x, rig.faces), atol=2e-6)  # float32 terms and sums
         np.testing.assert_array_equal(rig.evaluate(controls, head=turn), x)
 
 
@@ -274,7 +274,7 @@ def test_shape_and_time_parameters(head):
     # normals stay exact off the stored fields (another n_s) and on them (another n_t)
     for kwargs in ({"n_s": 3.0}, {"n_t": n_t}, {"n_s": {"forehead_left": 0.5}}):
         x, n = rig.evaluate_with_normals({"AU1": 0.5, "AU2": 0.5, "AU12": 0.3}, **kwargs)
-        np.testing.assert_allclose(n, vertex_normals(x, rig.faces), atol=1e-9)
+        np.testing.assert_allclose(n, vertex_normals(x, rig.faces), atol=2e-6)
 
 
 def test_scalar_time_weight_is_eq_8():
@@ -424,7 +424,7 @@ def test_bad_options_are_rejected(synth):
     with pytest.raises(MeshError, match="out as a C-contiguous"):
         rig.evaluate({}, out=np.empty((n, 2)))
     with pytest.raises(MeshError, match="out_normals"):
-        rig.evaluate_with_normals({}, out_normals=np.empty((n, 3), dtype=np.float32))
+        rig.evaluate_with_normals({}, out_normals=np.empty((n, 3), dtype=np.float16))
     same = np.empty((n, 3))
     with pytest.raises(MeshError, match="separate"):
         rig.evaluate_with_normals({}, out=same, out_normals=same)

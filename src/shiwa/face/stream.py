@@ -267,12 +267,20 @@ class StreamEvaluator:
         x += p
         return x
 
+    def normal_rows(self, activations: Mapping[str, float], *, n_s=None) -> dict:
+        """How many rows of each kind (``normals``: rest, morph, rigid, band, exact) a frame's
+        normals have."""
+        return self._frame_normals().plan_counts(activations, n_s=n_s)
+
+    def _frame_normals(self) -> FrameNormals:
+        if self._normals is None:
+            self._normals = FrameNormals(self)
+        return self._normals
+
     def normals(self, x: np.ndarray, touched, *, out=None) -> np.ndarray:
         """(V, 3) unit vertex normals of ``x`` (bind pose, before the head's turn), float32
         unless ``out`` is float64; see ``normals.FrameNormals``."""
-        if self._normals is None:
-            self._normals = FrameNormals(self)
-        return self._normals.frame(x, touched, out)
+        return self._frame_normals().frame(x, touched, out)
 
 
 def _time_weight(t: float, n: float, order: int) -> float:
