@@ -36,17 +36,19 @@ def _best(fn, repeats: int) -> float:
     return _best_of({"": fn}, repeats)[""]
 
 
-def _best_of(fns: dict, repeats: int) -> dict:
-    """The minimum time of each function, run in turn within each repeat, so that a slow
-    stretch of a shared machine falls on all of them alike."""
-    for fn in fns.values():
-        fn()
+def _best_of(fns: dict, repeats: int, run: int = 3) -> dict:
+    """The minimum time of each function over ``repeats`` rounds; in each round every
+    function runs ``run`` times back to back (a frame loop's steady state, its first call
+    paying for what the one before left in the caches), so that a slow stretch of a shared
+    machine falls on all of them alike."""
     best = dict.fromkeys(fns, np.inf)
     for _ in range(repeats):
         for key, fn in fns.items():
-            t0 = time.perf_counter()
             fn()
-            best[key] = min(best[key], time.perf_counter() - t0)
+            for _ in range(run):
+                t0 = time.perf_counter()
+                fn()
+                best[key] = min(best[key], time.perf_counter() - t0)
     return best
 
 

@@ -16,15 +16,24 @@ their fan, and one pass over the rows (``_frame_kernel``) writes every normal:
 - **band**: the fan has partial weights on one joint that turns about a fixed axis ``a``,
   and no morph moved it. With ``x = r + w (R - I)(r - p)`` and
   ``M = R - I = sin(t) K + (1 - cos(t)) K^2`` (``K = [a]x``, Rodrigues), a face's normal is
-  ``r_ba x r_ca + sin(t) T1 + (1 - cos(t)) T2 + cof(M) B`` with ``s_v = w_v (r_v - p)``,
-  ``T1 = (K s_ba) x r_ca + r_ba x (K s_ca)``, ``T2`` the same with ``K^2`` and
-  ``B = s_ba x s_ca``, since ``(M u) x (M v) = cof(M) (u x v)``. Three stored vectors a row.
+  ``r_ba x r_ca + (M s_ba) x r_ca + r_ba x (M s_ca) + (M s_ba) x (M s_ca)`` with
+  ``s_v = w_v (r_v - p)``. The last term is ``cof(M) (s_ba x s_ca)``, and for ``M = R - I``
+  the cofactor matrix is ``2 (1 - cos(t)) a a^T`` (``M`` flattens the plane across ``a`` by
+  ``2 sin(t/2)`` and sends ``a`` to zero), so the sum is
+  ``acc_rest + sin(t) T1 + (1 - cos(t)) T2`` with ``T1 = (K s_ba) x r_ca + r_ba x (K s_ca)``
+  and ``T2 = (K^2 s_ba) x r_ca + r_ba x (K^2 s_ca) + 2 a (a . (s_ba x s_ca))``: two stored
+  vectors a row.
 - **exact**: anything else (a wrinkle at another ``n_s``, a band that a morph moves too, a
-  joint turning about two axes with partial weights): the fan recomputed from the positions.
+  joint turning about two axes with partial weights): the faces around those rows are
+  recomputed from the positions, each face once, in a pass before the rows.
 
-The terms are stored in float32 and summed in float64; the normals come out as float32 by
-default (a unit vector needs no more, and every consumer, the renderer, glTF, the viewer,
-takes float32), within about 1e-6 of a full recompute in float64.
+The terms are stored in float32. For float32 normals (the default: a unit vector needs no
+more, and every consumer, the renderer, glTF, the viewer, takes float32) they are summed in
+float32 too, within about 1e-6 of a recompute in float64; float64 normals (an ``out`` of that
+type) are summed in float64, from the same float32 terms, so they are no closer than that
+where terms were used (``shiwa.mesh.vertex_normals`` recomputes everything in float64).
+Copies to the output go through ``memcpy``, and every row array is read flat, so each loop
+is a stream the compiler vectorises.
 """
 
 from __future__ import annotations
@@ -72,7 +81,7 @@ def _frame_kernel(out, rest_n, acc_rest, run_lo, run_hi, run_code, run_off, run_
                   blk_off, blk_coef, terms, rot, axes, band_joints, jpar, jterms, x, ex_faces, ex_slots,
                   ex_acc, tile, inv, inv32, single, stage):  # pragma: no cover
     # (compiled; every normals test runs it, coverage does not see it). Every per-row array is
-    # read flat, three (or nine) numbers a row, so that each term block is one stream, summed
+    # read flat, three (or six) numbers a row, so that each term block is one stream, summed
     # into ``tile`` by a plain vectorised multiply-add.
     for j in band_joints:
         _joint_params(rot[j], axes[j], jpar[j])
