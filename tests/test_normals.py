@@ -1,5 +1,5 @@
 """Per-frame vertex normals (shiwa.face.normals): every kind of row, both output types, the
-identities the fast kinds rest on, and the streaming order's spatial tie-break."""
+identities the fast kinds rest on."""
 
 from __future__ import annotations
 
@@ -11,7 +11,6 @@ from hypothesis import strategies as st
 from shiwa.errors import MeshError
 from shiwa.face.normals import _joint_params, _write_units
 from shiwa.face.rig import default_rig
-from shiwa.face.stream import _z_order, streaming_order
 from shiwa.mesh import vertex_normals
 
 # float32 terms and sums: a unit normal within this of a float64 recompute
@@ -112,16 +111,3 @@ def test_unit_rows_and_zero_sums(dtype):
     _write_units(out, acc, 4, np.empty(4), np.empty(4, np.float32), dtype == np.float32)
     expect = [0.6, 0.0, 0.8, 0.0, 0.0, 1.0, -1 / 3, 2 / 3, 2 / 3, 1.0, 0.0, 0.0]
     np.testing.assert_allclose(out, expect, atol=1e-6)
-
-
-def test_z_order_follows_space_within_a_class():
-    rng = np.random.default_rng(3)
-    p = np.zeros((200, 3))
-    p[:, 0] = rng.permutation(200)  # points on a line, listed in random order
-    order = streaming_order(200, [np.arange(50, 200)], points=p)
-    # the support first, then the rest; each part in the order of x
-    assert set(order[:150]) == set(range(50, 200))
-    assert np.all(np.diff(p[order[:150], 0]) > 0) and np.all(np.diff(p[order[150:], 0]) > 0)
-    codes = _z_order(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1.0]]))
-    assert codes[0] == 0 and codes[4] == 2**63 - 1
-    assert codes[1] < codes[2] < codes[3]  # x is the lowest bit, then y, then z

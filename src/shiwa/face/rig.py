@@ -344,7 +344,7 @@ def assemble_rig(vertices, faces, landmarks, fields, regions, skeleton, drives, 
     for j in range(1, len(skeleton.names)):
         supports.append(np.flatnonzero(((skeleton.joints == j) & (skeleton.weights > 0)).any(axis=1)))
     # order by each support grown by one ring of faces: the normals' work covers that ring
-    order = streaming_order(len(v), [_grow(s, f, len(v)) for s in supports], points=v)
+    order = streaming_order(len(v), [_grow(s, f, len(v)) for s in supports])
     inverse = np.empty_like(order)
     inverse[order] = np.arange(len(order))
     faces_r = inverse[f]

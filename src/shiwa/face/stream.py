@@ -40,11 +40,9 @@ _MAX_BLOCKS = 12
 _MAX_PADDING = 0.5
 
 
-def streaming_order(n_vertices: int, supports: list[np.ndarray], points: np.ndarray | None = None) -> np.ndarray:
+def streaming_order(n_vertices: int, supports: list[np.ndarray]) -> np.ndarray:
     """A permutation ``perm`` (new index r holds old vertex ``perm[r]``) making each support's
-    members nearly contiguous. ``supports``: lists of old vertex indices. Vertices with the same
-    supports keep their order, or, given their ``points`` (n, 3), follow a Z-order curve through
-    space, so that a vertex's neighbours lie near it in memory whatever the mesh's own order."""
+    members nearly contiguous. ``supports``: lists of old vertex indices."""
     sizes = [len(s) for s in supports]
     chosen = sorted(range(len(supports)), key=lambda k: -sizes[k])[:63]
     mask = np.zeros(n_vertices, dtype=np.uint64)
@@ -57,24 +55,7 @@ def streaming_order(n_vertices: int, supports: list[np.ndarray], points: np.ndar
     while shift < 64:
         gray_rank ^= gray_rank >> np.uint64(shift)
         shift *= 2
-    within = np.arange(n_vertices) if points is None else _z_order(points)
-    return np.lexsort((np.arange(n_vertices), within, gray_rank, mask == 0)).astype(np.int64)
-
-
-def _z_order(points: np.ndarray) -> np.ndarray:
-    """The Morton code (bits of x, y, z interleaved, 21 a coordinate) of each point in the
-    points' bounding box."""
-    p = np.asarray(points, dtype=np.float64)
-    lo, span = p.min(axis=0), np.ptp(p, axis=0)
-    q = ((p - lo) / np.where(span > 0, span, 1.0) * (2**21 - 1)).astype(np.uint64)
-    code = np.zeros(len(p), dtype=np.uint64)
-    for axis in range(3):
-        v = q[:, axis]
-        for shift, keep in ((32, 0x1F00000000FFFF), (16, 0x1F0000FF0000FF), (8, 0x100F00F00F00F00F),
-                            (4, 0x10C30C30C30C30C3), (2, 0x1249249249249249)):
-            v = (v | (v << np.uint64(shift))) & np.uint64(keep)
-        code |= v << np.uint64(axis)
-    return code
+    return np.lexsort((np.arange(n_vertices), gray_rank, mask == 0)).astype(np.int64)
 
 
 @dataclass(frozen=True, eq=False)
