@@ -45,11 +45,9 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from ..errors import MeshError
+from .stream import NORMAL_DTYPES, Blocks
 
-__all__ = ["FrameNormals", "NORMAL_DTYPES"]
-
-NORMAL_DTYPES = (np.float32, np.float64)
-"""The output types accepted for normals (float32 is the default)."""
+__all__ = ["FrameNormals"]
 
 _REST, _MORPH, _EXACT = 0, 1, 2
 _RIGID, _BAND = 16, 64  # + the joint's index
@@ -310,8 +308,6 @@ class FrameNormals:
     """The normals of a ``StreamEvaluator``'s frames (see the module's docstring)."""
 
     def __init__(self, ev) -> None:
-        from .stream import Blocks
-
         rt = ev.runtime
         v, f = rt.rest_vertices, rt.faces
         self._ev = ev

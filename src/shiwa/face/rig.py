@@ -27,8 +27,7 @@ from .landmarks import Similarity, check_landmarks, load_landmarks, mesh_to_rig,
 from .muscles import muscle_fields
 from .runtime import MuscleField, RigRuntime, WrinkleField
 from .skinning import build_skeleton
-from .normals import NORMAL_DTYPES
-from .stream import StreamEvaluator, rotate, streaming_order
+from .stream import NORMAL_DTYPES, StreamEvaluator, rotate, streaming_order
 
 __all__ = ["FaceRig", "build_rig", "default_rig", "assemble_rig", "QUALITY_SPACING"]
 

@@ -22,10 +22,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg.blas import daxpy as _daxpy
 
-from .normals import FrameNormals
 from .runtime import RigRuntime, _pick, head_rotation_matrix
 
-__all__ = ["streaming_order", "Blocks", "StreamEvaluator", "rotate"]
+__all__ = ["streaming_order", "Blocks", "StreamEvaluator", "rotate", "NORMAL_DTYPES"]
+
+NORMAL_DTYPES = (np.float32, np.float64)
+"""The output types accepted for normals (float32 is the default)."""
 
 
 def rotate(points: np.ndarray, matrix: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
@@ -253,8 +255,10 @@ class StreamEvaluator:
         normals have."""
         return self._frame_normals().plan_counts(activations, n_s=n_s)
 
-    def _frame_normals(self) -> FrameNormals:
+    def _frame_normals(self):
         if self._normals is None:
+            from .normals import FrameNormals  # compiled code: numba is imported on first need
+
             self._normals = FrameNormals(self)
         return self._normals
 
