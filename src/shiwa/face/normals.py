@@ -44,8 +44,7 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from ..errors import MeshError
-from .stream import NORMAL_DTYPES, Blocks
+from .stream import NORMAL_DTYPES, Blocks, check_normals_out
 
 __all__ = ["FrameNormals"]
 
@@ -319,14 +318,8 @@ class FrameNormals:
         fields += [(w.name, w.indices, w.displacement()) for w in rt.wrinkles]
         self.terms = _Terms(v, f, fields, Blocks.from_sparse)
         sk = rt.skeleton
-        self.joints = {}
-        for j in range(len(sk.names)):
-            if sk.parents[j] < 0:
-                continue
-            w = np.where(sk.joints == j, sk.weights, 0.0).sum(axis=1)
-            if np.any(w > 0):
-                axes = [d.axis for d in rt.drives if d.joint == sk.names[j]]
-                self.joints[j] = _Joint(j, v, f, w, sk.pivots[j], axes)
+        self.joints = {j: _Joint(j, v, f, w, sk.pivots[j], [d.axis for d in rt.drives if d.joint == sk.names[j]])
+                       for j, w in sk.joint_weights().items()}
         self._jterm_offset, chunks, size = {}, [], 0
         for j, joint in self.joints.items():
             if joint.terms is not None:
@@ -367,11 +360,8 @@ class FrameNormals:
         """(V, 3) unit normals of positions ``x`` (bind pose), given the positions' list of
         ``(blocks, coefficient, key)``: key a field name (stored morph), ``("n_s", name)``
         (a wrinkle at another ``n_s``) or ``("joint", j)`` (coefficient: its rotation)."""
-        if out is None:
+        if check_normals_out(out, self.n) is None:
             out = np.empty((self.n, 3), dtype=np.float32)
-        elif out.dtype not in NORMAL_DTYPES or out.shape != (self.n, 3) or not out.flags.c_contiguous:
-            raise MeshError(f"expected out_normals as a C-contiguous ({self.n}, 3) float32 or float64 array, "
-                            f"got {out.dtype} {out.shape}")
         coefs, custom, joints = {}, [], []
         for _, c, key in touched:
             if isinstance(key, str):

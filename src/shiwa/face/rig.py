@@ -27,7 +27,7 @@ from .landmarks import Similarity, check_landmarks, load_landmarks, mesh_to_rig,
 from .muscles import muscle_fields
 from .runtime import MuscleField, RigRuntime, WrinkleField
 from .skinning import build_skeleton
-from .stream import NORMAL_DTYPES, StreamEvaluator, rotate, streaming_order
+from .stream import StreamEvaluator, check_normals_out, rotate, streaming_order
 
 __all__ = ["FaceRig", "build_rig", "default_rig", "assemble_rig", "QUALITY_SPACING"]
 
@@ -132,14 +132,7 @@ class FaceRig:
     def evaluate_actuators_with_normals(self, activations, *, n_s=None, n_t=None, head=None, out=None, out_normals=None):
         n_s, n_t, head = self._check_params(n_s, n_t, head)
         out = self._check_out(out)
-        if out_normals is not None:
-            n = len(self.runtime.rest_vertices)
-            ok = isinstance(out_normals, np.ndarray) and out_normals.shape == (n, 3) \
-                and out_normals.dtype in NORMAL_DTYPES and out_normals.flags.c_contiguous
-            if not ok:
-                got = f"{out_normals.dtype} {out_normals.shape}" if isinstance(out_normals, np.ndarray) \
-                    else type(out_normals).__name__
-                raise MeshError(f"expected out_normals as a C-contiguous ({n}, 3) float32 or float64 array, got {got}")
+        check_normals_out(out_normals, len(self.runtime.rest_vertices))  # before any work is done
         if out is not None and out is out_normals:
             raise MeshError("expected separate arrays for out and out_normals, got the same one")
         x, touched, head_rot = self.stream.positions(activations, n_s=n_s, n_t=n_t, head=head, out=out, apply_head=False)

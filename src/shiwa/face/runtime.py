@@ -140,6 +140,16 @@ class Skeleton:
     def index(self, name: str) -> int:
         return self.names.index(name)
 
+    def joint_weights(self) -> dict[int, np.ndarray]:
+        """Each non-root joint that moves any vertex -> its (V,) skin weight on every vertex."""
+        out = {}
+        for j, parent in enumerate(self.parents):
+            if parent >= 0:
+                w = np.where(self.joints == j, self.weights, 0.0).sum(axis=1)
+                if np.any(w > 0):
+                    out[j] = w
+        return out
+
 
 def axis_angle_matrix(axis, angle: float) -> np.ndarray:
     """(3, 3) rotation by ``angle`` radians about the unit ``axis`` (right-hand rule)."""

@@ -22,12 +22,23 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg.blas import daxpy as _daxpy
 
+from ..errors import MeshError
 from .runtime import RigRuntime, _pick, head_rotation_matrix
 
-__all__ = ["streaming_order", "Blocks", "StreamEvaluator", "rotate", "NORMAL_DTYPES"]
+__all__ = ["streaming_order", "Blocks", "StreamEvaluator", "rotate", "NORMAL_DTYPES", "check_normals_out"]
 
 NORMAL_DTYPES = (np.float32, np.float64)
 """The output types accepted for normals (float32 is the default)."""
+
+
+def check_normals_out(out, n: int):
+    """``out`` itself if it can take a frame's normals (C-contiguous (n, 3), a type of
+    ``NORMAL_DTYPES``) or is None; ``MeshError`` otherwise."""
+    if out is not None and not (isinstance(out, np.ndarray) and out.shape == (n, 3)
+                                and out.dtype in NORMAL_DTYPES and out.flags.c_contiguous):
+        got = f"{out.dtype} {out.shape}" if isinstance(out, np.ndarray) else type(out).__name__
+        raise MeshError(f"expected out_normals as a C-contiguous ({n}, 3) float32 or float64 array, got {got}")
+    return out
 
 
 def rotate(points: np.ndarray, matrix: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
@@ -147,15 +158,8 @@ class StreamEvaluator:
         n = len(v)
         self.muscles = {m.name: Blocks.from_sparse(m.indices, m.displacement) for m in runtime.muscles}
         self.wrinkles = {w.name: Blocks.from_sparse(w.indices, w.displacement()) for w in runtime.wrinkles}
-        sk = runtime.skeleton
-        self.joints = {}
-        for j in range(len(sk.names)):
-            if sk.parents[j] < 0:
-                continue
-            w = np.where(sk.joints == j, sk.weights, 0.0).sum(axis=1)
-            idx = np.flatnonzero(w > 0)
-            if idx.size:
-                self.joints[j] = Blocks.from_sparse(idx, w[idx])
+        self.joints = {j: Blocks.from_sparse(idx, w[idx]) for j, w in runtime.skeleton.joint_weights().items()
+                       if (idx := np.flatnonzero(w > 0)).size}
         longest = max([int((b.stops - b.starts).max(initial=0)) for b in self._all_blocks()] + [1])
         self._scratch = np.empty((longest, 3))
         self._columns = np.empty((5, longest))
