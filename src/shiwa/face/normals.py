@@ -376,12 +376,12 @@ class FrameNormals:
         for i, name in enumerate(plan.morphs):
             c[i] = coefs[name]
         blk_coef = (c[plan.term_i] * c[plan.term_j])[plan.blk_term].astype(out.dtype)
-        _frame_kernel(out, self._rest_normals[out.dtype], self._acc_rest, plan.run_lo, plan.run_hi, plan.run_code, plan.run_off,
-                      plan.run_bptr, plan.run_blk, plan.blk_lo, plan.blk_hi, plan.blk_off, blk_coef, self.terms.data,
-                      self._rot, self._axes, plan.band_joints, self._jpars[out.dtype], self._jterms, x, plan.ex_faces, plan.ex_slots,
-                      plan.ex_acc, self._tile[out.dtype],
-                      self._inv, self._inv32,
-                      out.dtype == np.float32,                       self._stage[out.dtype])
+        t = out.dtype
+        _frame_kernel(out, self._rest_normals[t], self._acc_rest, plan.run_lo, plan.run_hi, plan.run_code,
+                      plan.run_off, plan.run_bptr, plan.run_blk, plan.blk_lo, plan.blk_hi, plan.blk_off, blk_coef,
+                      self.terms.data, self._rot, self._axes, plan.band_joints, self._jpars[t], self._jterms, x,
+                      plan.ex_faces, plan.ex_slots, plan.ex_acc, self._tile[t], self._inv, self._inv32,
+                      t == np.float32, self._stage[t])
         return out
 
 
