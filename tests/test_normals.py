@@ -49,6 +49,28 @@ def test_each_kind_of_row_is_taken_and_exact(rig, controls, kinds):
     np.testing.assert_allclose(np.linalg.norm(n64, axis=1), 1.0, atol=1e-6)
 
 
+def test_a_joint_turning_about_two_axes(rig):
+    """The eyes turn about two axes (rigid rows, a general rotation); a jaw given a second,
+    sideways axis has no band terms, so its band rows are recomputed."""
+    from dataclasses import replace
+
+    from shiwa.face.runtime import JointDrive
+    from shiwa.face.stream import StreamEvaluator
+
+    counts = _kinds(rig, {"eyeLookOutLeft": 0.8, "eyeLookUpLeft": 0.6})
+    assert counts["rigid"] > 0 and counts["exact"] == 0
+    x, n = rig.evaluate_with_normals({"eyeLookOutLeft": 0.8, "eyeLookUpLeft": 0.6})
+    np.testing.assert_allclose(n, vertex_normals(x, rig.faces), atol=ATOL)
+
+    sideways = JointDrive("jaw_sideways", "jaw", np.array([0.0, 1.0, 0.0]), 0.15)
+    ev = StreamEvaluator(replace(rig.runtime, drives=rig.runtime.drives + (sideways,)))
+    act = {"jaw": 0.7, "jaw_sideways": 1.0, "zygomaticus_major_left": 0.5}
+    counts = ev.normal_rows(act)
+    assert counts["exact"] > 0 and counts["band"] == 0
+    x, touched, _ = ev.positions(act)
+    np.testing.assert_allclose(ev.normals(x, touched), vertex_normals(x, rig.faces), atol=ATOL)
+
+
 def test_other_n_s_makes_exact_rows(rig):
     assert _kinds(rig, {"AU1": 0.8})["exact"] == 0
     assert _kinds(rig, {"AU1": 0.8}, n_s=2.37)["exact"] > 0  # the stored fields are at other n_s
