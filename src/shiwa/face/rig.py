@@ -142,13 +142,13 @@ class FaceRig:
             normals[:] = rotate(normals, head_rot)
         return x, normals
 
-    def _check_out(self, out, what: str = "out"):
+    def _check_out(self, out):
         if out is not None:
             n = len(self.runtime.rest_vertices)
             if not isinstance(out, np.ndarray) or out.shape != (n, 3) or out.dtype != np.float64 \
                     or not out.flags.c_contiguous:
                 got = f"{out.dtype} {out.shape}" if isinstance(out, np.ndarray) else type(out).__name__
-                raise MeshError(f"expected {what} as a C-contiguous ({n}, 3) float64 array, got {got}")
+                raise MeshError(f"expected out as a C-contiguous ({n}, 3) float64 array, got {got}")
         return out
 
     def _check_params(self, n_s, n_t, head):
