@@ -31,7 +31,7 @@ def main(quick: bool = False) -> dict:
     from shiwa.anim.timeline import demo_timeline
     from shiwa.export.frames import write_frames
     from shiwa.export.gltf import export_gltf
-    from shiwa.face.rig import default_rig
+    from shiwa.rig.build import default_rig
     from shiwa.render.cli import render_frames
 
     quality = "medium" if quick else "high"

@@ -7,7 +7,7 @@ measures:
 - ``positions``: ``FaceRig.evaluate`` (muscle and wrinkle morphs, skinning);
 - ``positions+normals``: ``FaceRig.evaluate_with_normals`` (exact vertex normals, float32 as
   returned by default; float64 normals are timed too), with how many rows of each kind the
-  frame had (``shiwa.face.normals``) and the largest difference from a float64 recompute;
+  frame had (``shiwa.runtime.normals``) and the largest difference from a float64 recompute;
 - ``memory bound``: ``np.copyto`` moving exactly the bytes a frame must read and write (rest
   vertices + the active fields' data + the skinned rows, read and written, with their weights +
   the output), half read, half written;
@@ -79,8 +79,8 @@ def _remap_dense(values, idx, n_old, a, b):
 def subdivided_rig(rig, levels: int):
     """The rig on its mesh subdivided ``levels`` times, every field remapped (averaged from the
     two parents of each new vertex), reordered for streaming like any rig."""
-    from shiwa.face.rig import assemble_rig
-    from shiwa.face.runtime import MuscleField
+    from shiwa.rig.build import assemble_rig
+    from shiwa.runtime.fields import MuscleField
 
     rt = rig.runtime
     v, f = rt.rest_vertices, rt.faces
@@ -209,8 +209,8 @@ def _measure(rig, preset: str, repeats: int) -> dict:
 
 
 def main(quick: bool = False) -> dict:
-    from shiwa.face.head import builtin_head
-    from shiwa.face.rig import default_rig
+    from shiwa.head.builtin import builtin_head
+    from shiwa.rig.build import default_rig
 
     quality = "low" if quick else "high"
     repeats = 5 if quick else 30

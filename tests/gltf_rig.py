@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from shiwa.export.samples import Sample
-from shiwa.face.runtime import JointDrive, MuscleField, RigRuntime, Skeleton, WrinkleField
+from shiwa.runtime.fields import JointDrive, MuscleField, RigRuntime, Skeleton, WrinkleField
 
 
 def tiny_runtime(n: int = 9) -> RigRuntime:

@@ -15,7 +15,7 @@ from shiwa.anim.capture import (
     parse_timecode,
 )
 from shiwa.errors import TimelineError
-from shiwa.face.controls import ARKIT_BLENDSHAPES, MEDIAPIPE_BLENDSHAPES
+from shiwa.runtime.controls import ARKIT_BLENDSHAPES, MEDIAPIPE_BLENDSHAPES
 from shiwa.frame import Frame
 
 # The header Live Link Face writes, typed out on its own (63 columns; JawRight before JawLeft and
@@ -451,7 +451,7 @@ def test_docs_examples_load(tmp_path):
 def test_docs_landmarks_example():
     from pathlib import Path
 
-    landmarks = pytest.importorskip("shiwa.face.landmarks", reason="the landmarks module is not in this checkout")
+    landmarks = pytest.importorskip("shiwa.rig.landmarks", reason="the landmarks module is not in this checkout")
     doc = Path(__file__).resolve().parents[1] / "docs" / "formats.md"
     if not doc.is_file():
         pytest.skip("docs/formats.md is not in this checkout")

@@ -1,4 +1,4 @@
-"""Control names -> actuator activations (shiwa.face.controls)."""
+"""Control names -> actuator activations (shiwa.runtime.controls)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from shiwa.errors import ControlError
-from shiwa.face import controls as C
-from shiwa.face.actuators import ACTUATORS, MUSCLES, mirror_name
+from shiwa.runtime import controls as C
+from shiwa.runtime.actuators import ACTUATORS, MUSCLES, mirror_name
 
 REQUIRED_AUS = [
     "AU1", "AU2", "AU4", "AU5", "AU6", "AU7", "AU9", "AU10", "AU12", "AU15", "AU17",

@@ -5,7 +5,7 @@ from PIL import Image
 
 from shiwa.anim.timeline import demo_timeline
 from shiwa.demo import SHEET, write_expression_sheet
-from shiwa.face.rig import default_rig
+from shiwa.rig.build import default_rig
 
 
 def test_expression_sheet_has_a_distinct_tile_per_expression(tmp_path):

@@ -44,9 +44,9 @@ def test_only_and_fig9_hook(tmp_path, monkeypatch):
         Path(path).write_bytes(b"png")
         return Path(path)
 
-    module = types.ModuleType("shiwa.face.wrinkle_figure")
+    module = types.ModuleType("shiwa.rig.wrinkle_figure")
     module.fig9 = fake_fig9
-    monkeypatch.setitem(sys.modules, "shiwa.face.wrinkle_figure", module)
+    monkeypatch.setitem(sys.modules, "shiwa.rig.wrinkle_figure", module)
     assert "fig9" in figures.available_figures()
     paths = figures.write_figures(tmp_path, only=["fig4", "fig9"])
     assert paths == [tmp_path / "fig4.png", tmp_path / "fig9.png"] and calls == [tmp_path / "fig9.png"]
@@ -56,11 +56,11 @@ def test_fig9_absent_is_skipped(monkeypatch):
     real = figures.importlib.import_module
 
     def missing(name):
-        if name == "shiwa.face.wrinkle_figure":
+        if name == "shiwa.rig.wrinkle_figure":
             raise ModuleNotFoundError("no module", name=name)
         return real(name)
 
-    monkeypatch.delitem(sys.modules, "shiwa.face.wrinkle_figure", raising=False)
+    monkeypatch.delitem(sys.modules, "shiwa.rig.wrinkle_figure", raising=False)
     monkeypatch.setattr(figures.importlib, "import_module", missing)
     assert "fig9" not in figures.available_figures()
     with pytest.raises(ShiwaError, match="fig9 needs"):

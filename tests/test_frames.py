@@ -61,7 +61,7 @@ def test_frames_bad_input(tmp_path):
 
 def test_real_rig_ply_frames(tmp_path):
     try:
-        from shiwa.face.rig import default_rig
+        from shiwa.rig.build import default_rig
     except ImportError as exc:
         pytest.skip(f"the face rig is not available yet: {exc}")
     from shiwa.frame import Frame

@@ -17,7 +17,7 @@ from gltf_rig import tiny_runtime, tiny_samples
 from shiwa.errors import ExportError
 from shiwa.export.gltf import EXTENSION, export_gltf, rotation_quaternions
 from shiwa.export.samples import Sample, evaluate_sample, samples_from
-from shiwa.face.runtime import axis_angle_matrix
+from shiwa.runtime.fields import axis_angle_matrix
 
 NODE_DIR = Path(__file__).resolve().parent / "node"
 TOLERANCE_M = 1e-4  # 0.1 mm: a standard glTF player must reproduce shiwa's frames this closely
@@ -144,8 +144,8 @@ def test_pygltflib_round_trip_of_the_extension(tiny):
     assert ext["version"] == 1
     assert ext["muscles"] == [{"name": "zygomaticus_major_left", "target": 0}]
     assert gltf.meshes[0].extras["targetNames"] == ["zygomaticus_major_left", "wrinkle_forehead"]
-    from shiwa.face import controls
-    from shiwa.face.actuators import ACTUATORS
+    from shiwa.runtime import controls
+    from shiwa.runtime.actuators import ACTUATORS
 
     assert ext["actuators"] == list(ACTUATORS)
     assert ext["controls"] == controls.CONTROL_MAP
@@ -165,7 +165,7 @@ def test_pygltflib_round_trip_of_the_extension(tiny):
     for key in ("v", "rest_offset", "target_lo", "target_hi", "weight", "normal", "shift"):
         np.testing.assert_allclose(data[key], getattr(w, key), atol=1e-6, err_msg=key)
     # the viewer's live n_s: D(n_s) rebuilt from the file's per-vertex data (eq. 4-5)
-    from shiwa.face.runtime import WrinkleField
+    from shiwa.runtime.fields import WrinkleField
 
     rebuilt = WrinkleField(name=wr["name"], drivers=wr["drivers"], order=wr["order"], n_s=wr["n_s"],
                            order_t=wr["order_t"], n_t=wr["n_t"],
@@ -409,7 +409,7 @@ def test_vertex_colors_and_landmarks(tmp_path, node_dir):
     SHIWA_rig.landmarks the rig's landmarks; the validator still finds nothing wrong."""
     import pygltflib
 
-    from shiwa.face.albedo import LIP_ALBEDO, SKIN_ALBEDO, rig_albedo
+    from shiwa.rig.albedo import LIP_ALBEDO, SKIN_ALBEDO, rig_albedo
 
     rig = PartedRig()
     path = export_gltf(rig, tmp_path / "parted.glb", animation=tiny_samples(), fps=10)
@@ -472,7 +472,7 @@ def test_constant_n_s_override_is_baked_into_the_target(tmp_path, node_dir):
 @pytest.fixture(scope="module")
 def real_rig():
     try:
-        from shiwa.face.rig import default_rig
+        from shiwa.rig.build import default_rig
     except ImportError as exc:
         pytest.skip(f"the face rig is not available yet: {exc}")
     return default_rig()
@@ -495,7 +495,7 @@ def test_real_rig_exports_valid_and_matches(real_rig, node_dir, tmp_path):
     assert report["issues"]["numWarnings"] == 0, [m for m in report["issues"]["messages"] if m["severity"] == 1][:5]
     import pygltflib
 
-    from shiwa.face.albedo import rig_albedo
+    from shiwa.rig.albedo import rig_albedo
 
     gltf = pygltflib.GLTF2().load(str(path))  # eyes and lips coloured, landmarks for the viewer
     colors = _accessor(gltf, gltf.binary_blob(), gltf.meshes[0].primitives[0].attributes.COLOR_0)
@@ -607,7 +607,7 @@ def test_cli_export_of_a_mesh_with_landmarks(tmp_path, node_dir):
     report = validate(node_dir, out)
     assert report["issues"]["numErrors"] == 0 and report["issues"]["numWarnings"] == 0
     r = three_load(node_dir, out)
-    from shiwa.face.actuators import MUSCLES
+    from shiwa.runtime.actuators import MUSCLES
 
     assert len(r["times"]) == 3
     muscles = [n for n in r["targetNames"] if not n.startswith("wrinkle_")]

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from shiwa.errors import ShiwaError
-from shiwa.face.head import QUALITIES, builtin_head
+from shiwa.head.builtin import QUALITIES, builtin_head
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 CANONICAL = DATA / "meshes" / "mediapipe-canonical-face" / "landmarks.json"

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from shiwa.errors import LandmarkError
-from shiwa.face.landmarks import (
+from shiwa.rig.landmarks import (
     REQUIRED_LANDMARKS,
     Similarity,
     check_landmarks,

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from shiwa.errors import MeshError
-from shiwa.face.actuators import MUSCLES, mirror_name
-from shiwa.face.landmarks import mesh_to_rig
-from shiwa.face.muscles import (
+from shiwa.runtime.actuators import MUSCLES, mirror_name
+from shiwa.rig.landmarks import mesh_to_rig
+from shiwa.rig.muscles import (
     LinearMuscle,
     SheetMuscle,
     SphincterMuscle,

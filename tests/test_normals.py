@@ -1,4 +1,4 @@
-"""Per-frame vertex normals (shiwa.face.normals): every kind of row, both output types, the
+"""Per-frame vertex normals (shiwa.runtime.normals): every kind of row, both output types, the
 identities the fast kinds rest on."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from shiwa.errors import MeshError
-from shiwa.face.normals import _joint_params, _write_units
-from shiwa.face.rig import default_rig
+from shiwa.runtime.normals import _joint_params, _write_units
+from shiwa.rig.build import default_rig
 from shiwa.mesh import vertex_normals
 
 # float32 terms and sums: a unit normal within this of a float64 recompute
@@ -54,8 +54,8 @@ def test_a_joint_turning_about_two_axes(rig):
     sideways axis has no band terms, so its band rows are recomputed."""
     from dataclasses import replace
 
-    from shiwa.face.runtime import JointDrive
-    from shiwa.face.stream import StreamEvaluator
+    from shiwa.runtime.fields import JointDrive
+    from shiwa.runtime.stream import StreamEvaluator
 
     counts = _kinds(rig, {"eyeLookOutLeft": 0.8, "eyeLookUpLeft": 0.6})
     assert counts["rigid"] > 0 and counts["exact"] == 0

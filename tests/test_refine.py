@@ -1,4 +1,4 @@
-"""Refinement of coarse meshes where wrinkles form (shiwa.face.refine)."""
+"""Refinement of coarse meshes where wrinkles form (shiwa.rig.refine)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from shiwa.errors import LandmarkError, MeshError, ShiwaError
-from shiwa.face.refine import refine_wrinkle_areas
-from shiwa.face.wrinkles import wrinkle_support
+from shiwa.rig.refine import refine_wrinkle_areas
+from shiwa.rig.wrinkles import wrinkle_support
 from shiwa.mesh import face_normals, vertex_normals
 
 from canonical import canonical_face
@@ -219,7 +219,7 @@ def test_synthetic_coarse_face_is_refined_without_cracks(smooth):
     e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
     assert np.linalg.norm(V2[e[:, 0]] - V2[e[:, 1]], axis=1).max() <= spacing * (1 + 1e-9)
     # the wrinkles then form on the refined mesh
-    from shiwa.face.wrinkles import fit_wrinkle_regions
+    from shiwa.rig.wrinkles import fit_wrinkle_regions
 
     regions = {r.name: r for r in fit_wrinkle_regions(V2, F2, vertex_normals(V2, F2), lm)}
     fh = regions["forehead_left"]

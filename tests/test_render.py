@@ -307,7 +307,7 @@ def test_rig_albedo_colours_eyes_and_lips():
     assert ring.any()
     np.testing.assert_allclose(eye[ring], np.broadcast_to(IRIS_ALBEDO, eye[ring].shape))
     np.testing.assert_allclose(eye[rel[:, 2] < 0], np.broadcast_to(SCLERA_ALBEDO, eye[rel[:, 2] < 0].shape))
-    from shiwa.face.albedo import rig_albedo as face_albedo
+    from shiwa.rig.albedo import rig_albedo as face_albedo
 
     np.testing.assert_allclose(face_albedo(rig, skin=(0.5, 0.4, 0.3))[n0 - 1], (0.5, 0.4, 0.3))
     with pytest.raises(ShiwaError, match=r"skin as linear RGB.*\[0, 1\]"):
@@ -515,8 +515,8 @@ def test_shiwa_render_command_reports_errors(tmp_path, capsys):
 
 
 def test_shiwa_render_on_the_built_in_head(egl, tmp_path):
-    pytest.importorskip("shiwa.face.head", reason="the built-in head is not in this tree yet")
-    pytest.importorskip("shiwa.face.rig", reason="the rig is not in this tree yet")
+    pytest.importorskip("shiwa.head.builtin", reason="the built-in head is not in this tree yet")
+    pytest.importorskip("shiwa.rig.build", reason="the rig is not in this tree yet")
     from PIL import Image
 
     from shiwa.cli import main

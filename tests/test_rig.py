@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from shiwa.errors import ControlError, LandmarkError, MeshError, ShiwaError
-from shiwa.face.rig import build_rig, default_rig
+from shiwa.rig.build import build_rig, default_rig
 from shiwa.mesh import vertex_normals
 from test_landmarks import synthetic_face
 
@@ -26,8 +26,8 @@ def synth():
 
 @pytest.fixture(scope="module")
 def head():
-    pytest.importorskip("shiwa.face.head", reason="the built-in head module is not there")
-    from shiwa.face.head import builtin_head
+    pytest.importorskip("shiwa.head.builtin", reason="the built-in head module is not there")
+    from shiwa.head.builtin import builtin_head
 
     return builtin_head("low"), default_rig("low")
 
@@ -279,7 +279,7 @@ def test_shape_and_time_parameters(head):
 
 def test_scalar_time_weight_is_eq_8():
     from shiwa.blend import blend
-    from shiwa.face.stream import _time_weight
+    from shiwa.runtime.stream import _time_weight
 
     for t in np.linspace(0.0, 1.0, 11):
         for n in (-1.0, -0.5, 0.0, 2.0):

@@ -152,14 +152,14 @@ def test_rig_export_is_cached(tmp_path, monkeypatch):
 
 def test_cached_export_is_stale_when_the_sources_change(tmp_path, monkeypatch):
     """The cache key covers every Python source of the package (the exporter, the albedo of
-    face.albedo, ...): a changed source means a fresh export, never yesterday's file."""
+    rig.albedo, ...): a changed source means a fresh export, never yesterday's file."""
     monkeypatch.setenv("SHIWA_CACHE", str(tmp_path / "cache"))
     calls = []
     monkeypatch.setattr(srv, "_build_rig", lambda mesh, landmarks, quality: calls.append(quality) or synthetic_runtime())
     srv._rig_glb(None, None, "low")
     digest = srv._source_digest()
     package = Path(srv.__file__).resolve().parents[1]
-    assert (package / "face" / "albedo.py").is_file() and (package / "export" / "gltf.py").is_file()
+    assert (package / "rig" / "albedo.py").is_file() and (package / "export" / "gltf.py").is_file()
     monkeypatch.setattr(srv, "_source_digest", lambda: digest[::-1])  # as after an edit of any source
     srv._rig_glb(None, None, "low")
     assert calls == ["low", "low"]
@@ -186,7 +186,7 @@ def test_demo_timeline_is_shiwa_timeline_json():
 
 def test_shiwa_serve_end_to_end():
     """`shiwa serve --port 0` starts, says where, and serves the built-in head's rig."""
-    pytest.importorskip("shiwa.face.rig")
+    pytest.importorskip("shiwa.rig.build")
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
         [sys.executable, "-m", "shiwa.cli", "serve", "--port", "0"],

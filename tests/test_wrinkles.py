@@ -1,4 +1,4 @@
-"""Wrinkle regions fitted from landmarks (shiwa.face.wrinkles)."""
+"""Wrinkle regions fitted from landmarks (shiwa.rig.wrinkles)."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from shiwa.errors import LandmarkError, MeshError, ShiwaError
-from shiwa.face.actuators import MUSCLES, mirror_name
-from shiwa.face.wrinkles import REGION_NAMES, REQUIRED_LANDMARKS, WrinkleParams, fit_wrinkle_regions
+from shiwa.runtime.actuators import MUSCLES, mirror_name
+from shiwa.rig.wrinkles import REGION_NAMES, REQUIRED_LANDMARKS, WrinkleParams, fit_wrinkle_regions
 from shiwa.mesh import vertex_normals
 
 from canonical import canonical_face
@@ -61,7 +61,7 @@ def synthetic_face(step: float = 0.0015):
 
 @lru_cache(maxsize=1)
 def canonical_refined():
-    from shiwa.face.refine import refine_wrinkle_areas
+    from shiwa.rig.refine import refine_wrinkle_areas
 
     V, F, lm = canonical_face()
     V2, F2, _ = refine_wrinkle_areas(V, F, lm, spacing=0.0015)
@@ -314,7 +314,7 @@ def test_required_landmarks_are_the_canonical_names():
 
 @pytest.mark.parametrize("times", [(), (0.0, 1.5), (float("nan"),)])
 def test_fig9_rejects_bad_times(times, tmp_path):
-    from shiwa.face.wrinkle_figure import fig9
+    from shiwa.rig.wrinkle_figure import fig9
 
     with pytest.raises(ShiwaError):
         fig9(tmp_path / "fig9.png", times=times)
@@ -322,7 +322,7 @@ def test_fig9_rejects_bad_times(times, tmp_path):
 
 
 def test_midline_profile_shows_the_forehead_folds():
-    from shiwa.face.wrinkle_figure import midline_profile
+    from shiwa.rig.wrinkle_figure import midline_profile
 
     V, F, N, lm, regions = fitted()
     _, D = _offsets(regions, FRONTALIS, V, N)
@@ -335,7 +335,7 @@ def test_midline_profile_shows_the_forehead_folds():
 
 def test_built_in_head_gets_wrinkles_where_people_have_them():
     try:
-        from shiwa.face.head import builtin_head
+        from shiwa.head.builtin import builtin_head
     except ImportError as exc:  # the head is a separate module of the rig
         pytest.skip(f"built-in head unavailable: {exc}")
     head = builtin_head("low")
@@ -374,10 +374,10 @@ def test_built_in_head_gets_wrinkles_where_people_have_them():
 
 def test_fig9_shows_the_furrows_forming(tmp_path):
     try:
-        from shiwa.face.rig import default_rig
+        from shiwa.rig.build import default_rig
     except ImportError as exc:
         pytest.skip(f"face rig unavailable: {exc}")
-    from shiwa.face.wrinkle_figure import fig9, fig9_frames
+    from shiwa.rig.wrinkle_figure import fig9, fig9_frames
 
     rig = default_rig("low")
     images, profiles = fig9_frames(rig, (0.0, 1.0), size=(160, 104))

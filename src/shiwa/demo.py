@@ -15,7 +15,7 @@ def run_demo(out="out", *, fps: float = DEMO_FPS, size=(640, 640)) -> dict[str, 
     """Write the demo's files into ``out``; return them by kind."""
     from .anim.timeline import demo_timeline
     from .export.gltf import export_gltf
-    from .face.rig import default_rig
+    from .rig.build import default_rig
     from .figures import write_figures
     from .render.cli import render_frames
     from .render.video import write_videos

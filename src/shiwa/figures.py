@@ -1,7 +1,7 @@
 """The paper's figures 3-8, reproduced as PNGs in its wireframe style (matplotlib, Agg).
 
 ``shiwa figures --out DIR [--only fig6 fig7]``. Figure 9 (a wrinkle on the face) comes from
-``shiwa.face.wrinkle_figure.fig9(path)`` when that module is installed with the face rig.
+``shiwa.rig.wrinkle_figure.fig9(path)`` when that module is installed with the face rig.
 
 The plots put the model's y axis (up) vertical: a point ``(x, y, z)`` is drawn at
 matplotlib's ``(x, z, y)``.
@@ -243,15 +243,15 @@ def fig8(path) -> Path:
 
 
 FIGURES: dict[str, Callable] = {"fig3": fig3, "fig4": fig4, "fig5": fig5, "fig6": fig6, "fig7": fig7, "fig8": fig8}
-_FIG9_MODULE = "shiwa.face.wrinkle_figure"
+_FIG9_MODULE = "shiwa.rig.wrinkle_figure"
 
 
 def _fig9() -> Callable | None:
-    """``shiwa.face.wrinkle_figure.fig9`` if that module exists, else None."""
+    """``shiwa.rig.wrinkle_figure.fig9`` if that module exists, else None."""
     try:
         module = importlib.import_module(_FIG9_MODULE)
     except ModuleNotFoundError as exc:
-        if exc.name in (_FIG9_MODULE, "shiwa.face"):
+        if exc.name in (_FIG9_MODULE, "shiwa.rig"):
             return None
         raise
     return module.fig9
@@ -272,7 +272,7 @@ def write_figures(out_dir, *, only=None) -> list[Path]:
     names = list(figs) if not only else list(only)
     unknown = [n for n in names if n not in figs]
     if unknown:
-        hint = " (fig9 needs shiwa.face.wrinkle_figure)" if "fig9" in unknown else ""
+        hint = " (fig9 needs shiwa.rig.wrinkle_figure)" if "fig9" in unknown else ""
         raise ShiwaError(f"expected figure names among {sorted(figs)}, got {unknown}{hint}")
     out_dir = Path(out_dir)
     return [Path(figs[name](out_dir / f"{name}.png")) for name in names]

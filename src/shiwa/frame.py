@@ -70,7 +70,7 @@ def check_head(head, *, error=ControlError, where: str = "head") -> tuple[float,
 class Frame:
     """One instant: named control values plus the homotopy parameters.
 
-    controls : mapping name -> value in [0, 1], any name of ``shiwa.face.controls.ALL_CONTROLS``
+    controls : mapping name -> value in [0, 1], any name of ``shiwa.runtime.controls.ALL_CONTROLS``
         (validated; stored read-only)
     n_s : None (each wrinkle region's default), a float >= -1 for every region, or a mapping
         region name -> float: the shape parameter of eq. 5 (fold profile)
@@ -86,7 +86,7 @@ class Frame:
     time: float | None = None
 
     def __post_init__(self):
-        from .face.controls import check_controls
+        from .runtime.controls import check_controls
 
         object.__setattr__(self, "controls", MappingProxyType(check_controls(self.controls)))
         object.__setattr__(self, "n_s", check_homotopy_param(self.n_s, "n_s"))
@@ -99,8 +99,8 @@ class Frame:
             object.__setattr__(self, "time", float(t))
 
     def activations(self) -> dict[str, float]:
-        """Actuator activations of ``controls`` (``shiwa.face.controls.resolve``)."""
-        from .face.controls import resolve
+        """Actuator activations of ``controls`` (``shiwa.runtime.controls.resolve``)."""
+        from .runtime.controls import resolve
 
         return resolve(self.controls)
 

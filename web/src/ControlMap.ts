@@ -1,5 +1,5 @@
 /**
- * Control names -> actuator activations, the table of `shiwa.face.controls.CONTROL_MAP`
+ * Control names -> actuator activations, the table of `shiwa.runtime.controls.CONTROL_MAP`
  * exported with the rig: every control is a linear map onto actuators; the contributions are
  * summed, then each actuator is clipped to [0, 1].
  */

@@ -1,5 +1,5 @@
 /**
- * The rig's run-time data in the viewer (mirrors `shiwa.face.runtime.RigRuntime`).
+ * The rig's run-time data in the viewer (mirrors `shiwa.runtime.fields.RigRuntime`).
  * Arrays are flat and row-major: a (k, 3) field is a length-3k array. Units are metres,
  * the frame is glTF's (+Y up, the face looks toward +Z).
  */

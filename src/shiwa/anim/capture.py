@@ -2,7 +2,7 @@
 
 ``load_capture(path)`` reads any of them into a ``Capture``: frame times (s, from 0) and one
 ``Frame`` per captured frame, whose controls are ARKit blendshape names (or any other name of
-``shiwa.face.controls.ALL_CONTROLS``), plus the head rotation and the gaze where the file
+``shiwa.runtime.controls.ALL_CONTROLS``), plus the head rotation and the gaze where the file
 has them. Columns are matched by NAME, never by position.
 
 Malformed input is never turned into a silent wrong animation. With ``on_error="raise"`` (the
@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import TimelineError
-from ..face.controls import ARKIT_BLENDSHAPES, CONTROL_MAP, closest_controls
+from ..runtime.controls import ARKIT_BLENDSHAPES, CONTROL_MAP, closest_controls
 from ..frame import Frame
 
 __all__ = ["LIVE_LINK_FACE_ANGLES", "LIVE_LINK_FACE_COLUMNS", "STANDARD_FPS", "Capture", "load_capture", "parse_timecode"]

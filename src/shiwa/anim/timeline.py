@@ -29,7 +29,7 @@ from types import MappingProxyType
 from ..atomic import write_atomic
 from ..blend import blend
 from ..errors import ControlError, TimelineError
-from ..face.controls import check_controls
+from ..runtime.controls import check_controls
 from ..frame import Frame, check_head, check_homotopy_param
 
 __all__ = [

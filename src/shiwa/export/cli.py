@@ -15,10 +15,10 @@ def rig_from_args(mesh: str | None, landmarks: str | None):
     if (mesh is None) != (landmarks is None):
         raise ExportError("expected --mesh and --landmarks together (a rig needs both), got only one")
     if mesh is None:
-        from ..face.rig import default_rig
+        from ..rig.build import default_rig
 
         return default_rig()
-    from ..face.rig import build_rig
+    from ..rig.build import build_rig
 
     return build_rig(mesh, landmarks, progress=True)
 

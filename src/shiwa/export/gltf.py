@@ -2,7 +2,7 @@
 
 Layout (docs/export.md): one mesh node ``face`` whose primitive carries POSITION, NORMAL,
 JOINTS_0, WEIGHTS_0, indices and, for a rig that names its parts, COLOR_0 (the linear
-per-vertex albedo of ``face.albedo.rig_albedo``: eyes and lips); one morph target per muscle field (POSITION deltas at
+per-vertex albedo of ``rig.albedo.rig_albedo``: eyes and lips); one morph target per muscle field (POSITION deltas at
 activation 1) and per wrinkle region (its ``D(n_s)``, eq. 4-5), as sparse accessors; a skin
 with one joint node per skeleton joint; an optional animation ``performance`` of sampled
 morph weights (a muscle's activation, a region's time weight ``R(t; n_t)``, eq. 6) and joint
@@ -22,8 +22,8 @@ import numpy as np
 
 from ..atomic import write_atomic
 from ..errors import ExportError
-from ..face.actuators import ACTUATORS
-from ..face.runtime import MuscleField, RigRuntime, WrinkleField, _pick
+from ..runtime.actuators import ACTUATORS
+from ..runtime.fields import MuscleField, RigRuntime, WrinkleField, _pick
 from ..mesh import vertex_normals
 from .samples import Sample, as_runtime, samples_from
 
@@ -218,7 +218,7 @@ def bake_animation(runtime: RigRuntime, samples: list[Sample]) -> tuple[np.ndarr
 # -- the file ----------------------------------------------------------------------------------
 def _controls_metadata() -> tuple[dict, list]:
     """``controls.CONTROL_MAP`` as plain floats, and the emotion preset names."""
-    from ..face.controls import CONTROL_MAP, PRESETS
+    from ..runtime.controls import CONTROL_MAP, PRESETS
 
     table = {name: {a: float(c) for a, c in row.items()} for name, row in CONTROL_MAP.items()}
     return table, list(PRESETS)
@@ -280,7 +280,7 @@ def _vertex_colors(rig_or_runtime, colors, n_v: int) -> np.ndarray | None:
     if isinstance(colors, str) and colors == "auto":
         if isinstance(rig_or_runtime, RigRuntime):
             return None
-        from ..face.albedo import rig_albedo
+        from ..rig.albedo import rig_albedo
 
         colors = rig_albedo(rig_or_runtime)
     if colors is None:
@@ -314,7 +314,7 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     animation : None, a Timeline (sampled at ``fps``), a Capture, or a list of Frames (or of
         ``Sample``) baked as the clip ``performance``.
     name : the mesh node's name (the viewer looks for ``face``).
-    colors : vertex colours COLOR_0: "auto" (``face.albedo.rig_albedo`` of a rig that names
+    colors : vertex colours COLOR_0: "auto" (``rig.albedo.rig_albedo`` of a rig that names
         its parts: eyes and lips), None (none), or ``(V, 3)`` linear RGB in [0, 1]. With
         colours the material's base colour is white, so COLOR_0 is the albedo.
 

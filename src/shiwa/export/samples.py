@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ExportError
-from ..face.runtime import RigRuntime
+from ..runtime.fields import RigRuntime
 
 __all__ = ["Sample", "as_runtime", "samples_from", "evaluate_sample"]
 
@@ -38,7 +38,7 @@ def as_runtime(rig_or_runtime) -> RigRuntime:
 
 
 def _resolve(controls: Mapping[str, float]) -> dict[str, float]:
-    from ..face.controls import resolve
+    from ..runtime.controls import resolve
 
     return resolve(controls)
 
@@ -55,7 +55,7 @@ def _head(head) -> tuple[float, float, float] | None:
 def samples_from(animation, *, fps: float = 30.0) -> list[Sample]:
     """Samples of ``animation``: a Timeline (sampled at ``fps``), a Capture (its own frames
     and times), or a sequence of Frames (their ``time``, else ``i / fps``; controls resolved
-    by ``shiwa.face.controls.resolve``) or of Samples (activations already resolved).
+    by ``shiwa.runtime.controls.resolve``) or of Samples (activations already resolved).
 
     Times are shifted so that the first sample is at 0 s; they must increase strictly.
     """

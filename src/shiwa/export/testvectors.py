@@ -1,7 +1,7 @@
 """Test vectors shared by the Python reference and the web viewer's TypeScript.
 
 ``shiwa testvectors --out FILE`` writes one JSON file with the reference values of the
-run-time math (``shiwa.blend`` and ``shiwa.face.runtime``): the blending functions
+run-time math (``shiwa.blend`` and ``shiwa.runtime.fields``): the blending functions
 (eq. 7-9) on a grid of ``(v, n, order)``, a wrinkle region's displacement ``D(n_s)``
 (eq. 4-5) for several ``n_s``, time weights ``R(t; n_t)`` (eq. 6), and whole frames
 (muscle and wrinkle morphs, then linear blend skinning) of a small synthetic rig for several
@@ -22,8 +22,8 @@ import numpy as np
 from ..atomic import write_atomic
 from ..blend import blend
 from ..errors import ExportError
-from ..face.actuators import JOINTS
-from ..face.runtime import JointDrive, MuscleField, RigRuntime, Skeleton, WrinkleField
+from ..runtime.actuators import JOINTS
+from ..runtime.fields import JointDrive, MuscleField, RigRuntime, Skeleton, WrinkleField
 
 __all__ = ["synthetic_runtime", "reference_vectors", "write_test_vectors", "cli_testvectors", "runtime_to_json"]
 
@@ -191,9 +191,9 @@ def _frames(rt: RigRuntime) -> list[dict]:
 
 
 def _controls_section() -> dict | None:
-    """The controls map and resolved examples, when ``shiwa.face.controls`` is available."""
+    """The controls map and resolved examples, when ``shiwa.runtime.controls`` is available."""
     try:
-        from ..face import controls
+        from ..runtime import controls
     except ImportError:
         return None
     table = {name: {a: float(c) for a, c in m.items()} for name, m in controls.CONTROL_MAP.items()}

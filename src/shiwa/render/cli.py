@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ShiwaError, TimelineError
-from ..face.albedo import (  # noqa: F401  (re-exported: rig_albedo lived here)
+from ..rig.albedo import (  # noqa: F401  (re-exported: rig_albedo lived here)
     IRIS_ALBEDO, IRIS_RADIUS, LIP_ALBEDO, MOUTH_ALBEDO, PUPIL_ALBEDO, PUPIL_RADIUS, SCLERA_ALBEDO, rig_albedo,
 )
 from .camera import Camera, frame_face
@@ -42,7 +42,7 @@ def parse_size(text: str) -> tuple[int, int]:
 def parse_controls(text: str) -> dict[str, float]:
     """``"AU1=1,AU4=0.5"`` -> {"AU1": 1.0, "AU4": 0.5}; names and values are checked by the
     controls table (unknown names get the closest known ones in the error)."""
-    from ..face.controls import check_controls
+    from ..runtime.controls import check_controls
 
     out: dict[str, float] = {}
     for item in str(text).split(","):
@@ -73,10 +73,10 @@ def load_rig(mesh=None, landmarks=None):
         given, missing = ("--mesh", "--landmarks") if landmarks is None else ("--landmarks", "--mesh")
         raise ShiwaError(f"{given} needs {missing} as well (a mesh's landmarks place its muscles)")
     if mesh is None:
-        from ..face.rig import default_rig
+        from ..rig.build import default_rig
 
         return default_rig()
-    from ..face.rig import build_rig
+    from ..rig.build import build_rig
 
     return build_rig(mesh, landmarks)
 

@@ -184,10 +184,10 @@ def _check_rig_args(mesh: str | None, landmarks: str | None) -> None:
 def _build_rig(mesh: str | None, landmarks: str | None, quality: str):
     """The built-in head's rig at ``quality``, or one built from a mesh and its landmarks."""
     if mesh is None:
-        from ..face.rig import default_rig
+        from ..rig.build import default_rig
 
         return default_rig(quality=quality)
-    from ..face.rig import build_rig
+    from ..rig.build import build_rig
 
     return build_rig(mesh, landmarks, quality=quality, progress=True)
 

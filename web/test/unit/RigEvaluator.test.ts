@@ -28,7 +28,7 @@ describe("Blend (eq. 7-9) against shiwa.blend", () => {
   });
 });
 
-describe("WrinkleField math against shiwa.face.runtime", () => {
+describe("WrinkleField math against shiwa.runtime.fields", () => {
   it("D(n_s) for each region and n_s (eq. 4-5)", () => {
     expect(vectors.wrinkleDisplacement.length).toBeGreaterThan(5);
     for (const c of vectors.wrinkleDisplacement) {
@@ -74,7 +74,7 @@ describe("RigEvaluator frames (morph + skin) against RigRuntime.evaluate", () =>
   });
 });
 
-describe("ControlMap against shiwa.face.controls.resolve", () => {
+describe("ControlMap against shiwa.runtime.controls.resolve", () => {
   const c = vectors.controls;
   it.skipIf(c === undefined)("sums the linear maps and clips to [0, 1]", () => {
     if (c === undefined) return;

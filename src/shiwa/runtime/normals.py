@@ -44,7 +44,7 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from .stream import NORMAL_DTYPES, Blocks, check_normals_out
+from .blocks import NORMAL_DTYPES, Blocks, check_normals_out
 
 __all__ = ["FrameNormals"]
 

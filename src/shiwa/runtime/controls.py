@@ -1,7 +1,7 @@
 """Control names and how they drive the rig's actuators.
 
 Every name a frame may carry is a LINEAR map onto the actuators of
-``shiwa.face.actuators.ACTUATORS`` (muscles, jaw, eyelids, gaze)::
+``shiwa.runtime.actuators.ACTUATORS`` (muscles, jaw, eyelids, gaze)::
 
     activation[actuator] = clip(sum_name coefficient[name][actuator] * value[name], 0, 1)
 
@@ -308,7 +308,7 @@ def _unknown(name) -> ControlError:
     hint = f"; closest known: {', '.join(near)}" if near else ""
     return ControlError(
         f"unknown control {name!r}{hint} (accepted: actuators, FACS AUs, ARKit names, presets; "
-        "see shiwa.face.controls.ALL_CONTROLS)"
+        "see shiwa.runtime.controls.ALL_CONTROLS)"
     )
 
 

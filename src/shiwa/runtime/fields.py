@@ -1,6 +1,6 @@
 """The rig's run time: what evaluating one frame needs, and the reference evaluator.
 
-Everything here is precomputed at build time (``shiwa.face.rig.build_rig``); evaluating a
+Everything here is precomputed at build time (``shiwa.rig.build.build_rig``); evaluating a
 frame is sparse array arithmetic. The same data is exported to glTF (``shiwa.export.gltf``)
 and evaluated again by the web viewer's shaders, so the order of operations is glTF's:
 
@@ -22,6 +22,7 @@ import numpy as np
 from ..blend import blend
 
 __all__ = [
+    "REGION_NAMES",
     "MuscleField",
     "WrinkleField",
     "JointDrive",
@@ -30,6 +31,15 @@ __all__ = [
     "axis_angle_matrix",
     "head_rotation_matrix",
 ]
+
+
+REGION_NAMES: tuple[str, ...] = (
+    "forehead_left", "forehead_right", "glabella",
+    "crows_feet_left", "crows_feet_right",
+    "nasolabial_left", "nasolabial_right",
+    "bunny_left", "bunny_right",
+)
+"""The wrinkle regions a rig may have (``shiwa.rig.wrinkles`` fits them), in their order."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -2,7 +2,7 @@
 
 Wrinkles are geometry: a 1 mm furrow 10 mm from the next needs vertices a millimetre or two
 apart, and a scanned or low-poly face has far fewer. :func:`refine_wrinkle_areas` splits the
-edges of the triangles in the wrinkle regions (those of ``shiwa.face.wrinkles``, placed from
+edges of the triangles in the wrinkle regions (those of ``shiwa.rig.wrinkles``, placed from
 the landmarks) until none there is longer than ``spacing``.
 
 The subdivision is conforming by construction: edges are split, not faces, and every face
@@ -25,10 +25,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import MeshError, ShiwaError
+from ..errors import ShiwaError
 from ..mesh import check_faces, check_vertices, face_normals, vertex_normals
-from ._wrinkle_charts import build_charts
-from .wrinkles import WrinkleParams, check_landmarks
+from .charts import build_charts
+from .wrinkles import check_landmarks
 
 __all__ = ["ParentMap", "refine_wrinkle_areas", "pn_points"]
 
@@ -127,7 +127,7 @@ def refine_wrinkle_areas(vertices, faces, landmarks, *, spacing: float = 0.0015,
     Parameters
     ----------
     vertices : (V, 3) float64 metres, rig frame; faces : (F, 3) int
-    landmarks : name -> (3,) point (see ``shiwa.face.wrinkles.REQUIRED_LANDMARKS``)
+    landmarks : name -> (3,) point (see ``shiwa.rig.wrinkles.REQUIRED_LANDMARKS``)
     spacing : largest edge length (m) left in the wrinkle areas, > 0
     smooth : new vertices on PN triangles (True) or on the flat triangles (False)
     margin : how far (m) around the regions' supports to refine (default ``2 * spacing``)

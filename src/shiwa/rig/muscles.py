@@ -33,8 +33,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..errors import MeshError
-from .actuators import MUSCLES
-from .runtime import MuscleField
+from ..runtime.actuators import MUSCLES
+from ..runtime.fields import MuscleField
 
 __all__ = [
     "LinearMuscle",

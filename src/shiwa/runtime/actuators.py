@@ -2,7 +2,7 @@
 
 Every control accepted by ``FaceRig.evaluate`` (muscle names, FACS action units, ARKit /
 MediaPipe blendshape names, emotion presets) is turned into activations of these actuators,
-each in [0, 1] (``shiwa.face.controls.resolve``). Left and right are the subject's own.
+each in [0, 1] (``shiwa.runtime.controls.resolve``). Left and right are the subject's own.
 
 - Linear and sphincter muscles (Waters) drive sparse displacement fields (morph targets).
 - ``jaw`` (opening), ``eyelid_*`` (closure), ``levator_palpebrae_*`` (upper lid raised) and

@@ -81,7 +81,7 @@ def fig9_frames(rig, times, *, size=(400, 260)):
 def fig9(path, *, rig=None, times=DEFAULT_TIMES, size=(400, 260)) -> Path:
     """Write figure 9 to ``path`` (PNG) and return it.
 
-    rig : a ``FaceRig`` (default: ``shiwa.face.rig.default_rig()``, the built-in head)
+    rig : a ``FaceRig`` (default: ``shiwa.rig.build.default_rig()``, the built-in head)
     times : the frontalis activations shown, each in [0, 1]
     size : (width, height) pixels of each render
     """
@@ -94,7 +94,7 @@ def fig9(path, *, rig=None, times=DEFAULT_TIMES, size=(400, 260)) -> Path:
     import matplotlib.pyplot as plt
 
     if rig is None:
-        from .rig import default_rig
+        from .build import default_rig
 
         rig = default_rig()
     images, profiles = fig9_frames(rig, times, size=size)

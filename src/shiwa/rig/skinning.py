@@ -26,9 +26,9 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .actuators import JOINTS
+from ..runtime.actuators import JOINTS
 from .muscles import below_mouth_line
-from .runtime import JointDrive, Skeleton
+from ..runtime.fields import JointDrive, Skeleton
 
 __all__ = ["JAW_OPEN", "GAZE_HORIZONTAL", "GAZE_VERTICAL", "pivots_from_landmarks", "build_skeleton"]
 
@@ -291,6 +291,6 @@ def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
 
 
 def _drive_order():
-    from .actuators import JOINT_ACTUATORS
+    from ..runtime.actuators import JOINT_ACTUATORS
 
     return JOINT_ACTUATORS

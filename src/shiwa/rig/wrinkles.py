@@ -11,7 +11,7 @@ contours' offsets along the surface normal alternate: ridges out, furrows in; th
 between neighbours (eq. 5, shape parameter ``n_s``) turns that into smooth folds, and the
 contours also slide along the chart (the axis-linear part, e.g. forehead skin pushed up and
 compressed). Time enters through eq. 6 with the region's ``n_t``. The node displacement is stored
-per vertex as a :class:`~shiwa.face.runtime.WrinkleField`.
+per vertex as a :class:`~shiwa.runtime.fields.WrinkleField`.
 
 Regions (names as exported, ``wrinkle_<name>`` in glTF):
 
@@ -38,8 +38,8 @@ import numpy as np
 
 from ..errors import LandmarkError, MeshError, ShiwaError
 from ..mesh import check_faces, check_normals, check_vertices
-from .runtime import WrinkleField
-from ._wrinkle_charts import Chart, build_charts
+from ..runtime.fields import REGION_NAMES, WrinkleField
+from .charts import Chart, build_charts
 
 __all__ = [
     "REQUIRED_LANDMARKS",
@@ -59,12 +59,6 @@ REQUIRED_LANDMARKS: tuple[str, ...] = (
     "brow_outer_left", "brow_outer_right",
 )
 
-REGION_NAMES: tuple[str, ...] = (
-    "forehead_left", "forehead_right", "glabella",
-    "crows_feet_left", "crows_feet_right",
-    "nasolabial_left", "nasolabial_right",
-    "bunny_left", "bunny_right",
-)
 
 
 @dataclass(frozen=True)
@@ -317,7 +311,7 @@ def fit_wrinkle_regions(vertices, faces, normals, landmarks, *, scale: float = 1
 
     Returns
     -------
-    tuple of :class:`~shiwa.face.runtime.WrinkleField`, one per enabled region that found
+    tuple of :class:`~shiwa.runtime.fields.WrinkleField`, one per enabled region that found
     vertices, in the order of :data:`REGION_NAMES`. A vertex belongs to at most two regions.
     """
     v = check_vertices(vertices)
