@@ -2,6 +2,12 @@
 
 Vertices are ``(V, 3) float64`` (metres once inside a rig), faces ``(F, 3) int64``
 counter-clockwise seen from outside (glTF's winding).
+
+A mesh read from a file keeps the file's own vertex list, in the file's order: an OBJ's ``v``
+lines are the vertices, whatever its ``vt`` and ``vn`` lines say (texture coordinates are
+corner data, ``Mesh.uv``, so a UV seam never splits a vertex). Polygons are fanned into
+triangles; each triangle remembers its material (``usemtl``) and group (``g`` / ``o``), which
+is where a head's parts (eyes, teeth, lashes) are usually found.
 """
 
 from __future__ import annotations
@@ -14,7 +20,8 @@ import numpy as np
 
 from .errors import MeshError
 
-__all__ = ["Mesh", "check_vertices", "check_faces", "check_normals", "face_normals", "vertex_normals", "load_mesh"]
+__all__ = ["Mesh", "check_vertices", "check_faces", "check_normals", "face_normals", "vertex_normals", "load_mesh",
+           "read_obj"]
 
 
 def check_vertices(vertices, *, name: str = "vertices") -> np.ndarray:
@@ -90,10 +97,26 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray, *, out: np.ndarray |
 
 @dataclass(frozen=True, eq=False)
 class Mesh:
-    """A validated triangle mesh. ``vertices (V, 3) float64``, ``faces (F, 3) int64``."""
+    """A validated triangle mesh. ``vertices (V, 3) float64``, ``faces (F, 3) int64``.
+
+    Optional per-triangle data, as read from a file:
+
+    uv : (F, 3, 2) float64 texture coordinates of each triangle's corners, or None
+    face_material : (F,) int64 index into ``materials`` (-1: none), or None
+    materials : material names (OBJ ``usemtl``, glTF materials)
+    face_group : (F,) int64 index into ``groups`` (-1: none), or None
+    groups : group or object names (OBJ ``g`` / ``o``, glTF nodes)
+    material_libraries : paths of the material files the mesh names (OBJ ``mtllib``)
+    """
 
     vertices: np.ndarray
     faces: np.ndarray
+    uv: np.ndarray | None = None
+    face_material: np.ndarray | None = None
+    materials: tuple[str, ...] = ()
+    face_group: np.ndarray | None = None
+    groups: tuple[str, ...] = ()
+    material_libraries: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         v = check_vertices(self.vertices)
@@ -104,19 +127,147 @@ class Mesh:
         scale = float(np.ptp(v, axis=0).max())
         if scale <= 0 or not (area > 1e-12 * scale * scale).any():
             raise MeshError("expected a mesh with non-zero area, got a degenerate mesh (all faces have zero area)")
+        if self.uv is not None:
+            uv = np.asarray(self.uv, dtype=np.float64)
+            if uv.shape != (len(f), 3, 2):
+                raise MeshError(f"expected uv of shape {(len(f), 3, 2)} (each triangle's corners), got {uv.shape}")
+            object.__setattr__(self, "uv", uv)
+        for what, names in (("face_material", self.materials), ("face_group", self.groups)):
+            a = getattr(self, what)
+            if a is None:
+                continue
+            a = np.asarray(a, dtype=np.int64)
+            if a.shape != (len(f),) or (a.size and (a.min() < -1 or a.max() >= len(names))):
+                raise MeshError(f"expected {what} as ({len(f)},) indices in [-1, {len(names) - 1}], got shape {a.shape}")
+            object.__setattr__(self, what, a)
+        object.__setattr__(self, "materials", tuple(self.materials))
+        object.__setattr__(self, "groups", tuple(self.groups))
+        object.__setattr__(self, "material_libraries", tuple(self.material_libraries))
 
     @property
     def vertex_normals(self) -> np.ndarray:
         return vertex_normals(self.vertices, self.faces)
 
+    def vertex_labels(self, kind: str = "material") -> tuple[np.ndarray, tuple[str, ...]]:
+        """((V,) int64 label per vertex, names): the material (or ``kind="group"``) of the
+        faces around each vertex (the most frequent one; -1 for a vertex in no labelled face)."""
+        labels, names = (self.face_material, self.materials) if kind == "material" else (self.face_group, self.groups)
+        out = np.full(len(self.vertices), -1, dtype=np.int64)
+        if labels is None or not len(names):
+            return out, tuple(names)
+        counts = np.zeros((len(self.vertices), len(names) + 1), dtype=np.int64)
+        np.add.at(counts, (self.faces.ravel(), np.repeat(labels + 1, 3)), 1)
+        counts[:, 0] = 0  # unlabelled faces never win over labelled ones
+        best = np.argmax(counts, axis=1)
+        out[counts[np.arange(len(out)), best] > 0] = best[counts[np.arange(len(out)), best] > 0] - 1
+        return out, tuple(names)
+
+
+def read_obj(path) -> Mesh:
+    """A Wavefront OBJ with its own vertex list and order (one vertex per ``v`` line).
+
+    Polygons are fanned into triangles (``f a b c d`` -> ``a b c``, ``a c d``); negative
+    (relative) indices are resolved; ``vt`` coordinates become ``Mesh.uv`` (corner data),
+    ``usemtl`` and ``g`` / ``o`` become per-triangle labels. Comments and lines of other kinds
+    (``vn``, ``s``, ``l``, ``p``) are ignored; bytes that are not UTF-8 (in comments, names)
+    are read as Latin-1 rather than refused.
+    """
+    path = Path(path)
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        text = raw.decode("latin-1")
+    v_rows: list[str] = []
+    vt_rows: list[str] = []
+    tri_v: list[int] = []
+    tri_t: list[int] = []
+    tri_m: list[int] = []
+    tri_g: list[int] = []
+    materials: dict[str, int] = {}
+    groups: dict[str, int] = {}
+    libraries: list[str] = []
+    material, group = -1, -1
+    has_uv = True
+    for number, line in enumerate(text.splitlines(), start=1):
+        if not line or line[0] == "#":
+            continue
+        head, _, rest = line.strip().partition(" ")
+        if head == "v":
+            v_rows.append(rest)
+        elif head == "vt":
+            vt_rows.append(rest)
+        elif head == "f":
+            corners = rest.split()
+            if len(corners) < 3:
+                raise MeshError(f"{path.name}:{number}: expected a face of at least 3 vertices, got {line.strip()!r}")
+            vi, ti = [], []
+            for c in corners:
+                fields = c.split("/")
+                try:
+                    a = int(fields[0])
+                    b = int(fields[1]) if len(fields) > 1 and fields[1] else 0
+                except ValueError:
+                    raise MeshError(f"{path.name}:{number}: expected integer vertex indices, got {c!r}") from None
+                if a == 0:
+                    raise MeshError(f"{path.name}:{number}: expected 1-based vertex indices (OBJ has no index 0), got 0")
+                vi.append(a - 1 if a > 0 else len(v_rows) + a)
+                if b == 0:
+                    has_uv = False
+                ti.append(b - 1 if b > 0 else len(vt_rows) + b)
+            for k in range(1, len(vi) - 1):
+                tri_v.extend((vi[0], vi[k], vi[k + 1]))
+                tri_t.extend((ti[0], ti[k], ti[k + 1]))
+                tri_m.append(material)
+                tri_g.append(group)
+        elif head == "usemtl":
+            material = materials.setdefault(rest.strip(), len(materials))
+        elif head in ("g", "o"):
+            name = rest.strip() or "default"
+            group = groups.setdefault(name, len(groups))
+        elif head == "mtllib":
+            libraries.extend(str(path.parent / name) for name in rest.split())
+    if not v_rows:
+        raise MeshError(f"expected vertices ('v' lines) in {str(path)!r}, got none")
+    if not tri_v:
+        raise MeshError(f"expected a triangle mesh in {str(path)!r}, got no faces ('f' lines)")
+    try:
+        vertices = np.array(" ".join(" ".join(r.split()[:3]) for r in v_rows).split(), dtype=np.float64).reshape(-1, 3)
+    except (ValueError, IndexError):
+        raise MeshError(f"expected 3 numbers on every 'v' line of {str(path)!r}") from None
+    faces = np.asarray(tri_v, dtype=np.int64).reshape(-1, 3)
+    bad = (faces < 0) | (faces >= len(vertices))
+    if bad.any():
+        raise MeshError(f"expected face indices in [1, {len(vertices)}] in {str(path)!r}, got "
+                        f"{int(faces[bad][0]) + 1} (face {int(np.flatnonzero(bad.any(axis=1))[0]) + 1})")
+    uv = None
+    if has_uv and vt_rows:
+        try:
+            table = np.array(" ".join(" ".join(r.split()[:2]) for r in vt_rows).split(), dtype=np.float64).reshape(-1, 2)
+        except (ValueError, IndexError):
+            raise MeshError(f"expected 2 numbers on every 'vt' line of {str(path)!r}") from None
+        t_idx = np.asarray(tri_t, dtype=np.int64)
+        if t_idx.min() < 0 or t_idx.max() >= len(table):
+            raise MeshError(f"expected texture indices in [1, {len(table)}] in {str(path)!r}")
+        uv = table[t_idx].reshape(-1, 3, 2)
+    return Mesh(vertices, faces, uv=uv,
+                face_material=np.asarray(tri_m, dtype=np.int64) if materials else None, materials=tuple(materials),
+                face_group=np.asarray(tri_g, dtype=np.int64) if groups else None, groups=tuple(groups),
+                material_libraries=tuple(libraries))
+
 
 def load_mesh(source) -> Mesh:
     """A ``Mesh`` from a path (OBJ, PLY, GLB/glTF, STL, anything trimesh reads) or a
-    ``(vertices, faces)`` pair. Scenes are flattened into one mesh."""
+    ``(vertices, faces)`` pair. Scenes are flattened into one mesh.
+
+    OBJ files are read by ``read_obj`` (the file's own vertices, in order, with UVs as corner
+    data); other formats through trimesh without merging or reordering vertices."""
     if isinstance(source, (str, os.PathLike)):
         path = Path(source)
         if not path.is_file():
             raise MeshError(f"expected a mesh file, got {str(path)!r}, which does not exist")
+        if path.suffix.lower() == ".obj":
+            return read_obj(path)
         import trimesh
 
         try:
@@ -125,7 +276,12 @@ def load_mesh(source) -> Mesh:
             raise MeshError(f"could not read {str(path)!r} as a mesh: {exc}") from exc
         if not hasattr(loaded, "faces") or len(getattr(loaded, "faces", [])) == 0:
             raise MeshError(f"expected a triangle mesh in {str(path)!r}, got no faces")
-        return Mesh(np.asarray(loaded.vertices, dtype=np.float64), np.asarray(loaded.faces, dtype=np.int64))
+        faces = np.asarray(loaded.faces, dtype=np.int64)
+        uv = None
+        visual_uv = getattr(getattr(loaded, "visual", None), "uv", None)
+        if visual_uv is not None and len(visual_uv) == len(loaded.vertices):
+            uv = np.asarray(visual_uv, dtype=np.float64)[faces]
+        return Mesh(np.asarray(loaded.vertices, dtype=np.float64), faces, uv=uv)
     if isinstance(source, Mesh):
         return source
     try:
