@@ -253,3 +253,20 @@ def test_too_few_rounds_warn_and_bad_rounds_raise():
     for bad in (0, 1.5, True):
         with pytest.raises(ShiwaError):
             refine_wrinkle_areas(V, F, lm, max_rounds=bad)
+
+
+def test_face_origin_names_the_original_face_each_refined_face_lies_in():
+    V, F, lm = canonical()
+    V2, F2, pm = refined(False)
+    assert pm.face_origin.shape == (len(F2),)
+    assert pm.face_origin.min() >= 0 and pm.face_origin.max() < len(F)
+    # flat refinement: every refined face's centroid has non-negative barycentric
+    # coordinates in the original triangle it names
+    tri = V[F[pm.face_origin]]
+    c = V2[F2].mean(axis=1)
+    a, b, d = tri[:, 0], tri[:, 1], tri[:, 2]
+    n = np.cross(b - a, d - a)
+    nn = (n * n).sum(axis=1)
+    w1 = (np.cross(c - a, d - a) * n).sum(axis=1) / nn
+    w2 = (np.cross(b - a, c - a) * n).sum(axis=1) / nn
+    assert min(w1.min(), w2.min(), (1 - w1 - w2).min()) > -1e-9

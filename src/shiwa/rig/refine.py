@@ -40,6 +40,8 @@ class ParentMap:
     triangles : (V', 3) int64 original vertex indices (an original vertex ``i``: ``[i, i, i]``)
     weights : (V', 3) float64 barycentric weights in that original triangle (rows sum to 1)
     smooth : whether positions lie on the PN surface (else on the flat triangles)
+    face_origin : (F',) int64, the original face each refined face lies in (per-face data
+        such as materials and corner UVs carry over through it), or None
 
     The first ``V`` rows are the original vertices, in their order.
     """
@@ -47,6 +49,7 @@ class ParentMap:
     triangles: np.ndarray
     weights: np.ndarray
     smooth: bool
+    face_origin: np.ndarray | None = None
 
     def interpolate(self, values) -> np.ndarray:
         """Attributes ``values (V, ...)`` of the original vertices, interpolated to (V', ...)."""
@@ -213,7 +216,7 @@ def refine_wrinkle_areas(vertices, faces, landmarks, *, spacing: float = 0.0015,
 
         warnings.warn(f"refinement stopped after max_rounds={max_rounds}; some edges in the wrinkle "
                       f"areas may still be longer than spacing={spacing}", RuntimeWarning, stacklevel=2)
-    return pos, f, ParentMap(tri, bw, bool(smooth))
+    return pos, f, ParentMap(tri, bw, bool(smooth), origin.astype(np.int64))
 
 
 def _retriangulate(f, fe, split, new_index, longest, origin):
