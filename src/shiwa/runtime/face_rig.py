@@ -37,8 +37,8 @@ class FaceRig:
     n_mesh_vertices : the input mesh's vertex count (the first ones of the refined mesh)
     eye_radius : metres
 
-    Evaluation reuses scratch buffers held by the rig: evaluate one rig from one thread at a
-    time (build one rig per thread otherwise).
+    A rig may be evaluated from several threads at once: positions use per-thread scratch and
+    run in parallel; normals are computed one frame at a time per rig (a lock).
     """
 
     runtime: RigRuntime

@@ -12,10 +12,16 @@ same sums are arranged so a frame streams through memory:
 - skinning applies each moved joint on its block: ``x += w (R - I)(x - p)`` (the root's
   rotation, the head, is applied last to everything: LBS with weights summing to one);
 - normals: ``normals.FrameNormals``, one compiled pass over the rows, exact.
+
+Threads: one evaluator may be used from several threads at once. Positions take their scratch
+rows from a per-thread buffer, so they run in parallel (numpy and BLAS release the GIL); the
+normals' pass keeps its plans and tiles in the evaluator, so it is serialised by a lock (one
+frame's normals at a time per rig: build one rig per thread where normals dominate).
 """
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Mapping
 
 import numpy as np
@@ -38,14 +44,23 @@ class StreamEvaluator:
         self.joints = {j: Blocks.from_sparse(idx, w[idx]) for j, w in runtime.skeleton.joint_weights().items()
                        if (idx := np.flatnonzero(w > 0)).size}
         longest = max([int((b.stops - b.starts).max(initial=0)) for b in self._all_blocks()] + [1])
-        self._scratch = np.empty((longest, 3))
-        self._columns = np.empty((5, longest))
+        self._longest = longest
+        self._local = threading.local()  # per-thread scratch (``_buffers``)
+        self._normals_lock = threading.Lock()
         fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
         self.rest_sums = np.empty((n, 3))  # the normal sums (area-weighted, not normalised)
         for c in range(3):
             self.rest_sums[:, c] = np.bincount(f.ravel(), weights=np.repeat(fn[:, c], 3), minlength=n)
         self.rest_normals = _unit(self.rest_sums.copy())
         self._normals = None
+
+    def _buffers(self) -> tuple[np.ndarray, np.ndarray]:
+        """This thread's scratch: ((longest, 3) rows, (5, longest) columns)."""
+        local = self._local
+        if not hasattr(local, "scratch"):
+            local.scratch = np.empty((self._longest, 3))
+            local.columns = np.empty((5, self._longest))
+        return local.scratch, local.columns
 
     def _all_blocks(self):
         return list(self.muscles.values()) + list(self.wrinkles.values()) + list(self.joints.values())
@@ -54,7 +69,7 @@ class StreamEvaluator:
     def positions(self, activations: Mapping[str, float], *, n_s=None, n_t=None, head=None, out=None, apply_head=True):
         """(V, 3) vertices (the reference's result) and the list of touched ranges."""
         rt = self.runtime
-        scratch = self._scratch
+        scratch, columns = self._buffers()
         if out is None:
             out = np.empty_like(rt.rest_vertices)
         np.copyto(out, rt.rest_vertices)
@@ -62,7 +77,7 @@ class StreamEvaluator:
         for name, blocks in self.muscles.items():
             a = activations.get(name, 0.0)
             if a:
-                blocks.axpy(float(a), out, self._scratch)
+                blocks.axpy(float(a), out, scratch)
                 touched.append((blocks, float(a), name))
         for w in rt.wrinkles:
             t = w.activation(activations)
@@ -75,7 +90,7 @@ class StreamEvaluator:
             blocks = self.wrinkles[w.name]
             ns = _pick(n_s, w.name)
             if ns is None or ns == w.n_s:
-                blocks.axpy(float(weight), out, self._scratch)
+                blocks.axpy(float(weight), out, scratch)
                 touched.append((blocks, float(weight), w.name))
             else:
                 out[w.indices] += weight * w.compute_displacement(ns)
@@ -98,12 +113,12 @@ class StreamEvaluator:
                 x = out[lo:hi]
                 rel = {}
                 for i, c in enumerate(used):
-                    r = self._columns[i, :n]
+                    r = columns[i, :n]
                     np.subtract(x[:, c], p[c], out=r)
                     rel[c] = r
                 w = blocks.data[off:off + n]
-                move = self._columns[3, :n]
-                tmp = self._columns[4, :n]
+                move = columns[3, :n]
+                tmp = columns[4, :n]
                 for k in range(3):
                     if not terms[k]:
                         continue
@@ -138,15 +153,19 @@ class StreamEvaluator:
 
     def _frame_normals(self):
         if self._normals is None:
-            from .normals import FrameNormals  # compiled code: numba is imported on first need
+            with self._normals_lock:
+                if self._normals is None:
+                    from .normals import FrameNormals  # compiled code: numba is imported on first need
 
-            self._normals = FrameNormals(self)
+                    self._normals = FrameNormals(self)
         return self._normals
 
     def normals(self, x: np.ndarray, touched, *, out=None) -> np.ndarray:
         """(V, 3) unit vertex normals of ``x`` (bind pose, before the head's turn), float32
         unless ``out`` is float64; see ``normals.FrameNormals``."""
-        return self._frame_normals().frame(x, touched, out)
+        normals = self._frame_normals()
+        with self._normals_lock:
+            return normals.frame(x, touched, out)
 
 
 def _time_weight(t: float, n: float, order: int) -> float:
