@@ -32,3 +32,19 @@ def test_threads_evaluating_positions_only_match_the_serial_result():
     with ThreadPoolExecutor(max_workers=4) as pool:
         results = list(pool.map(lambda k: (k, rig.evaluate(CONTROLS[k])), [k % len(CONTROLS) for k in range(200)]))
     assert all(np.array_equal(x, serial[k]) for k, x in results)
+
+
+def test_what_a_rig_exposes_is_read_only():
+    import pytest
+
+    rig = shiwa.default_rig("low")
+    before = rig.evaluate({"surprise": 1.0}).copy()
+    arrays = [rig.rest_vertices, rig.faces, rig.rest_normals, rig.order, rig.muscle_fields[0].displacement,
+              rig.wrinkle_regions[0].normal, rig.skeleton.weights, rig.skeleton.pivots,
+              next(iter(rig.landmarks.values())), next(iter(rig.parts.values())), rig.transform.rotation]
+    for a in arrays:
+        with pytest.raises(ValueError, match="read-only"):
+            a[0] = a[0] + 1
+    with pytest.raises(TypeError):
+        rig.landmarks["nose_tip"] = np.zeros(3)
+    np.testing.assert_array_equal(rig.evaluate({"surprise": 1.0}), before)

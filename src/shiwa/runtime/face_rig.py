@@ -9,13 +9,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import ControlError, MeshError, ShiwaError
 from .blocks import check_normals_out, rotate
-from .fields import REGION_NAMES, MuscleField, RigRuntime, WrinkleField
+from .fields import REGION_NAMES, MuscleField, RigRuntime, WrinkleField, freeze
 from .stream import StreamEvaluator
 
 if TYPE_CHECKING:
@@ -50,6 +51,14 @@ class FaceRig:
     n_mesh_vertices: int
     eye_radius: float
     stream: StreamEvaluator
+
+    def __post_init__(self) -> None:
+        # what a rig exposes is read-only (arrays and mappings): writing into it would change
+        # every later frame; take a copy to edit
+        object.__setattr__(self, "landmarks", MappingProxyType(dict(self.landmarks)))
+        object.__setattr__(self, "parts", MappingProxyType(dict(self.parts)))
+        freeze(self.order, *self.landmarks.values(), *self.parts.values(), self.stream.rest_normals,
+               self.transform)
 
     # -- data -----------------------------------------------------------------------------
     @property

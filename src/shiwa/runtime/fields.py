@@ -23,6 +23,7 @@ from ..blend import blend
 
 __all__ = [
     "REGION_NAMES",
+    "freeze",
     "MuscleField",
     "WrinkleField",
     "JointDrive",
@@ -196,6 +197,13 @@ class RigRuntime:
     skeleton: Skeleton
     drives: tuple[JointDrive, ...]
 
+    def __post_init__(self) -> None:
+        # every array a frame reads is read-only: writing one would corrupt later frames
+        # silently (a copy is what a caller who wants to edit should take)
+        freeze(self.rest_vertices, self.faces, self.skeleton)
+        for field in (*self.muscles, *self.wrinkles, *self.drives):
+            freeze(field)
+
     # -- joints ---------------------------------------------------------------------------
     def local_rotations(self, activations: Mapping[str, float], head=None) -> np.ndarray:
         """(J, 3, 3) each joint's rotation about its own pivot."""
@@ -268,6 +276,18 @@ class RigRuntime:
         """
         x = self.morphed(activations, n_s=n_s, n_t=n_t, out=out)
         return self.skin(x, self.joint_matrices(self.local_rotations(activations, head)))
+
+
+def freeze(*items) -> None:
+    """Mark arrays, and the array attributes of dataclasses, read-only (in place)."""
+    for item in items:
+        if isinstance(item, np.ndarray):
+            item.flags.writeable = False
+        elif hasattr(item, "__dataclass_fields__"):
+            for name in item.__dataclass_fields__:
+                value = getattr(item, name)
+                if isinstance(value, np.ndarray):
+                    value.flags.writeable = False
 
 
 def _pick(value, name: str):
