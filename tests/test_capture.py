@@ -426,7 +426,7 @@ def test_missing_and_broken_files(tmp_path):
         load_capture(p)
     p = tmp_path / "binary.csv"
     p.write_bytes(b"\xff\xfe\x00\x81")
-    with pytest.raises(TimelineError, match="not a UTF-8 text file"):
+    with pytest.raises(TimelineError, match="expected UTF-8 text, got a byte 0xff"):
         load_capture(p)
 
 

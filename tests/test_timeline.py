@@ -209,7 +209,7 @@ GOOD = {
     "keyframes": [
         {"time": 0, "controls": {}, "transition": "hold"},
         {"time": 0.5, "controls": {}, "transition": {"kind": "blend", "n_t": 1.0, "order": 2}},
-        {"time": 1.5, "controls": {"surprise": 1}, "n_s": 0.5, "n_t": {"forehead": 2.0}, "head": [0, 0.1, 0]},
+        {"time": 1.5, "controls": {"surprise": 1}, "n_s": 0.5, "n_t": {"forehead_left": 2.0}, "head": [0, 0.1, 0]},
     ],
 }
 
@@ -272,11 +272,11 @@ _DEL = object()
         (_bad(keyframes__0__transition="ease"), r"keyframes\[0\].transition: expected one of \('blend', 'hold'\), got 'ease'"),
         (_bad(keyframes__1__transition__kind="step"), r"keyframes\[1\].transition.kind: expected one of"),
         (_bad(keyframes__1__transition__n_t=-2), r"keyframes\[1\].transition.n_t: expected a number >= -1"),
-        (_bad(keyframes__1__transition__order=0), r"keyframes\[1\].transition.order: expected an integer >= 1"),
+        (_bad(keyframes__1__transition__order=0), r"keyframes\[1\].transition.order: expected an integer in \[1, 16\]"),
         (_bad(keyframes__1__transition__speed=1), r"keyframes\[1\].transition: unknown key 'speed'"),
         (_bad(keyframes__0__transition={"kind": "hold", "n_t": 1}), r"keyframes\[0\].transition: a 'hold' transition takes no n_t"),
         (_bad(keyframes__2__n_s=-1.5), r"keyframes\[2\].n_s: expected a finite number >= -1"),
-        (_bad(keyframes__2__n_t={"forehead": -7}), r"keyframes\[2\].n_t\['forehead'\]: expected a finite number >= -1"),
+        (_bad(keyframes__2__n_t={"forehead_left": -7}), r"keyframes\[2\].n_t\['forehead_left'\]: expected a finite number >= -1"),
         (_bad(keyframes__2__head=[0, 1]), r"keyframes\[2\].head: expected .* got 2 values"),
         (_bad(keyframes__2__contrls={}), r"keyframes\[2\]: unknown key 'contrls' \(did you mean 'controls'\?\)"),
         (_bad(keyframes__1="x"), r"keyframes\[1\]: expected an object"),

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 import re
 from collections.abc import Mapping
@@ -30,6 +29,7 @@ import numpy as np
 from ..errors import TimelineError
 from ..runtime.controls import ARKIT_BLENDSHAPES, CONTROL_MAP, closest_controls
 from ..frame import Frame
+from ..jsontext import parse_json, read_json_text
 
 __all__ = ["LIVE_LINK_FACE_ANGLES", "LIVE_LINK_FACE_COLUMNS", "STANDARD_FPS", "Capture", "load_capture", "parse_timecode"]
 
@@ -566,10 +566,7 @@ def load_capture(
     name = p.name
     rows = _Rows(on_error, name)
     scale = 1.0 if angle_unit == "radians" else math.pi / 180.0
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError:
-        raise TimelineError(f"{name}: not a UTF-8 text file") from None
+    text = read_json_text(p, error=TimelineError, what="capture")
     kind = format
     if kind == "auto":
         if p.suffix.lower() == ".json" or text.lstrip()[:1] in ("[", "{"):
@@ -583,10 +580,7 @@ def load_capture(
         )
     if kind == "csv":
         return _load_plain_csv(text, name, fps=fps, rows=rows, tolerance=tolerance, angle_scale=scale)
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise TimelineError(f"{name}: not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})") from None
+    data = parse_json(text, name, error=TimelineError)
     items = data.get("frames") if isinstance(data, Mapping) else data
     if not isinstance(items, list):
         raise TimelineError(f"{name}: expected a list of frames or an object with 'frames'")

@@ -31,6 +31,8 @@ from ..blend import blend
 from ..errors import ControlError, TimelineError
 from ..runtime.controls import check_controls
 from ..frame import Frame, check_head, check_homotopy_param
+from ..jsontext import parse_json, read_json_text
+from ..runtime.fields import REGION_NAMES
 
 __all__ = [
     "FORMAT_VERSION",
@@ -46,6 +48,24 @@ __all__ = [
 
 TRANSITION_KINDS = ("blend", "hold")
 FORMAT_VERSION = 1
+
+
+MAX_ORDER = 16
+"""The highest transition order. Order 16 is already a step in all but name; far past it
+(order ~1000 and up) ``tau**order`` and ``(1 - tau)**order`` both underflow to 0 mid-transition
+and eq. 6's weight would be 0 / 0."""
+
+
+def _region_keys(value, where: str):
+    """``value`` itself; a mapping's keys must be wrinkle regions (``REGION_NAMES``)."""
+    if isinstance(value, Mapping):
+        for k in value:
+            if k not in REGION_NAMES:
+                close = difflib.get_close_matches(str(k), REGION_NAMES, n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                raise TimelineError(f"{where}: expected wrinkle region names among {list(REGION_NAMES)}, "
+                                    f"got {k!r}{hint}")
+    return value
 
 
 def _number(value, where: str) -> float:
@@ -64,7 +84,7 @@ class Transition:
     kind : ``"blend"`` (eq. 6 weight ``R_order(tau; n_t)``) or ``"hold"`` (step)
     n_t : float >= -1, the time parameter of the weight (0: symmetric; > 0: fast start,
         slow finish; < 0: slow start, fast finish)
-    order : int >= 1 (2, eq. 8, is tangent-continuous at both keyframes: eq. 9)
+    order : int in [1, MAX_ORDER] (2, eq. 8, is tangent-continuous at both keyframes: eq. 9)
     """
 
     kind: str = "blend"
@@ -78,8 +98,8 @@ class Transition:
         if n < -1.0:
             raise TimelineError(f"transition n_t: expected a number >= -1, got {n!r}")
         order = self.order
-        if isinstance(order, bool) or not isinstance(order, int) or order < 1:
-            raise TimelineError(f"transition order: expected an integer >= 1, got {order!r}")
+        if isinstance(order, bool) or not isinstance(order, int) or not 1 <= order <= MAX_ORDER:
+            raise TimelineError(f"transition order: expected an integer in [1, {MAX_ORDER}], got {order!r}")
         object.__setattr__(self, "n_t", n)
 
     def weight(self, tau: float) -> float:
@@ -278,8 +298,8 @@ def _transition_from_dict(d, where: str) -> Transition:
     order = d.get("order", 2)
     if isinstance(order, float) and order.is_integer():
         order = int(order)
-    if isinstance(order, bool) or not isinstance(order, int) or order < 1:
-        raise TimelineError(f"{where}.order: expected an integer >= 1, got {order!r}")
+    if isinstance(order, bool) or not isinstance(order, int) or not 1 <= order <= MAX_ORDER:
+        raise TimelineError(f"{where}.order: expected an integer in [1, {MAX_ORDER}], got {order!r}")
     return Transition(kind, n_t=n_t, order=order)
 
 
@@ -305,8 +325,8 @@ def _keyframe_from_dict(d, i: int) -> Keyframe:
     return Keyframe(
         t,
         controls,
-        n_s=check_homotopy_param(d.get("n_s"), f"{where}.n_s", error=TimelineError),
-        n_t=check_homotopy_param(d.get("n_t"), f"{where}.n_t", error=TimelineError),
+        n_s=check_homotopy_param(_region_keys(d.get("n_s"), f"{where}.n_s"), f"{where}.n_s", error=TimelineError),
+        n_t=check_homotopy_param(_region_keys(d.get("n_t"), f"{where}.n_t"), f"{where}.n_t", error=TimelineError),
         head=check_head(d.get("head"), error=TimelineError, where=f"{where}.head"),
         transition=_transition_from_dict(d.get("transition", "blend"), f"{where}.transition"),
     )
@@ -359,11 +379,8 @@ def load_timeline(source) -> Timeline:
             raise TimelineError(f"expected a timeline path, JSON text or dict, got {type(source).__name__}") from None
         if not path.is_file():
             raise TimelineError(f"timeline file not found: {path}")
-        text, name = path.read_text(encoding="utf-8"), str(path)
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise TimelineError(f"{name}: not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})") from None
+        text, name = read_json_text(path, error=TimelineError, what="timeline"), str(path)
+    data = parse_json(text, name, error=TimelineError)
     try:
         return timeline_from_dict(data)
     except TimelineError as e:
