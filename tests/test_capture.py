@@ -129,13 +129,13 @@ def test_live_link_face_angle_units_and_eye_source(tmp_path):
     for r in rows:
         r["EyeLookInLeft"] = 0.7
     cap = load_capture(_write_csv(tmp_path / "bs.csv", REAL_HEADER, rows), eyes="blendshapes")
-    assert cap.frames[0].controls["eyeLookInLeft"] == 0.7
+    assert cap.frames[0].controls["eyeLookInLeft"] == pytest.approx(0.7, abs=1e-7)  # float32 columns
     assert not any(k.startswith("eye_look") for k in cap.frames[0].controls)
     # all eye angles zero: auto falls back to the blendshapes
     for r in rows:
         r["LeftEyeYaw"] = r["RightEyePitch"] = 0.0
     cap = load_capture(_write_csv(tmp_path / "zero.csv", REAL_HEADER, rows))
-    assert cap.frames[0].controls["eyeLookInLeft"] == 0.7
+    assert cap.frames[0].controls["eyeLookInLeft"] == pytest.approx(0.7, abs=1e-7)
 
 
 def test_live_link_face_without_angle_columns(tmp_path):
@@ -264,9 +264,21 @@ def test_capture_at_interpolates(llf):
 
 def test_capture_checks_its_arrays():
     with pytest.raises(TimelineError, match="strictly increasing"):
-        Capture(np.array([0.0, 0.0]), (Frame(), Frame()), 30.0)
+        Capture.from_frames(np.array([0.0, 0.0]), (Frame(), Frame()), 30.0)
+    with pytest.raises(TimelineError, match="one time per frame"):
+        Capture.from_frames(np.array([0.0]), (Frame(), Frame()), 30.0)
     with pytest.raises(TimelineError, match="expected \\(N,\\) times"):
-        Capture(np.array([0.0]), (Frame(), Frame()), 30.0)
+        Capture(np.zeros(0), (), np.zeros((0, 0)), None, 30.0)
+    with pytest.raises(TimelineError, match=r"head as \(2, 3\)"):
+        Capture(np.array([0.0, 1.0]), ("jawOpen",), np.zeros((2, 1)), np.zeros((2, 2)), 30.0)
+    with pytest.raises(TimelineError, match="distinct control names"):
+        Capture(np.array([0.0, 1.0]), ("jawOpen", "jawOpen"), np.zeros((2, 2)), None, 30.0)
+    cap = Capture.from_frames([0.0, 0.5], (Frame({"jawOpen": 0.5}, head=(0.1, 0, 0)), Frame({"AU1": 1.0})), 2.0)
+    assert cap.names == ("jawOpen", "AU1") and cap.values.shape == (2, 2)
+    assert cap.frames[0].head == (0.1, 0.0, 0.0) and cap.frames[1].head is None
+    assert cap.frames[1].controls == {"AU1": 1.0} and cap.frames[-1].time == 0.5
+    with pytest.raises(ValueError, match="read-only"):
+        cap.values[0, 0] = 1.0
 
 
 # -- plain CSV / JSON ---------------------------------------------------------------------------
@@ -362,7 +374,7 @@ def test_mediapipe(tmp_path):
     assert cap.source == "mediapipe" and len(cap) == 3
     assert cap.skipped == 1 and cap.skipped_rows == (2,)
     np.testing.assert_allclose(cap.times, [0.0, 0.033, 0.1])
-    assert dict(cap.frames[0].controls) == {"jawOpen": 0.3}  # _neutral accepted, drives nothing
+    assert dict(cap.frames[0].controls) == {"jawOpen": pytest.approx(0.3, abs=1e-7)}  # _neutral drives nothing
     assert cap.frames[1].controls["browInnerUp"] == 1.0
     assert cap.fps == pytest.approx(1 / 0.05)
 
@@ -445,7 +457,7 @@ def test_docs_examples_load(tmp_path):
     assert load_capture(tmp_path / "plain.json").fps == 30
     (tmp_path / "mp.json").write_text(blocks[2])
     cap = load_capture(tmp_path / "mp.json")
-    assert cap.source == "mediapipe" and cap.frames[1].controls["jawOpen"] == 0.6
+    assert cap.source == "mediapipe" and cap.frames[1].controls["jawOpen"] == pytest.approx(0.6, abs=1e-7)
 
 
 def test_docs_landmarks_example():
@@ -465,3 +477,49 @@ def test_docs_landmarks_example():
     np.testing.assert_allclose(got["nose_tip"], vertices[4])  # the vertex wins over the point
     for name in landmarks.REQUIRED_LANDMARKS:
         assert f"`{name}`" in text
+
+
+def test_a_long_take_loads_within_twice_its_numbers_size(tmp_path):
+    """Measured in a fresh process: a 30,000-row Live Link Face take (61 numbers a row) grows
+    the peak memory by less than twice its numbers as float64 (14.6 MB), where one Python
+    object per frame took about ten times that."""
+    import subprocess
+    import sys
+    import textwrap
+
+    rows = 30_000
+    path = tmp_path / "take.csv"
+    rng = np.random.default_rng(0)
+    vals = rng.random((rows, 61)) * 0.5
+    fmt = "%02d:%02d:%02d:%02d.000,61," + ",".join(["%.5f"] * 61) + "\n"
+    with open(path, "w") as fh:
+        fh.write(",".join(LIVE_LINK_FACE_COLUMNS) + "\n")
+        for i in range(rows):
+            s, f = divmod(i, 60)
+            fh.write(fmt % ((s // 3600, s // 60 % 60, s % 60, f) + tuple(vals[i])))
+    script = textwrap.dedent(f"""
+        import resource
+        from shiwa.anim.capture import load_capture
+        import shiwa.runtime.controls
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        cap = load_capture({str(path)!r}, fps=60)
+        after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        print(len(cap), (after - before) * 1024)
+    """)
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout.split()
+    n, grown = int(out[0]), int(out[1])
+    numbers = rows * 61 * 8
+    assert n == rows
+    assert grown < 2 * numbers, f"peak grew {grown / 1e6:.1f} MB for {numbers / 1e6:.1f} MB of numbers"
+
+
+def test_times_that_look_like_milliseconds_warn_and_time_unit_reads_them(tmp_path):
+    p = tmp_path / "ms.csv"
+    p.write_text("time,jawOpen\n" + "".join(f"{i * 33.3:.1f},0.5\n" for i in range(200)))
+    with pytest.warns(RuntimeWarning, match="look like milliseconds"):
+        cap = load_capture(p)
+    assert cap.duration == pytest.approx(199 * 33.3)
+    cap = load_capture(p, time_unit="ms")
+    assert cap.duration == pytest.approx(199 * 0.0333)
+    with pytest.raises(TimelineError, match="time_unit"):
+        load_capture(p, time_unit="minutes")

@@ -1,5 +1,5 @@
 """JSON inputs (timelines, captures) that are not UTF-8, not JSON or absurdly nested get a
-clear error naming the file; keyframe n_s / n_t name real regions; transition orders are
+clear error naming the file; transition orders are
 bounded so eq. 6 stays a number."""
 
 import json
@@ -40,15 +40,6 @@ def test_moderate_nesting_and_brackets_inside_strings_parse():
     assert parse_json(nested, "x") == json.loads(nested)
     with pytest.raises(ShiwaError, match=r"x: not valid JSON \(line 1, column 4: Expecting value"):
         parse_json("[1,", "x")
-
-
-def test_an_unknown_region_in_a_keyframe_is_an_error_with_a_suggestion():
-    with pytest.raises(TimelineError, match=r"keyframes\[0\]\.n_s: .*got 'forehed' \(did you mean 'forehead_left'\?\)"):
-        timeline_from_dict(keyframes(n_s={"forehed": 0.5}))
-    with pytest.raises(TimelineError, match=r"keyframes\[0\]\.n_t: expected wrinkle region names"):
-        timeline_from_dict(keyframes(n_t={"cheek": 0.5}))
-    tl = timeline_from_dict(keyframes(n_s={"glabella": 0.5}))
-    assert tl.at(0.0).n_s["glabella"] == 0.5
 
 
 def test_transition_order_is_bounded():

@@ -32,7 +32,6 @@ from ..errors import ControlError, TimelineError
 from ..runtime.controls import check_controls
 from ..frame import Frame, check_head, check_homotopy_param
 from ..jsontext import parse_json, read_json_text
-from ..runtime.fields import REGION_NAMES
 
 __all__ = [
     "FORMAT_VERSION",
@@ -54,18 +53,6 @@ MAX_ORDER = 16
 """The highest transition order. Order 16 is already a step in all but name; far past it
 (order ~1000 and up) ``tau**order`` and ``(1 - tau)**order`` both underflow to 0 mid-transition
 and eq. 6's weight would be 0 / 0."""
-
-
-def _region_keys(value, where: str):
-    """``value`` itself; a mapping's keys must be wrinkle regions (``REGION_NAMES``)."""
-    if isinstance(value, Mapping):
-        for k in value:
-            if k not in REGION_NAMES:
-                close = difflib.get_close_matches(str(k), REGION_NAMES, n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
-                raise TimelineError(f"{where}: expected wrinkle region names among {list(REGION_NAMES)}, "
-                                    f"got {k!r}{hint}")
-    return value
 
 
 def _number(value, where: str) -> float:
@@ -325,8 +312,8 @@ def _keyframe_from_dict(d, i: int) -> Keyframe:
     return Keyframe(
         t,
         controls,
-        n_s=check_homotopy_param(_region_keys(d.get("n_s"), f"{where}.n_s"), f"{where}.n_s", error=TimelineError),
-        n_t=check_homotopy_param(_region_keys(d.get("n_t"), f"{where}.n_t"), f"{where}.n_t", error=TimelineError),
+        n_s=check_homotopy_param(d.get("n_s"), f"{where}.n_s", error=TimelineError),
+        n_t=check_homotopy_param(d.get("n_t"), f"{where}.n_t", error=TimelineError),
         head=check_head(d.get("head"), error=TimelineError, where=f"{where}.head"),
         transition=_transition_from_dict(d.get("transition", "blend"), f"{where}.transition"),
     )
