@@ -11,6 +11,7 @@ from .errors import (
     ExportError,
     LandmarkError,
     MeshError,
+    OutputError,
     ShiwaError,
     TimelineError,
 )
@@ -28,6 +29,7 @@ __all__ = [
     "ControlError",
     "TimelineError",
     "ExportError",
+    "OutputError",
 ]
 
 # Heavier parts of the API load on first use, so `import shiwa` stays light.

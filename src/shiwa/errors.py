@@ -34,3 +34,7 @@ class TimelineError(ShiwaError):
 
 class ExportError(ShiwaError):
     """An export target cannot be written as asked."""
+
+
+class OutputError(ShiwaError):
+    """An output file cannot be written: a directory in the way, no permission, no space."""

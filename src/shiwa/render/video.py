@@ -10,6 +10,8 @@ if a frame fails to render, the error propagates and the target is left as it wa
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -52,36 +54,71 @@ def _even(a: np.ndarray) -> np.ndarray:
     return np.pad(a, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
 
 
+def _die_with_parent() -> None:
+    """In the encoder's child process, before it runs: ask Linux to kill it when shiwa dies
+    (``PR_SET_PDEATHSIG``), so a killed render never leaves an ffmpeg behind. Elsewhere the
+    closed pipe ends it."""
+    try:
+        import ctypes
+        import signal
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 class _Mp4Writer:
-    """H.264 in an MP4 through imageio-ffmpeg, one frame at a time."""
+    """H.264 in an MP4: raw RGB frames piped into the ffmpeg that imageio-ffmpeg ships, one
+    frame at a time. The encoder is a child that dies with shiwa (``_die_with_parent``)."""
 
     def __init__(self, tmp: Path, fps: float) -> None:
         try:
-            import imageio.v2 as imageio
+            import imageio_ffmpeg
         except ImportError as exc:  # pragma: no cover - the 'video' extra is missing
-            raise ExportError(f"writing MP4 needs imageio and imageio-ffmpeg (the 'video' extra): {exc}") from exc
-        self.writer = imageio.get_writer(
-            tmp,
-            format="FFMPEG",
-            fps=fps,
-            codec="libx264",
-            pixelformat="yuv420p",
-            quality=8,
-            macro_block_size=1,  # we pad to even sizes ourselves; no silent rescale to 16s
-            ffmpeg_log_level="error",
-        )
+            raise ExportError(f"writing MP4 needs imageio-ffmpeg (the 'video' extra): {exc}") from exc
+        self.exe = imageio_ffmpeg.get_ffmpeg_exe()
+        self.tmp, self.fps = tmp, fps
+        self.proc = None
+        self.shape = None
+
+    def _start(self, h: int, w: int) -> None:
+
+        cmd = [self.exe, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
+               "-s", f"{w}x{h}", "-r", f"{self.fps:.9g}", "-i", "pipe:0", "-an", "-c:v", "libx264",
+               "-pix_fmt", "yuv420p", "-crf", "18", "-preset", "medium", "-movflags", "+faststart", str(self.tmp)]
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                     preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
 
     def append(self, a: np.ndarray) -> None:
-        self.writer.append_data(_even(a))
+        a = _even(a)
+        if self.proc is None:
+            self.shape = a.shape
+            self._start(a.shape[0], a.shape[1])
+        try:
+            self.proc.stdin.write(np.ascontiguousarray(a).tobytes())
+        except BrokenPipeError:
+            raise ExportError(f"the video encoder stopped: {self._stderr()}") from None
+
+    def _stderr(self) -> str:
+        """Closes the pipe, waits for the encoder, and returns what it said."""
+        try:
+            _, err = self.proc.communicate(timeout=600)
+        except (OSError, ValueError, subprocess.TimeoutExpired) as exc:
+            self.proc.kill()
+            return f"({type(exc).__name__})"
+        return (err or b"").decode("utf-8", "replace").strip() or f"exit status {self.proc.returncode}"
 
     def close(self) -> None:
-        self.writer.close()
+        if self.proc is None:
+            return
+        err = self._stderr()
+        if self.proc.returncode != 0:
+            raise ExportError(f"the video encoder failed: {err}")
 
     def abort(self) -> None:
-        try:
-            self.writer.close()
-        except Exception:  # ffmpeg may complain about a cut-off stream; the file is discarded
-            pass
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
 
 
 class _GifWriter:
