@@ -4,8 +4,10 @@
 // Usage: node load.mjs FILE.glb [--times all|T1,T2,...] [--out RESULT.json] [--bin POSITIONS]
 // Prints (or writes) JSON: {targetNames, meshName, clips: [{name, duration, tracks}],
 // times, positions: [[x0,y0,z0,x1,...] per time]}. Without a clip, positions holds the bind
-// pose once (times = [0]). No DOM shim is needed: the files carry no images, so the loader
-// never touches self/window/document.
+// pose once (times = [0]). Images are not decoded (Node has no DOM): a loader plugin stands
+// in for each texture with an empty THREE.Texture named after its image, so the materials
+// still come out as three.js makes them ("materials" in the result: per mesh of the face,
+// its material's name, map, transparency and opacity).
 // With --bin, the positions go to that file instead, as raw
 // little-endian float32 (times x vertices x 3), and "positions" is null (large meshes).
 import { readFile, writeFile } from "node:fs/promises";
@@ -30,12 +32,29 @@ function parseArgs(argv) {
 const args = parseArgs(process.argv.slice(2));
 const buf = await readFile(args.file);
 const data = buf.buffer.slice(buf.byteOffset, buf.byteOffset + buf.byteLength);
+class StandInTextures {
+  constructor(parser) {
+    this.parser = parser;
+    this.name = "shiwa_stand_in_textures";
+  }
+  loadTexture(index) {
+    const json = this.parser.json;
+    const source = json.images[json.textures[index].source];
+    const texture = new THREE.Texture();
+    texture.name = source.name ?? `image${json.textures[index].source}`;
+    texture.userData.mimeType = source.mimeType;
+    texture.flipY = false;
+    return Promise.resolve(texture);
+  }
+}
 const gltf = await new Promise((resolve, reject) =>
-  new GLTFLoader().parse(data, "", resolve, reject),
+  new GLTFLoader().register((parser) => new StandInTextures(parser)).parse(data, "", resolve, reject),
 );
 
 let mesh = null;
+const meshes = [];
 gltf.scene.traverse((o) => {
+  if (o.isMesh) meshes.push(o);
   if (o.isMesh && mesh === null) mesh = o;
 });
 if (mesh === null) {
@@ -96,8 +115,20 @@ if (args.bin) {
   await writeFile(args.bin, new Uint8Array(all.buffer));
   positionsOut = null;
 }
+const materials = meshes.map((m) => ({
+  mesh: m.name,
+  name: m.material.name,
+  map: m.material.map ? m.material.map.name : null,
+  transparent: Boolean(m.material.transparent),
+  opacity: m.material.opacity,
+  vertexColors: Boolean(m.material.vertexColors),
+  triangles: (m.geometry.index?.count ?? 0) / 3,
+  sharesPositions: m.geometry.getAttribute("position") === mesh.geometry.getAttribute("position"),
+  hasUv: m.geometry.getAttribute("uv") !== undefined,
+}));
 const result = {
   meshName: mesh.name,
+  materials,
   isSkinned: Boolean(mesh.isSkinnedMesh),
   targetNames,
   extrasTargetNames: mesh.geometry.userData?.targetNames ?? mesh.userData?.targetNames ?? null,

@@ -25,6 +25,8 @@ from ..errors import ExportError
 from ..runtime.actuators import ACTUATORS
 from ..runtime.fields import MuscleField, RigRuntime, WrinkleField, _pick
 from ..mesh import vertex_normals
+from .gltf_surface import TextureTable, gltf_material, primitive_groups
+from .layout import VertexLayout, vertex_layout
 from .samples import Sample, as_runtime, samples_from
 
 __all__ = ["export_gltf", "bake_animation", "rotation_quaternions", "EXTENSION", "MESH_NODE"]
@@ -224,14 +226,29 @@ def _controls_metadata() -> tuple[dict, list]:
     return table, list(PRESETS)
 
 
-def _wrinkle_accessors(buf: _Buffer, w: WrinkleField) -> dict[str, int]:
-    """The region's per-vertex data (``WrinkleField`` fields) as accessors; name -> index."""
-    arrays = {"indices": (np.asarray(w.indices).astype(np.uint32), "SCALAR")}
-    for key in ("v", "rest_offset", "target_lo", "target_hi", "weight"):
-        arrays[key] = (np.asarray(getattr(w, key), dtype=np.float32), "SCALAR")
-    for key in ("normal", "shift"):
-        arrays[key] = (np.asarray(getattr(w, key), dtype=np.float32).reshape(-1, 3), "VEC3")
+_WRINKLE_KEYS = ("v", "rest_offset", "target_lo", "target_hi", "weight", "normal", "shift")
+
+
+def _wrinkle_accessors(buf: _Buffer, w: WrinkleField, layout: VertexLayout) -> dict[str, int]:
+    """The region's per-vertex data (``WrinkleField`` fields, onto the file's vertices) as
+    accessors; name -> index."""
+    idx, *rows = layout.sparse(w.indices, *(getattr(w, key) for key in _WRINKLE_KEYS))
+    arrays = {"indices": (idx.astype(np.uint32), "SCALAR")}
+    for key, a in zip(_WRINKLE_KEYS, rows):
+        if key in ("normal", "shift"):
+            arrays[key] = (np.asarray(a, dtype=np.float32).reshape(-1, 3), "VEC3")
+        else:
+            arrays[key] = (np.asarray(a, dtype=np.float32), "SCALAR")
     return {k: buf.accessor(a, kind, name=f"{w.name}.{k}") for k, (a, kind) in arrays.items()}
+
+
+def _vertices_metadata(buf: _Buffer, layout: VertexLayout) -> dict:
+    """``SHIWA_rig.vertices``: how the file's vertex list relates to the user's mesh."""
+    out = {"mesh": int(layout.n_mesh), "refined": int(layout.n_refined), "total": int(len(layout.source))}
+    seams = layout.seam_sources
+    if seams.size:
+        out["seams"] = buf.accessor(seams.astype(np.uint32), "SCALAR", name="seams")
+    return out
 
 
 def _check_runtime(rt: RigRuntime) -> None:
@@ -274,11 +291,15 @@ def _check_runtime(rt: RigRuntime) -> None:
         raise ExportError(f"expected unique muscle and wrinkle region names, got {names}")
 
 
-def _vertex_colors(rig_or_runtime, colors, n_v: int) -> np.ndarray | None:
-    """COLOR_0 ``(V, 3)`` float32 linear RGB, or None: ``"auto"`` takes ``rig_albedo`` of a
-    rig that names its parts (a bare ``RigRuntime`` has none)."""
+def _vertex_colors(rig_or_runtime, colors, n_v: int, surface=None) -> np.ndarray | None:
+    """COLOR_0 ``(V, 3)`` float32 linear RGB (rig order), or None: ``"auto"`` takes
+    ``rig_albedo`` of a rig that names its parts (a bare ``RigRuntime`` has none), unless the
+    rig's surface has materials of its own (a material library defines them: the user's look
+    is not tinted)."""
     if isinstance(colors, str) and colors == "auto":
         if isinstance(rig_or_runtime, RigRuntime):
+            return None
+        if surface is not None and any(m.defined for m in surface.materials):
             return None
         from ..rig.albedo import rig_albedo
 
@@ -328,13 +349,18 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     n_s = {w.name: w.n_s for w in rt.wrinkles} if samples is None else _baked_n_s(rt, samples)
 
     buf = _Buffer()
-    rest = np.asarray(rt.rest_vertices, dtype=np.float64)
+    layout = vertex_layout(rig_or_runtime)
+    src = layout.source
+    rest_rig = np.asarray(rt.rest_vertices, dtype=np.float64)
+    rest = rest_rig[src]
     n_v = rest.shape[0]
-    faces = np.asarray(rt.faces)
-    normals = vertex_normals(rest, faces.astype(np.int64)).astype(np.float32)
+    normals = vertex_normals(rest_rig, np.asarray(rt.faces, dtype=np.int64))[src].astype(np.float32)
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     joints, weights = _skin_attributes(rt)
-    vertex_colors = _vertex_colors(rig_or_runtime, colors, n_v)
+    joints, weights = joints[src], weights[src]
+    vertex_colors = _vertex_colors(rig_or_runtime, colors, len(rest_rig), layout.surface)
+    if vertex_colors is not None:
+        vertex_colors = vertex_colors[src]
     landmarks = _landmarks(rig_or_runtime)
     attributes = {
         "POSITION": buf.accessor(rest.astype(np.float32), "VEC3", target=_ARRAY_BUFFER, bounds=True),
@@ -342,25 +368,36 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
         "JOINTS_0": buf.accessor(joints, "VEC4", target=_ARRAY_BUFFER),
         "WEIGHTS_0": buf.accessor(weights, "VEC4", target=_ARRAY_BUFFER),
     }
+    if layout.uv is not None:  # glTF's UV origin is the image's top left: v flipped
+        texcoord = np.column_stack([layout.uv[:, 0], 1.0 - layout.uv[:, 1]]).astype(np.float32)
+        attributes["TEXCOORD_0"] = buf.accessor(texcoord, "VEC2", target=_ARRAY_BUFFER)
     if vertex_colors is not None:
         attributes["COLOR_0"] = buf.accessor(vertex_colors, "VEC3", target=_ARRAY_BUFFER)
     itype = np.uint16 if n_v <= 0xFFFF else np.uint32
-    indices = buf.accessor(faces.astype(itype).ravel(), "SCALAR", target=_ELEMENT_ARRAY_BUFFER)
+    textures = TextureTable(buf)
+    primitives, materials = [], []
+    for m, rows in primitive_groups(layout.surface, len(layout.faces)):
+        material = None if m < 0 else layout.surface.materials[m]
+        materials.append(gltf_material(material, vertex_colors=vertex_colors is not None,
+                                       textures=textures if layout.uv is not None else None))
+        indices = buf.accessor(layout.faces[rows].astype(itype).ravel(), "SCALAR", target=_ELEMENT_ARRAY_BUFFER)
+        primitives.append({"attributes": attributes, "indices": indices, "mode": 4, "material": len(materials) - 1})
 
     targets, target_names = [], []
     for m in rt.muscles:
-        targets.append({"POSITION": buf.sparse_vec3(n_v, np.asarray(m.indices), m.displacement, name=m.name)})
+        idx, d = layout.sparse(m.indices, m.displacement)
+        targets.append({"POSITION": buf.sparse_vec3(n_v, idx, d, name=m.name)})
         target_names.append(m.name)
     for w in rt.wrinkles:
         tname = f"wrinkle_{w.name}"
-        d = w.displacement(n_s[w.name])
-        targets.append({"POSITION": buf.sparse_vec3(n_v, np.asarray(w.indices), d, name=tname)})
+        idx, d = layout.sparse(w.indices, w.displacement(n_s[w.name]))
+        targets.append({"POSITION": buf.sparse_vec3(n_v, idx, d, name=tname)})
         target_names.append(tname)
 
-    primitive = {"attributes": attributes, "indices": indices, "mode": 4}
-    mesh = {"name": name, "primitives": [primitive]}
+    mesh = {"name": name, "primitives": primitives}
     if targets:
-        primitive["targets"] = targets
+        for primitive in primitives:
+            primitive["targets"] = targets
         mesh["weights"] = [0.0] * len(targets)
         mesh["extras"] = {"targetNames": target_names}
 
@@ -389,10 +426,9 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
         "nodes": nodes,
         "meshes": [mesh],
         "skins": [skin],
-        "materials": [{"name": "skin", "pbrMetallicRoughness": {
-            "baseColorFactor": [1.0, 1.0, 1.0, 1.0] if vertex_colors is not None else [0.80, 0.62, 0.52, 1.0], "metallicFactor": 0.0, "roughnessFactor": 0.6}}],
+        "materials": materials,
     }
-    primitive["material"] = 0
+    textures.write_into(doc)
 
     if samples is not None:
         times, w_t, quat = bake_animation(rt, samples)
@@ -422,7 +458,7 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
             "drivers": {m: float(c) for m, c in w.drivers.items()},
             "order": int(w.order), "n_s": float(n_s[w.name]),
             "order_t": int(w.order_t), "n_t": float(w.n_t),
-            "accessors": _wrinkle_accessors(buf, w),
+            "accessors": _wrinkle_accessors(buf, w, layout),
         } for k, w in enumerate(rt.wrinkles)],
         "drives": [{"actuator": d.actuator, "joint": d.joint,
                     "axis": [float(x) for x in np.asarray(d.axis)], "angle": float(d.angle)} for d in rt.drives],
@@ -431,6 +467,7 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     }}
     if landmarks is not None:
         doc["extensions"][EXTENSION]["landmarks"] = landmarks
+    doc["extensions"][EXTENSION]["vertices"] = _vertices_metadata(buf, layout)
 
     blob = buf.blob()
     doc["buffers"] = [{"byteLength": len(blob)}]

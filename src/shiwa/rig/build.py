@@ -22,6 +22,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import MeshError, ShiwaError
+from ..materials import Surface
 from ..mesh import Mesh, load_mesh, vertex_normals
 from ..runtime.blocks import streaming_order
 from ..runtime.face_rig import FaceRig
@@ -76,7 +77,7 @@ def build_rig(mesh, landmarks, *, quality: str = "high", refine: bool = True, un
     radius = None if eye_radius is None else float(eye_radius) * transform.scale
     return _assemble(v, m.faces, rig_lm, transform=transform, parts=_check_parts(parts, len(v)),
                      eye_radius=radius, spacing=QUALITY_SPACING[quality] if refine else None,
-                     wrinkles=wrinkles, progress=progress)
+                     wrinkles=wrinkles, progress=progress, surface=Surface.of_mesh(m))
 
 
 def _is_point_dict(landmarks) -> bool:
@@ -105,7 +106,7 @@ def _median_edge(v: np.ndarray, f: np.ndarray, mask: np.ndarray | None = None) -
 
 
 def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spacing, wrinkles=True,
-              progress=False, jaw_weight=None) -> FaceRig:
+              progress=False, jaw_weight=None, surface=None) -> FaceRig:
     from tqdm import tqdm
 
     steps = tqdm(total=4, desc="rig", disable=not progress, leave=False)
@@ -120,6 +121,9 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
         v, f, parent_map = _refine(v, f, normals, landmarks, spacing * scale, scale)
         if parent_map is not None:
             normals = vertex_normals(v, f)
+    input_surface = Surface(f) if surface is None else surface
+    refined_surface = input_surface if parent_map is None else input_surface.refined(
+        f, parent_map.triangles, parent_map.weights, parent_map.face_origin)
     steps.update()
     regions: tuple[WrinkleField, ...] = ()
     if wrinkles:
@@ -137,16 +141,19 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
     skeleton, drives = build_skeleton(v, landmarks, parts=parts, eye_radius=eye_radius, jaw_weight=jaw_weight)
     steps.update()
     rig = assemble_rig(v, f, landmarks, fields, regions, skeleton, drives, parts=parts, transform=transform,
-                       eye_radius=eye_radius, parent_map=parent_map, n_mesh_vertices=n_mesh)
+                       eye_radius=eye_radius, parent_map=parent_map, n_mesh_vertices=n_mesh,
+                       surface=refined_surface, input_surface=input_surface)
     steps.update()
     steps.close()
     return rig
 
 
 def assemble_rig(vertices, faces, landmarks, fields, regions, skeleton, drives, *, parts, transform,
-                 eye_radius=None, parent_map=None, n_mesh_vertices=None) -> FaceRig:
+                 eye_radius=None, parent_map=None, n_mesh_vertices=None, surface=None, input_surface=None) -> FaceRig:
     """A ``FaceRig`` from precomputed parts (rig frame, the mesh's vertex order): reorders the
-    vertices for streaming (``runtime.blocks.streaming_order``) and permutes every part consistently."""
+    vertices for streaming (``runtime.blocks.streaming_order``) and permutes every part consistently.
+    ``surface`` (a ``materials.Surface`` over ``faces``) follows the faces' sort; ``input_surface``
+    (over the input mesh's own faces) is kept as it is."""
     v, f = np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64)
     supports = [m.indices for m in fields] + [w.indices for w in regions]
     for j in range(1, len(skeleton.names)):
@@ -156,7 +163,9 @@ def assemble_rig(vertices, faces, landmarks, fields, regions, skeleton, drives, 
     inverse = np.empty_like(order)
     inverse[order] = np.arange(len(order))
     faces_r = inverse[f]
-    faces_r = faces_r[np.argsort(faces_r.min(axis=1), kind="stable")]
+    face_sort = np.argsort(faces_r.min(axis=1), kind="stable")
+    faces_r = faces_r[face_sort]
+    surface = None if surface is None else surface.take(face_sort).with_faces(faces_r)
     fields = tuple(_permute_muscle(m, inverse) for m in fields)
     regions = tuple(_permute_wrinkle(w, inverse) for w in regions)
     skeleton = replace(skeleton, joints=skeleton.joints[order], weights=skeleton.weights[order])
@@ -175,7 +184,7 @@ def assemble_rig(vertices, faces, landmarks, fields, regions, skeleton, drives, 
         landmarks["eye_outer_left"] - landmarks["eye_inner_left"]))
     return FaceRig(runtime, rig_lm, {k: np.sort(inverse[i]) for k, i in parts.items()}, transform, order,
                    parent_map, len(v) if n_mesh_vertices is None else n_mesh_vertices, radius,
-                   StreamEvaluator(runtime))
+                   StreamEvaluator(runtime), surface, input_surface)
 
 
 def _refine(v, f, normals, landmarks, spacing, scale):

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import ControlError, MeshError, ShiwaError
+from ..materials import Surface
 from .blocks import check_normals_out, rotate
 from .fields import REGION_NAMES, MuscleField, RigRuntime, WrinkleField
 from .stream import StreamEvaluator
@@ -36,6 +37,9 @@ class FaceRig:
     parent_map : the refinement's map (refined mesh order), or None when not refined
     n_mesh_vertices : the input mesh's vertex count (the first ones of the refined mesh)
     eye_radius : metres
+    surface : the look of ``faces`` (``materials.Surface``: corner UVs, per-face materials,
+        in the rig's face order), or None
+    input_surface : the input mesh's own faces (its vertex order) and their look, or None
 
     Evaluation reuses scratch buffers held by the rig: evaluate one rig from one thread at a
     time (build one rig per thread otherwise).
@@ -50,6 +54,8 @@ class FaceRig:
     n_mesh_vertices: int
     eye_radius: float
     stream: StreamEvaluator
+    surface: Surface | None = None
+    input_surface: Surface | None = None
 
     # -- data -----------------------------------------------------------------------------
     @property
@@ -175,6 +181,14 @@ class FaceRig:
     def original_vertices(self, vertices: np.ndarray) -> np.ndarray:
         """(V0, 3) the input mesh's own vertices of a rig result, in the mesh's frame."""
         return self.to_mesh_frame(vertices)[: self.n_mesh_vertices]
+
+    @property
+    def mesh_order(self) -> np.ndarray:
+        """(V,) the rig vertex of each vertex of the (refined) mesh, in the mesh's order: the
+        inverse of ``order`` (``rest_vertices[mesh_order]`` lists the input's vertices first)."""
+        inverse = np.empty_like(self.order)
+        inverse[self.order] = np.arange(len(self.order))
+        return inverse
 
 
 def _check_count(vertices, n: int) -> np.ndarray:
