@@ -211,12 +211,14 @@ class Surface:
     uv : (F, 3, 2) float64 corner texture coordinates (OBJ convention), or None
     face_material : (F,) int64 index into ``materials`` (-1: the default look), or None
     materials : the ``Material`` objects
+    libraries : the material files they came from (OBJ ``mtllib``), for writing the mesh again
     """
 
     faces: np.ndarray
     uv: np.ndarray | None = None
     face_material: np.ndarray | None = None
     materials: tuple[Material, ...] = ()
+    libraries: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         f = np.asarray(self.faces, dtype=np.int64)
@@ -232,6 +234,7 @@ class Surface:
         if any(not isinstance(m, Material) for m in mats):
             raise MeshError("expected Material objects in a surface's materials")
         object.__setattr__(self, "materials", mats)
+        object.__setattr__(self, "libraries", tuple(str(p) for p in self.libraries))
         if self.face_material is not None:
             fm = np.asarray(self.face_material, dtype=np.int64)
             if fm.shape != (len(f),) or (fm.size and (fm.min() < -1 or fm.max() >= len(mats))):
@@ -243,7 +246,8 @@ class Surface:
     def of_mesh(cls, mesh) -> Surface:
         """The surface of a ``shiwa.mesh.Mesh``: its corner UVs, materials (``mesh_materials``)."""
         mats = mesh_materials(mesh) if mesh.face_material is not None else ()
-        return cls(mesh.faces, mesh.uv, mesh.face_material if mats else None, mats)
+        return cls(mesh.faces, mesh.uv, mesh.face_material if mats else None, mats,
+                   tuple(str(p) for p in mesh.material_libraries))
 
     @property
     def textured(self) -> bool:
@@ -257,7 +261,7 @@ class Surface:
         """The triangles ``rows`` (an index array), e.g. a sort of the faces."""
         rows = np.asarray(rows, dtype=np.int64)
         return Surface(self.faces[rows], None if self.uv is None else self.uv[rows],
-                       None if self.face_material is None else self.face_material[rows], self.materials)
+                       None if self.face_material is None else self.face_material[rows], self.materials, self.libraries)
 
     def refined(self, faces, triangles, weights, face_origin) -> Surface:
         """This surface carried onto a refinement of its mesh.
@@ -287,7 +291,7 @@ class Surface:
                 raise MeshError(f"expected each refined corner inside its original face, got refined face {bad} "
                                 f"with weights summing to {total[bad].tolist()} there")
             uv = np.einsum("fck,fkd->fcd", on_corner, self.uv[origin])
-        return Surface(faces, uv, fm, self.materials)
+        return Surface(faces, uv, fm, self.materials, self.libraries)
 
 
 def split_seams(faces, uv, n_vertices: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -77,8 +77,11 @@ export class RigDriver {
     const gpu = (options.gpuWrinkles ?? true) && asset.perVertexWrinkles;
     this.wrinkles = gpu ? new WrinkleMaterial(asset.mesh.geometry, rig.wrinkles) : null;
     if (this.wrinkles !== null) {
-      const materials = Array.isArray(asset.mesh.material) ? asset.mesh.material : [asset.mesh.material];
-      for (const m of materials) this.wrinkles.apply(m);
+      for (const mesh of asset.meshes) {
+        if (mesh !== asset.mesh) WrinkleMaterial.shareAttributes(asset.mesh.geometry, mesh.geometry);
+        const materials = Array.isArray(mesh.material) ? mesh.material : [mesh.material];
+        for (const m of materials) this.wrinkles.apply(m);
+      }
     }
     const skinned = asset.mesh as SkinnedMesh;
     this.bones = skinned.isSkinnedMesh ? skinned.skeleton.bones : [];
@@ -127,6 +130,13 @@ export class RigDriver {
       if (influences !== undefined && target >= 0) influences[target] = shaderOn ? 0 : w;
     }
     if (gpu !== null) gpu.enabled = shaderOn;
+    // the other primitives of the face (one per material) take the same weights
+    if (influences !== undefined) {
+      for (let p = 1; p < this.asset.meshes.length; p++) {
+        const other = (this.asset.meshes[p] as Mesh).morphTargetInfluences;
+        if (other !== undefined) for (let k = 0; k < influences.length && k < other.length; k++) other[k] = influences[k] as number;
+      }
+    }
     // Rotations are composed in a flat (J, 4) array of quaternions (x, y, z, w), then set on a
     // bone only when they changed (each change of a bone's quaternion also updates its Euler).
     const pose = this.pose;

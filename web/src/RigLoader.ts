@@ -29,7 +29,10 @@ export interface ShiwaRigExtension {
 export interface RigAsset {
   gltf: GLTF;
   scene: Group;
+  /** the face's first primitive (the morph targets are looked up on it) */
   mesh: SkinnedMesh | Mesh;
+  /** every primitive of the face (one per material), `mesh` first; they share one vertex list */
+  meshes: Array<SkinnedMesh | Mesh>;
   extension: ShiwaRigExtension;
   rig: RigData;
   /** morph target index of each muscle / wrinkle region, by name */
@@ -64,6 +67,7 @@ export class RigLoader {
     if (ext.version !== 1) throw new RigFormatError(`expected SHIWA_rig version 1, got ${String(ext.version)}`);
     const mesh = RigLoader.findFace(gltf.scene);
     if (mesh === null) throw new RigFormatError("expected a mesh (node 'face'), found none");
+    const meshes = RigLoader.primitivesOf(gltf.scene, mesh);
     const targets = new Map<string, number>(Object.entries(mesh.morphTargetDictionary ?? {}));
     const geometry = mesh.geometry;
     const position = geometry.getAttribute("position") as BufferAttribute;
@@ -122,7 +126,7 @@ export class RigLoader {
       },
       drives: ext.drives,
     };
-    return { gltf, scene: gltf.scene, mesh, extension: ext, rig, targets, perVertexWrinkles: perVertex && wrinkles.length > 0, animations: gltf.animations };
+    return { gltf, scene: gltf.scene, mesh, meshes, extension: ext, rig, targets, perVertexWrinkles: perVertex && wrinkles.length > 0, animations: gltf.animations };
   }
 
   /** The rig's mesh: the one with morph targets, else the one named "face", else the first. */
@@ -132,6 +136,18 @@ export class RigLoader {
       if ((o as Mesh).isMesh) meshes.push(o as Mesh);
     });
     return meshes.find((m) => m.morphTargetDictionary !== undefined) ?? meshes.find((m) => m.name === "face") ?? meshes[0] ?? null;
+  }
+
+  /** The face's primitives: `face` and every other mesh drawing the same vertex list (three.js
+   * makes one mesh per glTF primitive, sharing the attributes). */
+  static primitivesOf(root: Object3D, face: SkinnedMesh | Mesh): Array<SkinnedMesh | Mesh> {
+    const position = face.geometry.getAttribute("position");
+    const out: Array<SkinnedMesh | Mesh> = [face];
+    root.traverse((o) => {
+      const m = o as Mesh;
+      if (m.isMesh && m !== face && m.geometry.getAttribute("position") === position) out.push(m);
+    });
+    return out;
   }
 
   /** A dense morph target as (indices, displacement) over its nonzero rows. */

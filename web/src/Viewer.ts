@@ -1,5 +1,5 @@
 import {
-  AmbientLight, Box3, Color, DirectionalLight, HemisphereLight, MeshPhysicalMaterial, type Mesh,
+  AmbientLight, Box3, Color, DirectionalLight, HemisphereLight, MeshPhysicalMaterial, type MeshStandardMaterial, type Mesh,
   PerspectiveCamera, Scene, SRGBColorSpace, ACESFilmicToneMapping, Vector3, WebGLRenderer,
 } from "three";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
@@ -115,6 +115,32 @@ export class Viewer {
     });
   }
 
+  /** The viewer's material for one primitive: the skin look, over the per-vertex albedo
+   * (COLOR_0: eyes, lips) when the file carries it, else with the file material's own base
+   * colour and texture when it is the file's own (not `skin`, not marked `look: "default"`
+   * in its extras: a material the mesh named but no library defined); a blended (shell)
+   * material stays see-through and does not write depth. */
+  static materialFor(loaded: MeshStandardMaterial | undefined, colored: boolean): MeshPhysicalMaterial {
+    const material = Viewer.skinMaterial();
+    const own = loaded !== undefined && loaded.name !== "skin" && loaded.userData["look"] !== "default";
+    if (colored) {
+      material.vertexColors = true;
+      material.color.setRGB(1, 1, 1);
+    } else if (own) {
+      material.color.copy(loaded.color);
+    }
+    if (loaded !== undefined) {
+      if (loaded.map) material.map = loaded.map;
+      if (loaded.normalMap) material.normalMap = loaded.normalMap;
+      if (loaded.transparent) {
+        material.transparent = true;
+        material.opacity = loaded.opacity;
+        material.depthWrite = false;
+      }
+    }
+    return material;
+  }
+
   /** Replace the shown rig (the previous one is disposed). */
   setAsset(asset: RigAsset): void {
     if (this.asset !== null) {
@@ -127,14 +153,14 @@ export class Viewer {
         }
       });
     }
-    const material = Viewer.skinMaterial();
-    // per-vertex albedo (COLOR_0: eyes, lips) when the file carries it, over a white base
-    if (asset.mesh.geometry.getAttribute("color") !== undefined) {
-      material.vertexColors = true;
-      material.color.setRGB(1, 1, 1);
+    // the skin look on every primitive; a file's own colours, textures and transparent shells kept
+    const colored = asset.mesh.geometry.getAttribute("color") !== undefined;
+    for (const mesh of asset.meshes) {
+      const loaded = (Array.isArray(mesh.material) ? mesh.material[0] : mesh.material) as MeshStandardMaterial | undefined;
+      mesh.material = Viewer.materialFor(loaded, colored);
+      loaded?.dispose();
+      mesh.frustumCulled = false;
     }
-    asset.mesh.material = material;
-    asset.mesh.frustumCulled = false;
     this.asset = asset;
     this.driver = new RigDriver(asset);
     this.evaluator = new RigEvaluator(asset.rig);

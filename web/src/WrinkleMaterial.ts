@@ -102,6 +102,16 @@ export class WrinkleMaterial {
     return overfull;
   }
 
+  /** Give `to` (another primitive over the same vertices) the slot attributes of `from`. */
+  static shareAttributes(from: BufferGeometry, to: BufferGeometry): void {
+    for (let k = 0; k < WrinkleMaterial.SLOTS; k++) {
+      for (const name of [`shiwaSlot${k}`, `shiwaNormal${k}`, `shiwaShift${k}`]) {
+        const a = from.getAttribute(name);
+        if (a !== undefined) to.setAttribute(name, a);
+      }
+    }
+  }
+
   /** Patch a MeshStandardMaterial / MeshPhysicalMaterial (skinned, with morph targets). */
   apply(material: Material): void {
     const n = Math.max(this.regionCount, 1);

@@ -103,7 +103,7 @@ def gltf_material(material: Material | None, *, vertex_colors: bool, textures: T
         out["normalTexture"] = {"index": textures.texture(material.normal_texture)}
     if material.blended:
         out["alphaMode"] = "BLEND"
-    extras = {}
+    extras = {} if material.defined else {"look": "default"}
     if material.role is not None:
         extras["role"] = material.role
     if extras:
