@@ -68,9 +68,39 @@ def test_real_rig_ply_frames(tmp_path):
 
     rig = default_rig()
     frames = [Frame({}), Frame({"surprise": 1.0, "jawOpen": 0.4}, head=(0.1, 0.0, 0.0))]
-    paths = write_frames(rig, frames, tmp_path, fmt="ply", progress=False)
-    for p, f in zip(paths, frames):
+    paths = write_frames(rig, frames, tmp_path, fmt="ply", progress=False)  # frame="mesh": the head's own
+    rigged = write_frames(rig, frames, tmp_path / "rig", fmt="ply", progress=False, frame="rig")
+    for p, q, f in zip(paths, rigged, frames):
         mesh = trimesh.load(p, process=False, force="mesh")
         own = rig.evaluate(f.controls, n_s=f.n_s, n_t=f.n_t, head=f.head)
-        np.testing.assert_allclose(mesh.vertices, own, atol=1e-7)
-        np.testing.assert_array_equal(mesh.faces, rig.faces)
+        np.testing.assert_allclose(mesh.vertices, rig.original_vertices(own), atol=1e-7)
+        np.testing.assert_array_equal(mesh.faces, rig.input_surface.faces)
+        mesh = trimesh.load(q, process=False, force="mesh")  # the refined mesh, in the head's order
+        np.testing.assert_allclose(mesh.vertices, own[rig.mesh_order], atol=1e-7)
+        np.testing.assert_array_equal(mesh.faces, rig.mesh_faces)
+
+
+def test_mesh_frame_needs_a_rig_of_a_mesh(tmp_path):
+    with pytest.raises(ExportError, match="frame='mesh'"):
+        write_frames(tiny_runtime(), tiny_samples(count=2), tmp_path, frame="mesh", progress=False)
+    with pytest.raises(ExportError, match="expected frame in"):
+        write_frames(tiny_runtime(), tiny_samples(count=2), tmp_path, frame="world", progress=False)
+
+
+def test_obj_bytes_keeps_uvs_and_materials(tmp_path):
+    """vt (one per distinct value) and usemtl runs, read back by shiwa.mesh.read_obj."""
+    from shiwa.export.frames import obj_bytes
+    from shiwa.mesh import read_obj
+
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    f = np.array([[0, 1, 2], [0, 2, 3]])
+    uv = np.array([[[0, 0], [1, 0], [1, 1]], [[0.5, 0], [1, 1], [0, 1]]])  # vertex 0: a seam
+    path = tmp_path / "q.obj"
+    path.write_bytes(obj_bytes(v, f, vertex_normals(v, f), uv=uv, face_material=np.array([1, 0]),
+                               materials=("a", "b"), libraries=("q.mtl",)))
+    m = read_obj(path)
+    np.testing.assert_array_equal(m.faces, f)
+    np.testing.assert_allclose(m.uv, uv)
+    assert [m.materials[i] for i in m.face_material] == ["b", "a"]
+    assert m.material_libraries == (str(tmp_path / "q.mtl"),)
+    assert path.read_text().count("\nvt ") == 5

@@ -499,18 +499,20 @@ def test_real_rig_exports_valid_and_matches(real_rig, node_dir, tmp_path):
 
     gltf = pygltflib.GLTF2().load(str(path))  # eyes and lips coloured, landmarks for the viewer
     colors = _accessor(gltf, gltf.binary_blob(), gltf.meshes[0].primitives[0].attributes.COLOR_0)
-    np.testing.assert_allclose(colors, rig_albedo(real_rig), atol=1e-6)
+    np.testing.assert_allclose(colors, rig_albedo(real_rig)[real_rig.mesh_order], atol=1e-6)
     assert set(gltf.extensions[EXTENSION]["landmarks"]) == set(real_rig.landmarks)
     r = three_load(node_dir, path)
     rt = real_rig.runtime
     names = [m.name for m in rt.muscles] + [f"wrinkle_{w.name}" for w in rt.wrinkles]
     assert r["targetNames"] == names
     assert [c["name"] for c in r["clips"]] == ["performance"]
+    src = real_rig.mesh_order  # the file lists the head's vertices in the head's own order
     for pos, s, f in zip(r["positions"], samples_from(frames), frames):
         ref = evaluate_sample(rt, s)
-        assert np.abs(pos - ref).max() < TOLERANCE_M
+        assert np.abs(pos - ref[src]).max() < TOLERANCE_M
         own = real_rig.evaluate(f.controls, n_s=f.n_s, n_t=f.n_t, head=f.head)
-        assert np.abs(pos - own).max() < TOLERANCE_M
+        assert np.abs(pos - own[src]).max() < TOLERANCE_M
+        assert np.abs(pos - real_rig.to_mesh_frame(own)).max() < TOLERANCE_M  # the rig frame is the head's
 
 
 def test_real_rig_demo_timeline(real_rig, node_dir, tmp_path):
@@ -526,7 +528,7 @@ def test_real_rig_demo_timeline(real_rig, node_dir, tmp_path):
     assert r["clips"][0]["duration"] == pytest.approx(timeline.duration, abs=1e-5)
     rt = real_rig.runtime
     for pos, i in zip(r["positions"], pick):
-        assert np.abs(pos - evaluate_sample(rt, samples[i])).max() < TOLERANCE_M
+        assert np.abs(pos - evaluate_sample(rt, samples[i])[real_rig.mesh_order]).max() < TOLERANCE_M
 
 
 # -- the command ---------------------------------------------------------------------------------

@@ -32,8 +32,8 @@ import numpy as np
 
 from .errors import MeshError, ShiwaError
 
-__all__ = ["Material", "Surface", "read_mtl", "mesh_materials", "shell_role", "split_seams", "ALPHA_MODES",
-           "SHELL_ALPHA"]
+__all__ = ["Material", "Surface", "read_mtl", "mesh_materials", "default_material", "named_color", "shell_role",
+           "split_seams", "ALPHA_MODES", "SHELL_ALPHA"]
 
 ALPHA_MODES = ("OPAQUE", "BLEND")
 #: The opacity of a shell whose material no library defines (a light veil, never a lid).
@@ -68,8 +68,9 @@ class Material:
     normal_texture : the tangent-space normal map (``map_Bump`` / ``bump`` / ``norm``), or None
     alpha_mode : "OPAQUE" or "BLEND"
     role : a transparent shell's role (``shell_role``), or None
-    defined : whether a material library defined it (else the renderer and the exporter give
-        it the default skin look, a shell a light veil of it)
+    defined : whether it has a colour of its own: a material library defined it, or its name
+        says what it is (``named_color``: sclera, iris, teeth, ...); else the renderer and the
+        exporter give it the default skin look (a shell a light veil of it)
     """
 
     name: str
@@ -94,13 +95,32 @@ class Material:
         return self.alpha_mode == "BLEND"
 
 
+# linear albedos of the parts a material's name may say (as shiwa.rig.albedo's)
+_NAMED_COLORS = (("sclera", (0.78, 0.74, 0.70)), ("iris", (0.16, 0.09, 0.05)), ("pupil", (0.01, 0.01, 0.01)),
+                 ("teeth", (0.80, 0.76, 0.66)), ("tooth", (0.80, 0.76, 0.66)), ("gum", (0.42, 0.12, 0.12)),
+                 ("tongue", (0.45, 0.15, 0.14)), ("lash", (0.03, 0.02, 0.02)), ("brow", (0.05, 0.03, 0.02)))
+
+
+def named_color(name: str) -> tuple[float, float, float] | None:
+    """The linear albedo a material's name says (``M_ScleraLeft`` -> sclera), or None."""
+    key = str(name).lower()
+    for tag, rgb in _NAMED_COLORS:
+        if tag in key:
+            return rgb
+    return None
+
+
 def default_material(name: str) -> Material:
-    """A material the mesh names but no library defines: white (the default look), a shell
-    blended at ``SHELL_ALPHA``."""
+    """A material the mesh names but no library defines: a shell blended at ``SHELL_ALPHA``
+    over the default look, a part its name says (``named_color``) in that colour, anything
+    else the default look."""
     role = shell_role(name)
-    if role is None:
-        return Material(name)
-    return Material(name, (1.0, 1.0, 1.0, SHELL_ALPHA), alpha_mode="BLEND", role=role)
+    if role is not None:
+        return Material(name, (1.0, 1.0, 1.0, SHELL_ALPHA), alpha_mode="BLEND", role=role)
+    rgb = named_color(name)
+    if rgb is not None:
+        return Material(name, (*rgb, 1.0), defined=True)
+    return Material(name)
 
 
 def _numbers(rest: str, count: int, where: str) -> list[float]:
@@ -252,6 +272,16 @@ class Surface:
     @property
     def textured(self) -> bool:
         return self.uv is not None
+
+    def material_groups(self) -> list[tuple[int, np.ndarray]]:
+        """(material index or -1, face rows) per material used: opaque ones first, then the
+        blended ones (drawn over the rest), each in face order."""
+        if self.face_material is None:
+            return [(-1, np.arange(len(self.faces)))]
+        fm = self.face_material
+        used = [int(m) for m in np.unique(fm)]
+        used.sort(key=lambda m: (m >= 0 and self.materials[m].blended, m))
+        return [(m, np.flatnonzero(fm == m)) for m in used]
 
     def with_faces(self, faces) -> Surface:
         """The same per-triangle data over renumbered ``faces`` (same triangles, new vertex indices)."""

@@ -26,15 +26,10 @@ _PBR = {"metallicFactor": 0.0, "roughnessFactor": 0.6}
 
 
 def primitive_groups(surface: Surface | None, n_faces: int) -> list[tuple[int, np.ndarray]]:
-    """(material index or -1, face rows) per primitive: opaque materials first, then blended
-    ones (a player draws these over the rest), each in the rig's face order."""
-    if surface is None or surface.face_material is None:
+    """(material index or -1, face rows) per primitive (``Surface.material_groups``)."""
+    if surface is None:
         return [(-1, np.arange(n_faces))]
-    fm = surface.face_material
-    used = [int(m) for m in np.unique(fm)]
-    blended = lambda m: m >= 0 and surface.materials[m].blended  # noqa: E731
-    used.sort(key=lambda m: (blended(m), m))
-    return [(m, np.flatnonzero(fm == m)) for m in used]
+    return surface.material_groups()
 
 
 def _image_bytes(path: Path) -> tuple[bytes, str]:

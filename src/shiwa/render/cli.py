@@ -21,7 +21,7 @@ from ..rig.albedo import (  # noqa: F401  (re-exported: rig_albedo lived here)
 from .camera import Camera, frame_face
 from .offscreen import check_size
 
-__all__ = ["cli_render", "cli_animate", "parse_controls", "parse_size", "load_rig", "load_performance", "render_frames", "rig_camera", "rig_albedo"]
+__all__ = ["cli_render", "cli_animate", "parse_controls", "parse_size", "load_rig", "load_performance", "render_frames", "rig_camera", "rig_albedo", "rig_colors"]
 
 EMOTIONS = ("happiness", "sadness", "surprise", "anger", "fear", "disgust")
 
@@ -86,6 +86,16 @@ def rig_camera(rig, *, view: str = "front", size=(768, 768)) -> Camera:
     return frame_face(rig.rest_vertices, getattr(rig, "landmarks", {}) or {}, view=view, size=size)
 
 
+def rig_colors(rig) -> np.ndarray | None:
+    """The per-vertex albedo a picture of ``rig`` uses: ``rig_albedo`` (eyes and lips), unless
+    the rig's surface has materials of its own (a library defines them: the user's look is
+    drawn untinted), as the glTF export does."""
+    surface = getattr(rig, "surface", None)
+    if surface is not None and any(m.defined for m in surface.materials):
+        return None
+    return rig_albedo(rig)
+
+
 def render_frames(rig, frames: Iterable, *, view: str = "front", size=(768, 768), camera: Camera | None = None, **options) -> Iterator[np.ndarray]:
     """Render each ``Frame`` of ``frames`` on ``rig``, one image at a time (a generator: hand it
     to ``write_video`` and no more than one frame is held). The camera is fixed for the whole
@@ -96,7 +106,8 @@ def render_frames(rig, frames: Iterable, *, view: str = "front", size=(768, 768)
 
     cam = camera if camera is not None else rig_camera(rig, view=view, size=size)
     if "colors" not in options:
-        options["colors"] = rig_albedo(rig)
+        options["colors"] = rig_colors(rig)
+    options.setdefault("surface", getattr(rig, "surface", None))
     options.setdefault("cull_back", True)  # a rig's mesh faces outward: its builder checks
     for frame in frames:
         vertices, normals = rig.evaluate_with_normals(dict(frame.controls), n_s=frame.n_s, n_t=frame.n_t, head=frame.head)
@@ -172,7 +183,8 @@ def cli_render(args) -> int:
         controls = {}
     rig = load_rig(getattr(args, "mesh", None), getattr(args, "landmarks", None))
     vertices, normals = rig.evaluate_with_normals(controls)
-    image = render(vertices, rig.faces, normals, size=size, camera=rig_camera(rig, view=args.view, size=size), colors=rig_albedo(rig), cull_back=True)
+    image = render(vertices, rig.faces, normals, size=size, camera=rig_camera(rig, view=args.view, size=size),
+                   colors=rig_colors(rig), surface=getattr(rig, "surface", None), cull_back=True)
     save_png(image, out)
     print(out)
     return 0

@@ -46,9 +46,35 @@ def shade(normals: np.ndarray, positions: np.ndarray, albedo: np.ndarray, cam: C
     return np.clip(c, 0.0, 1.0) ** (1.0 / 2.2)
 
 
-def draw(v: np.ndarray, f: np.ndarray, albedo: np.ndarray, cam: Camera, lighting, mat, bg, size: tuple[int, int], *, cull_back: bool = False) -> np.ndarray:
-    """Render validated ``v (V, 3)``, ``f (F, 3)`` with linear ``albedo`` (``(V, 3)`` per
-    vertex or ``(3,)``) to an ``(H, W, 3) uint8`` image.
+def _face_albedo_alpha(draw) -> tuple[np.ndarray, np.ndarray]:
+    """(F, 3) linear albedo and (F,) alpha of each face of a ``surface.DrawList``: the
+    per-vertex albedo averaged, times the group's base colour and the texel at the face's
+    centre UV (nearest texel)."""
+    from .surface import load_texture
+
+    f = draw.faces
+    albedo = draw.albedo[f].mean(axis=1) if draw.albedo.ndim == 2 else np.tile(draw.albedo, (len(f), 1))
+    alpha = np.ones(len(f))
+    for g in draw.groups:
+        rows = slice(g.start, g.start + g.count)
+        if g.own:
+            albedo[rows] = 1.0
+        albedo[rows] *= np.asarray(g.base[:3])
+        alpha[rows] = g.base[3]
+        if g.texture is not None and draw.uv is not None:
+            tex = load_texture(g.texture)
+            h, w = tex.shape[:2]
+            uv = draw.uv[f[rows]].mean(axis=1) % 1.0
+            texel = tex[np.clip(((1.0 - uv[:, 1]) * h).astype(int), 0, h - 1), np.clip((uv[:, 0] * w).astype(int), 0, w - 1)]
+            albedo[rows] *= texel[:, :3]
+            alpha[rows] *= texel[:, 3]
+    return albedo, alpha
+
+
+def draw(draw, cam: Camera, lighting, mat, bg, size: tuple[int, int], *, cull_back: bool = False) -> np.ndarray:
+    """Render a validated ``surface.DrawList`` (vertices, faces, per-vertex or one linear
+    albedo, draw groups) to an ``(H, W, 3) uint8`` image. Blended groups are drawn with
+    their alpha in the same back-to-front order as everything else.
 
     ``cull_back`` is accepted and ignored: the triangles behind fill the hairline seams Agg
     leaves between the ones in front, and saving time there matters little here."""
@@ -57,14 +83,15 @@ def draw(v: np.ndarray, f: np.ndarray, albedo: np.ndarray, cam: Camera, lighting
     from matplotlib.figure import Figure
 
     w, h = size
+    v, f = draw.vertices, draw.faces
+    face_albedo, alpha = _face_albedo_alpha(draw)
     xy, depth = cam.project(v, size)
     tri_depth = depth[f]
     visible = (tri_depth > cam.near).all(axis=1) & (tri_depth < cam.far).all(axis=1)
     f = f[visible]
     normals = face_normals(v, f)
     centres = v[f].mean(axis=1)
-    face_albedo = albedo[f].mean(axis=1) if albedo.ndim == 2 else albedo
-    colors = shade(normals, centres, face_albedo, cam, lighting, mat)
+    colors = np.column_stack([shade(normals, centres, face_albedo[visible], cam, lighting, mat), alpha[visible]])
     order = np.argsort(-tri_depth[visible].mean(axis=1), kind="stable")  # far first
     polys = xy[f[order]]
     dpi = 100.0
@@ -75,7 +102,9 @@ def draw(v: np.ndarray, f: np.ndarray, albedo: np.ndarray, cam: Camera, lighting
     ax.set_xlim(0, w)
     ax.set_ylim(h, 0)  # image rows run downward
     # edges in the face colour hide the hairline seams Agg leaves between adjacent triangles
-    ax.add_collection(PolyCollection(polys, facecolors=colors[order], edgecolors=colors[order], linewidths=0.25, antialiased=True))
+    edges = colors[order].copy()
+    edges[:, 3] = np.where(edges[:, 3] < 1.0, 0.0, 1.0)  # no seam-hiding edges on see-through faces
+    ax.add_collection(PolyCollection(polys, facecolors=colors[order], edgecolors=edges, linewidths=0.25, antialiased=True))
     canvas.draw()
     rgba = np.asarray(canvas.buffer_rgba())
     return np.ascontiguousarray(rgba[:h, :w, :3])

@@ -157,6 +157,7 @@ def render(
     samples: int = 4,
     cull_back: bool = False,
     backend: str | None = None,
+    surface=None,
 ) -> np.ndarray:
     """Render a triangle mesh to an ``(H, W, 3) uint8`` sRGB image.
 
@@ -174,6 +175,11 @@ def render(
     other way renders inside out. The matplotlib fallback ignores it.
     backend : "egl" or "matplotlib"; default from the environment variable
     ``SHIWA_RENDER_BACKEND``, else EGL with a warned fallback to matplotlib.
+    surface : optional ``shiwa.materials.Surface`` over ``faces`` (a rig's ``rig.surface``):
+    its corner UVs, materials and textures are drawn (``render.surface``), blended materials
+    (transparent shells) over the opaque ones, without writing depth. The matplotlib fallback
+    draws each triangle in its material's colour and the texel at its centre, shells blended
+    in its back-to-front order.
 
     Pass the same ``camera`` for every frame of a video: framing from each frame's own box
     would make the picture breathe.
@@ -193,6 +199,9 @@ def render(
     if not isinstance(lighting, Lighting) or not isinstance(mat, Material):
         raise ShiwaError("expected light as a Lighting and material as a Material")
     albedo = check_colors(colors, v.shape[0]) if colors is not None else np.asarray(mat.albedo, dtype=np.float64)
+    from .surface import draw_list
+
+    draw = draw_list(v, f, n, albedo, surface, colors_given=colors is not None)
 
     chosen = backend if backend is not None else os.environ.get(BACKEND_ENV, "").strip().lower() or None
     if chosen not in (None, "egl", "matplotlib"):
@@ -209,10 +218,10 @@ def render(
                 stacklevel=2,
             )
         else:
-            return renderer.draw(v, f, n, albedo, cam, lighting, mat, bg, (w, h), int(samples), bool(cull_back))
+            return renderer.draw(draw, cam, lighting, mat, bg, (w, h), int(samples), bool(cull_back))
     from .fallback import draw as draw_fallback
 
-    return draw_fallback(v, f, albedo, cam, lighting, mat, bg, (w, h), cull_back=bool(cull_back))
+    return draw_fallback(draw, cam, lighting, mat, bg, (w, h), cull_back=bool(cull_back))
 
 
 class GLUnavailable(RuntimeError):
@@ -225,13 +234,16 @@ uniform mat4 mvp;
 in vec3 in_position;
 in vec3 in_normal;
 in vec3 in_albedo;
+in vec2 in_uv;
 out vec3 v_pos;
 out vec3 v_normal;
 out vec3 v_albedo;
+out vec2 v_uv;
 void main() {
     v_pos = in_position;
     v_normal = in_normal;
     v_albedo = in_albedo;
+    v_uv = vec2(in_uv.x, 1.0 - in_uv.y);  // OBJ's v runs up from the image's bottom row
     gl_Position = mvp * vec4(in_position, 1.0);
 }
 """
@@ -241,6 +253,11 @@ _FRAGMENT_SHADER = """
 in vec3 v_pos;
 in vec3 v_normal;
 in vec3 v_albedo;
+in vec2 v_uv;
+uniform sampler2D tex;
+uniform float use_tex;
+uniform vec4 base;
+uniform float own;
 uniform vec3 eye;
 uniform vec3 light_dir[3];
 uniform vec3 light_color[3];
@@ -266,9 +283,11 @@ void main() {
             sheen += light_color[i] * pow(max(dot(n, hv), 0.0), shininess) * ndl;
         }
     }
-    vec3 c = v_albedo * irradiance + specular * sheen;
+    vec4 t = mix(vec4(1.0), texture(tex, v_uv), use_tex);
+    vec3 albedo = mix(v_albedo, vec3(1.0), own) * base.rgb * t.rgb;
+    vec3 c = albedo * irradiance + specular * sheen;
     c = c / (1.0 + 0.12 * c);  // soft shoulder instead of hard clipping
-    f_color = vec4(pow(clamp(c, 0.0, 1.0), vec3(1.0 / 2.2)), 1.0);
+    f_color = vec4(pow(clamp(c, 0.0, 1.0), vec3(1.0 / 2.2)), base.a * t.a);
 }
 """
 
@@ -287,8 +306,10 @@ class _GLRenderer:
             raise GLUnavailable(f"could not create an EGL context: {exc}") from exc
         self.prog = self.ctx.program(vertex_shader=_VERTEX_SHADER, fragment_shader=_FRAGMENT_SHADER)
         self.framebuffers: dict[tuple[int, int, int], tuple] = {}
-        self.positions = self.normals = self.albedo = self.indices = self.vao = None
+        self.positions = self.normals = self.albedo = self.uv = self.indices = self.vao = None
         self.faces_cached: np.ndarray | None = None
+        self.textures: dict = {}  # path -> (mtime, texture)
+        self.white = self.ctx.texture((1, 1), 4, np.ones(4, dtype="f4").tobytes(), dtype="f4")
 
     def _framebuffer(self, size: tuple[int, int], samples: int):
         key = (size[0], size[1], samples)
@@ -307,23 +328,44 @@ class _GLRenderer:
             self.framebuffers[key] = (msaa, resolve)
         return self.framebuffers[key]
 
-    def _upload(self, v: np.ndarray, f: np.ndarray, n: np.ndarray, albedo: np.ndarray) -> None:
+    def _texture(self, path):
+        """The texture of a file, uploaded once (again when the file changes)."""
+        if path is None:
+            return self.white
+        stamp = Path(path).stat().st_mtime_ns
+        hit = self.textures.get(path)
+        if hit is None or hit[0] != stamp:
+            from .surface import load_texture
+
+            if hit is not None:
+                hit[1].release()
+            rgba = load_texture(path)
+            t = self.ctx.texture((rgba.shape[1], rgba.shape[0]), 4, np.ascontiguousarray(rgba).tobytes(), dtype="f4")
+            t.build_mipmaps()
+            t.repeat_x = t.repeat_y = True
+            self.textures[path] = hit = (stamp, t)
+        return hit[1]
+
+    def _upload(self, v: np.ndarray, f: np.ndarray, n: np.ndarray, albedo: np.ndarray, uv) -> None:
         ctx = self.ctx
         pos = np.ascontiguousarray(v, dtype="f4")
         nrm = np.ascontiguousarray(n, dtype="f4")
         alb = np.ascontiguousarray(np.broadcast_to(albedo, v.shape), dtype="f4")
+        tex = np.ascontiguousarray(np.zeros((len(v), 2)) if uv is None else uv, dtype="f4")
         rebuild = False
         if self.positions is None or self.positions.size != pos.nbytes:
-            for buf in (self.positions, self.normals, self.albedo):
+            for buf in (self.positions, self.normals, self.albedo, self.uv):
                 if buf is not None:
                     buf.release()
             self.positions = ctx.buffer(reserve=pos.nbytes)
             self.normals = ctx.buffer(reserve=nrm.nbytes)
             self.albedo = ctx.buffer(reserve=alb.nbytes)
+            self.uv = ctx.buffer(reserve=tex.nbytes)
             rebuild = True
         self.positions.write(pos)
         self.normals.write(nrm)
         self.albedo.write(alb)
+        self.uv.write(tex)
         if self.faces_cached is None or self.faces_cached.shape != f.shape or not np.array_equal(self.faces_cached, f):
             if self.indices is not None:
                 self.indices.release()
@@ -335,17 +377,19 @@ class _GLRenderer:
                 self.vao.release()
             self.vao = ctx.vertex_array(
                 self.prog,
-                [(self.positions, "3f", "in_position"), (self.normals, "3f", "in_normal"), (self.albedo, "3f", "in_albedo")],
+                [(self.positions, "3f", "in_position"), (self.normals, "3f", "in_normal"), (self.albedo, "3f", "in_albedo"),
+                 (self.uv, "2f", "in_uv")],
                 index_buffer=self.indices,
                 index_element_size=4,
             )
 
-    def draw(self, v, f, n, albedo, cam: Camera, lighting: Lighting, mat: Material, bg, size, samples, cull_back=False) -> np.ndarray:
+    def draw(self, draw, cam: Camera, lighting: Lighting, mat: Material, bg, size, samples, cull_back=False) -> np.ndarray:
+        """Render a ``surface.DrawList``: its opaque groups, then its blended ones over them."""
         import moderngl
 
         samples = max(1, min(samples, int(self.ctx.max_samples)))
         msaa, resolve = self._framebuffer(size, samples)
-        self._upload(v, f, n, albedo)
+        self._upload(draw.vertices, draw.faces, draw.normals, draw.albedo, draw.uv)
         w, h = size
         mvp = cam.projection_matrix(w / h) @ cam.view_matrix()
         prog = self.prog
@@ -370,7 +414,20 @@ class _GLRenderer:
             self.ctx.enable(moderngl.CULL_FACE)
         else:
             self.ctx.disable(moderngl.CULL_FACE)
-        self.vao.render(moderngl.TRIANGLES)
+        prog["tex"].value = 0
+        for group in draw.groups:
+            prog["base"].value = tuple(group.base)
+            prog["own"].value = 1.0 if group.own else 0.0
+            prog["use_tex"].value = 0.0 if group.texture is None else 1.0
+            self._texture(group.texture).use(location=0)
+            if group.blended:  # a shell: over what is drawn, not hiding what comes after
+                self.ctx.enable(moderngl.BLEND)
+                self.ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
+                msaa.depth_mask = False
+            self.vao.render(moderngl.TRIANGLES, vertices=3 * group.count, first=3 * group.start)
+            if group.blended:
+                self.ctx.disable(moderngl.BLEND)
+                msaa.depth_mask = True
         self.ctx.copy_framebuffer(resolve, msaa)
         data = resolve.read(components=3, alignment=1)
         return np.frombuffer(data, dtype=np.uint8).reshape(h, w, 3)[::-1].copy()
