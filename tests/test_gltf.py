@@ -436,6 +436,19 @@ def test_vertex_colors_and_landmarks(tmp_path, node_dir):
     assert gltf.materials[0].pbrMetallicRoughness.baseColorFactor == [0.80, 0.62, 0.52, 1.0]
 
 
+def test_plain_runtime_keeps_its_own_vertex_order(tiny):
+    """A bare RigRuntime has no mesh behind it: its vertices as they are, one primitive, no UVs."""
+    import pygltflib
+
+    gltf = pygltflib.GLTF2().load(str(tiny[2]))
+    n = len(tiny_runtime().rest_vertices)
+    assert gltf.extensions[EXTENSION]["vertices"] == {"mesh": n, "refined": n, "total": n}
+    (prim,) = gltf.meshes[0].primitives
+    assert prim.attributes.TEXCOORD_0 is None and gltf.materials[prim.material].name == "skin"
+    np.testing.assert_allclose(_accessor(gltf, gltf.binary_blob(), prim.attributes.POSITION),
+                               tiny_runtime().rest_vertices, atol=1e-7)
+
+
 def test_plain_runtime_has_no_vertex_colors_or_landmarks(tiny):
     import pygltflib
 

@@ -533,3 +533,98 @@ def test_shiwa_render_on_the_built_in_head(egl, tmp_path):
     rows = np.nonzero(changed.any(axis=1))[0]
     assert changed.sum() > 100
     assert rows.min() < 80  # surprise moves the brows and forehead: the upper half of the picture changes
+
+
+# -- textures, materials, shells --------------------------------------------------------------------
+def _sphere_surface(v, f, materials, face_material=None):
+    """A Surface over a uv_sphere: UVs from latitude (v = 1 at the top), one seam behind."""
+    from shiwa.materials import Surface
+
+    r = np.linalg.norm(v, axis=1)
+    lat = 1.0 - np.arccos(np.clip(v[:, 1] / r, -1, 1)) / np.pi
+    lon = np.arctan2(v[:, 0], v[:, 2]) / (2 * np.pi) + 0.5
+    uv = np.stack([lon[f], lat[f]], axis=2)
+    fm = np.zeros(len(f), dtype=np.int64) if face_material is None else face_material
+    return Surface(f, uv, fm, tuple(materials))
+
+
+@pytest.fixture
+def two_tone_texture(tmp_path):
+    """A PNG whose top half (OBJ v > 0.5) is green and bottom half red."""
+    from PIL import Image
+
+    img = np.zeros((16, 16, 3), dtype=np.uint8)
+    img[:8] = (30, 200, 40)
+    img[8:] = (200, 30, 40)
+    path = tmp_path / "two_tone.png"
+    Image.fromarray(img).save(path)
+    return path
+
+
+@pytest.mark.parametrize("backend", ["egl", "matplotlib"])
+def test_texture_is_drawn_the_right_way_up(egl, backend, two_tone_texture):
+    from shiwa.materials import Material
+
+    v, f = uv_sphere(40, 40)
+    surface = _sphere_surface(v, f, [Material("skin", texture=two_tone_texture, defined=True)])
+    img = render(v, f, size=(96, 96), background=BG, surface=surface, backend=backend).astype(int)
+    top, bottom = img[20:40, 38:58], img[58:76, 38:58]
+    assert top[..., 1].mean() > 2 * top[..., 0].mean()  # green above
+    assert bottom[..., 0].mean() > 2 * bottom[..., 1].mean()  # red below
+    plain = render(v, f, size=(96, 96), background=BG, backend=backend).astype(int)
+    assert plain[20:40, 38:58, 0].mean() > plain[20:40, 38:58, 1].mean()  # skin without it
+
+
+@pytest.mark.parametrize("backend", ["egl", "matplotlib"])
+def test_shells_are_blended_not_opaque(egl, backend):
+    """A red ball inside a blue shell: the blended shell lets the red through, an opaque one does
+    not; the ball's own material colour (Kd) is its albedo."""
+    from shiwa.materials import Material, Surface
+
+    vb, fb = uv_sphere(30, 30, r=0.08)
+    vs, fs = uv_sphere(30, 30, r=0.1)
+    v, f = np.concatenate([vb, vs]), np.concatenate([fb, fs + len(vb)])
+    fm = np.r_[np.zeros(len(fb), int), np.ones(len(fs), int)]
+    red = Material("ball", (0.8, 0.05, 0.05, 1.0), defined=True)
+    pictures = {}
+    for alpha, mode in ((0.4, "BLEND"), (1.0, "OPAQUE")):
+        shell = Material("shell", (0.05, 0.05, 0.8, alpha), alpha_mode=mode, defined=True)
+        surface = Surface(f, None, fm, (red, shell))
+        pictures[mode] = render(v, f, size=(64, 64), background=BG, surface=surface, backend=backend).astype(int)
+    see, hide = pictures["BLEND"][24:40, 24:40].mean(axis=(0, 1)), pictures["OPAQUE"][24:40, 24:40].mean(axis=(0, 1))
+    assert see[0] > 0.8 * see[2] and see[2] > 0.3 * see[0]  # red and blue both
+    assert hide[0] < 0.4 * hide[2] and see[0] > 1.6 * hide[0]  # blue only (display values lift dark red)
+
+
+def test_surface_must_match_the_faces(egl):
+    from shiwa.materials import Surface
+
+    v, f = uv_sphere(20, 20)
+    with pytest.raises(MeshError, match="surface over the faces"):
+        render(v, f, size=(16, 16), surface=Surface(f[:-1]))
+    with pytest.raises(MeshError, match="shiwa.materials.Surface"):
+        render(v, f, size=(16, 16), surface="textured")
+
+
+def test_textured_head_shows_its_texture_and_the_plain_head_its_skin(egl, tmp_path):
+    """The user's textured head: the texture's green band across the forehead, in both backends."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from textured_head import write_textured_head
+
+    import shiwa
+    from shiwa.frame import Frame
+    from shiwa.render.cli import render_frames
+
+    head = write_textured_head(tmp_path)
+    rig = shiwa.build_rig(head.obj, head.landmarks, quality="low", refine=False)
+    for backend in ("egl", "matplotlib"):
+        img = next(render_frames(rig, [Frame({})], size=(160, 160), backend=backend)).astype(int)
+        green = (img[..., 1] > img[..., 0] + 40) & (img[..., 1] > img[..., 2] + 40)
+        rows = np.flatnonzero(green.sum(axis=1) > 10)
+        assert rows.size > 5 and rows.max() < 80, (backend, rows)  # a band in the upper half
+    bare = next(render_frames(shiwa.build_rig((head.vertices, head.faces), head.landmarks, quality="low", refine=False),
+                              [Frame({})], size=(160, 160))).astype(int)
+    assert not ((bare[..., 1] > bare[..., 0] + 40) & (bare[..., 1] > bare[..., 2] + 40)).any()

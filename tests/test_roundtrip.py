@@ -143,6 +143,7 @@ def test_glb_round_trip(textured, node_dir, tmp_path):  # noqa: F811
     gltf = check_glb_against_file(rig, path, head.vertices, head.faces, head.uv)
     mats = {m.name: m for m in gltf.materials}
     assert set(mats) == {"skin", "eyes", "veil"}
+    assert gltf.meshes[0].primitives[0].attributes.COLOR_0 is None  # the user's own look, untinted
     assert mats["veil"].alphaMode == "BLEND" and mats["skin"].alphaMode in (None, "OPAQUE")
     assert mats["veil"].pbrMetallicRoughness.baseColorFactor == pytest.approx([0.9, 0.9, 1.0, 0.35])
     tex = mats["skin"].pbrMetallicRoughness.baseColorTexture.index
