@@ -1,7 +1,9 @@
 """The rig (and an animation) as a binary glTF 2.0 file (.glb) that any glTF player shows.
 
-Layout (docs/export.md): one mesh node ``face`` whose primitive carries POSITION, NORMAL,
-JOINTS_0, WEIGHTS_0, indices and, for a rig that names its parts, COLOR_0 (the linear
+Layout (docs/export.md): the vertex list in the mesh's own order (``layout``: the input's
+vertices first, then refinement's, then a copy of each UV-seam vertex per extra UV); one mesh
+node ``face`` with one primitive per material (``gltf_surface``), all sharing POSITION, NORMAL,
+TEXCOORD_0, JOINTS_0, WEIGHTS_0 and, for a rig that names its parts, COLOR_0 (the linear
 per-vertex albedo of ``rig.albedo.rig_albedo``: eyes and lips); one morph target per muscle field (POSITION deltas at
 activation 1) and per wrinkle region (its ``D(n_s)``, eq. 4-5), as sparse accessors; a skin
 with one joint node per skeleton joint; an optional animation ``performance`` of sampled
