@@ -240,10 +240,19 @@ def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
         jaw = np.clip(np.asarray(jaw_weight, dtype=np.float64), 0.0, 1.0).copy()
     else:
         jaw = _jaw_weights(v, landmarks, piv, d)
-    for name, value in (("lips_upper", 0.0), ("teeth_upper", 0.0), ("lips_lower", 1.0),
-                        ("teeth_lower", 1.0), ("tongue", 1.0)):
+    for name, value in (("teeth_upper", 0.0), ("teeth_lower", 1.0), ("tongue", 1.0)):
         if name in parts:
             jaw[np.asarray(parts[name], dtype=np.int64)] = value
+    # the lips follow the jaw (lower) or stay (upper) fully in the middle, but toward the
+    # corners, where upper and lower lip skin is one sheet, the weights meet smoothly (a step
+    # there folds the corner over as the mouth opens)
+    cl, cr = landmarks["mouth_left"], landmarks["mouth_right"]
+    half = 0.5 * abs(float(cl[0] - cr[0]))
+    lip = _smoothstep((half - np.abs(v[:, 0] - 0.5 * float(cl[0] + cr[0]))) / (0.3 * half))
+    for name, lower in (("lips_upper", False), ("lips_lower", True)):
+        if name in parts:
+            idx = np.asarray(parts[name], dtype=np.int64)
+            jaw[idx] = np.maximum(jaw[idx], lip[idx]) if lower else np.minimum(jaw[idx], 1.0 - lip[idx])
     # kept to the jaw's region, whatever the source (a neck or nape vertex a mesh's weights or
     # parts give the jaw by mistake does not swing with the mouth), and graded smoothly behind
     # the ramus, where the rotation moves the skin most
