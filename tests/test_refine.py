@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from shiwa.errors import LandmarkError, MeshError, ShiwaError
-from shiwa.rig.refine import refine_wrinkle_areas
+from shiwa.rig.refine import refine_wrinkle_areas, surface_normals
 from shiwa.rig.wrinkles import wrinkle_support
 from shiwa.mesh import face_normals, vertex_normals
 
@@ -96,7 +96,7 @@ def test_parent_map_reproduces_positions(smooth):
     V2, F2, pm = refined(smooth)
     np.testing.assert_allclose(pm.weights.sum(axis=1), 1.0, atol=1e-12)
     assert pm.weights.min() >= 0.0
-    got = pm.positions(V, vertex_normals(V, F))
+    got = pm.positions(V, surface_normals(V, F))
     np.testing.assert_allclose(got, V2, atol=1e-12)
     flat = pm.interpolate(V)
     if smooth:
@@ -212,7 +212,7 @@ def test_synthetic_coarse_face_is_refined_without_cracks(smooth):
 
         assert blen(V2, e2, c2) == pytest.approx(blen(V, e0, c0), rel=1e-9)
     assert _vertex_manifold(F2, len(V2)).all()
-    np.testing.assert_allclose(pm.positions(V, vertex_normals(V, F)), V2, atol=1e-12)
+    np.testing.assert_allclose(pm.positions(V, surface_normals(V, F)), V2, atol=1e-12)
     inside = wrinkle_support(V2, vertex_normals(V2, F2), lm)
     faces = F2[inside[F2].all(axis=1)]
     assert len(faces) > 500

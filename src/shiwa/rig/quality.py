@@ -138,7 +138,10 @@ def edge_bends(vertices, faces, edges=None) -> np.ndarray:
     v = np.asarray(vertices, dtype=np.float64)
     e, fa, fb = interior_edges(faces) if edges is None else edges
     n = _unit_face_normals(v, np.asarray(faces, dtype=np.int64))
-    na, nb = n[fa], n[fb]
+    return _bends(v, e, n[fa], n[fb])
+
+
+def _bends(v, e, na, nb) -> np.ndarray:
     t = v[e[:, 1]] - v[e[:, 0]]
     t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
     # edge i -> j in face a (CCW): for a convex fold, n_a x n_b points along the edge
@@ -147,14 +150,17 @@ def edge_bends(vertices, faces, edges=None) -> np.ndarray:
     return np.degrees(np.arctan2(sin, cos))
 
 
+def _growth(b0, b1) -> np.ndarray:
+    same = np.sign(b0) * np.sign(b1) >= 0
+    return np.where(same, np.abs(b1) - np.abs(b0), np.abs(b1 - b0))
+
+
 def crease_growth(rest, deformed, faces, edges=None) -> np.ndarray:
     """(E,) float64 degrees: how much further each interior edge bends deformed than at rest
     (``|b1| - |b0|`` if the bend keeps its sign, else ``|b1 - b0|``; see the module)."""
     r, d, f = _check_pair(rest, deformed, faces)
     edges = interior_edges(f) if edges is None else edges
-    b0, b1 = edge_bends(r, f, edges), edge_bends(d, f, edges)
-    same = np.sign(b0) * np.sign(b1) >= 0
-    return np.where(same, np.abs(b1) - np.abs(b0), np.abs(b1 - b0))
+    return _growth(edge_bends(r, f, edges), edge_bends(d, f, edges))
 
 
 # -- which parts of a rig count ----------------------------------------------------------------
@@ -312,17 +318,46 @@ def rig_quality(rig, controls: Iterable[str] | None = None, *, weight: float = 1
     from ..runtime.controls import ALL_CONTROLS
 
     names = ALL_CONTROLS if controls is None else tuple(controls)
+    limit = float(crease_limit)
+    if not np.isfinite(limit) or limit <= 0:
+        raise ShiwaError(f"expected a positive crease_limit in degrees, got {crease_limit!r}")
     rest = rig.rest_vertices
     faces = rig.faces
-    skin = skin_vertices(rig) if skin is None else _check_mask(skin, len(rest), "skin")
-    edges = interior_edges(faces)
+    n = len(rest)
+    skin = skin_vertices(rig) if skin is None else _check_mask(skin, n, "skin")
+    e, fa, fb = interior_edges(faces)
+    face_ok = skin[faces].all(axis=1)
+    edge_ok = face_ok[fa] & face_ok[fb]
+    n0 = _unit_face_normals(rest, faces)
+    b0 = edge_bends(rest, faces, (e, fa, fb))
     out = []
     for name in names:
         act = rig.activations({name: weight})
         if not act:
             continue  # accepted without effect (e.g. _neutral): nothing to measure
         x = rig.evaluate_actuators(act)
-        out.append(measure_deformation(rest, x, faces, control=name, weight=weight, measured=skin,
-                                       wrinkle_lines=wrinkle_line_vertices(rig, act) if exclude_wrinkle_lines else None,
-                                       crease_limit=crease_limit, edges=edges))
-    return QualityReport(tuple(out), float(crease_limit))
+        # only the faces a moved vertex touches can change (the rest keep their rest normals)
+        moved = np.any(x != rest, axis=1)
+        touched = np.flatnonzero(moved[faces].any(axis=1))
+        n1 = n0.copy()
+        n1[touched] = _unit_face_normals(x, faces[touched])
+        live = np.zeros(len(faces), dtype=bool)
+        live[touched] = True
+        dot = np.clip(np.einsum("ij,ij->i", n0[touched], n1[touched]), -1.0, 1.0)
+        degenerate = (np.abs(n0[touched]).sum(axis=1) == 0) | (np.abs(n1[touched]).sum(axis=1) == 0)
+        turn = np.where(degenerate, 0.0, np.degrees(np.arccos(dot)))
+        ok_t = face_ok[touched]
+        folded = touched[(dot < 0.0) & ~degenerate & ok_t]
+        ek = np.flatnonzero((live[fa] | live[fb]) & edge_ok)
+        lines = wrinkle_line_vertices(rig, act) if exclude_wrinkle_lines else np.zeros(n, dtype=bool)
+        in_lines = lines[faces].any(axis=1)
+        ek = ek[~in_lines[fa[ek]] & ~in_lines[fb[ek]]]
+        b1 = _bends(x, e[ek], n1[fa[ek]], n1[fb[ek]])
+        g = _growth(b0[ek], b1)
+        creased = g > limit
+        out.append(ControlQuality(
+            control=name, weight=float(weight), folded_faces=np.sort(folded).astype(np.int64),
+            max_turn=float(turn[ok_t].max()) if ok_t.any() else 0.0,
+            crease_edges=e[ek[creased]].astype(np.int64), crease_growth=g[creased],
+            max_growth=float(g.max()) if g.size else 0.0))
+    return QualityReport(tuple(out), limit)

@@ -13,10 +13,33 @@ triangles from growing thin over the rounds. Neighbouring faces see the same mid
 there are no T-junctions; no edge gains faces, so a manifold mesh stays manifold.
 
 New vertices lie on a smooth surface through the original mesh: the cubic point-normal (PN)
-triangle of the original triangle they fall in, built from the original vertices and their
-normals (``smooth=True``, the default), or on the flat original triangle (``smooth=False``).
-On a shared original edge the PN patch depends only on that edge's two vertices and normals,
-so both sides agree and the surface stays watertight.
+triangle of the original triangle they fall in (``smooth=True``, the default), or on the flat
+original triangle (``smooth=False``). A PN triangle is the cubic Bezier patch whose edge curves
+leave each corner in that corner's tangent plane; it is fixed by the three corners and their
+normals, so on a shared original edge both sides agree (the surface stays watertight) and the
+refined positions are a function of the original vertices alone (``ParentMap.positions``).
+
+The normals decide how well the patches follow the surface a coarse mesh samples. They are
+angle-weighted (``surface_normals``: each face around a vertex counts by its corner angle
+there, Thurmer and Wuthrich 1998), not area-weighted: on an irregular coarse mesh a large
+triangle would tilt an area-weighted normal toward itself, and the patches around that vertex
+then bulge or dip together, which reads as lumps at rest. Measured on the built-in head's
+"low" sampling (6,315 vertices, 7.5 mm apart in the wrinkle areas) refined to 1.2 mm, against
+the same analytic surface sampled finely ("high"), the refined surface's vertex normals are
+off by (median / 95th percentile, degrees, where the reference is within 2 mm):
+
+==========================  ===============  ======================
+new vertices on             whole refinement  forehead (y > 30 mm)
+==========================  ===============  ======================
+flat triangles               2.17 / 15.8       1.58 / 3.21
+PN, area-weighted normals    0.81 / 10.6       0.39 / 0.98
+PN, angle-weighted normals   0.69 / 10.5       0.32 / 0.90
+==========================  ===============  ======================
+
+(the large 95th percentiles over the whole refinement come from the nose wings, lips and lids,
+where the coarse sampling itself misses the shape; ``tests/test_refine.py`` checks the limits).
+Phong tessellation (a quadratic patch from the same normals) was tried and follows the surface
+less well (0.92 / 2.0 degrees on the forehead).
 """
 
 from __future__ import annotations
@@ -30,7 +53,7 @@ from ..mesh import check_faces, check_vertices, face_normals, vertex_normals
 from .charts import build_charts
 from .wrinkles import check_landmarks
 
-__all__ = ["ParentMap", "refine_wrinkle_areas", "pn_points"]
+__all__ = ["ParentMap", "refine_wrinkle_areas", "pn_points", "surface_normals"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,12 +82,37 @@ class ParentMap:
 
     def positions(self, vertices, normals=None) -> np.ndarray:
         """The refined positions (V', 3) from the original ``vertices``; a smooth map also
-        needs the normals the refinement used, ``shiwa.mesh.vertex_normals(vertices, faces)``."""
+        needs the normals the refinement used, ``surface_normals(vertices, faces)``."""
         if not self.smooth:
             return self.interpolate(vertices)
         if normals is None:
             raise ShiwaError("expected the original vertex normals for a smooth parent map, got None")
         return pn_points(np.asarray(vertices, float), np.asarray(normals, float), self.triangles, self.weights)
+
+
+def surface_normals(vertices, faces) -> np.ndarray:
+    """(V, 3) unit vertex normals weighted by each face's corner angle at the vertex (the
+    normals the PN patches are built from; see the module). A vertex in no face (or only
+    degenerate ones) gets ``(0, 0, 1)``.
+
+    vertices : (V, 3) float64; faces : (F, 3) int
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    tri = v[f]
+    fn = face_normals(v, f)
+    out = np.zeros_like(v)
+    for k in range(3):
+        a = tri[:, (k + 1) % 3] - tri[:, k]
+        b = tri[:, (k + 2) % 3] - tri[:, k]
+        angle = np.arctan2(np.linalg.norm(np.cross(a, b), axis=1), np.einsum("ij,ij->i", a, b))
+        for c in range(3):
+            out[:, c] += np.bincount(f[:, k], weights=fn[:, c] * angle, minlength=len(v))
+    length = np.linalg.norm(out, axis=1)
+    ok = length > 0
+    out[ok] /= length[ok, None]
+    out[~ok] = (0.0, 0.0, 1.0)
+    return out
 
 
 def pn_points(vertices, normals, triangles, weights) -> np.ndarray:
@@ -161,9 +209,9 @@ def refine_wrinkle_areas(vertices, faces, landmarks, *, spacing: float = 0.0015,
         raise ShiwaError(f"expected a non-negative margin in metres, got {margin!r}")
     from .wrinkles import _check_params, _check_scale
 
-    n0 = vertex_normals(v0, f)
+    n0 = surface_normals(v0, f)  # the PN patches' normals
     # the regions as they will be fitted on the refined mesh (its edges: ``spacing``)
-    charts = build_charts(v0, n0, lm, _check_params(params), _check_scale(scale), edge=spacing)
+    charts = build_charts(v0, vertex_normals(v0, f), lm, _check_params(params), _check_scale(scale), edge=spacing)
     n_orig = v0.shape[0]
     tri = np.repeat(np.arange(n_orig)[:, None], 3, axis=1)
     bw = np.zeros((n_orig, 3))

@@ -1,0 +1,257 @@
+"""Clean geometry (shiwa.rig.quality): the measures on hand-made cases, then the limits on
+real heads for every preset and every single control at weight 1.
+
+The built-in head is measured at quality "low" (6,315 vertices) to keep the suite fast; the
+canonical face and the ICT-FaceKit head (both from ../shared/data, skipped without it) are
+rigged as users rig them (``build_rig``, refined). Each rig is built and measured once per
+session (module-level cache): about a minute in all.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from shiwa.errors import MeshError, ShiwaError
+from shiwa.rig.quality import (CREASE_LIMIT, crease_growth, edge_bends, face_folds, interior_edges,
+                               measure_deformation, rig_quality, skin_vertices, wrinkle_line_vertices)
+from shiwa.runtime.controls import ALL_CONTROLS, PRESETS
+
+from canonical import canonical_face
+
+ICT = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes" / "ict-facekit"
+ICT_SKIN_END = 11248
+"""The ICT head's skin (face, head and neck) is its vertices 0-11247 (its SOURCE.txt)."""
+
+
+# -- hand-made cases -------------------------------------------------------------------------
+def _hinge(angle_deg: float):
+    """Two triangles on the XY plane sharing the edge (0, 0)-(1, 0); the second is turned
+    about that edge by ``angle_deg`` (downward: the surface becomes convex across the edge)."""
+    v = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5, 1.0, 0.0], [0.5, -1.0, 0.0]])
+    f = np.array([[0, 1, 2], [1, 0, 3]])
+    a = np.radians(angle_deg)
+    bent = v.copy()
+    bent[3] = [0.5, -np.cos(a), -np.sin(a)]
+    return v, bent, f
+
+
+def test_sheet_bent_by_40_degrees_at_an_edge_is_one_crease():
+    rest, bent, f = _hinge(40.0)
+    np.testing.assert_allclose(edge_bends(bent, f), [40.0], atol=1e-9)
+    np.testing.assert_allclose(crease_growth(rest, bent, f), [40.0], atol=1e-9)
+    q = measure_deformation(rest, bent, f)
+    assert q.creases == 1 and q.folds == 0
+    assert sorted(q.crease_edges[0]) == [0, 1]
+    assert q.max_growth == pytest.approx(40.0)
+    # bent the other way (concave): the same growth
+    _, up, _ = _hinge(-40.0)
+    assert measure_deformation(rest, up, f).creases == 1
+    # 20 degrees stays under the limit
+    assert measure_deformation(rest, _hinge(20.0)[1], f).creases == 0
+
+
+def test_a_bend_that_reverses_counts_its_whole_swing_and_flattening_is_no_crease():
+    _, rest, f = _hinge(20.0)
+    _, reversed_, _ = _hinge(-20.0)
+    np.testing.assert_allclose(crease_growth(rest, reversed_, f), [40.0], atol=1e-9)
+    flat = _hinge(0.0)[0]
+    np.testing.assert_allclose(crease_growth(rest, flat, f), [-20.0], atol=1e-9)
+    _, rest40, _ = _hinge(40.0)
+    assert measure_deformation(rest40, flat, f).creases == 0
+
+
+def test_a_folded_triangle_counts_and_a_rigid_rotation_counts_nothing():
+    rest, _, f = _hinge(0.0)
+    folded = rest.copy()
+    folded[3] = [0.5, 0.5, 0.0]  # the second triangle flips over onto the first
+    q = measure_deformation(rest, folded, f)
+    assert q.folds == 1 and list(q.folded_faces) == [1]
+    assert q.max_turn == pytest.approx(180.0)
+    ok, turn = face_folds(rest, folded, f)
+    assert list(ok) == [False, True]
+    # a rigid rotation (and a translation) of a curved piece: no fold, no crease
+    rng = np.random.default_rng(0)
+    grid = np.stack(np.meshgrid(np.linspace(-1, 1, 9), np.linspace(-1, 1, 9)), -1).reshape(-1, 2)
+    pts = np.c_[grid, 0.3 * (grid ** 2).sum(1)]
+    from scipy.spatial import Delaunay
+
+    tri = Delaunay(grid).simplices
+    from scipy.spatial.transform import Rotation
+
+    # a rotation by 60 degrees: normals turn that far (under 90, so none points against its rest)
+    axis = rng.normal(size=3)
+    rot = Rotation.from_rotvec(np.radians(60.0) * axis / np.linalg.norm(axis)).as_matrix()
+    moved = pts @ rot.T + [0.1, -2.0, 0.5]
+    q = measure_deformation(pts, moved, tri)
+    assert q.folds == 0 and q.creases == 0
+    assert q.max_turn == pytest.approx(60.0, abs=20.0)  # the normals did turn, rigidly
+    assert abs(q.max_growth) < 1e-6
+
+
+def test_wrinkle_lines_and_unmeasured_vertices_are_left_out():
+    rest, bent, f = _hinge(50.0)
+    lines = np.array([False, False, False, True])
+    assert measure_deformation(rest, bent, f, wrinkle_lines=lines).creases == 0
+    flipped = rest.copy()
+    flipped[3] = [0.5, 0.5, 0.0]
+    # a fold counts inside the wrinkle lines too, but not off the skin
+    assert measure_deformation(rest, flipped, f, wrinkle_lines=lines).folds == 1
+    assert measure_deformation(rest, flipped, f, measured=~lines).folds == 0
+
+
+def test_interior_edges_skip_borders_and_orient_each_edge_in_its_first_face():
+    _, _, f = _hinge(0.0)
+    e, fa, fb = interior_edges(f)
+    assert e.tolist() == [[0, 1]] and fa.tolist() == [0] and fb.tolist() == [1]
+
+
+def test_bad_input_raises():
+    rest, bent, f = _hinge(40.0)
+    with pytest.raises(MeshError):
+        measure_deformation(rest, bent[:3], f)
+    with pytest.raises(MeshError):
+        measure_deformation(rest, bent, f + 10)
+    with pytest.raises(MeshError):
+        measure_deformation(rest, bent, f, measured=np.ones(3, bool))
+    with pytest.raises(MeshError):
+        measure_deformation(rest, bent, f, wrinkle_lines=np.ones(4))
+    with pytest.raises(ShiwaError):
+        measure_deformation(rest, bent, f, crease_limit=-1.0)
+    with pytest.raises(MeshError):
+        face_folds(rest, np.full_like(bent, np.nan), f)
+
+
+# -- real heads ---------------------------------------------------------------------------------
+@lru_cache(maxsize=None)
+def _rig(head: str):
+    import shiwa
+
+    if head == "builtin":
+        return shiwa.default_rig("low"), None
+    if head == "canonical":
+        v, f, lm = canonical_face()
+        return shiwa.build_rig((v, f), lm), None
+    if not ICT.is_dir():
+        pytest.skip(f"ICT-FaceKit head not found at {ICT}")
+    from shiwa.mesh import load_mesh
+
+    mesh = load_mesh(ICT / "generic_neutral_mesh.obj")
+    rig = shiwa.build_rig(mesh, ICT / "landmarks.json")
+    skin = np.zeros(len(rig.order), dtype=bool)
+    skin[:ICT_SKIN_END] = True
+    if rig.parent_map is not None:  # a refined vertex is skin when its original triangle is
+        n = len(mesh.vertices)
+        skin[n:] = skin[rig.parent_map.triangles[n:]].all(axis=1)
+    return rig, skin[rig.order]
+
+
+@lru_cache(maxsize=None)
+def _report(head: str):
+    rig, skin = _rig(head)
+    return rig_quality(rig, skin=skin)
+
+
+# Controls that still fold or crease the skin at weight 1, per head: (folds, creases) as
+# measured. They are expected to fail (strictly: one that passes must leave this list), and
+# must not get worse.
+KNOWN = {
+    "builtin": {
+        "AU12": (0, 6), "AU12L": (0, 3), "AU12R": (0, 3), "AU15": (0, 26), "AU15L": (0, 13),
+        "AU15R": (0, 13), "AU23": (0, 2), "AU24": (0, 2), "AU26": (0, 58), "AU27": (54, 144),
+        "AU6": (0, 2), "AU6L": (0, 1), "AU6R": (0, 1), "cheekSquintLeft": (0, 1),
+        "cheekSquintRight": (0, 1), "depressor_anguli_oris_left": (0, 13),
+        "depressor_anguli_oris_right": (0, 13), "disgust": (0, 4), "happiness": (0, 6),
+        "jaw": (54, 144), "jawOpen": (54, 144), "mouthFrownLeft": (0, 13), "mouthFrownRight": (0, 13),
+        "mouthPucker": (0, 2), "mouthSmileLeft": (0, 3), "mouthSmileRight": (0, 3),
+        "orbicularis_oculi_left": (0, 1), "orbicularis_oculi_right": (0, 1),
+        "orbicularis_oris": (0, 2), "procerus": (0, 2), "sadness": (0, 6), "surprise": (0, 6),
+        "zygomaticus_major_left": (0, 3), "zygomaticus_major_right": (0, 3),
+    },
+    "canonical": {
+        "AU10": (0, 6), "AU10L": (0, 3), "AU10R": (0, 3), "AU16": (0, 4), "AU17": (0, 2),
+        "AU22": (0, 6), "AU25": (0, 24), "AU26": (2, 144), "AU27": (94, 176), "AU4": (0, 6),
+        "AU43": (0, 32), "AU43L": (0, 16), "AU43R": (0, 16), "AU45": (0, 32), "AU45L": (0, 16),
+        "AU45R": (0, 16), "AU46L": (0, 16), "AU46R": (0, 16), "AU4L": (0, 3), "AU4R": (0, 3),
+        "AU7": (0, 2), "AU7L": (0, 1), "AU7R": (0, 1), "AU9": (0, 4), "AU9L": (0, 2), "AU9R": (0, 2),
+        "anger": (0, 6), "browDownLeft": (0, 3), "browDownRight": (0, 3), "corrugator_left": (0, 3),
+        "corrugator_right": (0, 3), "disgust": (0, 4), "eyeBlinkLeft": (0, 16),
+        "eyeBlinkRight": (0, 16), "eyeSquintLeft": (0, 1), "eyeSquintRight": (0, 1),
+        "eyelid_left": (0, 16), "eyelid_right": (0, 16), "fear": (0, 50), "jaw": (94, 176),
+        "jawOpen": (94, 176), "levator_labii_superioris_left": (0, 3),
+        "levator_labii_superioris_right": (0, 3), "mentalis": (0, 2), "mouthFunnel": (0, 6),
+        "mouthShrugLower": (0, 2), "mouthUpperUpLeft": (0, 3), "mouthUpperUpRight": (0, 3),
+        "noseSneerLeft": (0, 2), "noseSneerRight": (0, 2), "surprise": (0, 102),
+    },
+    "ict": {
+        "AU10": (0, 20), "AU10L": (0, 10), "AU10R": (0, 10), "AU12": (0, 2), "AU12R": (0, 2),
+        "AU16": (0, 6), "AU17": (0, 3), "AU22": (0, 22), "AU25": (0, 52), "AU26": (0, 147),
+        "AU27": (46, 190), "AU4": (0, 3), "AU43": (10, 141), "AU43L": (5, 74), "AU43R": (5, 67),
+        "AU45": (10, 141), "AU45L": (5, 74), "AU45R": (5, 67), "AU46L": (5, 74), "AU46R": (5, 67),
+        "AU4L": (0, 3), "AU7": (0, 4), "AU7L": (0, 2), "AU7R": (0, 2), "AU9": (0, 6), "AU9L": (0, 3),
+        "AU9R": (0, 3), "anger": (0, 2), "browDownLeft": (0, 3), "corrugator_left": (0, 3),
+        "disgust": (0, 22), "eyeBlinkLeft": (5, 74), "eyeBlinkRight": (5, 67), "eyeSquintLeft": (0, 2),
+        "eyeSquintRight": (0, 2), "eyelid_left": (5, 74), "eyelid_right": (5, 67), "fear": (0, 96),
+        "happiness": (0, 2), "jaw": (46, 190), "jawOpen": (46, 190),
+        "levator_labii_superioris_left": (0, 10), "levator_labii_superioris_right": (0, 10),
+        "mentalis": (0, 3), "mouthFunnel": (0, 22), "mouthShrugLower": (0, 3),
+        "mouthSmileRight": (0, 2), "mouthUpperUpLeft": (0, 10), "mouthUpperUpRight": (0, 10),
+        "noseSneerLeft": (0, 3), "noseSneerRight": (0, 3), "surprise": (0, 129),
+        "zygomaticus_major_right": (0, 2),
+    },
+}
+
+HEADS = ("builtin", "canonical", "ict")
+
+
+@pytest.mark.parametrize("head", HEADS)
+def test_every_control_is_measured(head):
+    rep = _report(head)
+    measured = {r.control for r in rep.results}
+    rig, _ = _rig(head)
+    silent = {c for c in ALL_CONTROLS if not rig.activations({c: 1.0})}
+    assert measured == set(ALL_CONTROLS) - silent
+    assert set(PRESETS) <= measured
+
+
+@pytest.mark.parametrize("head", HEADS)
+@pytest.mark.parametrize("control", ALL_CONTROLS)
+def test_no_fold_and_no_crease_outside_the_wrinkle_lines(head, control, request):
+    rep = _report(head)
+    if control not in {r.control for r in rep.results}:
+        pytest.skip(f"{control} has no effect (nothing to measure)")
+    r = rep[control]
+    known = KNOWN[head].get(control)
+    if known is not None:
+        assert r.folds <= known[0] and r.creases <= known[1], (
+            f"{head} {control}: {r.folds} folds, {r.creases} creases, worse than the known {known}")
+        reason = f"known: {known[0]} folds, {known[1]} creases"
+        request.applymarker(pytest.mark.xfail(reason=reason, strict=True))
+    rig, _ = _rig(head)
+    assert r.folds == 0 and r.creases == 0, (
+        f"{head} {control}: {r.folds} folded faces, {r.creases} creases > {CREASE_LIMIT} deg "
+        f"(max turn {r.max_turn:.0f}, max growth {r.max_growth:.0f}) at vertices "
+        f"{r.vertices(rig.faces)[:12].tolist()}")
+
+
+def test_the_rig_measure_agrees_with_the_single_measure():
+    rig, _ = _rig("builtin")
+    rep = _report("builtin")
+    for control in ("surprise", "jaw", "AU15"):
+        act = rig.activations({control: 1.0})
+        one = measure_deformation(rig.rest_vertices, rig.evaluate_actuators(act), rig.faces,
+                                  measured=skin_vertices(rig), wrinkle_lines=wrinkle_line_vertices(rig, act))
+        r = rep[control]
+        np.testing.assert_array_equal(one.folded_faces, r.folded_faces)
+        assert one.creases == r.creases
+        assert one.max_turn == pytest.approx(r.max_turn) and one.max_growth == pytest.approx(r.max_growth)
+
+
+def test_skin_leaves_out_eyeballs_and_the_inside_of_the_mouth():
+    rig, _ = _rig("builtin")
+    skin = skin_vertices(rig)
+    assert not skin[rig.parts["eyeball_left"]].any() and not skin[rig.parts["mouth_inner"]].any()
+    assert skin[rig.parts["lips_upper"]].all()
