@@ -270,3 +270,54 @@ def test_face_origin_names_the_original_face_each_refined_face_lies_in():
     w1 = (np.cross(c - a, d - a) * n).sum(axis=1) / nn
     w2 = (np.cross(b - a, c - a) * n).sum(axis=1) / nn
     assert min(w1.min(), w2.min(), (1 - w1 - w2).min()) > -1e-9
+
+
+# -- the rest shape's curvature after refinement -------------------------------------------
+@lru_cache(maxsize=2)
+def _coarse_builtin_refined(smooth: bool):
+    from shiwa.head.builtin import builtin_head
+
+    lo = builtin_head("low")
+    return lo, refine_wrinkle_areas(lo.vertices, lo.faces, lo.landmarks, spacing=0.0012, smooth=smooth)
+
+
+def _normal_error(smooth: bool):
+    """Degrees between the refined coarse head's vertex normals and the normals of the same
+    analytic surface sampled finely (the built-in head at "medium"), at the vertices of the
+    refined faces whose nearest fine vertex is within 2 mm; and which of them are on the
+    forehead (y > 30 mm)."""
+    from scipy.spatial import cKDTree
+
+    from shiwa.head.builtin import builtin_head
+
+    fine = builtin_head("medium")
+    skin = fine.parts["skin"]
+    tree = cKDTree(fine.vertices[skin])
+    ref_n = vertex_normals(fine.vertices, fine.faces)[skin]
+    lo, (v, f, _) = _coarse_builtin_refined(smooth)
+    kept = {tuple(sorted(t)) for t in lo.faces.tolist()}
+    new_faces = np.array([tuple(sorted(t)) not in kept for t in f.tolist()])
+    area = np.zeros(len(v), dtype=bool)
+    area[f[new_faces]] = True
+    d, i = tree.query(v, k=4)
+    w = 1.0 / (d + 1e-9)
+    ref = np.einsum("vk,vkc->vc", w, ref_n[i])
+    ref /= np.linalg.norm(ref, axis=1, keepdims=True)
+    ok = area & (d[:, 0] < 0.002)
+    n = vertex_normals(v, f)
+    err = np.degrees(np.arccos(np.clip(np.sum(n * ref, axis=1), -1.0, 1.0)))
+    return err[ok], v[ok, 1] > 0.03
+
+
+def test_a_coarse_head_keeps_its_curvature_when_refined():
+    """The built-in head sampled coarsely ("low", 7.5 mm apart) and refined to 1.2 mm follows
+    the analytic surface: its normals (the surface's first derivatives, whose variation is its
+    curvature) stay within a median 1 degree of a fine sampling's, and on the smooth forehead
+    within 1.5 degrees at the 95th percentile; flat refinement, which keeps the coarse facets,
+    misses both."""
+    err, forehead = _normal_error(True)
+    assert len(err) > 20000 and forehead.sum() > 3000
+    assert np.median(err) < 1.0
+    assert np.percentile(err[forehead], 95) < 1.5
+    flat, flat_forehead = _normal_error(False)
+    assert np.median(flat) > 1.5 and np.percentile(flat[flat_forehead], 95) > 2.5
