@@ -1,7 +1,8 @@
 """``shiwa bench``: runs the benchmarks in the repository's ``bench/`` folder.
 
 Each ``bench/bench_<name>.py`` defines ``main(quick: bool = False) -> dict`` which prints its
-figures and returns them. Speeds are reported as ratios to baselines measured in the same
+figures and returns them (``arkit`` measures likeness, not speed). ``--json PATH`` also
+writes the results as JSON. Speeds are reported as ratios to baselines measured in the same
 process, never as absolute timings alone (these machines are noisy).
 """
 
@@ -13,7 +14,7 @@ from pathlib import Path
 
 from .errors import ShiwaError
 
-ORDER = ("homotopy", "face", "animation", "viewer")
+ORDER = ("homotopy", "face", "animation", "viewer", "arkit")
 
 
 def bench_dir() -> Path:
@@ -43,5 +44,10 @@ def run(names=None, *, quick: bool = False) -> dict:
 
 def cli_bench(args) -> int:
     results = run(args.which, quick=args.quick)
-    print(json.dumps(results, indent=2, default=float))
+    text = json.dumps(results, indent=2, default=float)
+    print(text)
+    if getattr(args, "json", None):
+        from .atomic import write_atomic
+
+        write_atomic(args.json, (text + "\n").encode())
     return 0

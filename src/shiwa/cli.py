@@ -57,8 +57,9 @@ def parser() -> argparse.ArgumentParser:
     _rig_args(p)
 
     p = sub.add_parser("bench", help="run the benchmarks (speed as ratios to same-process baselines)")
-    p.add_argument("which", nargs="*", help="homotopy, face, animation (default: all)")
+    p.add_argument("which", nargs="*", help="homotopy, face, animation, viewer, arkit (default: all)")
     p.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
+    p.add_argument("--json", metavar="PATH", help="also write the results as JSON to PATH")
 
     p = sub.add_parser("demo", help="the main job: the demo sequence as MP4, GIF and .glb, with the figures")
     p.add_argument("--out", default="out", help="output folder (default out)")

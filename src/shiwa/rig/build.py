@@ -28,7 +28,8 @@ from ..runtime.face_rig import FaceRig
 from ..runtime.fields import MuscleField, RigRuntime, WrinkleField
 from ..runtime.stream import StreamEvaluator
 from .landmarks import TYPICAL_EYE_DISTANCE, Similarity, check_landmarks, load_landmarks, mesh_to_rig
-from .muscles import muscle_fields
+from .follow import follow_fields
+from .muscles import as_field, muscle_fields
 from .skinning import build_skeleton
 
 __all__ = ["FaceRig", "build_rig", "default_rig", "assemble_rig", "QUALITY_SPACING"]
@@ -135,6 +136,8 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
     if jaw_weight is not None and len(jaw_weight) != len(v):
         jaw_weight = None  # refined: the built-in weights no longer match the vertices
     skeleton, drives = build_skeleton(v, landmarks, parts=parts, eye_radius=eye_radius, jaw_weight=jaw_weight)
+    fields = fields + tuple(as_field(name, disp) for name, disp in follow_fields(
+        v, landmarks, skeleton, drives, parts=parts, movable=movable).items())
     steps.update()
     rig = assemble_rig(v, f, landmarks, fields, regions, skeleton, drives, parts=parts, transform=transform,
                        eye_radius=eye_radius, parent_map=parent_map, n_mesh_vertices=n_mesh)

@@ -46,6 +46,7 @@ __all__ = [
     "linear_displacement",
     "sphincter_displacement",
     "below_mouth_line",
+    "as_field",
 ]
 
 NEGLIGIBLE = 1e-7
@@ -325,7 +326,8 @@ def _lip_region(vertices, landmarks, eye_distance) -> np.ndarray:
 
 
 def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple[LinearMuscle | SphincterMuscle | SheetMuscle, ...]:
-    """The rig's muscles (``actuators.MUSCLES``) placed from landmarks in the rig frame."""
+    """The rig's Waters muscles (the first 19 of ``actuators.MUSCLES``) placed from landmarks
+    in the rig frame."""
     lm = {k: np.asarray(v, dtype=np.float64) for k, v in landmarks.items()}
     X, Y, Z = np.eye(3)
     eye = {s: 0.5 * (lm[f"eye_inner_{s}"] + lm[f"eye_outer_{s}"]) for s in ("left", "right")}
@@ -379,15 +381,16 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple[LinearMuscle | S
     gap = abs(lm["upper_lip"][1] - lm["lower_lip"][1])
     out.append(SphincterMuscle("orbicularis_oris", mouth, (1.35 * half, 1.0 * gap + 0.1 * d), 0.004, push=0.004))
     ins = 0.5 * (lm["lower_lip"] + lm["chin"])
-    out.append(LinearMuscle("mentalis", lm["lower_lip"] + Y * 0.3 * d, ins, np.radians(35), 0.3 * d, 0.005,
-                            bulge=0.003, lip="lower"))
+    out.append(LinearMuscle("mentalis", lm["lower_lip"] + Y * 0.3 * d, ins, np.radians(35), 0.3 * d, 0.009,
+                            bulge=0.005, lip="lower"))
     order = {n: k for k, n in enumerate(MUSCLES)}
     return tuple(sorted(out, key=lambda m: order[m.name]))
 
 
 def muscle_fields(vertices: np.ndarray, normals: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
                   movable: np.ndarray | None = None, scale: float = 1.0) -> tuple[MuscleField, ...]:
-    """Every muscle's sparse ``MuscleField`` on a mesh in the rig frame.
+    """Every muscle's and lip action's sparse ``MuscleField`` on a mesh in the rig frame, in
+    ``MUSCLES`` order (the skeleton-following fields are ``shiwa.rig.follow``'s).
 
     Parameters
     ----------
@@ -425,7 +428,18 @@ def muscle_fields(vertices: np.ndarray, normals: np.ndarray, landmarks: Mapping[
             disp = _onto_skin(v, n, sheet_displacement(v, n, m, movable=mov), mov, tree)
         else:
             disp = sphincter_displacement(v, n, m, movable=mov)
-        disp *= scale
-        idx = np.flatnonzero(np.linalg.norm(disp, axis=1) > NEGLIGIBLE)
-        fields.append(MuscleField(m.name, idx.astype(np.int64), np.ascontiguousarray(disp[idx])))
-    return tuple(fields)
+        fields.append(as_field(m.name, disp * scale))
+    from .lips import lip_fields
+
+    # the lips' own actions are placed in eye distances already (no ``scale``)
+    for name, disp in lip_fields(v, n, landmarks, mov, masks, tree).items():
+        fields.append(as_field(name, disp))
+    order = {name: k for k, name in enumerate(MUSCLES)}
+    return tuple(sorted(fields, key=lambda f: order[f.name]))
+
+
+def as_field(name: str, disp: np.ndarray) -> MuscleField:
+    """A sparse ``MuscleField`` from a dense (V, 3) displacement (m): the vertices moved more
+    than ``NEGLIGIBLE``."""
+    idx = np.flatnonzero(np.linalg.norm(disp, axis=1) > NEGLIGIBLE)
+    return MuscleField(name, idx.astype(np.int64), np.ascontiguousarray(disp[idx], dtype=np.float64))

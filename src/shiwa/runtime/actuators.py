@@ -4,7 +4,9 @@ Every control accepted by ``FaceRig.evaluate`` (muscle names, FACS action units,
 MediaPipe blendshape names, emotion presets) is turned into activations of these actuators,
 each in [0, 1] (``shiwa.runtime.controls.resolve``). Left and right are the subject's own.
 
-- Linear and sphincter muscles (Waters) drive sparse displacement fields (morph targets).
+- Linear and sphincter muscles (Waters), the lips' own actions and the skeleton-following
+  fields (jaw slid forward / sideways, lips closed over the open jaw, lids following the gaze,
+  the tongue) drive sparse displacement fields (morph targets).
 - ``jaw`` (opening), ``eyelid_*`` (closure), ``levator_palpebrae_*`` (upper lid raised) and
   the ``eye_look_*`` gaze channels drive joint rotations (skinning), because rotations are
   not linear morphs.
@@ -33,8 +35,38 @@ MUSCLES: tuple[str, ...] = (
     "depressor_anguli_oris_right",
     "orbicularis_oris",
     "mentalis",
+    # the lips' own actions (shiwa.rig.lips)
+    "incisivus",
+    "orbicularis_oris_funnel",
+    "orbicularis_oris_roll_upper",
+    "orbicularis_oris_roll_lower",
+    "orbicularis_oris_shrug_upper",
+    "depressor_labii_inferioris_left",
+    "depressor_labii_inferioris_right",
+    "buccinator_left",
+    "buccinator_right",
+    "cheek_puff",
+    "mouth_shift_left",
+    "mouth_shift_right",
+    # fields that follow the skeleton (shiwa.rig.follow)
+    "jaw_forward",
+    "jaw_left",
+    "jaw_right",
+    "orbicularis_oris_close",
+    "lid_follow_up_left",
+    "lid_follow_down_left",
+    "lid_follow_in_left",
+    "lid_follow_out_left",
+    "lid_follow_up_right",
+    "lid_follow_down_right",
+    "lid_follow_in_right",
+    "lid_follow_out_right",
+    "tongue_out",
 )
-"""Muscles that drive displacement fields (one morph target each)."""
+"""Actuators that drive displacement fields (one morph target each): the Waters muscles
+(``shiwa.rig.muscles``), the lips' own actions (``shiwa.rig.lips``) and the fields that follow
+the skeleton (``shiwa.rig.follow``: the jaw slid, the lips closed over the open jaw, the lids
+following the gaze, the tongue put out; ``tongue_out`` exists only on a rig with a tongue)."""
 
 JOINT_ACTUATORS: tuple[str, ...] = (
     "jaw",

@@ -37,6 +37,7 @@ __all__ = [
     "PRESETS",
     "PRESET_ACTION_UNITS",
     "control_kind",
+    "inert_reason",
     "resolve",
 ]
 
@@ -91,21 +92,20 @@ _AU_BILATERAL: dict[str, _Map] = {
     "AU10": _both("levator_labii_superioris"),
     # lip corner puller: zygomaticus major
     "AU12": _both("zygomaticus_major"),
-    # dimpler (buccinator): pulls the corners back; the rig's nearest is the risorius
-    "AU14": _both("risorius", 0.5),
+    # dimpler: the buccinator draws the corners straight back
+    "AU14": _both("buccinator"),
     # lip corner depressor: depressor anguli oris (triangularis)
     "AU15": _both("depressor_anguli_oris"),
-    # lower lip depressor (depressor labii inferioris, no actuator of its own): approximated
-    # by a slight corner depression and a slight jaw opening
-    "AU16": {**_both("depressor_anguli_oris", 0.3), "jaw": 0.08},
+    # lower lip depressor: depressor labii inferioris
+    "AU16": _both("depressor_labii_inferioris"),
     # chin raiser: mentalis
     "AU17": {"mentalis": 1.0},
-    # lip pucker (incisivii labii): orbicularis oris
-    "AU18": {"orbicularis_oris": 0.8},
+    # lip pucker: the incisivi labii draw the lips in and forward
+    "AU18": {"incisivus": 1.0},
     # lip stretcher: risorius (with platysma)
     "AU20": _both("risorius"),
-    # lip funneler: orbicularis oris, lips slightly apart
-    "AU22": {"orbicularis_oris": 0.7, "jaw": 0.1},
+    # lip funneler: orbicularis oris (pars peripheralis), the lips everted forward and apart
+    "AU22": {"orbicularis_oris_funnel": 1.0},
     # lip tightener: orbicularis oris
     "AU23": {"orbicularis_oris": 1.0},
     # lip pressor: orbicularis oris with a little mentalis
@@ -114,16 +114,16 @@ _AU_BILATERAL: dict[str, _Map] = {
     "AU25": {"jaw": 0.15},
     # jaw drop: masseter relaxed, jaw half open
     "AU26": {"jaw": 0.5},
-    # lip suck: orbicularis oris
-    "AU28": {"orbicularis_oris": 0.6},
+    # lip suck: orbicularis oris (pars marginalis), both red lips rolled in
+    "AU28": {"orbicularis_oris_roll_upper": 1.0, "orbicularis_oris_roll_lower": 1.0},
     # mouth stretch: pterygoids / digastric, jaw fully open
     "AU27": {"jaw": 1.0},
     # eyes closed (levator relaxed) and blink: full lid closure; a blink is a brief AU43
     "AU43": _both("eyelid"),
     "AU45": _both("eyelid"),
-    # eyes up / down (gaze)
-    "AU63": {**_both("eye_look_up")},
-    "AU64": {**_both("eye_look_down")},
+    # eyes up / down (gaze): the eyeballs turn, the lids and the skin around follow
+    "AU63": {**_both("eye_look_up"), **_both("lid_follow_up")},
+    "AU64": {**_both("eye_look_down"), **_both("lid_follow_down")},
 }
 _UNSIDED_AUS = {"AU17", "AU18", "AU22", "AU23", "AU24", "AU25", "AU26", "AU27", "AU28"}
 
@@ -172,26 +172,28 @@ def _sided(side: str) -> dict[str, _Map]:
     one = lambda au: _AU[f"{au}{s[0]}"]
     return {
         f"eyeBlink{s}": {f"eyelid_{side}": 1.0},
-        f"eyeLookDown{s}": {f"eye_look_down_{side}": 1.0},
-        f"eyeLookIn{s}": {f"eye_look_in_{side}": 1.0},
-        f"eyeLookOut{s}": {f"eye_look_out_{side}": 1.0},
-        f"eyeLookUp{s}": {f"eye_look_up_{side}": 1.0},
+        # the eyeball turns (a joint) and the lids and the skin around follow (a field)
+        **{f"eyeLook{g.capitalize()}{s}": {f"eye_look_{g}_{side}": 1.0, f"lid_follow_{g}_{side}": 1.0}
+           for g in ("down", "in", "out", "up")},
         f"eyeSquint{s}": one("AU7"),
         f"eyeWide{s}": {f"levator_palpebrae_{side}": 1.0},
-        f"mouthSmile{s}": one("AU12"),
+        # the smile of ARKit's captures: the corner drawn up (zygomaticus major) and out and back
+        # (risorius), the upper lip raised with it (levator labii superioris)
+        f"mouthSmile{s}": {f"zygomaticus_major_{side}": 0.5, f"risorius_{side}": 1.0,
+                           f"levator_labii_superioris_{side}": 0.7},
         f"mouthFrown{s}": one("AU15"),
-        f"mouthDimple{s}": one("AU14"),
+        f"mouthDimple{s}": {f"buccinator_{side}": 1.0},
         f"mouthStretch{s}": one("AU20"),
         # pressing one side: half of the (unsided) orbicularis oris, so both sides give AU24
         f"mouthPress{s}": {"orbicularis_oris": 0.4, "mentalis": 0.15},
-        f"mouthLowerDown{s}": one("AU16"),
+        f"mouthLowerDown{s}": {f"depressor_labii_inferioris_{side}": 1.0},
         f"mouthUpperUp{s}": one("AU10"),
         f"browDown{s}": one("AU4"),
         f"browOuterUp{s}": one("AU2"),
         f"cheekSquint{s}": one("AU6"),
         f"noseSneer{s}": one("AU9"),
-        # the whole mouth pulled toward one side: that side's corner stretched
-        f"mouth{s}": {f"risorius_{side}": 0.4},
+        # the closed mouth slid toward one side, the lips as a whole
+        f"mouth{s}": {f"mouth_shift_{side}": 1.0},
     }
 
 
@@ -200,34 +202,53 @@ _ARKIT: dict[str, _Map] = {
     **_sided("right"),
     "browInnerUp": _AU["AU1"],
     "jawOpen": {"jaw": 1.0},
-    "jawForward": {},
-    "jawLeft": {},
-    "jawRight": {},
-    # lips closed over an open jaw: the rig's lips follow the jaw, so only a tightening
-    "mouthClose": {"orbicularis_oris": 0.4},
-    "mouthFunnel": _AU["AU22"],
-    "mouthPucker": {"orbicularis_oris": 1.0},
-    "mouthRollLower": {"orbicularis_oris": 0.5},
-    "mouthRollUpper": {"orbicularis_oris": 0.5},
+    # the mandible slid (lateral pterygoids): forward, or swung toward the subject's side
+    "jawForward": {"jaw_forward": 1.0},
+    "jawLeft": {"jaw_left": 1.0},
+    "jawRight": {"jaw_right": 1.0},
+    # the lips meeting over an open jaw (to be used with jawOpen)
+    "mouthClose": {"orbicularis_oris_close": 1.0},
+    "mouthFunnel": {"orbicularis_oris_funnel": 1.0},
+    "mouthPucker": {"incisivus": 1.0},
+    "mouthRollLower": {"orbicularis_oris_roll_lower": 1.0},
+    "mouthRollUpper": {"orbicularis_oris_roll_upper": 1.0},
     "mouthShrugLower": _AU["AU17"],
-    "mouthShrugUpper": {"mentalis": 0.3, "orbicularis_oris": 0.3},
-    "cheekPuff": {},
-    "tongueOut": {},
+    "mouthShrugUpper": {"orbicularis_oris_shrug_upper": 1.0},
+    "cheekPuff": {"cheek_puff": 1.0},
+    "tongueOut": {"tongue_out": 1.0},
     "_neutral": {},
 }
 assert set(_ARKIT) == set(ARKIT_BLENDSHAPES) | {"_neutral"}
 
 IGNORED_CONTROLS: Mapping[str, str] = MappingProxyType(
     {
-        "jawForward": "no actuator for jaw protrusion (the jaw joint only opens)",
-        "jawLeft": "no actuator for lateral jaw motion (the jaw joint only opens)",
-        "jawRight": "no actuator for lateral jaw motion (the jaw joint only opens)",
-        "cheekPuff": "no buccinator / air pressure actuator",
-        "tongueOut": "the head has no tongue",
         "_neutral": "MediaPipe's neutral score: the rest face, nothing to drive",
     }
 )
 """Names accepted but without effect -> why."""
+
+NEEDS_FIELD: Mapping[str, str] = MappingProxyType(
+    {
+        "tongue_out": "the rig has no tongue part (build_rig(..., parts={'tongue': indices})), so tongueOut "
+                      "has no tongue to move",
+    }
+)
+"""Actuators whose field only a rig with the right part has -> what is missing without it."""
+
+
+def inert_reason(name: str, fields) -> str | None:
+    """Why control ``name`` moves nothing on a rig whose displacement fields are named
+    ``fields`` (an iterable of ``MuscleField.name``), or None when it drives something there."""
+    if name in IGNORED_CONTROLS:
+        return IGNORED_CONTROLS[name]
+    if name not in CONTROL_MAP:
+        raise _unknown(name)
+    have = set(fields)
+    acts = [a for a, c in CONTROL_MAP[name].items() if c > 0]
+    missing = [a for a in acts if a in NEEDS_FIELD and a not in have]
+    if acts and len(missing) == len(acts):
+        return NEEDS_FIELD[missing[0]]
+    return None
 
 
 # -- emotion presets: Ekman's EMFACS prototypes, as AU intensities ------------------------------

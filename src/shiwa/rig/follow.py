@@ -1,0 +1,131 @@
+"""Displacement fields that follow the skeleton: the jaw slid forward and sideways, the lips
+closed against an open jaw, the lids and the skin around the eyes following the gaze, and the
+tongue put out.
+
+They are built after the skeleton (``skinning.build_skeleton``), from its jaw weights and
+pivots, and are morph targets like the muscles' (exactly linear in their activation):
+
+- ``jaw_forward`` / ``jaw_left`` / ``jaw_right`` (the lateral pterygoids protruding the
+  mandible, or one of them swinging it to the other side): a translation of the jaw is exactly
+  linear, so each is ``w_jaw(p) * direction * JAW_SLIDE_*`` with ``w_jaw`` the jaw's skin weight;
+- ``orbicularis_oris_close`` (``mouthClose``): the lower lip turned back up about the jaw's
+  hinge by the jaw's opening angle, ``w_jaw(p) * lip(p) * (R_x(-JAW_OPEN) - I)(p - hinge)``,
+  and the upper lip lowered a little: with ``jawOpen`` at 1, skinning turns the lower lip back
+  down by the same angle, so the lips meet over the open jaw;
+- ``lid_follow_<up|down|in|out>_<side>`` (with ``eyeLook*``): the lids ride on the eyeball as it
+  turns, the upper one more than the lower, and the skin around the eye with them, fading out
+  toward the brow and the cheek: ``w(p) * (R(k * angle) - I)(p - eye centre)`` with the gaze's
+  own axis and angle, ``k`` the share each lid follows (``LID_FOLLOW``);
+- ``tongue_out`` (genioglossus): the tongue part's vertices forward past the lips, the tip
+  most, the root not at all; only on a rig with a ``tongue`` part.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from ..runtime.fields import Skeleton, axis_angle_matrix
+from .muscles import _raised_cos, _smoother, below_mouth_line
+
+__all__ = ["JAW_SLIDE_FORWARD", "JAW_SLIDE_SIDE", "LID_FOLLOW", "FOLLOW_FIELDS", "follow_fields"]
+
+JAW_SLIDE_FORWARD = 0.17
+"""Jaw protrusion at ``jaw_forward`` 1, in eye distances (about 11 mm on an adult)."""
+JAW_SLIDE_SIDE = 0.14
+"""Lateral jaw excursion at ``jaw_left`` / ``jaw_right`` 1, in eye distances (about 9 mm)."""
+LID_FOLLOW = {"up": (0.75, 0.35), "down": (1.0, 0.45), "in": (0.35, 0.35), "out": (0.35, 0.35)}
+"""Gaze direction -> (upper lid, lower lid) share of the eyeball's turn the lids follow."""
+
+FOLLOW_FIELDS: tuple[str, ...] = (
+    "jaw_forward", "jaw_left", "jaw_right", "orbicularis_oris_close",
+    *(f"lid_follow_{g}_{s}" for s in ("left", "right") for g in ("up", "down", "in", "out")),
+    "tongue_out",
+)  # fmt: skip
+"""The fields this module may place (``actuators.MUSCLES`` names); ``tongue_out`` only with a
+tongue part."""
+
+
+def _eye_distance(lm) -> float:
+    eye = {s: 0.5 * (lm[f"eye_inner_{s}"] + lm[f"eye_outer_{s}"]) for s in ("left", "right")}
+    return float(np.linalg.norm(eye["left"] - eye["right"]))
+
+
+def follow_fields(v: np.ndarray, lm: Mapping[str, np.ndarray], skeleton: Skeleton, drives, *,
+                  parts: Mapping[str, np.ndarray], movable: np.ndarray) -> dict[str, np.ndarray]:
+    """name -> (V, 3) displacement (m, activation 1) for ``FOLLOW_FIELDS``.
+
+    ``v`` (V, 3) rest vertices, rig frame, m, in the skeleton's vertex order; ``drives`` the
+    skeleton's ``JointDrive`` s (the gaze and jaw angles are read from them); ``movable`` (V,)
+    bool, vertices muscles may move (the eyeballs, teeth and tongue are not)."""
+    X, Y, Z = np.eye(3)
+    d = _eye_distance(lm)
+    sk = skeleton
+    jaw_j = sk.index("jaw")
+    w_jaw = np.where(sk.joints == jaw_j, sk.weights, 0.0).sum(axis=1)
+    angle = {dr.actuator: (dr.axis, dr.angle) for dr in drives}
+    out: dict[str, np.ndarray] = {
+        "jaw_forward": (JAW_SLIDE_FORWARD * d * w_jaw)[:, None] * Z,
+        "jaw_left": (JAW_SLIDE_SIDE * d * w_jaw)[:, None] * X,
+        "jaw_right": (-JAW_SLIDE_SIDE * d * w_jaw)[:, None] * X,
+    }
+    # the lips closed over the open jaw (see the module doc)
+    hinge = sk.pivots[jaw_j]
+    axis, theta = angle.get("jaw", (X, 0.3))
+    back = axis_angle_matrix(axis, -theta) - np.eye(3)
+    mouth = 0.5 * (lm["upper_lip"] + lm["lower_lip"])
+    half = 0.5 * abs(float(lm["mouth_left"][0] - lm["mouth_right"][0]))
+    below = below_mouth_line(v, lm, band=0.04 * d)
+    rel = v - mouth
+    e = np.sqrt((rel[:, 0] / (1.3 * half)) ** 2 + (rel[:, 1] / (0.55 * d)) ** 2)
+    lip = _raised_cos((e - 0.25) / 0.75) * _raised_cos(np.clip(mouth[2] - v[:, 2], 0.0, None) / (0.6 * d))
+    close = (w_jaw * lip * below * movable)[:, None] * ((v - hinge) @ back.T)
+    upper = _raised_cos((e - 0.2) / 0.5) * (1.0 - below) * movable
+    close -= (0.02 * d * upper)[:, None] * Y
+    out["orbicularis_oris_close"] = close
+    for s in ("left", "right"):
+        out.update(_lid_follow(v, lm, sk.pivots[sk.index(f"eye_{s}")], s, angle, movable, d))
+    if "tongue" in parts and len(parts["tongue"]):
+        out["tongue_out"] = _tongue_out(v, np.asarray(parts["tongue"], dtype=np.int64), lm, d)
+    return out
+
+
+def _lid_follow(v, lm, centre, side, angle, movable, d) -> dict[str, np.ndarray]:
+    ei, eo = lm[f"eye_inner_{side}"], lm[f"eye_outer_{side}"]
+    ew = float(np.linalg.norm(eo - ei))
+    mid = 0.5 * (ei + eo)
+    brow_h = max(float(lm[f"brow_mid_{side}"][1] - mid[1]), 0.3 * ew)
+    rel = v - mid
+    up_side = _smoother(rel[:, 1] / (0.15 * ew) + 0.5)  # 1 on the upper lid, 0 on the lower
+    ay = up_side * 0.85 * brow_h + (1.0 - up_side) * 0.6 * ew
+    e = np.sqrt((rel[:, 0] / (0.8 * ew)) ** 2 + (rel[:, 1] / ay) ** 2)
+    fall = _raised_cos((e - 0.4) / 0.6)
+    r = v - centre
+    front = _smoother(r[:, 2] / (0.2 * ew) + 0.5)  # the skin in front of the eye's centre
+    base = fall * front * movable
+    out = {}
+    for g, (k_up, k_low) in LID_FOLLOW.items():
+        axis, a = angle[f"eye_look_{g}_{side}"]
+        w = base * (k_up * up_side + k_low * (1.0 - up_side))
+        # each vertex turned about the eye's centre by its own share of the gaze (Rodrigues'
+        # formula), so the lid rides on the sphere it rests on
+        phi = (a * w)[:, None]
+        u = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
+        disp = (r * (np.cos(phi) - 1.0) + np.cross(u, r) * np.sin(phi)
+                + np.outer(r @ u, u) * (1.0 - np.cos(phi)))
+        out[f"lid_follow_{g}_{side}"] = disp
+    return out
+
+
+def _tongue_out(v, idx, lm, d) -> np.ndarray:
+    """The tongue forward (and a little down) past the lips: weight 0 at its root (its
+    backmost vertices), 1 at its tip (the frontmost), by depth."""
+    p = v[idx]
+    z0, z1 = float(p[:, 2].min()), float(p[:, 2].max())
+    w = _smoother((p[:, 2] - z0) / max(z1 - z0, 1e-9))
+    lips_z = float(0.5 * (lm["upper_lip"][2] + lm["lower_lip"][2]))
+    reach = max(lips_z - z1, 0.0) + 0.25 * d  # the tip ends 0.25 d in front of the lips
+    out = np.zeros_like(v)
+    out[idx] = w[:, None] * np.array([0.0, -0.08 * d, reach])
+    return out

@@ -1,0 +1,160 @@
+"""The lips' own actions and the cheeks: the parts of the orbicularis oris, the incisivus, the
+buccinator, the depressor labii inferioris, and the mouth shifted sideways.
+
+ARKit (ARFaceAnchor.BlendShapeLocation) names lip shapes that one sphincter pulling toward its
+centre cannot make. They are the actions of the orbicularis oris' parts and its neighbours:
+
+- **incisivus** (``mouthPucker``, AU18): the incisivi labii draw the corners toward the midline
+  and push the closed lips forward: a Waters sphincter with a strong forward push;
+- **orbicularis_oris_funnel** (``mouthFunnel``, AU22): the pars peripheralis everts the lips:
+  forward like a pucker, less drawn in, and the two lips parted (upper up, lower down);
+- **orbicularis_oris_roll_upper / _lower** (``mouthRoll*``, AU28): the pars marginalis curls the
+  red lip in over the teeth: toward the mouth line and back;
+- **orbicularis_oris_shrug_upper** (``mouthShrugUpper``): the upper lip pushed up as a whole
+  (with the mentalis pushing from below);
+- **depressor_labii_inferioris_*** (``mouthLowerDown*``, AU16): the lower lip drawn down and out;
+- **buccinator_*** (``mouthDimple*``, AU14): the corner drawn straight back against the teeth;
+- **cheek_puff** (``cheekPuff``): the cheeks blown out by air pressure (the buccinators
+  relaxed): the cheek skin pushed out along its normal;
+- **mouth_shift_*** (``mouthLeft`` / ``mouthRight``): the closed mouth slid toward one side
+  (that side's buccinator and risorius with the other side yielding), the lips as a whole,
+  sliding on the skin.
+
+Every field is a smooth, compact-support displacement (m, activation 1) placed from the
+landmarks and scaled by the eye distance, so it holds on any head.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from .muscles import (LinearMuscle, SphincterMuscle, _onto_skin, _raised_cos, below_mouth_line,
+                      linear_displacement, sphincter_displacement)
+
+__all__ = ["LIP_ACTIONS", "lip_fields", "mouth_frame"]
+
+LIP_ACTIONS: tuple[str, ...] = (
+    "incisivus",
+    "orbicularis_oris_funnel",
+    "orbicularis_oris_roll_upper",
+    "orbicularis_oris_roll_lower",
+    "orbicularis_oris_shrug_upper",
+    "depressor_labii_inferioris_left",
+    "depressor_labii_inferioris_right",
+    "buccinator_left",
+    "buccinator_right",
+    "cheek_puff",
+    "mouth_shift_left",
+    "mouth_shift_right",
+)
+"""The displacement fields this module places (``actuators.MUSCLES`` names)."""
+
+
+def mouth_frame(lm: Mapping[str, np.ndarray]) -> tuple[np.ndarray, float, float, float]:
+    """(centre (3,), half width, lip gap, eye distance d), metres: the mouth's centre is midway
+    between ``upper_lip`` and ``lower_lip``, the half width half the corners' distance."""
+    eye = {s: 0.5 * (lm[f"eye_inner_{s}"] + lm[f"eye_outer_{s}"]) for s in ("left", "right")}
+    d = float(np.linalg.norm(eye["left"] - eye["right"]))
+    centre = 0.5 * (lm["upper_lip"] + lm["lower_lip"])
+    half = 0.5 * abs(float(lm["mouth_left"][0] - lm["mouth_right"][0]))
+    gap = abs(float(lm["upper_lip"][1] - lm["lower_lip"][1]))
+    return centre, half, gap, d
+
+
+def _zone(v, centre, ax, ay, depth, core=0.0):
+    """(V,) 1 inside the ellipse fraction ``core``, a raised cosine to 0 at the ellipse
+    (semi-axes ax, ay in the face plane); faded over ``depth`` behind the centre."""
+    rel = v - centre
+    e = np.sqrt((rel[:, 0] / ax) ** 2 + (rel[:, 1] / ay) ** 2)
+    w = _raised_cos((e - core) / (1.0 - core))
+    return w * _raised_cos(np.clip(centre[2] - v[:, 2], 0.0, None) / depth)
+
+
+def _slide(v, n, disp, movable, tree):
+    """``disp`` kept on the skin (``muscles._onto_skin``)."""
+    return _onto_skin(v, n, disp, movable, tree)
+
+
+def lip_fields(v: np.ndarray, n: np.ndarray, lm: Mapping[str, np.ndarray], movable: np.ndarray,
+               masks: Mapping[str, np.ndarray], tree=None) -> dict[str, np.ndarray]:
+    """name -> (V, 3) displacement (m, activation 1) of every ``LIP_ACTIONS`` field.
+
+    ``v``, ``n``: (V, 3) rest vertices and unit normals (rig frame, m); ``movable`` (V,) bool;
+    ``masks``: ``"upper"`` / ``"lower"`` (V,) lip-side weights as in ``muscles.muscle_fields``.
+    """
+    X, Y, Z = np.eye(3)
+    mouth, half, gap, d = mouth_frame(lm)
+    below = below_mouth_line(v, lm, band=0.04 * d)
+    mov = movable.astype(np.float64)
+    ay = gap + 0.12 * d
+    lips = _zone(v, mouth, 1.25 * half, ay, 0.45 * d, core=0.3) * mov
+    out: dict[str, np.ndarray] = {}
+
+    # pucker: the incisivi draw the corners in and push the lips forward (a Waters sphincter)
+    pucker = SphincterMuscle("incisivus", mouth, (1.4 * half, ay + 0.05 * d), 0.13 * d, push=0.24 * d)
+    out["incisivus"] = sphincter_displacement(v, n, pucker, movable=movable)
+
+    # funnel: forward, less drawn in, the lips parted about the mouth line
+    funnel = SphincterMuscle("orbicularis_oris_funnel", mouth, (1.4 * half, ay + 0.05 * d), 0.09 * d,
+                             push=0.2 * d)
+    part = (1.0 - 2.0 * below) * lips
+    out["orbicularis_oris_funnel"] = (sphincter_displacement(v, n, funnel, movable=movable)
+                                      + (0.18 * d * part * _raised_cos(np.abs(v[:, 0] - mouth[0]) / (1.2 * half)))[:, None] * Y)
+
+    # lip rolls: the red lip curled in, toward the mouth line and back
+    red = _zone(v, mouth, 1.1 * half, gap + 0.05 * d, 0.4 * d, core=0.35) * mov
+    upper, lower = red * (1.0 - below), red * below
+    out["orbicularis_oris_roll_upper"] = upper[:, None] * (-0.16 * d * Y - 0.2 * d * Z)
+    out["orbicularis_oris_roll_lower"] = lower[:, None] * (0.26 * d * Y - 0.14 * d * Z)
+
+    # upper lip shrug: the upper lip up as a whole
+    out["orbicularis_oris_shrug_upper"] = (0.09 * d * lips * (1.0 - below))[:, None] * Y
+
+    for s, sign in (("left", 1.0), ("right", -1.0)):
+        corner, lateral = lm[f"mouth_{s}"], sign * X
+        # lower lip depressor: from the jaw's edge below and beside the lip into the lower lip
+        ins = lm["lower_lip"] + lateral * 0.45 * half
+        att = ins + lateral * 0.2 * d - Y * 0.55 * d
+        m = LinearMuscle(f"depressor_labii_inferioris_{s}", att, ins, np.radians(35), 0.25 * d, 0.12 * d)
+        out[m.name] = linear_displacement(v, n, m, movable=movable, lip_weight=masks["lower"])
+        # buccinator: from the molars' ridge, deep and behind, straight into the corner
+        att = corner + lateral * 0.35 * d - Z * 0.7 * d + Y * 0.05 * d
+        m = LinearMuscle(f"buccinator_{s}", att, corner, np.radians(30), 0.25 * d, 0.10 * d)
+        out[m.name] = _buccinator(v, n, m, movable)
+        # the mouth slid toward this side: the lips as a whole, fading into the cheeks
+        shift = _zone(v, mouth, 1.7 * half, ay + 0.2 * d, 0.5 * d, core=0.35) * mov
+        out[f"mouth_shift_{s}"] = _slide(v, n, (0.26 * d * shift)[:, None] * lateral, movable, tree)
+
+    # the cheeks blown out: the mouth's walls (skin and the socket inside alike) pushed away
+    # from a vertical axis behind the mouth, the lips forward a little
+    puff = np.zeros(len(v))
+    for s, sign in (("left", 1.0), ("right", -1.0)):
+        c = lm[f"mouth_{s}"] + sign * X * 0.3 * d + Y * 0.1 * d
+        puff += _zone(v, c, 0.6 * d, 0.6 * d, 1.0 * d)
+    puff = np.maximum(np.minimum(puff, 1.0), 0.6 * lips) * mov
+    axis = np.array([mouth[0], 0.0, mouth[2] - 0.6 * d])
+    away = v - axis
+    away[:, 1] = 0.0
+    away /= np.maximum(np.linalg.norm(away, axis=1), 1e-9)[:, None]
+    out["cheek_puff"] = (0.3 * d * puff)[:, None] * away
+    return out
+
+
+def _buccinator(v, n, m: LinearMuscle, movable) -> np.ndarray:
+    """The corner pulled straight back toward a deep attachment: a Waters linear muscle whose
+    pull is not flattened onto the insertion's tangent plane (the corner sinks back along the
+    teeth), exactly zero outside its cone and falloff radius."""
+    axis = m.insertion - m.attachment
+    r_s = float(np.linalg.norm(axis))
+    axis = axis / r_s
+    rel = v - m.attachment
+    dist = np.linalg.norm(rel, axis=1)
+    cos_a = np.divide(rel @ axis, dist, out=np.ones_like(dist), where=dist > 0)
+    angular = _raised_cos(np.arccos(np.clip(cos_a, -1.0, 1.0)) / m.cone)
+    radial = np.where(dist < r_s, np.sin(0.5 * np.pi * np.clip(dist / r_s, 0.0, 1.0)),
+                      _raised_cos((dist - r_s) / m.r_falloff))
+    w = angular * radial * movable
+    pull = -rel / np.maximum(dist, 1e-9)[:, None]
+    return (m.k * w)[:, None] * pull
