@@ -116,10 +116,11 @@ def test_sided_variants_sum_to_bilateral():
 
 
 def test_arkit_left_is_subjects_left():
-    assert C.resolve({"mouthSmileLeft": 1.0}) == {"zygomaticus_major_left": 1.0}
+    assert set(C.resolve({"mouthSmileLeft": 1.0})) == {"zygomaticus_major_left", "risorius_left",
+                                                        "levator_labii_superioris_left"}
     assert C.resolve({"eyeBlinkRight": 1.0}) == {"eyelid_right": 1.0}
     assert C.resolve({"browOuterUpLeft": 1.0}) == {"frontalis_outer_left": 1.0}
-    assert set(C.resolve({"eyeLookInLeft": 1.0})) == {"eye_look_in_left"}
+    assert set(C.resolve({"eyeLookInLeft": 1.0})) == {"eye_look_in_left", "lid_follow_in_left"}
 
 
 def test_left_and_right_names_are_mirrors():

@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 from shiwa.errors import MeshError
+from shiwa.rig.follow import FOLLOW_FIELDS
+from shiwa.rig.lips import LIP_ACTIONS
 from shiwa.runtime.actuators import MUSCLES, mirror_name
 from shiwa.rig.landmarks import mesh_to_rig
 from shiwa.rig.muscles import (
@@ -125,8 +127,10 @@ def test_frontalis_parts_sum_to_one_smooth_lift_that_decays_to_the_hairline():
 
 def test_every_muscle_is_placed():
     _, _, _, lm, _, fields = _face_fields()
-    assert tuple(m.name for m in place_muscles(lm)) == MUSCLES
-    assert tuple(fields) == MUSCLES
+    waters = tuple(n for n in MUSCLES if n not in LIP_ACTIONS and n not in FOLLOW_FIELDS)
+    assert tuple(m.name for m in place_muscles(lm)) == waters
+    # the lips' own actions come with the muscles; the skeleton-following fields come later
+    assert tuple(fields) == tuple(n for n in MUSCLES if n not in FOLLOW_FIELDS)
     for name, m in fields.items():
         assert len(m.indices) > 0, name
         assert np.all(np.diff(m.indices) > 0)
@@ -162,7 +166,10 @@ def test_magnitudes_are_those_of_real_faces(face):
     assert 0.008 < np.linalg.norm(corner) < 0.012  # the smile corner moves about 1 cm
     assert corner[0] > 0.002 and corner[1] > 0.004  # up and out (the subject's left is +X)
     for name, m in fields.items():
-        assert np.linalg.norm(m.displacement, axis=1).max() < 0.0125, name
+        # the lip actions reach further: ICT-FaceKit's own lip shapes move the skin up to 19 mm
+        # (mouthLeft), its cheekPuff 14 mm
+        limit = 0.02 if name in LIP_ACTIONS else 0.0125
+        assert np.linalg.norm(m.displacement, axis=1).max() < limit, name
 
 
 def test_each_muscle_moves_only_its_region(face):
@@ -180,16 +187,20 @@ def test_each_muscle_moves_only_its_region(face):
         assert not (moved & (v[:, 1] > lm["eye_inner_left"][1])).any(), f"{name} moves the upper face"
     # and every support is local: within a third of the face height of its muscle's centre
     for m in fields.values():
+        if m.name == "cheek_puff":  # both cheeks at once: checked below against the head's width
+            continue
         extent = np.ptp(v[m.indices], axis=0)
         assert extent.max() < 0.6 * height, m.name
     assert chin_zone.sum() > 50
+    puff = v[fields["cheek_puff"].indices]
+    assert np.ptp(puff[:, 1]) < 0.6 * height and puff[:, 1].min() > lm["chin"][1] - 0.01
 
 
 def test_left_and_right_muscles_mirror(face):
     v, _, _, _, mirror, fields = face
     n = len(v)
     flip = np.array([-1.0, 1.0, 1.0])
-    for name in MUSCLES:
+    for name in fields:
         a = _dense(fields[name], n)
         b = _dense(fields[mirror_name(name)], n)
         np.testing.assert_allclose(a[mirror] * flip, b, atol=1e-9, err_msg=name)

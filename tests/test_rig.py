@@ -353,7 +353,11 @@ def test_rig_exposes_its_parts(head):
         mesh_idx = rig.order[rig.parts[name]]
         assert set(mesh_idx.tolist()) == set(np.asarray(h.parts[name]).tolist())
     assert rig.rest_normals.shape == rig.rest_vertices.shape
-    assert len(rig.muscle_fields) == 19 and rig.eye_radius == pytest.approx(h.eye_radius)
+    from shiwa.runtime.actuators import MUSCLES
+
+    # every displacement field but the tongue's (the built-in head has no tongue part)
+    expected = [n for n in MUSCLES if n != "tongue_out" or "tongue" in rig.parts]
+    assert [m.name for m in rig.muscle_fields] == expected and rig.eye_radius == pytest.approx(h.eye_radius)
     for name in ("eye_center_left", "jaw_hinge_right", "nose_tip"):
         assert rig.landmarks[name].shape == (3,)
 

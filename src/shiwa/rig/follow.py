@@ -65,10 +65,11 @@ def follow_fields(v: np.ndarray, lm: Mapping[str, np.ndarray], skeleton: Skeleto
     jaw_j = sk.index("jaw")
     w_jaw = np.where(sk.joints == jaw_j, sk.weights, 0.0).sum(axis=1)
     angle = {dr.actuator: (dr.axis, dr.angle) for dr in drives}
+    w_slide = _slide_weight(v, lm, w_jaw, d)
     out: dict[str, np.ndarray] = {
-        "jaw_forward": (JAW_SLIDE_FORWARD * d * w_jaw)[:, None] * Z,
-        "jaw_left": (JAW_SLIDE_SIDE * d * w_jaw)[:, None] * X,
-        "jaw_right": (-JAW_SLIDE_SIDE * d * w_jaw)[:, None] * X,
+        "jaw_forward": (JAW_SLIDE_FORWARD * d * w_slide)[:, None] * Z,
+        "jaw_left": (JAW_SLIDE_SIDE * d * w_slide)[:, None] * X,
+        "jaw_right": (-JAW_SLIDE_SIDE * d * w_slide)[:, None] * X,
     }
     # the lips closed over the open jaw (see the module doc)
     hinge = sk.pivots[jaw_j]
@@ -89,6 +90,19 @@ def follow_fields(v: np.ndarray, lm: Mapping[str, np.ndarray], skeleton: Skeleto
     if "tongue" in parts and len(parts["tongue"]):
         out["tongue_out"] = _tongue_out(v, np.asarray(parts["tongue"], dtype=np.int64), lm, d)
     return out
+
+
+def _slide_weight(v, lm, w_jaw, d) -> np.ndarray:
+    """(V,) the jaw's weight for a slide: ``w_jaw``, but across the lips a smooth ramp in
+    height (the lips in contact slide together, the upper one carried along by a fraction, as
+    the lower one drags it), so the lip line's triangles shear gently instead of folding."""
+    mouth = 0.5 * (lm["upper_lip"] + lm["lower_lip"])
+    half = 0.5 * abs(float(lm["mouth_left"][0] - lm["mouth_right"][0]))
+    rel = v - mouth
+    lips = _raised_cos((np.sqrt((rel[:, 0] / (1.4 * half)) ** 2 + (rel[:, 1] / (0.35 * d)) ** 2) - 0.5) / 0.5)
+    lips = lips * _raised_cos(np.clip(mouth[2] - v[:, 2], 0.0, None) / (0.8 * d))
+    ramp = _smoother(0.5 - rel[:, 1] / (0.3 * d))  # 0.5 on the mouth line, 1 below the lower lip
+    return (1.0 - lips) * w_jaw + lips * np.maximum(ramp * np.maximum(w_jaw, 0.35), 0.0)
 
 
 def _lid_follow(v, lm, centre, side, angle, movable, d) -> dict[str, np.ndarray]:

@@ -18,7 +18,7 @@ centre cannot make. They are the actions of the orbicularis oris' parts and its 
   relaxed): the cheek skin pushed out along its normal;
 - **mouth_shift_*** (``mouthLeft`` / ``mouthRight``): the closed mouth slid toward one side
   (that side's buccinator and risorius with the other side yielding), the lips as a whole,
-  sliding on the skin.
+  sliding round the dental arch.
 
 Every field is a smooth, compact-support displacement (m, activation 1) placed from the
 landmarks and scaled by the eye distance, so it holds on any head.
@@ -30,8 +30,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .muscles import (LinearMuscle, SphincterMuscle, _onto_skin, _raised_cos, below_mouth_line,
-                      linear_displacement, sphincter_displacement)
+from .muscles import (LinearMuscle, SphincterMuscle, _raised_cos, below_mouth_line, linear_displacement,
+                      sphincter_displacement)
 
 __all__ = ["LIP_ACTIONS", "lip_fields", "mouth_frame"]
 
@@ -72,9 +72,26 @@ def _zone(v, centre, ax, ay, depth, core=0.0):
     return w * _raised_cos(np.clip(centre[2] - v[:, 2], 0.0, None) / depth)
 
 
-def _slide(v, n, disp, movable, tree):
-    """``disp`` kept on the skin (``muscles._onto_skin``)."""
-    return _onto_skin(v, n, disp, movable, tree)
+def _smoother_abs(v, lm, gap):
+    """(V,) 0 on the mouth line (the parabola of ``muscles.below_mouth_line``), rising smoothly
+    to 1 half the lip gap above or below it."""
+    cl, cr = lm["mouth_left"], lm["mouth_right"]
+    mid = 0.5 * (lm["upper_lip"] + lm["lower_lip"])
+    half = 0.5 * abs(cl[0] - cr[0])
+    t = np.clip((v[:, 0] - mid[0]) / half, -1.0, 1.0)
+    line = mid[1] + (0.5 * (cl[1] + cr[1]) - mid[1]) * t * t
+    x = np.clip(np.abs(v[:, 1] - line) / (0.5 * gap), 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+def _round_mouth(v, mouth, d, direction):
+    """(V, 3): ``direction`` (horizontal) turned round the dental arch: projected off the
+    horizontal radius from a vertical axis ``0.6 d`` behind the mouth, so a sideways slide
+    follows the curve of the teeth (set by positions only: mirror images on a mirrored mesh)."""
+    radial = v - np.array([mouth[0], 0.0, mouth[2] - 0.6 * d])
+    radial[:, 1] = 0.0
+    radial /= np.maximum(np.linalg.norm(radial, axis=1), 1e-9)[:, None]
+    return direction[None, :] - (radial @ direction)[:, None] * radial
 
 
 def lip_fields(v: np.ndarray, n: np.ndarray, lm: Mapping[str, np.ndarray], movable: np.ndarray,
@@ -106,8 +123,11 @@ def lip_fields(v: np.ndarray, n: np.ndarray, lm: Mapping[str, np.ndarray], movab
     # lip rolls: the red lip curled in, toward the mouth line and back
     red = _zone(v, mouth, 1.1 * half, gap + 0.05 * d, 0.4 * d, core=0.35) * mov
     upper, lower = red * (1.0 - below), red * below
-    out["orbicularis_oris_roll_upper"] = upper[:, None] * (-0.16 * d * Y - 0.2 * d * Z)
-    out["orbicularis_oris_roll_lower"] = lower[:, None] * (0.26 * d * Y - 0.14 * d * Z)
+    # the vertical part fades out on the mouth line, where the lips already meet (they curl
+    # back there, not into each other)
+    off = _smoother_abs(v, lm, gap)
+    out["orbicularis_oris_roll_upper"] = (upper * off)[:, None] * (-0.1 * d * Y) + upper[:, None] * (-0.11 * d * Z)
+    out["orbicularis_oris_roll_lower"] = (lower * off)[:, None] * (0.16 * d * Y) + lower[:, None] * (-0.08 * d * Z)
 
     # upper lip shrug: the upper lip up as a whole
     out["orbicularis_oris_shrug_upper"] = (0.09 * d * lips * (1.0 - below))[:, None] * Y
@@ -125,7 +145,7 @@ def lip_fields(v: np.ndarray, n: np.ndarray, lm: Mapping[str, np.ndarray], movab
         out[m.name] = _buccinator(v, n, m, movable)
         # the mouth slid toward this side: the lips as a whole, fading into the cheeks
         shift = _zone(v, mouth, 1.7 * half, ay + 0.2 * d, 0.5 * d, core=0.35) * mov
-        out[f"mouth_shift_{s}"] = _slide(v, n, (0.26 * d * shift)[:, None] * lateral, movable, tree)
+        out[f"mouth_shift_{s}"] = (0.26 * d * shift)[:, None] * _round_mouth(v, mouth, d, lateral)
 
     # the cheeks blown out: the mouth's walls (skin and the socket inside alike) pushed away
     # from a vertical axis behind the mouth, the lips forward a little
