@@ -39,8 +39,8 @@ QUALITY_SPACING = {"high": 0.0012, "medium": 0.002, "low": 0.0035}
 
 # -- building ------------------------------------------------------------------------------
 def build_rig(mesh, landmarks, *, quality: str = "high", refine: bool = True, units="auto",
-              parts: Mapping[str, np.ndarray] | None = None, eye_radius: float | None = None,
-              wrinkles: bool = True, progress: bool = False) -> FaceRig:
+              parts: Mapping[str, np.ndarray] | None = None, parts_from_file: bool = True,
+              eye_radius: float | None = None, wrinkles: bool = True, progress: bool = False) -> FaceRig:
     """Rig a face mesh from its landmarks.
 
     Parameters
@@ -54,7 +54,10 @@ def build_rig(mesh, landmarks, *, quality: str = "high", refine: bool = True, un
     refine : refine coarse wrinkle areas (needs ``shiwa.rig.refine``)
     units : "auto" (from the landmarks), "m", "cm", "mm", "in", or metres per unit
     parts : optional name -> vertex indices of the mesh (``eyeball_*``, ``lid_upper_*``,
-        ``lips_upper``, ``lips_lower``, ...)
+        ``lips_upper``, ``lips_lower``, ...); they add to, and by name replace, the parts
+        found in the file
+    parts_from_file : find the parts the mesh's materials and groups name (eyeballs, teeth,
+        gums, lashes, the eyes' shells: ``shiwa.rig.parts``), so they move as parts do
     eye_radius : optional, mesh units
 
     Raises
@@ -74,8 +77,14 @@ def build_rig(mesh, landmarks, *, quality: str = "high", refine: bool = True, un
     v = transform.apply(m.vertices)
     rig_lm = {k: transform.apply(p) for k, p in lm.items()}
     radius = None if eye_radius is None else float(eye_radius) * transform.scale
+    kinds = None
+    if parts_from_file:
+        from .parts import face_kinds
+
+        kinds = face_kinds(len(m.faces), face_material=m.face_material, materials=m.materials,
+                           face_group=m.face_group, groups=m.groups)
     return _assemble(v, m.faces, rig_lm, transform=transform, parts=_check_parts(parts, len(v)),
-                     eye_radius=radius, spacing=QUALITY_SPACING[quality] if refine else None,
+                     kinds=kinds, eye_radius=radius, spacing=QUALITY_SPACING[quality] if refine else None,
                      wrinkles=wrinkles, progress=progress)
 
 
@@ -105,7 +114,7 @@ def _median_edge(v: np.ndarray, f: np.ndarray, mask: np.ndarray | None = None) -
 
 
 def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spacing, wrinkles=True,
-              progress=False, jaw_weight=None) -> FaceRig:
+              progress=False, jaw_weight=None, kinds=None) -> FaceRig:
     from tqdm import tqdm
 
     steps = tqdm(total=4, desc="rig", disable=not progress, leave=False)
@@ -120,6 +129,16 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
         v, f, parent_map = _refine(v, f, normals, landmarks, spacing * scale, scale)
         if parent_map is not None:
             normals = vertex_normals(v, f)
+            if kinds is not None:
+                if parent_map.face_origin is None:
+                    raise ShiwaError("expected the refinement to record each face's original face, got none")
+                kinds = kinds[parent_map.face_origin]
+    found = None
+    if kinds is not None and (kinds >= 0).any():
+        from .parts import file_parts
+
+        found = file_parts(v, f, kinds, landmarks)
+        parts = {**found.parts, **parts}
     steps.update()
     regions: tuple[WrinkleField, ...] = ()
     if wrinkles:
@@ -131,10 +150,16 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
     for name, idx in parts.items():
         if name.startswith("eyeball") or name.startswith("teeth") or name == "tongue":
             movable[idx] = False
+    if found is not None:
+        movable &= ~found.not_skin
     fields = muscle_fields(v, normals, landmarks, movable=movable, scale=scale)
     if jaw_weight is not None and len(jaw_weight) != len(v):
         jaw_weight = None  # refined: the built-in weights no longer match the vertices
     skeleton, drives = build_skeleton(v, landmarks, parts=parts, eye_radius=eye_radius, jaw_weight=jaw_weight)
+    if found is not None:
+        from .parts import ride_on_skin
+
+        skeleton, fields = ride_on_skin(found, skeleton, fields, jaw=skeleton.index("jaw"))
     steps.update()
     rig = assemble_rig(v, f, landmarks, fields, regions, skeleton, drives, parts=parts, transform=transform,
                        eye_radius=eye_radius, parent_map=parent_map, n_mesh_vertices=n_mesh)
