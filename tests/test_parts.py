@@ -258,3 +258,30 @@ def test_ict_riders_carry_their_anchors_skin(ict):
         others = np.setdiff1d(m.indices, riders)
         assert skin[others].all()  # no other part vertex is in a muscle field
     assert moved > 0
+
+
+def test_ict_parts_are_coloured_and_the_eyes_shells_left_out_of_pictures(ict):
+    from shiwa.rig.albedo import GUM_ALBEDO, HAIR_ALBEDO, SKIN_ALBEDO, TEETH_ALBEDO, opaque_faces, rig_albedo
+
+    mesh, rig, _ = ict
+    a = rig_albedo(rig)
+    for name, colour in (("teeth_upper", TEETH_ALBEDO), ("gums_lower", GUM_ALBEDO), ("lashes_upper_right", HAIR_ALBEDO)):
+        np.testing.assert_allclose(a[rig.parts[name]], np.broadcast_to(colour, (len(rig.parts[name]), 3)))
+    np.testing.assert_allclose(a[rig.parts["eye_shell_left"]], np.broadcast_to(SKIN_ALBEDO, (len(rig.parts["eye_shell_left"]), 3)))
+    drawn = opaque_faces(rig)
+    shells = np.zeros(len(rig.rest_vertices), dtype=bool)
+    for k, idx in rig.parts.items():
+        if k.startswith(("eye_shell_", "eye_blend_")):
+            shells[idx] = True
+    hidden = shells[rig.faces].all(axis=1)
+    sel = np.isin(mesh.face_material, [mesh.materials.index(n) for n in ("M_LacrimalFluid", "M_EyeBlend", "M_EyeOcclusion")])
+    assert hidden.sum() == sel.sum()  # exactly the shells' own faces
+    assert len(drawn) == len(rig.faces) - hidden.sum()
+    assert not shells[drawn].all(axis=1).any()
+
+
+def test_a_rig_without_shells_draws_every_face(labelled_head):
+    from shiwa.rig.albedo import opaque_faces
+
+    _, _, rig, _ = labelled_head
+    np.testing.assert_array_equal(opaque_faces(rig), rig.faces)

@@ -16,7 +16,8 @@ import numpy as np
 
 from ..errors import ShiwaError, TimelineError
 from ..rig.albedo import (  # noqa: F401  (re-exported: rig_albedo lived here)
-    IRIS_ALBEDO, IRIS_RADIUS, LIP_ALBEDO, MOUTH_ALBEDO, PUPIL_ALBEDO, PUPIL_RADIUS, SCLERA_ALBEDO, rig_albedo,
+    IRIS_ALBEDO, IRIS_RADIUS, LIP_ALBEDO, MOUTH_ALBEDO, PUPIL_ALBEDO, PUPIL_RADIUS, SCLERA_ALBEDO, opaque_faces,
+    rig_albedo,
 )
 from .camera import Camera, frame_face
 from .offscreen import check_size
@@ -98,9 +99,10 @@ def render_frames(rig, frames: Iterable, *, view: str = "front", size=(768, 768)
     if "colors" not in options:
         options["colors"] = rig_albedo(rig)
     options.setdefault("cull_back", True)  # a rig's mesh faces outward: its builder checks
+    faces = opaque_faces(rig)
     for frame in frames:
         vertices, normals = rig.evaluate_with_normals(dict(frame.controls), n_s=frame.n_s, n_t=frame.n_t, head=frame.head)
-        yield render(vertices, rig.faces, normals, size=size, camera=cam, **options)
+        yield render(vertices, faces, normals, size=size, camera=cam, **options)
 
 
 def _capture_frames(capture, fps: float) -> list:
@@ -172,7 +174,7 @@ def cli_render(args) -> int:
         controls = {}
     rig = load_rig(getattr(args, "mesh", None), getattr(args, "landmarks", None))
     vertices, normals = rig.evaluate_with_normals(controls)
-    image = render(vertices, rig.faces, normals, size=size, camera=rig_camera(rig, view=args.view, size=size), colors=rig_albedo(rig), cull_back=True)
+    image = render(vertices, opaque_faces(rig), normals, size=size, camera=rig_camera(rig, view=args.view, size=size), colors=rig_albedo(rig), cull_back=True)
     save_png(image, out)
     print(out)
     return 0

@@ -1,5 +1,7 @@
-"""Per-vertex albedo of a rig's named parts: skin, lips, the inside of the mouth, and the
-eyeballs' sclera, iris and pupil.
+"""Per-vertex albedo of a rig's named parts: skin, lips, the inside of the mouth, the
+eyeballs' sclera, iris and pupil, and the parts a head's file names (``rig.parts``): teeth,
+gums, lashes and brows; and the faces drawn opaque (``opaque_faces``: not the eyes' thin
+shells, which engines draw transparent).
 
 The offscreen renderer draws it (``render(..., colors=rig_albedo(rig))``) and the glTF
 export writes it as the vertex colour COLOR_0, so pictures and the viewer agree. All colours
@@ -10,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["rig_albedo", "SKIN_ALBEDO", "LIP_ALBEDO", "MOUTH_ALBEDO", "SCLERA_ALBEDO", "IRIS_ALBEDO",
-           "PUPIL_ALBEDO", "IRIS_RADIUS", "PUPIL_RADIUS"]
+__all__ = ["rig_albedo", "opaque_faces", "SKIN_ALBEDO", "LIP_ALBEDO", "MOUTH_ALBEDO", "SCLERA_ALBEDO",
+           "IRIS_ALBEDO", "PUPIL_ALBEDO", "IRIS_RADIUS", "PUPIL_RADIUS", "TEETH_ALBEDO", "GUM_ALBEDO", "HAIR_ALBEDO"]
 
 #: Linear albedos of the parts a rig may name.
 SKIN_ALBEDO = (0.60, 0.36, 0.25)  # the offscreen renderer's skin material (``render.offscreen.SKIN``)
@@ -20,12 +22,38 @@ MOUTH_ALBEDO = (0.22, 0.07, 0.07)
 SCLERA_ALBEDO = (0.78, 0.74, 0.70)
 IRIS_ALBEDO = (0.16, 0.09, 0.05)
 PUPIL_ALBEDO = (0.01, 0.01, 0.01)
+TEETH_ALBEDO = (0.72, 0.68, 0.58)
+GUM_ALBEDO = (0.45, 0.13, 0.12)
+HAIR_ALBEDO = (0.03, 0.02, 0.015)  # lashes and brows
 IRIS_RADIUS = 0.0058  # metres, a typical adult iris (about 11.7 mm across)
 PUPIL_RADIUS = 0.0020
 
 
+#: Part-name prefixes -> albedo, for the parts a head's file names (``shiwa.rig.parts``).
+FILE_PART_ALBEDO = (("teeth_", TEETH_ALBEDO), ("gums_", GUM_ALBEDO), ("lashes_", HAIR_ALBEDO), ("brows", HAIR_ALBEDO))
+
+#: Parts drawn transparent in engines (thin shells over the eyes), left out of opaque pictures.
+TRANSPARENT_PARTS = ("eye_shell_", "eye_blend_")
+
+
 def _has_coloured_parts(parts) -> bool:
-    return any(k.startswith(("eyeball_", "lips_")) or k == "mouth_inner" for k in parts)
+    prefixes = ("eyeball_", "lips_") + tuple(p for p, _ in FILE_PART_ALBEDO)
+    return any(k.startswith(prefixes) or k == "mouth_inner" for k in parts)
+
+
+def opaque_faces(rig) -> np.ndarray:
+    """(F', 3) the rig's faces but those of the parts engines draw transparent
+    (``TRANSPARENT_PARTS``: the eyes' tear lines and occlusion shells), which an opaque
+    renderer would draw over the eyes."""
+    faces = np.asarray(rig.faces)
+    parts = getattr(rig, "parts", None) or {}
+    hide = np.zeros(len(rig.rest_vertices), dtype=bool)
+    for name, idx in parts.items():
+        if name.startswith(TRANSPARENT_PARTS):
+            hide[np.asarray(idx)] = True
+    if not hide.any():
+        return faces
+    return faces[~hide[faces].all(axis=1)]
 
 
 def rig_albedo(rig, *, skin=SKIN_ALBEDO) -> np.ndarray | None:
@@ -50,6 +78,10 @@ def rig_albedo(rig, *, skin=SKIN_ALBEDO) -> np.ndarray | None:
             albedo[np.asarray(parts[name])] = LIP_ALBEDO
     if "mouth_inner" in parts:
         albedo[np.asarray(parts["mouth_inner"])] = MOUTH_ALBEDO
+    for name, idx in parts.items():
+        for prefix, colour in FILE_PART_ALBEDO:
+            if name.startswith(prefix):
+                albedo[np.asarray(idx)] = colour
     for side in ("left", "right"):
         idx = parts.get(f"eyeball_{side}")
         if idx is None or len(idx) == 0:
