@@ -285,3 +285,42 @@ def test_a_rig_without_shells_draws_every_face(labelled_head):
 
     _, _, rig, _ = labelled_head
     np.testing.assert_array_equal(opaque_faces(rig), rig.faces)
+
+
+def test_wrinkle_regions_keep_to_the_skin(labelled_head, ict):
+    from shiwa.rig.parts import FileParts, skin_regions
+
+    for rig in (labelled_head[2], ict[1]):
+        parts = np.concatenate(list(rig.parts.values()))
+        for w in rig.wrinkle_regions:
+            assert not np.isin(w.indices, parts).any(), w.name
+    # a region a part reaches loses just those vertices; the others keep their displacement
+    rig = labelled_head[2]
+    w = max(rig.wrinkle_regions, key=lambda r: len(r.indices))
+    taken = w.indices[::3]
+    file = FileParts({"lashes_upper_left": taken}, np.full(len(rig.rest_vertices), -1))
+    (out,) = skin_regions(file, [w])
+    kept = ~np.isin(w.indices, taken)
+    np.testing.assert_array_equal(out.indices, w.indices[kept])
+    np.testing.assert_allclose(out.displacement(0.7), w.displacement(0.7)[kept], atol=1e-15)
+    assert skin_regions(FileParts({"brows": w.indices}, file.anchors), [w]) == ()
+
+
+def test_parts_follow_the_refinement(labelled_head):
+    h, mesh, coarse, _ = labelled_head
+    lm = {k: np.asarray(p, dtype=np.float64) for k, p in h.landmarks.items()}
+    rig = build_rig(mesh, lm, quality="medium")
+    assert rig.parent_map is not None and len(rig.rest_vertices) > len(mesh.vertices)
+    n = len(mesh.vertices)
+    for side in ("left", "right"):
+        before = _mesh_index(coarse, f"eyeball_{side}")
+        after = _mesh_index(rig, f"eyeball_{side}")
+        np.testing.assert_array_equal(after[after < n], before)  # the original ones, all of them
+        new = after[after >= n]
+        assert new.size > 0  # the refinement split eyeball faces, and their new vertices are eyeball
+        # each lies in an original face of the eyeball
+        assert np.isin(rig.parent_map.triangles[new], before).all()
+    ball = rig.parts["eyeball_left"]
+    x = rig.evaluate({"eyeLookDownLeft": 1.0})
+    some = ball[:: max(1, len(ball) // 200)]
+    assert _rigid(rig.rest_vertices[some], x[some], 1e-9)

@@ -157,9 +157,10 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
         jaw_weight = None  # refined: the built-in weights no longer match the vertices
     skeleton, drives = build_skeleton(v, landmarks, parts=parts, eye_radius=eye_radius, jaw_weight=jaw_weight)
     if found is not None:
-        from .parts import ride_on_skin
+        from .parts import ride_on_skin, skin_regions
 
         skeleton, fields = ride_on_skin(found, skeleton, fields, jaw=skeleton.index("jaw"))
+        regions = skin_regions(found, regions)
     steps.update()
     rig = assemble_rig(v, f, landmarks, fields, regions, skeleton, drives, parts=parts, transform=transform,
                        eye_radius=eye_radius, parent_map=parent_map, n_mesh_vertices=n_mesh)

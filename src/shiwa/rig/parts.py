@@ -31,9 +31,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..errors import MeshError
-from ..runtime.fields import MuscleField, Skeleton
+from ..runtime.fields import MuscleField, Skeleton, WrinkleField
 
-__all__ = ["PART_KINDS", "FileParts", "part_kind", "file_parts", "face_kinds", "ride_on_skin"]
+__all__ = ["PART_KINDS", "FileParts", "part_kind", "file_parts", "face_kinds", "ride_on_skin", "skin_regions"]
 
 PART_KINDS: tuple[tuple[str, tuple[str, ...]], ...] = (
     # (kind, keywords) in the order they are tried: "eyelash" is a lash, not an eye
@@ -213,6 +213,23 @@ def ride_on_skin(file: FileParts, skeleton: Skeleton, fields: Sequence[MuscleFie
             idx, disp = idx[s], disp[s]
         out.append(MuscleField(m.name, idx, np.ascontiguousarray(disp)))
     return replace(skeleton, joints=joints, weights=weights), tuple(out)
+
+
+def skin_regions(file: FileParts, regions: Sequence[WrinkleField]) -> tuple[WrinkleField, ...]:
+    """The wrinkle regions on the skin only: a part's vertices (an eyeball or a lash a
+    region's support reaches) are taken out of every region; a region left empty is dropped."""
+    not_skin = file.not_skin
+    out = []
+    for w in regions:
+        keep = ~not_skin[w.indices]
+        if keep.all():
+            out.append(w)
+        elif keep.any():
+            out.append(replace(w, indices=w.indices[keep], v=w.v[keep], rest_offset=w.rest_offset[keep],
+                               target_lo=w.target_lo[keep], target_hi=w.target_hi[keep], weight=w.weight[keep],
+                               normal=np.ascontiguousarray(w.normal[keep]), shift=np.ascontiguousarray(w.shift[keep]),
+                               _default=None))
+    return tuple(out)
 
 
 def _mask(parts, n):
