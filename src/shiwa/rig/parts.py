@@ -251,6 +251,42 @@ def _upper_by_teeth(v, piece, upper_teeth, lower_teeth, mouth_y) -> np.ndarray:
     return d_up < d_lo
 
 
+def _closest_on_skin(points: np.ndarray, v: np.ndarray, faces: np.ndarray, k: int = 8) -> np.ndarray:
+    """(n, 3) the closest point to each of ``points`` on the triangles ``faces``, searched
+    among the faces around its ``k`` nearest vertices (all points at once)."""
+    from scipy.spatial import cKDTree
+
+    from ..head.topology import _closest_on_triangles
+
+    used = np.unique(faces)
+    _, near = cKDTree(v[used]).query(points, k=min(k, used.size))
+    near = used[near.reshape(len(points), -1)]
+    # each vertex's faces, padded to the largest valence (-1)
+    corner_v = faces.ravel()
+    order = np.argsort(corner_v, kind="stable")
+    owner = (np.arange(corner_v.size) // 3)[order]
+    start = np.searchsorted(corner_v[order], np.arange(len(v)))
+    count = np.bincount(corner_v, minlength=len(v))
+    width = int(count.max())
+    slot = np.arange(width)
+    table = np.where(slot < count[:, None], owner[np.minimum(start[:, None] + slot, corner_v.size - 1)], -1)
+    cand = table[near].reshape(len(points), -1)  # (n, k * width) face ids or -1
+    ok = cand >= 0
+    row, col = np.nonzero(ok)
+    tri = v[faces[cand[row, col]]]
+    q = _closest_on_triangles(points[row], tri[:, 0], tri[:, 1], tri[:, 2])
+    d = np.full(cand.shape, np.inf)
+    d[row, col] = np.linalg.norm(q - points[row], axis=1)
+    best = np.argmin(d, axis=1)
+    out = np.empty_like(points)
+    pick = d[np.arange(len(points)), best]
+    hit = np.isfinite(pick)
+    flat = np.full(cand.shape, -1, dtype=np.int64)
+    flat[row, col] = np.arange(len(row))
+    out[hit] = q[flat[np.arange(len(points)), best][hit]]
+    return out
+
+
 def _pieces(faces: np.ndarray, n: int) -> list[np.ndarray]:
     """The connected pieces (vertex indices, sorted) of the triangles ``faces``."""
     from scipy.sparse import coo_matrix
@@ -278,9 +314,7 @@ def _anchors(v: np.ndarray, f: np.ndarray, piece: np.ndarray, skin: np.ndarray, 
     from scipy.sparse.csgraph import dijkstra
     from scipy.spatial import cKDTree
 
-    from ..head.topology import closest_points
-
-    closest = closest_points(v[piece], v, skin_faces)
+    closest = _closest_on_skin(v[piece], v, skin_faces)
     dist = np.linalg.norm(closest - v[piece], axis=1)
     lo, hi = float(dist.min()), float(dist.max())
     roots = np.flatnonzero(dist <= lo + 0.25 * (hi - lo))
