@@ -21,7 +21,7 @@ import numpy as np
 from .errors import MeshError
 
 __all__ = ["Mesh", "check_vertices", "check_faces", "check_normals", "face_normals", "vertex_normals", "load_mesh",
-           "read_obj"]
+           "read_obj", "closest_on_triangles"]
 
 
 def check_vertices(vertices, *, name: str = "vertices") -> np.ndarray:
@@ -92,6 +92,39 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray, *, out: np.ndarray |
     ok = length > 0
     out[ok] /= length[ok, None]
     out[~ok] = (0.0, 0.0, 1.0)
+    return out
+
+
+def closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Closest points ``(n, 3)`` on the triangles ``(a[i], b[i], c[i])`` to the points ``p[i]``
+    (all ``(n, 3)``, any one length unit), each pair on its own."""
+    ab, ac, ap = b - a, c - a, p - a
+    d1, d2 = np.einsum("ij,ij->i", ab, ap), np.einsum("ij,ij->i", ac, ap)
+    bp = p - b
+    d3, d4 = np.einsum("ij,ij->i", ab, bp), np.einsum("ij,ij->i", ac, bp)
+    cp = p - c
+    d5, d6 = np.einsum("ij,ij->i", ab, cp), np.einsum("ij,ij->i", ac, cp)
+    va = d3 * d6 - d5 * d4
+    vb = d5 * d2 - d1 * d6
+    vc = d1 * d4 - d3 * d2
+    denom = va + vb + vc
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = np.where(denom != 0, vb / denom, 0.0)
+        w = np.where(denom != 0, vc / denom, 0.0)
+        out = a + ab * v[:, None] + ac * w[:, None]
+        # Edge and vertex regions (Ericson, Real-Time Collision Detection, 5.1.5).
+        t_ab = np.clip(np.where(d1 - d3 != 0, d1 / (d1 - d3), 0.0), 0, 1)
+        t_ac = np.clip(np.where(d2 - d6 != 0, d2 / (d2 - d6), 0.0), 0, 1)
+        t_bc = np.clip(np.where((d4 - d3) + (d5 - d6) != 0, (d4 - d3) / ((d4 - d3) + (d5 - d6)), 0.0), 0, 1)
+    on_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+    on_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+    on_bc = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
+    out = np.where(on_bc[:, None], b + (c - b) * t_bc[:, None], out)
+    out = np.where(on_ac[:, None], a + ac * t_ac[:, None], out)
+    out = np.where(on_ab[:, None], a + ab * t_ab[:, None], out)
+    out = np.where(((d1 <= 0) & (d2 <= 0))[:, None], a, out)
+    out = np.where(((d3 >= 0) & (d4 <= d3))[:, None], b, out)
+    out = np.where(((d6 >= 0) & (d5 <= d6))[:, None], c, out)
     return out
 
 
@@ -271,7 +304,11 @@ def load_mesh(source) -> Mesh:
         import trimesh
 
         try:
+            if path.suffix.lower() in (".glb", ".gltf"):
+                return _read_gltf(path, trimesh.load(path, process=False))
             loaded = trimesh.load(path, process=False, force="mesh")
+        except MeshError:
+            raise
         except Exception as exc:  # trimesh raises many kinds
             raise MeshError(f"could not read {str(path)!r} as a mesh: {exc}") from exc
         if not hasattr(loaded, "faces") or len(getattr(loaded, "faces", [])) == 0:
@@ -289,3 +326,46 @@ def load_mesh(source) -> Mesh:
     except (TypeError, ValueError):
         raise MeshError(f"expected a mesh path or a (vertices, faces) pair, got {type(source).__name__}") from None
     return Mesh(vertices, faces)
+
+
+def _read_gltf(path: Path, loaded) -> Mesh:
+    """A glTF/GLB scene as one mesh: its primitives' vertices one after another (in the scene's
+    node order, each placed by its node's transform, none merged or reordered), each triangle
+    labelled with its node (``groups``) and its primitive's material (``materials``): a head's
+    parts, the way an OBJ's groups and materials name them."""
+    import trimesh
+
+    if isinstance(loaded, trimesh.Trimesh):
+        pieces = [(getattr(loaded, "metadata", {}).get("name", "mesh"), loaded)]
+    else:
+        pieces = []
+        for node in loaded.graph.nodes_geometry:
+            transform, geometry = loaded.graph[node]
+            g = loaded.geometry[geometry]
+            if not hasattr(g, "faces") or len(g.faces) == 0:
+                continue
+            g = g.copy()
+            g.apply_transform(transform)
+            pieces.append((str(node), g))
+    if not pieces:
+        raise MeshError(f"expected a triangle mesh in {str(path)!r}, got no faces")
+    verts, faces, uvs, f_group, f_mat = [], [], [], [], []
+    groups: dict[str, int] = {}
+    materials: dict[str, int] = {}
+    base = 0
+    for name, g in pieces:
+        f = np.asarray(g.faces, dtype=np.int64)
+        verts.append(np.asarray(g.vertices, dtype=np.float64))
+        faces.append(f + base)
+        base += len(g.vertices)
+        visual = getattr(g, "visual", None)
+        uv = getattr(visual, "uv", None)
+        uvs.append(None if uv is None or len(uv) != len(g.vertices) else np.asarray(uv, dtype=np.float64)[f])
+        f_group.append(np.full(len(f), groups.setdefault(name, len(groups))))
+        material = getattr(getattr(visual, "material", None), "name", None)
+        f_mat.append(np.full(len(f), -1 if not material else materials.setdefault(str(material), len(materials))))
+    uv = None if any(u is None for u in uvs) else np.concatenate(uvs)
+    return Mesh(np.concatenate(verts), np.concatenate(faces), uv=uv,
+                face_material=np.concatenate(f_mat) if materials else None, materials=tuple(materials),
+                face_group=np.concatenate(f_group), groups=tuple(groups))
+

@@ -7,6 +7,8 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.spatial import cKDTree
 
+from ..mesh import closest_on_triangles
+
 
 def grid_faces(vertices: np.ndarray, idx: np.ndarray, idx_up: np.ndarray, pole: int, bottom: int,
                mirror_half: np.ndarray) -> np.ndarray:
@@ -118,38 +120,6 @@ def sphere_mesh(center: np.ndarray, radius: float, n_lat: int, n_lon: int, *, mi
     return v, faces
 
 
-def _closest_on_triangles(p, a, b, c):
-    """Closest points ``(n, 3)`` on triangles ``(a, b, c)`` to points ``p`` (all ``(n, 3)``)."""
-    ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = np.einsum("ij,ij->i", ab, ap), np.einsum("ij,ij->i", ac, ap)
-    bp = p - b
-    d3, d4 = np.einsum("ij,ij->i", ab, bp), np.einsum("ij,ij->i", ac, bp)
-    cp = p - c
-    d5, d6 = np.einsum("ij,ij->i", ab, cp), np.einsum("ij,ij->i", ac, cp)
-    va = d3 * d6 - d5 * d4
-    vb = d5 * d2 - d1 * d6
-    vc = d1 * d4 - d3 * d2
-    denom = va + vb + vc
-    with np.errstate(divide="ignore", invalid="ignore"):
-        v = np.where(denom != 0, vb / denom, 0.0)
-        w = np.where(denom != 0, vc / denom, 0.0)
-        out = a + ab * v[:, None] + ac * w[:, None]
-        # Edge and vertex regions (Ericson, Real-Time Collision Detection, 5.1.5).
-        t_ab = np.clip(np.where(d1 - d3 != 0, d1 / (d1 - d3), 0.0), 0, 1)
-        t_ac = np.clip(np.where(d2 - d6 != 0, d2 / (d2 - d6), 0.0), 0, 1)
-        t_bc = np.clip(np.where((d4 - d3) + (d5 - d6) != 0, (d4 - d3) / ((d4 - d3) + (d5 - d6)), 0.0), 0, 1)
-    on_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-    on_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-    on_bc = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
-    out = np.where(on_bc[:, None], b + (c - b) * t_bc[:, None], out)
-    out = np.where(on_ac[:, None], a + ac * t_ac[:, None], out)
-    out = np.where(on_ab[:, None], a + ab * t_ab[:, None], out)
-    out = np.where(((d1 <= 0) & (d2 <= 0))[:, None], a, out)
-    out = np.where(((d3 >= 0) & (d4 <= d3))[:, None], b, out)
-    out = np.where(((d6 >= 0) & (d5 <= d6))[:, None], c, out)
-    return out
-
-
 def closest_points(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, *, k: int = 24) -> np.ndarray:
     """The closest point ``(n, 3)`` on the mesh to each of ``points (n, 3)``, searched among
     the faces around the ``k`` nearest vertices (exact for points near a fine mesh)."""
@@ -164,6 +134,6 @@ def closest_points(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, 
     for i, p in enumerate(points):
         cand = np.unique(v2f[used[near[i]]].indices)
         tri = vertices[faces[cand]]
-        q = _closest_on_triangles(np.broadcast_to(p, (cand.size, 3)), tri[:, 0], tri[:, 1], tri[:, 2])
+        q = closest_on_triangles(np.broadcast_to(p, (cand.size, 3)), tri[:, 0], tri[:, 1], tri[:, 2])
         out[i] = q[np.argmin(np.linalg.norm(q - p, axis=1))]
     return out
