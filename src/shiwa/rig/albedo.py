@@ -1,7 +1,7 @@
 """Per-vertex albedo of a rig's named parts: skin, lips, the inside of the mouth, the
 eyeballs' sclera, iris and pupil, and the parts a head's file names (``rig.parts``): teeth,
-gums, lashes and brows; and the faces drawn opaque (``opaque_faces``: not the eyes' thin
-shells, which engines draw transparent).
+gums, tongue, lashes, brows and the mouth socket; and the faces drawn opaque
+(``opaque_faces``: not the eyes' thin shells, ``shell_*``, which engines draw transparent).
 
 The offscreen renderer draws it (``render(..., colors=rig_albedo(rig))``) and the glTF
 export writes it as the vertex colour COLOR_0, so pictures and the viewer agree. All colours
@@ -13,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["rig_albedo", "opaque_faces", "SKIN_ALBEDO", "LIP_ALBEDO", "MOUTH_ALBEDO", "SCLERA_ALBEDO",
-           "IRIS_ALBEDO", "PUPIL_ALBEDO", "IRIS_RADIUS", "PUPIL_RADIUS", "TEETH_ALBEDO", "GUM_ALBEDO", "HAIR_ALBEDO"]
+           "IRIS_ALBEDO", "PUPIL_ALBEDO", "IRIS_RADIUS", "PUPIL_RADIUS", "TEETH_ALBEDO", "GUM_ALBEDO", "TONGUE_ALBEDO",
+           "HAIR_ALBEDO", "TRANSPARENT_PARTS"]
 
 #: Linear albedos of the parts a rig may name.
 SKIN_ALBEDO = (0.60, 0.36, 0.25)  # the offscreen renderer's skin material (``render.offscreen.SKIN``)
@@ -24,16 +25,18 @@ IRIS_ALBEDO = (0.16, 0.09, 0.05)
 PUPIL_ALBEDO = (0.01, 0.01, 0.01)
 TEETH_ALBEDO = (0.72, 0.68, 0.58)
 GUM_ALBEDO = (0.45, 0.13, 0.12)
+TONGUE_ALBEDO = (0.52, 0.16, 0.15)
 HAIR_ALBEDO = (0.03, 0.02, 0.015)  # lashes and brows
 IRIS_RADIUS = 0.0058  # metres, a typical adult iris (about 11.7 mm across)
 PUPIL_RADIUS = 0.0020
 
 
 #: Part-name prefixes -> albedo, for the parts a head's file names (``shiwa.rig.parts``).
-FILE_PART_ALBEDO = (("teeth_", TEETH_ALBEDO), ("gums_", GUM_ALBEDO), ("lashes_", HAIR_ALBEDO), ("brows", HAIR_ALBEDO))
+FILE_PART_ALBEDO = (("teeth_", TEETH_ALBEDO), ("gums_", GUM_ALBEDO), ("tongue", TONGUE_ALBEDO),
+                    ("lashes_", HAIR_ALBEDO), ("brows", HAIR_ALBEDO), ("mouth_socket", MOUTH_ALBEDO))
 
 #: Parts drawn transparent in engines (thin shells over the eyes), left out of opaque pictures.
-TRANSPARENT_PARTS = ("eye_shell_", "eye_blend_")
+TRANSPARENT_PARTS = ("shell_",)  # ``shiwa.rig.parts.TRANSPARENT_ROLES``
 
 
 def _has_coloured_parts(parts) -> bool:
@@ -43,7 +46,7 @@ def _has_coloured_parts(parts) -> bool:
 
 def opaque_faces(rig) -> np.ndarray:
     """(F', 3) the rig's faces but those of the parts engines draw transparent
-    (``TRANSPARENT_PARTS``: the eyes' tear lines and occlusion shells), which an opaque
+    (``TRANSPARENT_PARTS``: the eyes' tear lines, occlusion and blend shells), which an opaque
     renderer would draw over the eyes."""
     faces = np.asarray(rig.faces)
     parts = getattr(rig, "parts", None) or {}

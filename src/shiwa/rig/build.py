@@ -54,10 +54,12 @@ def build_rig(mesh, landmarks, *, quality: str = "high", refine: bool = True, un
     refine : refine coarse wrinkle areas (needs ``shiwa.rig.refine``)
     units : "auto" (from the landmarks), "m", "cm", "mm", "in", or metres per unit
     parts : optional name -> vertex indices of the mesh (``eyeball_*``, ``lid_upper_*``,
-        ``lips_upper``, ``lips_lower``, ...); they add to, and by name replace, the parts
-        found in the file
-    parts_from_file : find the parts the mesh's materials and groups name (eyeballs, teeth,
-        gums, lashes, the eyes' shells: ``shiwa.rig.parts``), so they move as parts do
+        ``lips_upper``, ``teeth_lower``, ``tongue``, ...); they win over the parts the
+        landmarks file's ``"parts"`` map and the file's own names give (``shiwa.rig.parts``)
+    parts_from_file : find the parts the mesh's materials and groups name by the common
+        patterns (eyeballs, teeth, gums, tongue, lashes, the eyes' shells), else its connected
+        components, and the mouth socket by its place, so they move as parts do; a landmarks
+        file's ``"parts"`` map applies either way
     eye_radius : optional, mesh units
 
     Raises
@@ -77,15 +79,15 @@ def build_rig(mesh, landmarks, *, quality: str = "high", refine: bool = True, un
     v = transform.apply(m.vertices)
     rig_lm = {k: transform.apply(p) for k, p in lm.items()}
     radius = None if eye_radius is None else float(eye_radius) * transform.scale
-    kinds = None
-    if parts_from_file:
-        from .parts import face_kinds
+    from .parts import face_labels, load_parts_map
 
-        kinds = face_kinds(len(m.faces), face_material=m.face_material, materials=m.materials,
-                           face_group=m.face_group, groups=m.groups)
-    return _assemble(v, m.faces, rig_lm, transform=transform, parts=_check_parts(parts, len(v)),
-                     kinds=kinds, eye_radius=radius, spacing=QUALITY_SPACING[quality] if refine else None,
-                     wrinkles=wrinkles, progress=progress)
+    parts_map = None if _is_point_dict(landmarks) else load_parts_map(landmarks)
+    labels, by_index = face_labels(len(m.faces), len(v), face_material=m.face_material, materials=m.materials,
+                                   face_group=m.face_group, groups=m.groups, parts_map=parts_map,
+                                   patterns=parts_from_file)
+    return _assemble(v, m.faces, rig_lm, transform=transform, parts={**by_index, **_check_parts(parts, len(v))},
+                     labels=labels, find_parts=parts_from_file, eye_radius=radius,
+                     spacing=QUALITY_SPACING[quality] if refine else None, wrinkles=wrinkles, progress=progress)
 
 
 def _is_point_dict(landmarks) -> bool:
@@ -114,8 +116,10 @@ def _median_edge(v: np.ndarray, f: np.ndarray, mask: np.ndarray | None = None) -
 
 
 def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spacing, wrinkles=True,
-              progress=False, jaw_weight=None, kinds=None) -> FaceRig:
+              progress=False, jaw_weight=None, labels=None, find_parts=False) -> FaceRig:
     from tqdm import tqdm
+
+    from .parts import ROLES
 
     steps = tqdm(total=4, desc="rig", disable=not progress, leave=False)
     v, f = np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64)
@@ -123,22 +127,25 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
     d = float(np.linalg.norm(0.5 * (landmarks["eye_inner_left"] + landmarks["eye_outer_left"])
                              - 0.5 * (landmarks["eye_inner_right"] + landmarks["eye_outer_right"])))
     scale = d / TYPICAL_EYE_DISTANCE
+    found = None
+    if labels is not None or any(k in ROLES for k in parts):
+        from .parts import find_parts as find
+
+        found = find(v, f, np.full(len(f), -1) if labels is None else labels, landmarks, given=parts,
+                     components=find_parts, mouth_socket=find_parts)
+        parts = {**parts, **found.parts}
+        landmarks = dict(landmarks)
+        for side, (centre, radius) in found.eyes.items():  # the eyes turn about their own centres
+            landmarks.setdefault(f"eye_center_{side}", centre)
+        if eye_radius is None and found.eyes:
+            eye_radius = float(np.mean([r for _, r in found.eyes.values()]))
     parent_map = None
     normals = vertex_normals(v, f)
     if spacing is not None and wrinkles:
-        v, f, parent_map = _refine(v, f, normals, landmarks, spacing * scale, scale)
+        skin = None if found is None else ~found.not_skin
+        v, f, parent_map = _refine(v, f, normals, landmarks, spacing * scale, scale, skin=skin)
         if parent_map is not None:
             normals = vertex_normals(v, f)
-            if kinds is not None:
-                if parent_map.face_origin is None:
-                    raise ShiwaError("expected the refinement to record each face's original face, got none")
-                kinds = kinds[parent_map.face_origin]
-    found = None
-    if kinds is not None and (kinds >= 0).any():
-        from .parts import file_parts
-
-        found = file_parts(v, f, kinds, landmarks)
-        parts = {**found.parts, **parts}
     steps.update()
     regions: tuple[WrinkleField, ...] = ()
     if wrinkles:
@@ -147,18 +154,17 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
         regions = fit_wrinkle_regions(v, f, normals, landmarks, scale=scale)
     steps.update()
     movable = np.ones(len(v), dtype=bool)
-    for name, idx in parts.items():
-        if name.startswith("eyeball") or name.startswith("teeth") or name == "tongue":
-            movable[idx] = False
     if found is not None:
-        movable &= ~found.not_skin
+        movable[: n_mesh] &= ~found.not_skin
     fields = muscle_fields(v, normals, landmarks, movable=movable, scale=scale)
     if jaw_weight is not None and len(jaw_weight) != len(v):
         jaw_weight = None  # refined: the built-in weights no longer match the vertices
-    skeleton, drives = build_skeleton(v, landmarks, parts=parts, eye_radius=eye_radius, jaw_weight=jaw_weight)
+    skeleton, drives = build_skeleton(v, landmarks, parts=parts, eye_radius=eye_radius, jaw_weight=jaw_weight,
+                                      faces=_surface_faces(f, found, len(v)))
     if found is not None:
         from .parts import ride_on_skin, skin_regions
 
+        found = _grown(found, len(v))
         skeleton, fields = ride_on_skin(found, skeleton, fields, jaw=skeleton.index("jaw"))
         regions = skin_regions(found, regions)
     steps.update()
@@ -204,21 +210,65 @@ def assemble_rig(vertices, faces, landmarks, fields, regions, skeleton, drives, 
                    StreamEvaluator(runtime))
 
 
-def _refine(v, f, normals, landmarks, spacing, scale):
-    """Refine the wrinkle areas when they are coarser than ``spacing``; (v, f, parent_map)."""
+def _refine(v, f, normals, landmarks, spacing, scale, skin=None):
+    """Refine the wrinkle areas when they are coarser than ``spacing``; (v, f, parent_map).
+
+    skin : optional (V,) bool; only the faces all of whose vertices are skin are refined (a
+        part is never split): the refined mesh is the refined skin faces, then the others as
+        they were, and keeps every original vertex first, in order."""
     try:
-        from .refine import refine_wrinkle_areas
+        from .refine import ParentMap, refine_wrinkle_areas
         from .wrinkles import wrinkle_support
     except ImportError:
         return v, f, None
     area = wrinkle_support(v, normals, landmarks, scale=scale, margin=2 * spacing)
     if not area.any() or _median_edge(v, f, area) <= 1.5 * spacing:
         return v, f, None
-    rv, rf, parent_map = refine_wrinkle_areas(v, f, landmarks, spacing=spacing, scale=scale)
+    if skin is None or skin.all():
+        rv, rf, parent_map = refine_wrinkle_areas(v, f, landmarks, spacing=spacing, scale=scale)
+        rv = np.asarray(rv, dtype=np.float64)
+        if len(rv) < len(v) or not np.allclose(rv[: len(v)], v):
+            raise ShiwaError("refinement must keep the mesh's vertices first, in order")
+        return rv, np.asarray(rf, dtype=np.int64), parent_map
+    n = len(v)
+    inside = skin[f].all(axis=1)
+    own = np.flatnonzero(inside)
+    used = np.unique(f[own])
+    local = np.full(n, -1, dtype=np.int64)
+    local[used] = np.arange(len(used))
+    rv, rf, pm = refine_wrinkle_areas(v[used], local[f[own]], landmarks, spacing=spacing, scale=scale)
     rv = np.asarray(rv, dtype=np.float64)
-    if len(rv) < len(v) or not np.allclose(rv[: len(v)], v):
+    if len(rv) < len(used) or not np.allclose(rv[: len(used)], v[used]):
         raise ShiwaError("refinement must keep the mesh's vertices first, in order")
-    return rv, np.asarray(rf, dtype=np.int64), parent_map
+    k = len(used)
+    back = np.concatenate([used, n + np.arange(len(rv) - k)])  # refined skin index -> refined mesh index
+    tri = np.concatenate([np.repeat(np.arange(n)[:, None], 3, axis=1), used[pm.triangles[k:]]])
+    w = np.zeros((n, 3))
+    w[:, 0] = 1.0
+    origin = None if pm.face_origin is None else np.concatenate([own[pm.face_origin], np.flatnonzero(~inside)])
+    parent_map = ParentMap(tri, np.concatenate([w, pm.weights[k:]]), pm.smooth, origin)
+    faces = np.concatenate([back[np.asarray(rf, dtype=np.int64)], f[~inside]])
+    return np.concatenate([v, rv[k:]]), faces, parent_map
+
+
+def _surface_faces(f: np.ndarray, found, n: int) -> np.ndarray:
+    """The faces of the skin and the mouth socket (the surface the lips part over)."""
+    if found is None:
+        return f
+    part = np.zeros(n, dtype=bool)
+    for name, idx in found.parts.items():
+        if name != "mouth_socket":
+            part[idx] = True
+    return f[~part[f].any(axis=1)]
+
+
+def _grown(found, n: int):
+    """``found`` (``parts.FileParts``) over a refined mesh of ``n`` vertices (the added ones
+    are skin: refinement splits skin only)."""
+    extra = n - len(found.anchors)
+    if extra <= 0:
+        return found
+    return replace(found, anchors=np.concatenate([found.anchors, np.full(extra, -1, dtype=np.int64)]))
 
 
 def _grow(indices: np.ndarray, faces: np.ndarray, n: int) -> np.ndarray:

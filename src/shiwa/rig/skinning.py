@@ -89,13 +89,44 @@ def pivots_from_landmarks(landmarks: Mapping[str, np.ndarray], *, eye_radius: fl
     return out
 
 
-def _jaw_weights(v: np.ndarray, lm, piv, d: float) -> np.ndarray:
+def _lip_sides(v: np.ndarray, faces: np.ndarray, lm, d: float, band: float) -> tuple[np.ndarray, np.ndarray]:
+    """Which lip each vertex near the mouth belongs to, by the way over the surface: ((V,) in
+    [0, 1], 1 nearer the lower lip; (V,) bool, where that is known).
+
+    The geodesic distances (along the mesh's edges, up to ``d``) from the vertices at
+    ``upper_lip`` and ``lower_lip`` part the lips where they part: the inner skin of the lower
+    lip, and the floor of the mouth behind it, are nearer the lower lip however high they
+    curl, the upper lip's inner skin and the palate nearer the upper one. The step across the
+    parting is ``band`` wide."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    n = len(v)
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    e = np.unique(e, axis=0)
+    length = np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1) + 1e-12
+    graph = coo_matrix((length, (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
+    used = np.unique(faces)
+    seeds = [int(used[np.argmin(np.linalg.norm(v[used] - lm[k], axis=1))]) for k in ("upper_lip", "lower_lip")]
+    dist = dijkstra(graph, directed=False, indices=seeds, limit=d)
+    known = np.isfinite(dist).all(axis=0)
+    gap = np.zeros(n)
+    gap[known] = dist[0, known] - dist[1, known]
+    return _smoothstep(gap / band + 0.5), known
+
+
+def _jaw_weights(v: np.ndarray, lm, piv, d: float, faces: np.ndarray | None = None) -> np.ndarray:
     hinge = piv["jaw"]
     cl, cr = lm["mouth_left"], lm["mouth_right"]
     half = 0.5 * abs(cl[0] - cr[0])
     hinge_x = max(0.5 * abs(piv["jaw_hinge_left"][0] - piv["jaw_hinge_right"][0]), 1.5 * half)
     corner_y = 0.5 * (cl[1] + cr[1])
     lips = below_mouth_line(v, lm, band=0.04 * d)
+    if faces is not None and len(faces):
+        # between the corners the lips part where the surface parts, not at a height: an
+        # open jaw takes the lower lip's inner skin along and leaves the upper's
+        split, known = _lip_sides(v, faces, lm, d, 0.04 * d)
+        lips = np.where(known, split, lips)
     t = np.clip((np.abs(v[:, 0] - 0.5 * (cl[0] + cr[0])) - half) / (hinge_x - half), 0.0, 1.0)
     line = corner_y + t * (hinge[1] - 0.3 * d - corner_y)
     band = 0.04 * d + np.sqrt(t) * 0.4 * d
@@ -217,7 +248,8 @@ def _lid_weights(v: np.ndarray, lm, centre: np.ndarray, side: str, part: np.ndar
 def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
                    parts: Mapping[str, np.ndarray] | None = None,
                    eye_radius: float | None = None,
-                   jaw_weight: np.ndarray | None = None) -> tuple[Skeleton, tuple[JointDrive, ...]]:
+                   jaw_weight: np.ndarray | None = None,
+                   faces: np.ndarray | None = None) -> tuple[Skeleton, tuple[JointDrive, ...]]:
     """The skeleton (``actuators.JOINTS``) and its drives for a mesh in the rig frame.
 
     Parameters
@@ -228,7 +260,10 @@ def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
         ``lid_upper_*`` (the lids), ``lips_upper`` / ``lips_lower``, ``teeth_lower``,
         ``tongue`` (follow the jaw), ``teeth_upper``
     jaw_weight : optional (V,) in [0, 1], the jaw's skin weight when the mesh knows it (the
-        built-in head does, by construction); else it is derived from the landmarks
+        built-in head does, by construction); else it is derived from the landmarks (and,
+        with ``faces``, between the mouth corners from the way over the surface to each lip,
+        ``_lip_sides``, so the lips part where the mesh parts them)
+    faces : optional (F, 3) int64, the mesh's triangles
     """
     v = np.asarray(vertices, dtype=np.float64)
     parts = dict(parts or {})
@@ -239,7 +274,7 @@ def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
     if jaw_weight is not None:
         jaw = np.clip(np.asarray(jaw_weight, dtype=np.float64), 0.0, 1.0).copy()
     else:
-        jaw = _jaw_weights(v, landmarks, piv, d)
+        jaw = _jaw_weights(v, landmarks, piv, d, None if faces is None else np.asarray(faces, dtype=np.int64))
     for name, value in (("lips_upper", 0.0), ("teeth_upper", 0.0), ("lips_lower", 1.0),
                         ("teeth_lower", 1.0), ("tongue", 1.0)):
         if name in parts:
