@@ -279,7 +279,8 @@ def test_parts(head):
         assert p.min() >= 0 and p.max() < n
     skin = set(head.parts["skin"].tolist())
     balls = set(head.parts["eyeball_left"].tolist()) | set(head.parts["eyeball_right"].tolist())
-    assert not skin & balls and len(skin | balls) == n
+    mouth = set(np.concatenate([head.parts[k] for k in ("teeth_upper", "teeth_lower", "tongue")]).tolist())
+    assert not skin & balls and not skin & mouth and not balls & mouth and len(skin | balls | mouth) == n
     w = head.jaw_weight
     lm = head.landmarks
     near = lambda name: int(np.argmin(np.linalg.norm(head.vertices[head.parts["skin"]] - lm[name], axis=1)))

@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from shiwa.errors import MeshError
+from shiwa.errors import LandmarkError, MeshError
 from shiwa.mesh import Mesh, read_obj
 from shiwa.rig.build import build_rig
-from shiwa.rig.parts import PART_KINDS, face_kinds, file_parts, part_kind
+from shiwa.rig.parts import LABELS, component_labels, face_labels, find_parts, fit_sphere, label_of
 
 ICT = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes" / "ict-facekit"
 
@@ -29,31 +29,67 @@ def _rigid(before, after, atol):
 
 
 # -- names ----------------------------------------------------------------------------------
-@pytest.mark.parametrize("name, kind", [
-    ("M_ScleraLeft", "eyeball"), ("M_IrisRight", "eyeball"), ("Cornea_L", "eyeball"), ("eye.R", "eyeball"),
-    ("M_EyeLashes", "lash"), ("eyelashes_upper", "lash"), ("Eyebrows", "brow"), ("M_Teeth", "teeth"),
-    ("lower_tooth_3", "teeth"), ("M_GumsTongue", "gums"), ("Tongue", "gums"), ("M_LacrimalFluid", "shell"),
-    ("M_EyeOcclusion", "shell"), ("tearline", "shell"), ("M_EyeBlend", "blend"),
-    ("M_Face", None), ("M_BackHead", None), ("EyeSocket_L", None), ("eyelid_skin", None), ("default", None),
+@pytest.mark.parametrize("name, label", [
+    ("M_ScleraLeft", "eyeball_left"), ("M_IrisRight", "eyeball_right"), ("Cornea_L", "eyeball_left"),
+    ("eyeball", "eyeball"), ("M_EyeLashes", "lashes"), ("eyelashes_R", "lashes_right"), ("Eyebrows", "brows"),
+    ("M_Teeth", "teeth"), ("lower_tooth_3", "teeth_lower"), ("TeethUpper", "teeth_upper"),
+    ("M_GumsTongue", "gums_tongue"), ("Tongue", "tongue"), ("gums", "gums"), ("M_LacrimalFluid", "shell"),
+    ("M_EyeOcclusion", "shell"), ("tearline_L", "shell_left"), ("M_EyeBlend", "shell"),
+    ("MouthSocket", "mouth_socket"), ("oral_cavity", "mouth_socket"), ("EyeSocket_L", "eye_socket_left"),
+    ("M_Face", None), ("M_BackHead", None), ("eyelid_skin", None), ("default", None),
 ])
-def test_part_kinds_from_names(name, kind):
-    assert part_kind(name) == kind
+def test_labels_from_names(name, label):
+    assert label_of(name) == label
 
 
 def test_a_material_names_the_part_over_its_group():
-    kinds = [k for k, _ in PART_KINDS]
-    out = face_kinds(4, face_material=[0, -1, 1, -1], materials=("M_Teeth", "skin"),
-                     face_group=[0, 0, 0, -1], groups=("eyelashes",))
-    assert out.tolist() == [kinds.index("teeth"), kinds.index("lash"), -1, -1]
-    assert face_kinds(3).tolist() == [-1, -1, -1]
+    out, by_index = face_labels(4, 3, face_material=[0, -1, 1, -1], materials=("M_Teeth", "skin"),
+                                face_group=[0, 0, 0, -1], groups=("eyelashes",))
+    # a material that names no part leaves the face its group's (a glTF node "eyelashes" drawn
+    # with a material "skin" is lashes)
+    assert out.tolist() == [LABELS.index("teeth"), LABELS.index("lashes"), LABELS.index("lashes"), -1]
+    assert by_index == {}
+    assert face_labels(3, 3)[0].tolist() == [-1, -1, -1]
+
+
+def test_a_parts_map_names_materials_and_gives_vertices():
+    out, by_index = face_labels(3, 10, face_material=[0, 1, 2], materials=("Mat_A", "M_Teeth", "M_IrisLeft"),
+                                parts_map={"Mat_A": "tongue", "M_Teeth": "skin", "lashes_left": [4, 2, 2]})
+    # the map wins over the patterns ("M_Teeth" kept skin); the patterns name the rest
+    assert out.tolist() == [LABELS.index("tongue"), -1, LABELS.index("eyeball_left")]
+    np.testing.assert_array_equal(by_index["lashes_left"], [2, 4])
+
+
+@pytest.mark.parametrize("entry, message", [
+    ({"M_Teeth": "fangs"}, r"expected the role of parts entry 'M_Teeth' among \[.*'tongue'.*\], got 'fangs'"),
+    ({"M_Nope": "teeth"}, r"expected parts entry 'M_Nope' to name a material or group of the mesh \(it has \['M_Teeth'\]\)"),
+    ({"fangs": [1, 2]}, r"expected parts entry 'fangs' to be a role among"),
+    ({"tongue": [1, 10]}, r"expected the vertex indices of parts entry 'tongue' in \[0, 9\], got \[1, 10\]"),
+    ({"tongue": [-1]}, r"in \[0, 9\], got \[-1, -1\]"),
+    ({"tongue": [1.5]}, r"expected parts entry 'tongue' as a list of vertex indices"),
+])
+def test_bad_parts_maps_are_refused(entry, message):
+    with pytest.raises(LandmarkError, match=message):
+        face_labels(1, 10, face_material=[0], materials=("M_Teeth",), parts_map=entry)
 
 
 def test_bad_labels_are_rejected():
     with pytest.raises(MeshError, match=r"expected \(3,\) face labels, got shape \(2,\)"):
-        face_kinds(3, face_material=[0, 0], materials=("M_Teeth",))
-    v = np.eye(3)
-    with pytest.raises(MeshError, match=r"expected \(1,\) face kinds, got shape \(2,\)"):
-        file_parts(v, np.array([[0, 1, 2]]), np.array([0, 0]), {})
+        face_labels(3, 3, face_material=[0, 0], materials=("M_Teeth",))
+    with pytest.raises(MeshError, match=r"expected \(1,\) face labels, got shape \(2,\)"):
+        find_parts(np.eye(3), np.array([[0, 1, 2]]), np.array([0, 0]), {})
+
+
+def test_a_sphere_fit_finds_centre_and_radius():
+    rng = np.random.default_rng(3)
+    u = rng.normal(size=(400, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    c = np.array([0.031, 0.004, -0.008])
+    p = c + 0.012 * u
+    p[u[:, 2] > 0.9] += 0.002 * u[u[:, 2] > 0.9]  # a cornea bulging out of the sphere
+    centre, radius, rms = fit_sphere(p)
+    np.testing.assert_allclose(centre, c, atol=2e-4)
+    assert radius == pytest.approx(0.012, rel=0.02) and rms < 2e-4
 
 
 # -- a head shiwa did not come with: the built-in one, given as a file would give it --------
@@ -103,14 +139,14 @@ def test_parts_are_found_in_a_labelled_head(labelled_head):
         shared = np.unique(mesh.faces[(mesh.face_material == 0)])
         expected = np.setdiff1d(inside, shared)
         np.testing.assert_array_equal(_mesh_index(rig, f"eyeball_{side}"), expected)
-    np.testing.assert_array_equal(_mesh_index(rig, "lashes_upper_left"), lash)
-    assert "lashes_upper_right" not in rig.parts and "lashes_lower_left" not in rig.parts
+    np.testing.assert_array_equal(_mesh_index(rig, "lashes_left"), lash)
+    assert "lashes_right" not in rig.parts
 
 
 def test_lashes_ride_on_the_closing_lid(labelled_head):
     _, _, rig, mesh_lash = labelled_head
     sk = rig.skeleton
-    lash = rig.parts["lashes_upper_left"]
+    lash = rig.parts["lashes_left"]
     lid = sk.index("lid_upper_left")
     w = np.where(sk.joints[lash] == lid, sk.weights[lash], 0.0).sum(axis=1)
     assert w.max() > 0.5  # they have the lid's weights, not their own (none: they float off the skin)
@@ -151,7 +187,7 @@ def test_without_parts_from_file_the_mesh_is_all_skin(labelled_head):
     h, mesh, _, _ = labelled_head
     lm = {k: np.asarray(p, dtype=np.float64) for k, p in h.landmarks.items()}
     plain = build_rig(mesh, lm, quality="low", refine=False, parts_from_file=False)
-    assert dict(plain.parts) == {}
+    assert not any(k.startswith(("eyeball", "lashes", "mouth_socket")) for k in plain.parts)
     # parts given by hand still replace those the file names
     mine = build_rig(mesh, lm, quality="low", refine=False, parts={"eyeball_left": np.arange(3)})
     np.testing.assert_array_equal(_mesh_index(mine, "eyeball_left"), np.arange(3))
@@ -175,18 +211,113 @@ def _material_vertices(mesh, *names):
     return np.unique(mesh.faces[sel])
 
 
+def _range(a, b):
+    return np.arange(a, b + 1)
+
+
 def test_ict_parts_are_its_materials(ict):
+    """Each role gets its vertex range of ICT-FaceKit's own table (SOURCE.txt)."""
     mesh, rig, _ = ict
-    np.testing.assert_array_equal(_mesh_index(rig, "eyeball_left"), _material_vertices(mesh, "M_ScleraLeft", "M_IrisLeft"))
-    np.testing.assert_array_equal(_mesh_index(rig, "eyeball_right"), _material_vertices(mesh, "M_ScleraRight", "M_IrisRight"))
-    teeth = np.concatenate([_mesh_index(rig, "teeth_upper"), _mesh_index(rig, "teeth_lower")])
-    np.testing.assert_array_equal(np.sort(teeth), _material_vertices(mesh, "M_Teeth"))
-    lashes = np.concatenate([_mesh_index(rig, f"lashes_{r}_{s}") for r in ("upper", "lower") for s in ("left", "right")])
-    np.testing.assert_array_equal(np.sort(lashes), _material_vertices(mesh, "M_EyeLashes"))
-    # the subject's left eye is at +X (mesh frame as rig frame here: both +X left)
+    expect = {
+        "eyeball_left": _range(21451, 23020), "eyeball_right": _range(23021, 24590),
+        "teeth_upper": _range(17039, 19246), "teeth_lower": _range(19247, 21450),
+        "lashes_left": _range(25351, 26034), "lashes_right": _range(26035, 26718),
+        "shell_left": np.concatenate([_range(24591, 24794), _range(24999, 25022), _range(25047, 25198)]),
+        "shell_right": np.concatenate([_range(24795, 24998), _range(25023, 25046), _range(25199, 25350)]),
+    }
+    for name, idx in expect.items():
+        np.testing.assert_array_equal(_mesh_index(rig, name), idx, err_msg=name)
+    gums_tongue = np.concatenate([_mesh_index(rig, k) for k in ("gums_upper", "gums_lower", "tongue")])
+    np.testing.assert_array_equal(np.sort(gums_tongue), _range(14062, 17038))
+    assert len(rig.parts["tongue"]) > 500  # the tongue: its own role, not the lower gums
     assert (mesh.vertices[_mesh_index(rig, "eyeball_left"), 0] > 0).all()
-    assert (mesh.vertices[_mesh_index(rig, "lashes_upper_left"), 1].mean()
-            > mesh.vertices[_mesh_index(rig, "lashes_lower_left"), 1].mean())
+    # the mouth socket, found by its place (it is part of M_BackHead): most of its range
+    socket = _mesh_index(rig, "mouth_socket")
+    ref = _range(11248, 13293)
+    assert np.isin(ref, socket).mean() > 0.9 and np.isin(socket, ref).mean() > 0.9
+
+
+def test_ict_eyes_turn_about_their_fitted_centres(ict):
+    mesh, rig, _ = ict
+    rest = rig.rest_vertices
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        ball = rig.parts[f"eyeball_{side}"]
+        c = rig.landmarks[f"eye_center_{side}"]
+        centre, radius, _ = fit_sphere(rest[ball])
+        np.testing.assert_allclose(c, centre, atol=1e-12)  # the pivot is the fitted centre
+        assert rig.skeleton.pivots[rig.skeleton.index(f"eye_{side}")] == pytest.approx(c)
+        x = rig.evaluate({f"eyeLookUp{side.title()}": 1.0, f"eyeLookOut{side.title()}": 1.0})
+        some = ball[:: max(1, len(ball) // 300)]
+        d0 = np.linalg.norm(rest[some][:, None] - rest[some][None], axis=2)
+        d1 = np.linalg.norm(x[some][:, None] - x[some][None], axis=2)
+        assert np.abs(d1 - d0).max() <= 1e-9 * d0.max()  # rigid, to 1e-9 relative
+        assert np.linalg.norm(x[ball] - rest[ball], axis=1).max() > 0.002
+        # the centre stays where it was: every vertex keeps its distance to it
+        np.testing.assert_allclose(np.linalg.norm(x[ball] - c, axis=1), np.linalg.norm(rest[ball] - c, axis=1),
+                                   rtol=1e-9)
+    assert rig.eye_radius == pytest.approx(np.mean([fit_sphere(rest[rig.parts[f"eyeball_{s}"]])[1]
+                                                    for s in ("left", "right")]))
+
+
+def test_ict_lower_teeth_and_tongue_move_exactly_with_the_jaw(ict):
+    _, rig, _ = ict
+    sk = rig.skeleton
+    jaw = sk.index("jaw")
+    for name in ("teeth_lower", "gums_lower", "tongue"):
+        idx = rig.parts[name]
+        assert (sk.joints[idx, 1] == jaw).all() and (sk.weights[idx, 1] == 1.0).all(), name
+    for name in ("teeth_upper", "gums_upper"):
+        idx = rig.parts[name]
+        assert (sk.weights[idx, 0] == 1.0).all() and (sk.joints[idx] == 0).all(), name
+    rest = rig.rest_vertices
+    x = rig.evaluate({"jawOpen": 0.6})
+    lower = np.concatenate([rig.parts["teeth_lower"], rig.parts["tongue"]])
+    # one rigid motion: the one that carries the jaw's own weight-1 points (Kabsch on the teeth)
+    a, b = rest[lower], x[lower]
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    u, _, vt = np.linalg.svd((a - ca).T @ (b - cb))
+    r = (u @ vt).T
+    np.testing.assert_allclose((a - ca) @ r.T + cb, b, atol=1e-9)
+    assert np.linalg.norm(b - a, axis=1).min() > 1e-4
+    np.testing.assert_array_equal(x[rig.parts["teeth_upper"]], rest[rig.parts["teeth_upper"]])
+
+
+def test_ict_no_field_touches_a_part(ict):
+    _, rig, _ = ict
+    part = np.zeros(len(rig.rest_vertices), dtype=bool)
+    riders = np.zeros_like(part)
+    for k, idx in rig.parts.items():
+        part[idx] = True
+        if k.startswith(("lashes_", "shell_")):
+            riders[idx] = True
+    for w in rig.wrinkle_regions:
+        assert not part[w.indices].any(), w.name
+    for m in rig.muscle_fields:
+        # only riders, which copy the displacement of the skin they sit on
+        assert not (part & ~riders)[m.indices].any(), m.name
+
+
+def test_ict_an_open_jaw_takes_the_lower_lips_inner_skin(ict):
+    """The inner skin of the lower lip (behind the lower_lip landmark, above the mouth
+    corners' height) goes with the jaw; the upper lip's stays: no curtain across the mouth."""
+    mesh, rig, _ = ict
+    sk = rig.skeleton
+    jaw = sk.index("jaw")
+    w = np.where(sk.joints == jaw, sk.weights, 0.0).sum(axis=1)
+    lm = rig.landmarks
+    v = rig.rest_vertices
+    mid = 0.5 * (lm["upper_lip"] + lm["lower_lip"])
+    inner = ((np.abs(v[:, 0] - mid[0]) < 0.01) & (v[:, 2] < mid[2] - 0.002) & (v[:, 2] > mid[2] - 0.015)
+             & (np.abs(v[:, 1] - mid[1]) < 0.008))
+    assert inner.sum() > 10
+    # nearer the lower lip over the surface: with the jaw; nearer the upper: with the skull
+    from shiwa.rig.skinning import _lip_sides
+
+    side, known, _ = _lip_sides(v, rig.faces, lm, 0.063, 0.0025)
+    lower = inner & known & (side > 0.99)
+    upper = inner & known & (side < 0.01)
+    assert lower.sum() > 3 and upper.sum() > 3
+    assert w[lower].min() > 0.9 and w[upper].max() < 0.1
 
 
 def test_ict_teeth_and_gums_split_as_its_own_jaw_moves_them(ict):
@@ -201,49 +332,12 @@ def test_ict_teeth_and_gums_split_as_its_own_jaw_moves_them(ict):
     assert agree >= 0.9
 
 
-def test_ict_teeth_follow_the_jaw_and_no_muscle(ict):
-    _, rig, _ = ict
-    rest = rig.rest_vertices
-    x = rig.evaluate({"jawOpen": 1.0})
-    lower, upper = rig.parts["teeth_lower"], rig.parts["teeth_upper"]
-    np.testing.assert_array_equal(x[upper], rest[upper])
-    assert (np.linalg.norm(x[lower] - rest[lower], axis=1) > 0.005).all()
-    some = lower[:: max(1, len(lower) // 300)]
-    assert _rigid(rest[some], x[some], 1e-9)  # the whole lower row as one rigid piece
-    # the mouth's muscles move neither row (some of these controls open the jaw a little:
-    # then the lower row turns with it, as one piece)
-    for controls in ({"mouthSmileLeft": 1.0, "mouthSmileRight": 1.0}, {"mouthFunnel": 1.0}, {"cheekPuff": 1.0}):
-        y = rig.evaluate(controls)
-        np.testing.assert_array_equal(y[upper], rest[upper])
-        np.testing.assert_array_equal(y[rig.parts["gums_upper"]], rest[rig.parts["gums_upper"]])
-        assert _rigid(rest[some], y[some], 1e-9)
-
-
-def test_ict_eyes_turn_and_lashes_blink(ict):
-    _, rig, deltas = ict
-    rest = rig.rest_vertices
-    ball = rig.parts["eyeball_left"]
-    x = rig.evaluate({"eyeLookOutLeft": 1.0})
-    some = ball[:: max(1, len(ball) // 300)]
-    assert _rigid(rest[some], x[some], 1e-9)
-    assert np.linalg.norm(x[ball] - rest[ball], axis=1).max() > 0.002
-    y = rig.evaluate({"eyeBlinkLeft": 1.0})
-    np.testing.assert_array_equal(y[ball], rest[ball])
-    lashes = rig.parts["lashes_upper_left"]
-    drop = np.linalg.norm(y[lashes] - rest[lashes], axis=1)
-    # ICT's own blink moves its upper lashes by up to 1.8 cm (a lash tip swings far): the
-    # rig's follow the lid to at least half of that
-    ict_drop = np.linalg.norm(deltas["eyeBlink_L"], axis=1)[_mesh_index(rig, "lashes_upper_left")]
-    assert drop.max() >= 0.5 * ict_drop.max() * 0.01
-    assert not np.any(np.linalg.norm(y[rig.parts["lashes_upper_right"]] - rest[rig.parts["lashes_upper_right"]], axis=1) > 1e-9)
-
-
 def test_ict_riders_carry_their_anchors_skin(ict):
     """Every lash and shell vertex has exactly the skin weights of a skin vertex, and the
     muscle displacement of that vertex in every muscle field."""
     _, rig, _ = ict
     sk = rig.skeleton
-    riders = np.concatenate([idx for k, idx in rig.parts.items() if k.startswith(("lashes_", "eye_shell_"))])
+    riders = np.concatenate([idx for k, idx in rig.parts.items() if k.startswith(("lashes_", "shell_"))])
     skin = np.ones(len(rig.rest_vertices), dtype=bool)
     for idx in rig.parts.values():
         skin[idx] = False
@@ -261,17 +355,18 @@ def test_ict_riders_carry_their_anchors_skin(ict):
 
 
 def test_ict_parts_are_coloured_and_the_eyes_shells_left_out_of_pictures(ict):
-    from shiwa.rig.albedo import GUM_ALBEDO, HAIR_ALBEDO, SKIN_ALBEDO, TEETH_ALBEDO, opaque_faces, rig_albedo
+    from shiwa.rig.albedo import GUM_ALBEDO, HAIR_ALBEDO, SKIN_ALBEDO, TEETH_ALBEDO, TONGUE_ALBEDO, opaque_faces, rig_albedo
 
     mesh, rig, _ = ict
     a = rig_albedo(rig)
-    for name, colour in (("teeth_upper", TEETH_ALBEDO), ("gums_lower", GUM_ALBEDO), ("lashes_upper_right", HAIR_ALBEDO)):
+    for name, colour in (("teeth_upper", TEETH_ALBEDO), ("gums_lower", GUM_ALBEDO), ("lashes_right", HAIR_ALBEDO),
+                         ("tongue", TONGUE_ALBEDO)):
         np.testing.assert_allclose(a[rig.parts[name]], np.broadcast_to(colour, (len(rig.parts[name]), 3)))
-    np.testing.assert_allclose(a[rig.parts["eye_shell_left"]], np.broadcast_to(SKIN_ALBEDO, (len(rig.parts["eye_shell_left"]), 3)))
+    np.testing.assert_allclose(a[rig.parts["shell_left"]], np.broadcast_to(SKIN_ALBEDO, (len(rig.parts["shell_left"]), 3)))
     drawn = opaque_faces(rig)
     shells = np.zeros(len(rig.rest_vertices), dtype=bool)
     for k, idx in rig.parts.items():
-        if k.startswith(("eye_shell_", "eye_blend_")):
+        if k.startswith("shell_"):
             shells[idx] = True
     hidden = shells[rig.faces].all(axis=1)
     sel = np.isin(mesh.face_material, [mesh.materials.index(n) for n in ("M_LacrimalFluid", "M_EyeBlend", "M_EyeOcclusion")])
@@ -298,29 +393,94 @@ def test_wrinkle_regions_keep_to_the_skin(labelled_head, ict):
     rig = labelled_head[2]
     w = max(rig.wrinkle_regions, key=lambda r: len(r.indices))
     taken = w.indices[::3]
-    file = FileParts({"lashes_upper_left": taken}, np.full(len(rig.rest_vertices), -1))
+    file = FileParts({"lashes_left": taken}, np.full(len(rig.rest_vertices), -1), {})
     (out,) = skin_regions(file, [w])
     kept = ~np.isin(w.indices, taken)
     np.testing.assert_array_equal(out.indices, w.indices[kept])
     np.testing.assert_allclose(out.displacement(0.7), w.displacement(0.7)[kept], atol=1e-15)
-    assert skin_regions(FileParts({"brows": w.indices}, file.anchors), [w]) == ()
+    assert skin_regions(FileParts({"brows": w.indices}, file.anchors, {}), [w]) == ()
 
 
-def test_parts_follow_the_refinement(labelled_head):
+def test_refinement_splits_skin_only(labelled_head):
     h, mesh, coarse, _ = labelled_head
     lm = {k: np.asarray(p, dtype=np.float64) for k, p in h.landmarks.items()}
     rig = build_rig(mesh, lm, quality="medium")
     assert rig.parent_map is not None and len(rig.rest_vertices) > len(mesh.vertices)
     n = len(mesh.vertices)
+    np.testing.assert_allclose(rig.to_mesh_frame(rig.rest_vertices)[:n], mesh.vertices, atol=1e-12)  # originals first
+    part = np.zeros(n, dtype=bool)
     for side in ("left", "right"):
-        before = _mesh_index(coarse, f"eyeball_{side}")
         after = _mesh_index(rig, f"eyeball_{side}")
-        np.testing.assert_array_equal(after[after < n], before)  # the original ones, all of them
-        new = after[after >= n]
-        assert new.size > 0  # the refinement split eyeball faces, and their new vertices are eyeball
-        # each lies in an original face of the eyeball
-        assert np.isin(rig.parent_map.triangles[new], before).all()
+        np.testing.assert_array_equal(after, _mesh_index(coarse, f"eyeball_{side}"))  # not split
+        part[after] = True
+    part[_mesh_index(rig, "lashes_left")] = True
+    new = np.arange(n, len(rig.rest_vertices))
+    assert not part[rig.parent_map.triangles[new]].any()  # every new vertex lies in skin
+    # the parts' faces are the file's, unchanged
+    f_mesh = rig.order[rig.faces]
+    own = f_mesh[(f_mesh < n).all(axis=1) & part[np.minimum(f_mesh, n - 1)].all(axis=1)]
+    ref = mesh.faces[part[mesh.faces].all(axis=1)]
+    assert {tuple(sorted(t)) for t in own.tolist()} == {tuple(sorted(t)) for t in ref.tolist()}
     ball = rig.parts["eyeball_left"]
     x = rig.evaluate({"eyeLookDownLeft": 1.0})
     some = ball[:: max(1, len(ball) // 200)]
     assert _rigid(rig.rest_vertices[some], x[some], 1e-9)
+
+
+def test_an_unlabelled_head_finds_its_eyeballs_by_shape(labelled_head):
+    h, mesh, _, _ = labelled_head
+    lm = {k: np.asarray(p, dtype=np.float64) for k, p in h.landmarks.items()}
+    labels = component_labels(mesh.vertices, mesh.faces, lm)
+    eyeball = LABELS.index("eyeball")
+    balls = np.concatenate([h.parts["eyeball_left"], h.parts["eyeball_right"]])
+    on_ball = np.isin(mesh.faces, balls).all(axis=1)
+    assert (labels[on_ball] == eyeball).all()
+    assert (labels[~on_ball] == -1).all()  # the lash strip, teeth and tongue: not spheres, skin
+    rig = build_rig(Mesh(mesh.vertices, mesh.faces), lm, quality="low", refine=False)
+    for side in ("left", "right"):
+        np.testing.assert_array_equal(_mesh_index(rig, f"eyeball_{side}"), np.sort(h.parts[f"eyeball_{side}"]))
+    assert "teeth_upper" not in rig.parts
+
+
+def test_a_landmarks_file_parts_map_is_used(labelled_head, tmp_path):
+    import json
+
+    h, mesh, _, lash = labelled_head
+    doc = {"landmarks": {k: {"point": np.asarray(p).tolist()} for k, p in h.landmarks.items()},
+           "parts": {"Eyelashes": "skin", "tongue": np.asarray(h.parts["tongue"]).tolist()}}
+    path = tmp_path / "landmarks.json"
+    path.write_text(json.dumps(doc))
+    rig = build_rig(mesh, path, quality="low", refine=False)
+    assert "lashes_left" not in rig.parts  # the map keeps the strip skin
+    np.testing.assert_array_equal(_mesh_index(rig, "tongue"), np.sort(h.parts["tongue"]))
+    doc["parts"] = {"Eyelashes": "hair"}
+    path.write_text(json.dumps(doc))
+    with pytest.raises(LandmarkError, match="got 'hair'"):
+        build_rig(mesh, path, quality="low", refine=False)
+
+
+def test_the_builtin_head_has_teeth_and_a_tongue_that_follow_the_jaw():
+    from shiwa.rig.build import default_rig
+
+    rig = default_rig("low")
+    for name in ("teeth_upper", "teeth_lower", "tongue"):
+        assert len(rig.parts[name]) > 50, name
+    rest = rig.rest_vertices
+    x = rig.evaluate({"jawOpen": 1.0})
+    lower = np.concatenate([rig.parts["teeth_lower"], rig.parts["tongue"]])
+    assert _rigid(rest[lower[::4]], x[lower[::4]], 1e-9)
+    assert np.linalg.norm(x[lower] - rest[lower], axis=1).min() > 1e-3
+    np.testing.assert_array_equal(x[rig.parts["teeth_upper"]], rest[rig.parts["teeth_upper"]])
+    part = np.zeros(len(rest), dtype=bool)
+    for name in ("teeth_upper", "teeth_lower", "tongue", "eyeball_left", "eyeball_right"):
+        part[rig.parts[name]] = True
+    for m in rig.muscle_fields:
+        assert not part[m.indices].any(), m.name
+    for w in rig.wrinkle_regions:
+        assert not part[w.indices].any(), w.name
+    # inside the mouth: between the mouth corners, behind the lips, above the chin
+    lm = rig.landmarks
+    for name in ("teeth_upper", "teeth_lower", "tongue"):
+        p = rest[rig.parts[name]]
+        assert np.abs(p[:, 0]).max() < abs(lm["mouth_left"][0]) + 0.01
+        assert p[:, 2].max() < lm["lower_lip"][2] and p[:, 1].min() > lm["chin"][1]

@@ -2,7 +2,8 @@
 
 ``builtin_head(quality)`` samples the analytic surface of ``shape`` on a (u, s) grid whose
 density adapts to the surface so that the wrinkle areas (forehead, glabella, eye corners,
-nasolabial folds) get the spacing asked for, adds the two eyeballs as closed spheres, and
+nasolabial folds) get the spacing asked for, adds the two eyeballs as closed spheres and the
+teeth (upper and lower rows) and tongue inside the mouth pocket, and
 returns a frozen ``BuiltinHead`` in metres and the glTF frame (+Y up, face toward +Z, subject's
 left +X). Origin: on the mid-sagittal plane, at the eye centres' height and the ear canals'
 depth. The grid is cut along the palpebral fissures (opened into the eye openings) and along
@@ -19,7 +20,7 @@ import numpy as np
 
 from ..errors import ShiwaError
 from . import shape as hs
-from .topology import closest_points, grid_faces, mouth_pocket, sphere_mesh
+from .topology import closest_points, grid_faces, mouth_pocket, sphere_mesh, sphere_mirror, tooth_row
 
 __all__ = ["QUALITIES", "BuiltinHead", "builtin_head"]
 
@@ -44,8 +45,10 @@ class BuiltinHead:
     landmarks : name -> (3,) float64 point (m). The face landmarks lie on the surface; the
         internal ones (``eye_center_*``, ``jaw_hinge_*``) are joint pivots inside the head.
     eye_radius : eyeball radius (m).
-    parts : name -> (k,) int64 vertex indices.
-    jaw_weight : (V,) float64 in [0, 1], 1 on the mandible and lower lip, 0 above the mouth line.
+    parts : name -> (k,) int64 vertex indices (``skin``, ``eyeball_*``, ``teeth_upper``,
+        ``teeth_lower``, ``tongue``, the lids, lips and mouth pocket).
+    jaw_weight : (V,) float64 in [0, 1], 1 on the mandible, lower lip, lower teeth and tongue,
+        0 above the mouth line.
     mirror_index : (V,) int64, the vertex's mirror twin under x -> -x.
     quality : the quality level it was built at.
     """
@@ -268,6 +271,14 @@ def _build(quality: str) -> BuiltinHead:
         parts[f"eyeball_{side}"] = np.arange(base, base + ev.shape[0])
     mirror_parts.append(parts["eyeball_right"])  # vertex k of one eyeball mirrors vertex k of the other
     mirror_parts.append(parts["eyeball_left"])
+    # Teeth and tongue, inside the mouth pocket.
+    front_z = float(lattice[cycle, 2].max())
+    for name, pv, pf, twin in _mouth_parts(front_z):
+        base = sum(v.shape[0] for v in verts)
+        verts.append(pv)
+        all_faces.append(pf + base)
+        parts[name] = np.arange(base, base + pv.shape[0])
+        mirror_parts.append(twin + base)
     vertices = np.concatenate(verts) * CM
     n_skin_faces = faces.shape[0]
     faces = np.concatenate(all_faces).astype(np.int64)
@@ -281,6 +292,8 @@ def _build(quality: str) -> BuiltinHead:
     _lip_parts(parts, cm_v, idx, idx_up, row_m, mouth_cols)
     jaw_weight = _jaw_weight(cm_v, n_skin, parts)
     jaw_weight[i_pocket] = np.tile(jaw_weight[cycle], i_pocket.size // cycle.size)  # as its rim
+    for name in ("teeth_lower", "tongue"):
+        jaw_weight[parts[name]] = 1.0  # rigidly with the jaw
     parts["jaw"] = np.flatnonzero(jaw_weight > 0.5)
     landmarks = _landmarks(vertices, faces[:n_skin_faces], idx, idx_up,
                            row_e, row_m, eye_cols, mouth_cols, u, i_pole, i_neck)
@@ -290,6 +303,47 @@ def _build(quality: str) -> BuiltinHead:
         a.setflags(write=False)
     return BuiltinHead(vertices=vertices, faces=faces, landmarks=landmarks, eye_radius=hs.EYE_RADIUS * CM,
                        parts=parts, jaw_weight=jaw_weight, mirror_index=mirror_index, quality=quality)
+
+
+# upper and lower teeth of the +x half, midline outward: width along the row, depth, height (cm)
+_TEETH_UPPER = np.array([[0.80, 0.55, 0.95], [0.62, 0.55, 0.85], [0.70, 0.65, 0.95], [0.62, 0.75, 0.80],
+                         [0.62, 0.80, 0.75]])
+_TEETH_LOWER = np.array([[0.52, 0.50, 0.80], [0.56, 0.52, 0.80], [0.64, 0.62, 0.90], [0.62, 0.72, 0.75],
+                         [0.62, 0.80, 0.70]])
+_ARCH_CURVE = 0.32  # cm^-1: the rows' centres lie on z = z0 - a x^2
+
+
+def _mouth_parts(front_z: float):
+    """The teeth (``teeth_upper``, ``teeth_lower``: 10 rounded boxes per row on an arch behind
+    the lips, the upper row's edge just above the mouth line, the lower's just below and 2 mm
+    further back) and the tongue (a flattened ellipsoid on the floor of the mouth behind the
+    lower teeth), in cm, mirror-symmetric: (name, vertices, faces, each vertex's twin)."""
+    out = []
+    y_m = hs.MOUTH_LINE_Y
+    for name, sizes, z0, sign in (("teeth_upper", _TEETH_UPPER, front_z - 1.08, 1.0),
+                                  ("teeth_lower", _TEETH_LOWER, front_z - 1.28, -1.0)):
+        xs = np.linspace(0.0, 4.0, 4001)
+        arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(xs), np.diff(_ARCH_CURVE * xs**2)))])
+        s_mid = np.cumsum(sizes[:, 0] + 0.04) - 0.5 * sizes[:, 0] - 0.02
+        x = np.interp(s_mid, arc, xs)
+        centres = np.stack([x, y_m + sign * (0.03 + 0.5 * sizes[:, 2]), z0 - _ARCH_CURVE * x**2], axis=1)
+        t = np.stack([np.ones_like(x), np.zeros_like(x), -2.0 * _ARCH_CURVE * x], axis=1)
+        t /= np.linalg.norm(t, axis=1, keepdims=True)
+        v, f = tooth_row(centres, t, sizes)
+        m = len(v)
+        verts = np.concatenate([v, v * np.array([-1.0, 1.0, 1.0])])
+        faces = np.concatenate([f, f[:, ::-1] + m])
+        twin = np.concatenate([np.arange(m, 2 * m), np.arange(m)])
+        out.append((name, verts, faces.astype(np.int64), twin.astype(np.int64)))
+    n_lat, n_lon = 8, 12
+    unit, f = sphere_mesh(np.zeros(3), 1.0, n_lat, n_lon)
+    twin = sphere_mirror(n_lat, n_lon)
+    v = np.array([0.0, y_m - 0.64, front_z - 2.45]) + unit * np.array([1.35, 0.38, 1.0])
+    v[np.abs(v[:, 0]) < 1e-9, 0] = 0.0
+    pos = np.flatnonzero(v[:, 0] > 0)
+    v[twin[pos]] = v[pos] * np.array([-1.0, 1.0, 1.0])  # exact bilateral symmetry
+    out.append(("tongue", v, f, twin))
+    return out
 
 
 def _tuck(p, u):

@@ -40,14 +40,15 @@ def grid_faces(vertices: np.ndarray, idx: np.ndarray, idx_up: np.ndarray, pole: 
     return np.concatenate([quads, top, low]).astype(np.int64)
 
 
-def mouth_pocket(rim: np.ndarray, rim_index: np.ndarray, first: int, n: int, *, depth: float = 2.4,
-                 height: float = 1.1, loops: int = 6):
+def mouth_pocket(rim: np.ndarray, rim_index: np.ndarray, first: int, n: int, *, depth: float = 2.8,
+                 height: float = 1.4, loops: int = 6):
     """The inside of the mouth: a closed pocket behind the lips, glued to the mouth's rim.
 
     ``rim (2n + 2, 3)`` (cm) is the cut's loop, ``rim_index`` its vertex indices: right corner,
     the upper lip line toward +x (n points), left corner, the lower lip line back toward -x. The
     pocket is ``loops`` copies of the rim, each further back (up to ``depth``) and opening up
-    (the lines part by up to ``height``, tapering to the corners), closed at the back by a wall
+    (each line moves up to ``height`` away from the rim, soon behind the lips so the teeth have
+    room, tapering to the corners), closed at the back by a wall
     between the last upper and lower lines. Its faces continue the skin's orientation, so
     their normals face into the mouth.
 
@@ -63,7 +64,7 @@ def mouth_pocket(rim: np.ndarray, rim_index: np.ndarray, first: int, n: int, *, 
     side[n + 2:] = -1.0
     tau = np.arange(1, loops + 1) / loops
     back = depth * tau**0.8
-    open_ = height * tau**1.6
+    open_ = height * tau**0.75
     v = np.repeat(rim[None], loops, axis=0).copy()
     v[..., 0] *= 1.0 - 0.18 * tau[:, None]
     v[..., 1] += open_[:, None] * side * along**0.5
@@ -86,6 +87,40 @@ def mouth_pocket(rim: np.ndarray, rim_index: np.ndarray, first: int, n: int, *, 
     twin_rim[n + 2:] = np.arange(2 * n + 1, n + 1, -1)
     twin = (np.arange(loops)[:, None] * m + twin_rim[None]).ravel()
     return v, np.concatenate(f).astype(np.int64), twin
+
+
+def tooth_row(centres: np.ndarray, tangents: np.ndarray, sizes: np.ndarray, *, rings: int = 4, segments: int = 8):
+    """Closed rounded boxes, one per tooth, for the teeth of the +x half of a row.
+
+    centres : (k, 3) cm; tangents : (k, 3) unit, along the row (the horizontal direction the
+    arch runs in); sizes : (k, 3) cm, each tooth's width along the row, depth across it and
+    height. Each tooth is a superellipsoid (a UV sphere whose coordinates are raised to the
+    power 0.4, keeping their signs: a box with rounded edges), ``2 + (rings - 1) * segments``
+    vertices, faces outward. Returns ``(k * m, 3)`` vertices and ``(F, 3)`` faces.
+    """
+    unit, f = sphere_mesh(np.zeros(3), 1.0, rings, segments)
+    box = np.sign(unit) * np.abs(unit) ** 0.4
+    verts, faces = [], []
+    up = np.array([0.0, 1.0, 0.0])
+    for i, (c, t, size) in enumerate(zip(centres, tangents, sizes)):
+        across = np.cross(t, up)  # the row's outward normal (t runs toward +x on the front)
+        frame = np.stack([t * size[0], up * size[2], across * size[1]]) * 0.5
+        verts.append(c + box @ frame)
+        faces.append(f + i * len(unit))
+    v, f_all = np.concatenate(verts), np.concatenate(faces)
+    tri = v[f_all]
+    mid = np.repeat(np.asarray(centres), len(f), axis=0)
+    if np.einsum("ij,ij->i", np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), tri.mean(axis=1) - mid).sum() < 0:
+        f_all = f_all[:, ::-1].copy()
+    return v, f_all.astype(np.int64)
+
+
+def sphere_mirror(n_lat: int, n_lon: int) -> np.ndarray:
+    """(V,) each vertex's twin under x -> -x on ``sphere_mesh(center on x = 0, ..., n_lat,
+    n_lon)`` (``n_lon`` even): ring vertex at azimuth ``phi`` <-> ``pi - phi``."""
+    j = np.arange(n_lon)
+    ring = 1 + np.arange(n_lat - 1)[:, None] * n_lon + ((n_lon // 2 - j) % n_lon)[None]
+    return np.concatenate([[0], ring.ravel(), [1 + (n_lat - 1) * n_lon]]).astype(np.int64)
 
 
 def sphere_mesh(center: np.ndarray, radius: float, n_lat: int, n_lon: int, *, mirror: bool = False,

@@ -145,7 +145,8 @@ def face_labels(n_faces: int, n_vertices: int, *, face_material=None, materials:
                 patterns: bool = True) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Each face's label (``LABELS`` index; -1: skin) and the parts given by vertex index.
 
-    A material's label wins over its group's; the ``parts_map``'s name entries win over the
+    A material's label wins over its group's (a material that names no part leaves the face
+    its group's; a map entry ``name: "skin"`` makes it skin); the ``parts_map``'s name entries win over the
     patterns (``label_of``); its ``role -> indices`` entries come back as the second value.
 
     Raises ``LandmarkError`` for a map naming an unknown role, a material or group the mesh

@@ -91,7 +91,8 @@ def pivots_from_landmarks(landmarks: Mapping[str, np.ndarray], *, eye_radius: fl
 
 def _lip_sides(v: np.ndarray, faces: np.ndarray, lm, d: float, band: float) -> tuple[np.ndarray, np.ndarray]:
     """Which lip each vertex near the mouth belongs to, by the way over the surface: ((V,) in
-    [0, 1], 1 nearer the lower lip; (V,) bool, where that is known).
+    [0, 1], 1 nearer the lower lip; (V,) bool, where that is known; (V,) in [0, 1], how far
+    to trust it: 1 up to 0.6 ``d`` from the nearer lip, fading to 0 at ``d``).
 
     The geodesic distances (along the mesh's edges, up to ``d``) from the vertices at
     ``upper_lip`` and ``lower_lip`` part the lips where they part: the inner skin of the lower
@@ -112,7 +113,9 @@ def _lip_sides(v: np.ndarray, faces: np.ndarray, lm, d: float, band: float) -> t
     known = np.isfinite(dist).all(axis=0)
     gap = np.zeros(n)
     gap[known] = dist[0, known] - dist[1, known]
-    return _smoothstep(gap / band + 0.5), known
+    near = np.full(n, np.inf)
+    near[known] = dist[:, known].min(axis=0)
+    return _smoothstep(gap / band + 0.5), known, 1.0 - _smoothstep((near - 0.6 * d) / (0.4 * d))
 
 
 def _jaw_weights(v: np.ndarray, lm, piv, d: float, faces: np.ndarray | None = None) -> np.ndarray:
@@ -125,8 +128,11 @@ def _jaw_weights(v: np.ndarray, lm, piv, d: float, faces: np.ndarray | None = No
     if faces is not None and len(faces):
         # between the corners the lips part where the surface parts, not at a height: an
         # open jaw takes the lower lip's inner skin along and leaves the upper's
-        split, known = _lip_sides(v, faces, lm, d, 0.04 * d)
-        lips = np.where(known, split, lips)
+        split, known, trust = _lip_sides(v, faces, lm, d, 0.04 * d)
+        # continuous at the reach, and toward the corners back to the mouth line (which the
+        # cheeks' weights continue)
+        trust = trust * (1.0 - _smoothstep((np.abs(v[:, 0] - 0.5 * (cl[0] + cr[0])) - 0.6 * half) / (0.4 * half)))
+        lips = np.where(known, trust * split + (1.0 - trust) * lips, lips)
     t = np.clip((np.abs(v[:, 0] - 0.5 * (cl[0] + cr[0])) - half) / (hinge_x - half), 0.0, 1.0)
     line = corner_y + t * (hinge[1] - 0.3 * d - corner_y)
     band = 0.04 * d + np.sqrt(t) * 0.4 * d
