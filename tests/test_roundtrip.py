@@ -110,7 +110,7 @@ def textured(tmp_path_factory):
     import shiwa
 
     head = write_textured_head(tmp_path_factory.mktemp("head"))
-    rig = shiwa.build_rig(head.obj, head.landmarks, quality="low")
+    rig = shiwa.build_rig(head.obj, head.landmarks, quality="medium")
     return head, rig
 
 
