@@ -444,7 +444,9 @@ def test_parse_size_and_controls():
         ("AU1", r"NAME=VALUE, got 'AU1'"),
         ("AU1=1,AU4=lots", r"number after '=' in 'AU4=lots'"),
         ("AU1=1,=0.5", r"NAME=VALUE, got '=0.5'"),
-        ("AU1=nan", "finite"),
+        ("AU1=nan", r"a number after '=' in 'AU1=nan' \(such as 0.5\)"),
+        ("AU1=0_5", r"a number after '=' in 'AU1=0_5'"),  # float() reads it as 5.0
+        ("AU1=1e999", "finite"),
         ("AU1=1,AU1=0.5", "twice"),
         ("", "at least one"),
         ("AU1=2", r"\[0, 1\]"),

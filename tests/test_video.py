@@ -135,28 +135,31 @@ def test_progress_bar_counts_frames(tmp_path, capsys):
 # --- shiwa animate (CLI), against stand-ins for the rig, timeline and capture ------------
 
 
-def fake_modules(monkeypatch, *, timeline_frames=None, capture=None):
-    """Install stand-in ``shiwa.anim.timeline`` / ``shiwa.anim.capture`` modules."""
+def fake_modules(monkeypatch, *, timeline=None, capture=None):
+    """Install stand-in ``shiwa.anim.timeline`` / ``shiwa.anim.capture`` modules; ``timeline``
+    is (duration s, time -> Frame)."""
     import sys
     import types
 
     from shiwa.errors import TimelineError
 
     class FakeTimeline:
-        def sample(self, fps):
-            return timeline_frames(fps)
+        fps = None
+
+        def __init__(self):
+            self.duration, self.at = timeline
 
     tl = types.ModuleType("shiwa.anim.timeline")
 
     def load_timeline(path):
-        if timeline_frames is None:
+        if timeline is None:
             raise TimelineError(f"{path}: missing key 'keyframes'")
         return FakeTimeline()
 
     tl.load_timeline = load_timeline
     cap = types.ModuleType("shiwa.anim.capture")
 
-    def load_capture(path):
+    def load_capture(path, **options):
         if capture is None:
             raise TimelineError(f"{path}: line 1: missing column 'Timecode'")
         return capture
@@ -197,7 +200,7 @@ def test_cli_animate_timeline_to_gif(tmp_path, monkeypatch, fake_rig):
 
     src = tmp_path / "t.json"
     src.write_text("{}")
-    fake_modules(monkeypatch, timeline_frames=lambda fps: [Frame({"AU1": i / (2 * fps)}, n_t=1.0) for i in range(int(2 * fps))])
+    fake_modules(monkeypatch, timeline=(1.8, lambda t: Frame({"AU1": t / 2}, n_t=1.0)))
     out = tmp_path / "face.gif"
     assert cli.cli_animate(animate_args(src, out, fps=5.0)) == 0
     with Image.open(out) as im:
@@ -212,19 +215,19 @@ def test_cli_animate_capture_resampled_to_mp4(tmp_path, monkeypatch, fake_rig):
     from shiwa.frame import Frame
     from shiwa.render import cli
 
-    class Capture:
-        fps = 60.0
-        times = np.arange(60) / 60.0
-        frames = [Frame({"jawOpen": i / 60.0}, head=(0.01 * i, 0.0, 0.0)) for i in range(60)]
+    from shiwa.anim.capture import Capture
+
+    capture = Capture.from_frames(np.arange(60) / 60.0, [Frame({"jawOpen": i / 60.0}, head=(0.01 * i, 0.0, 0.0))
+                                                         for i in range(60)], 60.0)
 
     src = tmp_path / "take.csv"
     src.write_text("Timecode\n")
-    fake_modules(monkeypatch, capture=Capture())
+    fake_modules(monkeypatch, capture=capture)
     out = tmp_path / "face.mp4"
     assert cli.cli_animate(animate_args(src, out, fps=20.0)) == 0
     # 0 .. 59/60 s at 20 fps: 20 frames, each the recorded one nearest in time
     assert len(fake_rig.calls) == 20
-    np.testing.assert_allclose([c[0]["jawOpen"] for c in fake_rig.calls], np.arange(20) * 3 / 60.0)
+    np.testing.assert_allclose([c[0].get("jawOpen", 0.0) for c in fake_rig.calls], np.arange(20) * 3 / 60.0, atol=1e-7)
     assert fake_rig.calls[1][3] == pytest.approx((0.03, 0.0, 0.0))
     reader = imageio.get_reader(out, format="FFMPEG")
     try:
@@ -238,14 +241,12 @@ def test_cli_animate_json_capture_after_timeline_fails(tmp_path, monkeypatch, fa
     from shiwa.frame import Frame
     from shiwa.render import cli
 
-    class Capture:
-        fps = 10.0
-        times = np.arange(3) / 10.0
-        frames = [Frame({"AU12": 0.5})] * 3
+    from shiwa.anim.capture import Capture
 
+    capture = Capture.from_frames(np.arange(3) / 10.0, [Frame({"AU12": 0.5})] * 3, 10.0, source="mediapipe")
     src = tmp_path / "mp.json"
     src.write_text("[]")
-    fake_modules(monkeypatch, capture=Capture())
+    fake_modules(monkeypatch, capture=capture)
     assert cli.cli_animate(animate_args(src, tmp_path / "x.gif", fps=10.0)) == 0
     assert len(fake_rig.calls) == 3
 

@@ -38,7 +38,12 @@ def parser() -> argparse.ArgumentParser:
     p = sub.add_parser("animate", help="render a timeline or captured performance to MP4 or GIF")
     p.add_argument("source", help="a shiwa timeline (.json) or a capture (Live Link Face CSV, ARKit CSV/JSON)")
     p.add_argument("--out", required=True, help="output .mp4 or .gif")
-    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--fps", type=float, default=None,
+                   help="frame rate of the video (default: the timeline's or capture's own, else 30)")
+    p.add_argument("--max-frames", type=int, default=None,
+                   help="refuse to render more frames than this (default 100000)")
+    p.add_argument("--time-unit", choices=("s", "ms"), default="s",
+                   help="unit of the times in a plain CSV/JSON capture (default s)")
     _rig_args(p)
     _view_args(p)
 

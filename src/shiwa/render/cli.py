@@ -9,11 +9,14 @@ performance to MP4/GIF), and the frame-rendering generator both use.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Iterator
+import re
+import warnings
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from ..atomic import check_writable
 from ..errors import ShiwaError, TimelineError
 from ..rig.albedo import (  # noqa: F401  (re-exported: rig_albedo lived here)
     IRIS_ALBEDO, IRIS_RADIUS, LIP_ALBEDO, MOUTH_ALBEDO, PUPIL_ALBEDO, PUPIL_RADIUS, SCLERA_ALBEDO, opaque_faces,
@@ -25,6 +28,11 @@ from .offscreen import check_size
 __all__ = ["cli_render", "cli_animate", "parse_controls", "parse_size", "load_rig", "load_performance", "render_frames", "rig_camera", "rig_albedo", "rig_colors"]
 
 EMOTIONS = ("happiness", "sadness", "surprise", "anger", "fear", "disgust")
+_NUMBER = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
+MAX_FRAMES = 100_000
+"""The most frames ``shiwa animate`` renders unless ``--max-frames`` says more (55 minutes of
+video at 30 fps): past it a typo (a time in milliseconds, ``--fps 1e9``) is far likelier than
+intent."""
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -54,10 +62,9 @@ def parse_controls(text: str) -> dict[str, float]:
         name, value = name.strip(), value.strip()
         if not sep or not name or not value:
             raise ShiwaError(f"--controls: expected NAME=VALUE, got {item!r}")
-        try:
-            x = float(value)
-        except ValueError:
-            raise ShiwaError(f"--controls: expected a number after '=' in {item!r}, got {value!r}") from None
+        if not _NUMBER.match(value):  # float() would also take "0_5" (as 5.0) and "inf"
+            raise ShiwaError(f"--controls: expected a number after '=' in {item!r} (such as 0.5), got {value!r}")
+        x = float(value)
         if not math.isfinite(x):
             raise ShiwaError(f"--controls: expected a finite number in {item!r}, got {value!r}")
         if name in out:
@@ -116,38 +123,71 @@ def render_frames(rig, frames: Iterable, *, view: str = "front", size=(768, 768)
         yield render(vertices, faces, normals, size=size, camera=cam, **options)
 
 
-def _capture_frames(capture, fps: float) -> list:
-    """The capture's frames at ``fps``: for each output instant, the recorded frame nearest in time."""
-    frames = list(capture.frames)
-    if not frames:
+class _Picked(Sequence):
+    """Frames ``capture.frame(pick[i])`` at ``fps``, made when read (a long take is never held
+    as frames)."""
+
+    def __init__(self, capture, pick: np.ndarray, fps: float):
+        self._capture, self._pick, self.fps = capture, pick, float(fps)
+
+    def __len__(self) -> int:
+        return len(self._pick)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(len(self)))]
+        return self._capture.frame(int(self._pick[i]))
+
+
+def _capture_frames(capture, fps: float) -> Sequence:
+    """The capture's frames at ``fps``: for each output instant, the recorded frame nearest in
+    time (made one at a time as the render reads them)."""
+    times = np.asarray(capture.times, dtype=np.float64)
+    if not len(times):
         raise TimelineError("the capture has no frames")
-    times = getattr(capture, "times", None)
-    if times is None:
-        times = np.arange(len(frames)) / float(capture.fps)
-    times = np.asarray(times, dtype=np.float64)
     rate = float(getattr(capture, "fps", 0.0) or 0.0)
     if rate > 0 and abs(rate - fps) < 1e-9:
-        return frames
+        return _Picked(capture, np.arange(len(times)), fps)
     t0, t1 = float(times[0]), float(times[-1])
     out_times = t0 + np.arange(int(math.floor((t1 - t0) * fps + 1e-9)) + 1) / fps
-    right = np.clip(np.searchsorted(times, out_times), 1, len(times) - 1) if len(times) > 1 else np.zeros(len(out_times), int)
     if len(times) > 1:
+        right = np.clip(np.searchsorted(times, out_times), 1, len(times) - 1)
         left = right - 1
         pick = np.where(np.abs(times[left] - out_times) <= np.abs(times[right] - out_times), left, right)
     else:
-        pick = right
-    return [frames[i] for i in pick]
+        pick = np.zeros(len(out_times), dtype=np.int64)
+    return _Picked(capture, pick, fps)
 
 
-def load_performance(path, fps: float) -> list:
+def _frame_count(duration: float, fps: float) -> int:
+    return int(math.floor(duration * fps + 1e-9)) + 1
+
+
+def _warn_if_keyframes(p: Path, capture) -> None:
+    """A bare JSON list of frames is a capture (each output frame takes the nearest recorded
+    one): when its frames are a quarter second or more apart it was most likely meant as a
+    timeline's keyframes, which blend (eq. 6)."""
+    if capture.source != "json" or len(capture.times) < 2:
+        return
+    step = float(np.median(np.diff(capture.times)))
+    if step >= 0.25:
+        warnings.warn(f"{p.name}: read as a captured performance (frames {step:g} s apart, each held until the "
+                      "next nearest one); to blend between them as keyframes, write "
+                      '{"keyframes": [...]} (docs/formats.md)', RuntimeWarning, stacklevel=3)
+
+
+def load_performance(path, fps: float | None = None, *, max_frames: int = MAX_FRAMES, time_unit: str = "s") -> Sequence:
     """Frames sampled at ``fps`` from a shiwa timeline (``.json``) or a captured performance
     (Live Link Face CSV, ARKit CSV/JSON, MediaPipe output). A ``.json`` is read as a timeline
-    first and as a capture if it is not one."""
+    first and as a capture if it is not one. ``fps`` None: the source's own rate (a timeline's
+    ``fps``, a capture's), else 30. More than ``max_frames`` frames is refused, before any is
+    made, with the count and the length they would have."""
     p = Path(path)
     if not p.is_file():
         raise ShiwaError(f"expected a timeline or capture file, got {str(p)!r}, which does not exist")
-    if not (math.isfinite(fps) and fps > 0):
+    if fps is not None and not (math.isfinite(fps) and fps > 0):
         raise ShiwaError(f"--fps: expected a positive number, got {fps!r}")
+    timeline = capture = None
     if p.suffix.lower() == ".json":
         from ..anim.timeline import load_timeline
 
@@ -157,14 +197,41 @@ def load_performance(path, fps: float) -> list:
             from ..anim.capture import load_capture
 
             try:
-                capture = load_capture(p)
+                capture = load_capture(p, time_unit=time_unit)
             except TimelineError as as_capture:
                 raise TimelineError(f"{p}: not a timeline ({as_timeline}) nor a capture ({as_capture})") from None
-            return _capture_frames(capture, fps)
-        return list(timeline.sample(fps))
-    from ..anim.capture import load_capture
+            _warn_if_keyframes(p, capture)
+    else:
+        from ..anim.capture import load_capture
 
-    return _capture_frames(load_capture(p), fps)
+        capture = load_capture(p, time_unit=time_unit)
+    source = timeline if timeline is not None else capture
+    rate = fps if fps is not None else float(getattr(source, "fps", None) or 30.0)
+    n = _frame_count(source.duration, rate)
+    if n > max_frames:
+        raise ShiwaError(f"{p.name}: {n:,} frames at {rate:g} fps ({source.duration:,.1f} s of video) is more than "
+                         f"--max-frames {max_frames:,}; check the times and --fps (times in milliseconds? pass "
+                         "--time-unit ms), or raise --max-frames")
+    if timeline is not None:
+        return _Sampled(timeline, rate, n)
+    return _capture_frames(capture, rate)
+
+
+class _Sampled(Sequence):
+    """A timeline's frames at ``i / fps``, made when read."""
+
+    def __init__(self, timeline, fps: float, n: int):
+        self._timeline, self.fps, self._n = timeline, fps, n
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(len(self)))]
+        if not -self._n <= i < self._n:
+            raise IndexError(i)
+        return self._timeline.at((i % self._n) / self.fps)
 
 
 def cli_render(args) -> int:
@@ -174,10 +241,11 @@ def cli_render(args) -> int:
     out = Path(args.out)
     if out.suffix.lower() != ".png":
         raise ShiwaError(f"--out: expected a .png path, got {str(out)!r}")
+    check_writable(out, what="--out PNG")
     size = parse_size(args.size)
-    if getattr(args, "controls", None):
+    if getattr(args, "controls", None) is not None:
         controls = parse_controls(args.controls)
-    elif getattr(args, "expression", None):
+    elif getattr(args, "expression", None) is not None:
         if args.expression not in EMOTIONS:
             raise ShiwaError(f"--expression: expected one of {', '.join(EMOTIONS)}, got {args.expression!r}")
         controls = {args.expression: 1.0}
@@ -199,10 +267,16 @@ def cli_animate(args) -> int:
     out = Path(args.out)
     if out.suffix.lower() not in VIDEO_SUFFIXES:
         raise ShiwaError(f"--out: expected a path ending in {' or '.join(VIDEO_SUFFIXES)}, got {str(out)!r}")
+    check_writable(out, what="--out video")
     size = parse_size(args.size)
-    fps = float(args.fps)
-    frames = load_performance(args.source, fps)
+    fps = None if getattr(args, "fps", None) is None else float(args.fps)
+    max_frames = int(getattr(args, "max_frames", None) or MAX_FRAMES)
+    if max_frames < 1:
+        raise ShiwaError(f"--max-frames: expected a positive number, got {max_frames}")
+    frames = load_performance(args.source, fps, max_frames=max_frames, time_unit=getattr(args, "time_unit", "s"))
+    rate = frames.fps
+    print(f"{len(frames):,} frames at {rate:g} fps: {len(frames) / rate:,.1f} s of video -> {out}")
     rig = load_rig(getattr(args, "mesh", None), getattr(args, "landmarks", None))
-    write_video(render_frames(rig, frames, view=args.view, size=size), out, fps=fps, n_frames=len(frames))
+    write_video(render_frames(rig, frames, view=args.view, size=size), out, fps=rate, n_frames=len(frames))
     print(out)
     return 0

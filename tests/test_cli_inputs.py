@@ -1,0 +1,92 @@
+"""The command line refuses what it cannot honour, before any work, with a clear error and exit
+status 2: empty or malformed controls, unwritable outputs, absurd frame counts; and it uses a
+timeline's own frame rate."""
+
+import json
+
+import pytest
+
+from shiwa.cli import main
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    err = capsys.readouterr().err
+    return code, err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (("--controls", ""), "at least one item"),
+    (("--controls", "AU1=0_5"), "a number after '=' in 'AU1=0_5'"),
+    (("--expression", ""), "--expression: expected one of"),
+])
+def test_render_refuses_empty_or_malformed_controls(capsys, tmp_path, argv, message):
+    code, err = run(capsys, "render", *argv, "--out", str(tmp_path / "x.png"))
+    assert code == 2 and message in err and err.startswith("shiwa render: error:")
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_render_refuses_an_unwritable_target_before_building_anything(capsys, tmp_path, monkeypatch):
+    from shiwa.render import cli
+
+    monkeypatch.setattr(cli, "load_rig", lambda *a, **k: pytest.fail("the rig was built before the output was checked"))
+    (tmp_path / "taken.png").mkdir()
+    code, err = run(capsys, "render", "--expression", "surprise", "--out", str(tmp_path / "taken.png"))
+    assert code == 2 and "got the directory" in err
+    (tmp_path / "file").write_text("x")
+    code, err = run(capsys, "render", "--expression", "surprise", "--out", str(tmp_path / "file" / "x.png"))
+    assert code == 2 and "is a file, not a folder" in err
+
+
+def _timeline(tmp_path, seconds, fps=None):
+    data = {"keyframes": [{"time": 0.0, "controls": {}}, {"time": seconds, "controls": {"AU1": 1.0}}]}
+    if fps is not None:
+        data["fps"] = fps
+    p = tmp_path / "t.json"
+    p.write_text(json.dumps(data))
+    return p
+
+
+def test_animate_refuses_millions_of_frames_and_says_how_many(capsys, tmp_path, monkeypatch):
+    from shiwa.render import cli
+
+    monkeypatch.setattr(cli, "load_rig", lambda *a, **k: pytest.fail("frames were planned past the limit"))
+    src = _timeline(tmp_path, 100_000.0)  # a time typed in milliseconds
+    code, err = run(capsys, "animate", str(src), "--out", str(tmp_path / "x.mp4"))
+    assert code == 2 and "3,000,001 frames at 30 fps" in err and "--max-frames 100,000" in err
+    code, err = run(capsys, "animate", str(_timeline(tmp_path, 2.0)), "--out", str(tmp_path / "x.mp4"),
+                    "--fps", "1e9")
+    assert code == 2 and "more than --max-frames" in err
+    assert not (tmp_path / "x.mp4").exists()
+
+
+def test_a_timelines_own_fps_is_the_default_and_the_count_is_printed(capsys, tmp_path, monkeypatch):
+    from shiwa.render import cli
+
+    seen = {}
+
+    def fake_video(frames, out, *, fps, n_frames):
+        seen.update(fps=fps, n=n_frames)
+        return out
+
+    monkeypatch.setattr(cli, "load_rig", lambda *a, **k: object())
+    monkeypatch.setattr(cli, "render_frames", lambda rig, frames, **k: iter(frames))
+    import shiwa.render.video as video
+
+    monkeypatch.setattr(video, "write_video", fake_video)
+    src = _timeline(tmp_path, 2.0, fps=12)
+    code = main(["animate", str(src), "--out", str(tmp_path / "x.gif")])
+    out = capsys.readouterr().out
+    assert code == 0 and seen["fps"] == 12 and seen["n"] == 25
+    assert "25 frames at 12 fps: 2.1 s of video" in out
+
+
+def test_a_sparse_bare_list_warns_that_it_is_read_as_a_capture(tmp_path):
+    from shiwa.render.cli import load_performance
+
+    p = tmp_path / "keys.json"
+    p.write_text(json.dumps([{"time": 0.0, "controls": {"AU1": 0.0}}, {"time": 1.0, "controls": {"AU1": 1.0}},
+                             {"time": 2.0, "controls": {"AU1": 0.5}}]))
+    with pytest.warns(RuntimeWarning, match=r'read as a captured performance .*"keyframes"'):
+        frames = load_performance(p, 10.0)
+    assert len(frames) == 21 and frames.fps == 10.0
