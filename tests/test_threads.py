@@ -48,3 +48,22 @@ def test_what_a_rig_exposes_is_read_only():
     with pytest.raises(TypeError):
         rig.landmarks["nose_tip"] = np.zeros(3)
     np.testing.assert_array_equal(rig.evaluate({"surprise": 1.0}), before)
+
+
+def test_evaluate_actuators_checks_names_and_ranges_as_evaluate_does():
+    import math
+
+    import pytest
+
+    from shiwa.errors import ControlError
+
+    rig = shiwa.default_rig("low")
+    for bad, message in (({"jaw": 5.0}, r"'jaw' in \[0, 1\], got 5.0"), ({"jaw": -0.1}, r"in \[0, 1\]"),
+                         ({"jaw": math.nan}, r"in \[0, 1\], got nan"), ({"jaww": 0.5}, "closest: jaw"),
+                         ({"jawOpen": 0.5}, "control names .* go to FaceRig.evaluate"),
+                         ({"jaw": True}, "as a number"), ([("jaw", 1.0)], "a mapping")):
+        with pytest.raises(ControlError, match=message):
+            rig.evaluate_actuators(bad)
+        with pytest.raises(ControlError, match=message):
+            rig.evaluate_actuators_with_normals(bad)
+    np.testing.assert_array_equal(rig.evaluate_actuators({"jaw": 0.5}), rig.evaluate({"jawOpen": 0.5}))

@@ -106,3 +106,35 @@ def mirror_name(name: str) -> str:
     if name.endswith("_right"):
         return name[: -len("_right")] + "_left"
     return name
+
+
+def check_activations(activations) -> dict[str, float]:
+    """``activations`` as actuator name -> float in [0, 1], or a ``ControlError`` naming the
+    first unknown name (with the closest ones), or value that is not a number in [0, 1]."""
+    import difflib
+    import math
+    from collections.abc import Mapping
+
+    from ..errors import ControlError
+
+    if not isinstance(activations, Mapping):
+        raise ControlError(f"expected a mapping of actuator names to activations in [0, 1], got "
+                           f"{type(activations).__name__}")
+    known = _KNOWN
+    out: dict[str, float] = {}
+    for name, value in activations.items():
+        if name not in known:
+            near = difflib.get_close_matches(str(name), ACTUATORS, n=3)
+            hint = f" (closest: {', '.join(near)})" if near else ""
+            raise ControlError(f"expected actuator names of shiwa.runtime.actuators.ACTUATORS, got {name!r}{hint}; "
+                               "control names (ARKit, FACS, presets) go to FaceRig.evaluate")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) and not hasattr(value, "__float__"):
+            raise ControlError(f"expected actuator {name!r} as a number in [0, 1], got {value!r}")
+        x = float(value)
+        if not math.isfinite(x) or x < 0.0 or x > 1.0:
+            raise ControlError(f"expected actuator {name!r} in [0, 1], got {x!r}")
+        out[name] = x
+    return out
+
+
+_KNOWN = frozenset(ACTUATORS)

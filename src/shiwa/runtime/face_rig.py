@@ -16,6 +16,7 @@ import numpy as np
 
 from ..errors import ControlError, MeshError, ShiwaError
 from ..materials import Surface
+from .actuators import check_activations
 from .blocks import check_normals_out, rotate
 from .fields import REGION_NAMES, MuscleField, RigRuntime, WrinkleField, freeze
 from .stream import StreamEvaluator
@@ -115,10 +116,14 @@ class FaceRig:
             region name -> value (the shape and time parameters of eq. 5 and eq. 6)
         head : optional (yaw, pitch, roll) radians, turning the head about the neck
         """
-        return self.evaluate_actuators(self.activations(controls), n_s=n_s, n_t=n_t, head=head, out=out)
+        return self._positions(self.activations(controls), n_s=n_s, n_t=n_t, head=head, out=out)
 
     def evaluate_actuators(self, activations: Mapping[str, float], *, n_s=None, n_t=None, head=None, out=None) -> np.ndarray:
-        """As ``evaluate``, from actuator activations (``actuators.ACTUATORS``)."""
+        """As ``evaluate``, from actuator activations (``actuators.ACTUATORS`` names, each in
+        [0, 1]; anything else is a ``ControlError``)."""
+        return self._positions(check_activations(activations), n_s=n_s, n_t=n_t, head=head, out=out)
+
+    def _positions(self, activations, *, n_s, n_t, head, out) -> np.ndarray:
         n_s, n_t, head = self._check_params(n_s, n_t, head)
         x, _, _ = self.stream.positions(activations, n_s=n_s, n_t=n_t, head=head, out=self._check_out(out))
         return x
@@ -129,10 +134,16 @@ class FaceRig:
 
         The normals are float32 (within about 1e-6 of a float64 recompute), or float64 when
         ``out_normals`` is a float64 array."""
-        return self.evaluate_actuators_with_normals(self.activations(controls), n_s=n_s, n_t=n_t, head=head,
-                                                    out=out, out_normals=out_normals)
+        return self._with_normals(self.activations(controls), n_s=n_s, n_t=n_t, head=head, out=out,
+                                  out_normals=out_normals)
 
     def evaluate_actuators_with_normals(self, activations, *, n_s=None, n_t=None, head=None, out=None, out_normals=None):
+        """As ``evaluate_with_normals``, from actuator activations (checked as by
+        ``evaluate_actuators``)."""
+        return self._with_normals(check_activations(activations), n_s=n_s, n_t=n_t, head=head, out=out,
+                                  out_normals=out_normals)
+
+    def _with_normals(self, activations, *, n_s, n_t, head, out, out_normals):
         n_s, n_t, head = self._check_params(n_s, n_t, head)
         out = self._check_out(out)
         check_normals_out(out_normals, len(self.runtime.rest_vertices))  # before any work is done
