@@ -237,3 +237,25 @@ def test_canonical_landmarks_file():
     lm = load_landmarks(CANONICAL / "landmarks.json", mesh.vertices)
     check_landmarks(lm, mesh.vertices, mesh.faces, mesh.vertex_normals)
     assert mesh_to_rig(lm).scale == 0.01
+
+
+def test_optional_landmarks_are_checked_where_a_face_puts_them():
+    from shiwa.rig.landmarks import check_landmarks as check
+    from shiwa.rig.skinning import pivots_from_landmarks
+
+    lm = landmark_points()  # cm
+    est = pivots_from_landmarks(lm)
+    good = dict(lm, eye_center_left=est["eye_left"], eye_center_right=est["eye_right"],
+                jaw_hinge_left=est["jaw_hinge_left"], jaw_hinge_right=est["jaw_hinge_right"])
+    check(good)  # the rig's own estimates are where a face puts them
+    for name, scale, message in (("jaw_hinge_left", 10.0, "jaw_hinge_left on the subject's left"),   # mm in a cm file
+                                 ("jaw_hinge_right", 1e6, "jaw_hinge_right on the subject's right"),
+                                 ("eye_center_left", 10.0, "eye_center_left behind the eye's corners"),
+                                 ("eye_center_right", 0.1, "eye_center_right behind the eye's corners")):
+        bad = dict(good, **{name: good[name] * scale})
+        with pytest.raises(LandmarkError, match=message):
+            check(bad)
+    # an eye centre in front of the eye is no eye centre
+    front = dict(good, eye_center_left=good["eye_center_left"] + np.array([0.0, 0.0, 2.0]))
+    with pytest.raises(LandmarkError, match="in front"):
+        check(front)

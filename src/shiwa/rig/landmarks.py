@@ -31,6 +31,7 @@ from ..errors import LandmarkError
 
 __all__ = [
     "REQUIRED_LANDMARKS",
+    "OPTIONAL_LANDMARKS",
     "TYPICAL_EYE_DISTANCE",
     "Similarity",
     "load_landmarks",
@@ -230,6 +231,7 @@ def check_landmarks(landmarks: Mapping[str, np.ndarray], vertices=None, faces=No
     need(local["chin"][1] < local["lower_lip"][1] < local["nose_tip"][1], "nose, lips, chin in order from top to bottom")
     ratio = (local["forehead_top"][1] - local["chin"][1])
     need(1.2 < ratio < 6.0, f"face height 1.2 to 6 eye distances, got {ratio:.2f}")
+    _check_optional(lm, local, need)
     nose_forward = local["nose_tip"][2] - 0.5 * (local["eye_inner_left"][2] + local["eye_inner_right"][2])
     if nose_forward <= 0:
         raise LandmarkError(
@@ -263,6 +265,32 @@ def check_landmarks(landmarks: Mapping[str, np.ndarray], vertices=None, faces=No
                     "(faces wound clockwise seen from outside; flip the face winding)"
                 )
     return lm
+
+
+OPTIONAL_LANDMARKS: tuple[str, ...] = ("eye_center_left", "eye_center_right", "jaw_hinge_left", "jaw_hinge_right")
+"""Landmarks a file may give (else the rig estimates them); checked like the required ones."""
+
+
+def _check_optional(lm, local, need) -> None:
+    """The optional landmarks where a face puts them (landmark frame, eye-distance units): an
+    eye's centre behind its corners, within an eye's width of them; a jaw hinge on its own side,
+    behind and below the outer eye corner, about where the condyle sits. A point given in other
+    units than the rest (mm for a cm mesh) lands far outside these bounds."""
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        key = f"eye_center_{side}"
+        if key in local:
+            mid = 0.5 * (local[f"eye_inner_{side}"] + local[f"eye_outer_{side}"])
+            width = float(np.linalg.norm(local[f"eye_outer_{side}"] - local[f"eye_inner_{side}"]))
+            off = local[key] - mid
+            need(float(np.linalg.norm(off)) < 1.2 * width and off[2] < 0.1 * width,
+                 f"{key} behind the eye's corners, within an eye's width of them (got "
+                 f"{np.linalg.norm(off) / width:.2g} eye widths away, {'in front' if off[2] >= 0.1 * width else 'behind'})")
+        key = f"jaw_hinge_{side}"
+        if key in local:
+            p, eye = local[key], local[f"eye_outer_{side}"]
+            ok = (0.3 < sign * p[0] < 1.6 and -1.2 < p[1] < 0.4 and -2.2 < p[2] - eye[2] < -0.2)
+            need(ok, f"{key} on the subject's {side}, behind and below the outer eye corner, where the jaw's "
+                     f"condyle sits (got x {p[0]:.2g}, y {p[1]:.2g}, z {p[2] - eye[2]:.2g} eye distances from it)")
 
 
 def _local_edge_length(v: np.ndarray, faces, nearest: np.ndarray) -> np.ndarray:
