@@ -21,7 +21,7 @@ import numpy as np
 from .errors import MeshError
 
 __all__ = ["Mesh", "check_vertices", "check_faces", "check_normals", "face_normals", "vertex_normals", "load_mesh",
-           "read_obj", "closest_on_triangles"]
+           "read_obj", "weld", "coincident_vertices", "closest_on_triangles"]
 
 
 def check_vertices(vertices, *, name: str = "vertices") -> np.ndarray:
@@ -289,12 +289,35 @@ def read_obj(path) -> Mesh:
                 material_libraries=tuple(libraries))
 
 
+def weld(vertices: np.ndarray, faces: np.ndarray, *, tolerance: float = 1e-7) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (V', 3), faces) with vertices closer than ``tolerance`` times the mesh's size
+    merged into one (the first of them, in order of first appearance)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    size = float(np.ptp(v, axis=0).max()) or 1.0
+    key = np.round(v / (tolerance * size)).astype(np.int64)
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return v[np.sort(first)], rank[inverse.ravel()][np.asarray(faces, dtype=np.int64)]
+
+
+def coincident_vertices(vertices: np.ndarray, *, tolerance: float = 1e-7) -> int:
+    """How many vertices share their position with an earlier one (within ``tolerance`` of the
+    mesh's size): a welded mesh has few (UV-seam copies in some formats), a triangle soup most."""
+    v = np.asarray(vertices, dtype=np.float64)
+    size = float(np.ptp(v, axis=0).max()) or 1.0
+    key = np.round(v / (tolerance * size)).astype(np.int64)
+    return len(v) - len(np.unique(key, axis=0))
+
+
 def load_mesh(source) -> Mesh:
     """A ``Mesh`` from a path (OBJ, PLY, GLB/glTF, STL, anything trimesh reads) or a
     ``(vertices, faces)`` pair. Scenes are flattened into one mesh.
 
     OBJ files are read by ``read_obj`` (the file's own vertices, in order, with UVs as corner
-    data); other formats through trimesh without merging or reordering vertices."""
+    data); other formats through trimesh without merging or reordering vertices, except STL,
+    whose triangles carry their own corners: those are welded (``weld``)."""
     if isinstance(source, (str, os.PathLike)):
         path = Path(source)
         if not path.is_file():
@@ -314,11 +337,17 @@ def load_mesh(source) -> Mesh:
         if not hasattr(loaded, "faces") or len(getattr(loaded, "faces", [])) == 0:
             raise MeshError(f"expected a triangle mesh in {str(path)!r}, got no faces")
         faces = np.asarray(loaded.faces, dtype=np.int64)
+        vertices = np.asarray(loaded.vertices, dtype=np.float64)
+        if path.suffix.lower() == ".stl":
+            # an STL has no shared vertices (each triangle lists its own corners): there is no
+            # vertex order of the user's to keep, so its coincident corners are welded
+            vertices, faces = weld(vertices, faces)
+            return Mesh(vertices, faces)
         uv = None
         visual_uv = getattr(getattr(loaded, "visual", None), "uv", None)
         if visual_uv is not None and len(visual_uv) == len(loaded.vertices):
             uv = np.asarray(visual_uv, dtype=np.float64)[faces]
-        return Mesh(np.asarray(loaded.vertices, dtype=np.float64), faces, uv=uv)
+        return Mesh(vertices, faces, uv=uv)
     if isinstance(source, Mesh):
         return source
     try:

@@ -74,6 +74,7 @@ def build_rig(mesh, landmarks, *, quality: str = "high", refine: bool = True, un
     if quality not in QUALITY_SPACING:
         raise ShiwaError(f"expected quality among {sorted(QUALITY_SPACING)}, got {quality!r}")
     m = load_mesh(mesh)
+    _check_welded(m)
     lm = load_landmarks(landmarks, m.vertices) if not _is_point_dict(landmarks) else dict(landmarks)
     normals = vertex_normals(m.vertices, m.faces)
     lm = check_landmarks(lm, m.vertices, m.faces, normals)
@@ -91,6 +92,24 @@ def build_rig(mesh, landmarks, *, quality: str = "high", refine: bool = True, un
                      labels=labels, find_parts=parts_from_file, eye_radius=radius,
                      spacing=QUALITY_SPACING[quality] if refine else None, wrinkles=wrinkles, progress=progress,
                      surface=Surface.of_mesh(m))
+
+
+SOUP_FRACTION = 0.2
+"""A mesh whose vertices coincide with another this often is a triangle soup, not a surface."""
+
+
+def _check_welded(m: Mesh) -> None:
+    """A ``MeshError`` for a triangle soup (most vertices doubled at their neighbours'
+    positions): rigged, every triangle would move alone and the face would tear open."""
+    from ..mesh import coincident_vertices
+
+    n = coincident_vertices(m.vertices)
+    if n > SOUP_FRACTION * len(m.vertices):
+        raise MeshError(
+            f"expected a welded mesh (triangles sharing their vertices), got {n:,} of {len(m.vertices):,} vertices "
+            "at the position of another: a triangle soup, which would rig torn apart at every edge. Weld it first "
+            "(Blender: Merge by Distance; trimesh: merge_vertices); shiwa keeps a file's own vertices and does not "
+            "merge them itself (an STL, which has no shared vertices, is welded when read)")
 
 
 def _is_point_dict(landmarks) -> bool:
