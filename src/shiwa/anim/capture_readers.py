@@ -100,6 +100,23 @@ def _header(reader, name: str) -> list[str]:
     return header
 
 
+def _good_rows(reader, n_cells: int, rows: Rows, parse):
+    """(line, parse(cells)) for each CSV row that is not blank, has ``n_cells`` cells and parses;
+    a row that does not is bad (``rows``: raised or counted)."""
+    for cells in reader:
+        line = reader.line_num
+        if not cells or all(not c.strip() for c in cells):
+            continue
+        try:
+            if len(cells) != n_cells:
+                raise ValueError(f"expected {n_cells} cells, got {len(cells)}")
+            parsed = parse(cells)
+        except ValueError as e:
+            rows.bad(line, "line", str(e))
+            continue
+        yield line, parsed
+
+
 def _check_names(names, name: str, where: str):
     for n in names:
         if n not in CONTROL_MAP:
@@ -130,27 +147,20 @@ def _livelink(reader, name: str, *, fps, rows: Rows, tolerance, angle_scale, eye
     values = Table(len(shapes))
     angles = Table(len(angle_cols), dtype=np.float64)
     codes = Table(2, dtype=np.float64)  # whole seconds, frame field
-    where: list[int] = []
     tc = col["Timecode"]
-    n_cells = len(header)
-    for cells in reader:
-        line = reader.line_num
-        if not cells or all(not c.strip() for c in cells):
-            continue
-        try:
-            if len(cells) != n_cells:
-                raise ValueError(f"expected {n_cells} cells, got {len(cells)}")
-            h, m, s, ff = parse_timecode(cells[tc])
-            if fps is not None and ff >= fps:
-                raise ValueError(f"Timecode: frame {ff:g} is not below the frame rate {fps:g}")
-            row = [unit(cell(cells[i], c), c, tolerance) for c, i in shapes]
-            arow = [angle(cell(cells[i], c), c, angle_scale) for c, i in angle_cols]
-        except ValueError as e:
-            rows.bad(line, "line", str(e))
-            continue
+
+    def parse(cells):
+        h, m, s, ff = parse_timecode(cells[tc])
+        if fps is not None and ff >= fps:
+            raise ValueError(f"Timecode: frame {ff:g} is not below the frame rate {fps:g}")
+        return ((h * 3600 + m * 60 + s, ff), [unit(cell(cells[i], c), c, tolerance) for c, i in shapes],
+                [angle(cell(cells[i], c), c, angle_scale) for c, i in angle_cols])
+
+    where: list[int] = []
+    for line, (code, row, arow) in _good_rows(reader, len(header), rows, parse):
         values.append(row)
         angles.append(arow)
-        codes.append((h * 3600 + m * 60 + s, ff))
+        codes.append(code)
         where.append(line)
     v, a, c = values.array(), angles.array(), codes.array()
     if not len(v):
@@ -197,20 +207,13 @@ def _plain_csv(reader, name: str, *, fps, rows: Rows, tolerance, angle_scale, ti
     values, angles = Table(len(cols)), Table(len(head_cols), dtype=np.float64)
     times: list[float] = []
     where: list[int] = []
-    n_cells = len(header)
-    for cells in reader:
-        line = reader.line_num
-        if not cells or all(not c.strip() for c in cells):
-            continue
-        try:
-            if len(cells) != n_cells:
-                raise ValueError(f"expected {n_cells} cells, got {len(cells)}")
-            t = cell(cells[col["time"]], "time") * time_scale if has_time else len(times) / fps
-            row = [unit(cell(cells[i], h), h, tolerance) for h, i in cols]
-            arow = [angle(cell(cells[i], c), c, angle_scale) for c, i in head_cols]
-        except ValueError as e:
-            rows.bad(line, "line", str(e))
-            continue
+
+    def parse(cells):
+        t = cell(cells[col["time"]], "time") * time_scale if has_time else len(times) / fps
+        return (t, [unit(cell(cells[i], h), h, tolerance) for h, i in cols],
+                [angle(cell(cells[i], c), c, angle_scale) for c, i in head_cols])
+
+    for line, (t, row, arow) in _good_rows(reader, len(header), rows, parse):
         times.append(t)
         values.append(row)
         angles.append(arow)
