@@ -122,3 +122,21 @@ def test_the_video_encoder_dies_with_a_killed_parent(tmp_path):
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
+
+
+def test_a_file_size_limit_is_a_clear_error_and_leaves_no_partial_file(tmp_path):
+    """The process may write at most 4 KB a file (RLIMIT_FSIZE); a figure is larger. The write
+    fails with EFBIG (Python ignores SIGXFSZ), which must come out as the command's error."""
+    import resource
+
+    target = tmp_path / "figs"
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))
+
+    run = subprocess.run([sys.executable, "-m", "shiwa.cli", "figures", "--out", str(target), "--only", "fig6"],
+                         capture_output=True, text=True, preexec_fn=limit, timeout=300)
+    assert run.returncode == 2, run.stderr[-2000:]
+    assert "shiwa figures: error: cannot write" in run.stderr and "Traceback" not in run.stderr
+    assert not any(p.suffix == ".png" and not p.name.startswith(".") for p in target.glob("*"))
+    assert not list(target.glob(".*tmp*"))
