@@ -13,7 +13,7 @@ from pathlib import Path
 
 from .errors import ShiwaError
 
-ORDER = ("homotopy", "face", "animation", "viewer")
+ORDER = ("homotopy", "face", "animation", "viewer", "live")
 
 
 def bench_dir() -> Path:

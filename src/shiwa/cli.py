@@ -54,10 +54,18 @@ def parser() -> argparse.ArgumentParser:
     p = sub.add_parser("serve", help="serve the real-time web viewer")
     p.add_argument("--host", default="127.0.0.1", help="bind address (default loopback)")
     p.add_argument("--port", type=int, default=8765)
+    p.add_argument("--redis", metavar="URL", help="fan rooms out over Redis pub/sub (redis://HOST:PORT), for several relays")
+    p.add_argument("--record", metavar="DIR", help="write each live stream as a capture file in DIR")
+    p.add_argument("--no-rig", action="store_true", help="serve the live link and the viewer without preparing a rig")
+    p.add_argument("--quiet", action="store_true", help="no access log")
     _rig_args(p)
 
+    from .live.cli import add_live_commands
+
+    add_live_commands(sub)
+
     p = sub.add_parser("bench", help="run the benchmarks (speed as ratios to same-process baselines)")
-    p.add_argument("which", nargs="*", help="homotopy, face, animation (default: all)")
+    p.add_argument("which", nargs="*", help="homotopy, face, animation, viewer, live (default: all)")
     p.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
 
     p = sub.add_parser("demo", help="the main job: the demo sequence as MP4, GIF and .glb, with the figures")
@@ -81,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
             from .export.cli import cli_export as run
         elif args.command == "serve":
             from .serve.server import cli_serve as run
+        elif args.command in ("room", "send", "relay-vmc"):
+            from .live.cli import run_live_command as run
         elif args.command == "bench":
             from .benchmarks import cli_bench as run
         elif args.command == "demo":

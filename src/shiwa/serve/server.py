@@ -1,65 +1,36 @@
-"""``shiwa serve``: the real-time web viewer over HTTP.
+"""``shiwa serve``: the real-time web viewer and the live link, as an ASGI app (starlette on
+uvicorn, WebSockets through uvicorn's ``websockets`` implementation).
 
 Serves the built viewer (``shiwa/serve/static``, built from ``web/`` by ``make web`` and
 shipped inside the package, so no Node is needed at run time), the rig as a glTF binary at
-``/rig.glb`` and the demo timeline at ``/timeline/demo.json``. The rig is exported once at
+``/rig.glb``, the demo timeline at ``/timeline/demo.json`` and the live link at
+``/live/ROOM`` (``shiwa.live``; routes in ``shiwa.serve.app``). The rig is exported once at
 start-up and cached on disk (keyed by the package's sources and the input files), so a second
 start is quick.
 
-Routes::
-
-    /                     the viewer (index.html)
-    /assets/...           its scripts and styles
-    /rig.glb              the rig (model/gltf-binary), as ``shiwa.export.gltf.export_gltf`` writes it,
-                          with the demo sequence baked in (``shiwa export --timeline``)
-    /timeline/demo.json   the demo sequence (``shiwa.anim.timeline.demo_timeline``), shiwa timeline JSON
-    /api/info.json        what is served (mesh, vertex count, quality)
-
-Binds to loopback (127.0.0.1) unless ``--host`` says otherwise.
+Binds to loopback (127.0.0.1) unless ``--host`` says otherwise; bound elsewhere it warns that
+the link is plain text (put it behind a TLS reverse proxy, docs/live.md).
 """
 
 from __future__ import annotations
 
+import asyncio
 import hashlib
 import json
-import mimetypes
 import os
+import socket
 import sys
+import threading
 from dataclasses import dataclass
-from http import HTTPStatus
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
-from urllib.parse import unquote, urlsplit
 
 from ..errors import ShiwaError
 
-__all__ = ["ViewerContent", "STATIC_DIR", "DEFAULT_QUALITY", "make_server", "build_content", "cli_serve"]
+__all__ = ["ViewerContent", "STATIC_DIR", "DEFAULT_QUALITY", "LiveServer", "make_server", "build_content", "cli_serve"]
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 DEFAULT_QUALITY = "medium"
 """The built-in head's quality for the viewer: light enough for software WebGL (SwiftShader)."""
-
-MIME_TYPES = {
-    ".html": "text/html; charset=utf-8",
-    ".js": "text/javascript; charset=utf-8",
-    ".mjs": "text/javascript; charset=utf-8",
-    ".css": "text/css; charset=utf-8",
-    ".json": "application/json",
-    ".map": "application/json",
-    ".glb": "model/gltf-binary",
-    ".gltf": "model/gltf+json",
-    ".png": "image/png",
-    ".svg": "image/svg+xml",
-    ".ico": "image/x-icon",
-    ".wasm": "application/wasm",
-    ".csv": "text/csv; charset=utf-8",
-}
-
-_NOT_BUILT = b"""<!doctype html><meta charset="utf-8"><title>shiwa viewer not built</title>
-<p>The web viewer has not been built into this installation of shiwa.
-Build it from a source checkout with <code>make web</code> (needs Node and npm), then restart
-<code>shiwa serve</code>. The rig itself is available at <a href="rig.glb">rig.glb</a>.</p>
-"""
 
 
 @dataclass(frozen=True)
@@ -73,81 +44,71 @@ class ViewerContent:
     static_dir: Path = STATIC_DIR
 
 
-def _content_type(path: str) -> str:
-    ext = os.path.splitext(path)[1].lower()
-    return MIME_TYPES.get(ext) or mimetypes.guess_type(path)[0] or "application/octet-stream"
+class LiveServer:
+    """A bound (not yet serving) uvicorn server for the app: ``serve_forever()`` runs it in
+    the calling thread, ``shutdown()`` (from another thread) stops it, ``server_close()``
+    releases the socket. ``server_address`` is ``(host, port)``."""
+
+    def __init__(self, app, sock: socket.socket, *, quiet: bool, max_message: int):
+        import uvicorn
+
+        from .app import relay_protocol_class
+
+        self._sock = sock
+        self.server_address = sock.getsockname()[:2]
+        config = uvicorn.Config(
+            app, ws=relay_protocol_class(), ws_max_size=max_message, ws_ping_interval=10.0, ws_ping_timeout=10.0,
+            log_level="warning" if quiet else "info", access_log=not quiet, lifespan="on", http="h11",
+            timeout_graceful_shutdown=2,
+        )
+        self._server = uvicorn.Server(config)
+        self._done = threading.Event()
+        self._done.set()
+
+    def serve_forever(self) -> None:
+        self._done.clear()
+        try:
+            asyncio.run(self._server.serve(sockets=[self._sock]))
+        finally:
+            self._done.set()
+
+    def shutdown(self, timeout: float = 10.0) -> None:
+        self._server.should_exit = True
+        self._done.wait(timeout)
+
+    def server_close(self) -> None:
+        self._sock.close()
 
 
-class _Handler(BaseHTTPRequestHandler):
-    server_version = "shiwa-serve"
-    content: ViewerContent  # set on the subclass made by make_server
-    quiet: bool = False
-
-    def log_message(self, format, *args):  # noqa: A002 - the base class's signature
-        if not self.quiet:
-            super().log_message(format, *args)
-
-    def do_HEAD(self):
-        self._respond(head=True)
-
-    def do_GET(self):
-        self._respond(head=False)
-
-    def _send(self, status: int, body: bytes, ctype: str, *, head: bool, cache: str = "no-cache") -> None:
-        self.send_response(status)
-        self.send_header("Content-Type", ctype)
-        self.send_header("Content-Length", str(len(body)))
-        self.send_header("Cache-Control", cache)
-        self.send_header("X-Content-Type-Options", "nosniff")
-        self.end_headers()
-        if not head:
-            self.wfile.write(body)
-
-    def _respond(self, *, head: bool) -> None:
-        path = unquote(urlsplit(self.path).path)
-        c = self.content
-        if path == "/rig.glb":
-            return self._send(200, c.glb, MIME_TYPES[".glb"], head=head)
-        if path == "/timeline/demo.json":
-            return self._send(200, c.timeline, MIME_TYPES[".json"], head=head)
-        if path == "/api/info.json":
-            return self._send(200, json.dumps(c.info).encode(), MIME_TYPES[".json"], head=head)
-        if path in ("/", "/index.html"):
-            index = c.static_dir / "index.html"
-            if not index.is_file():
-                return self._send(503, _NOT_BUILT, MIME_TYPES[".html"], head=head)
-            return self._send(200, index.read_bytes(), MIME_TYPES[".html"], head=head)
-        file = _static_file(c.static_dir, path)
-        if file is None:
-            body = f"not found: {path}\n".encode()
-            return self._send(HTTPStatus.NOT_FOUND, body, "text/plain; charset=utf-8", head=head)
-        # Built assets carry a content hash in their names; they can be cached for long.
-        cache = "max-age=31536000, immutable" if path.startswith("/assets/") else "no-cache"
-        return self._send(200, file.read_bytes(), _content_type(file.name), head=head, cache=cache)
+def _bind(host: str, port: int) -> socket.socket:
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind((host, port))
+        sock.listen(2048)
+    except OSError as exc:
+        sock.close()
+        raise ShiwaError(f"expected to listen on {host}:{port}, but the system refused: {exc.strerror or exc}") from None
+    sock.set_inheritable(True)
+    return sock
 
 
-def _static_file(root: Path, path: str) -> Path | None:
-    """The file under ``root`` for a URL path, or None (missing, a folder, or outside root)."""
-    if "\x00" in path:
-        return None
-    root = root.resolve()
-    candidate = (root / path.lstrip("/")).resolve()
-    if root != candidate and root not in candidate.parents:
-        return None
-    return candidate if candidate.is_file() else None
-
-
-def make_server(content: ViewerContent, *, host: str = "127.0.0.1", port: int = 8765, quiet: bool = False) -> ThreadingHTTPServer:
-    """A ready, bound (not yet serving) HTTP server for ``content``; port 0 picks a free port."""
+def make_server(content: ViewerContent, *, host: str = "127.0.0.1", port: int = 8765, quiet: bool = False, relay=None) -> LiveServer:
+    """A ready, bound (not yet serving) server for ``content`` and the live ``relay`` (a
+    ``shiwa.live.relay.Relay``; None: a relay with the secret of ``shiwa.live.tokens.load_secret``
+    is made). Port 0 picks a free port."""
     if not isinstance(port, int) or isinstance(port, bool) or not 0 <= port <= 65535:
         raise ShiwaError(f"expected a port number in [0, 65535], got {port!r}")
-    handler = type("ViewerHandler", (_Handler,), {"content": content, "quiet": quiet})
-    try:
-        server = ThreadingHTTPServer((host, port), handler)
-    except OSError as exc:
-        raise ShiwaError(f"expected to listen on {host}:{port}, but the system refused: {exc.strerror or exc}") from None
-    server.daemon_threads = True
-    return server
+    sock = _bind(host, port)
+    if relay is None:
+        from ..live.relay import Relay
+        from ..live.tokens import load_secret
+
+        relay = Relay(load_secret())
+    from .app import make_app
+
+    return LiveServer(make_app(content, relay), sock, quiet=quiet, max_message=relay.limits.max_message)
 
 
 # -- the rig, exported once and cached ----------------------------------------------------------
@@ -237,15 +198,39 @@ def build_content(mesh: str | None = None, landmarks: str | None = None, *, qual
     return ViewerContent(glb=glb, timeline=_timeline_json(), info=info)
 
 
+def _relay_from_args(args):
+    from ..live.relay import Relay
+    from ..live.tokens import load_secret
+
+    fanout = recorder = None
+    if getattr(args, "redis", None):
+        from ..live.fanout import RedisFanout
+
+        fanout = RedisFanout(args.redis)
+    if getattr(args, "record", None):
+        from ..live.record import Recorder
+
+        recorder = Recorder(args.record)
+    return Relay(load_secret(), fanout=fanout, recorder=recorder)
+
+
 def cli_serve(args) -> int:
-    print("shiwa serve: preparing the rig ...", file=sys.stderr, flush=True)
-    content = build_content(args.mesh, args.landmarks)
-    server = make_server(content, host=args.host, port=args.port)
+    relay = _relay_from_args(args)
+    if getattr(args, "no_rig", False):
+        content = ViewerContent(glb=b"", timeline=_timeline_json(), info={"mesh": None})
+    else:
+        print("shiwa serve: preparing the rig ...", file=sys.stderr, flush=True)
+        content = build_content(args.mesh, args.landmarks)
+    server = make_server(content, host=args.host, port=args.port, relay=relay, quiet=getattr(args, "quiet", False))
     host, port = server.server_address[:2]
     if not (STATIC_DIR / "index.html").is_file():
         print("shiwa serve: note: the viewer is not built (run `make web`); serving the rig only", file=sys.stderr)
+    if host not in ("127.0.0.1", "::1", "localhost"):
+        print(f"shiwa serve: warning: listening on {host} without TLS: tokens and frames travel in plain text; "
+              "put the server behind a TLS reverse proxy (docs/live.md)", file=sys.stderr)
     shown = f"[{host}]" if ":" in str(host) else host
-    print(f"shiwa serve: serving the viewer at http://{shown}:{port}/ (Ctrl-C to stop)", flush=True)
+    extra = f" (relaying rooms through {args.redis})" if getattr(args, "redis", None) else ""
+    print(f"shiwa serve: serving the viewer at http://{shown}:{port}/ and the live link at ws://{shown}:{port}/live/ROOM{extra} (Ctrl-C to stop)", flush=True)
     try:
         server.serve_forever()
     except KeyboardInterrupt:

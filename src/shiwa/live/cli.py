@@ -1,0 +1,151 @@
+"""The live link's commands: ``shiwa room create``, ``shiwa send``, ``shiwa relay-vmc``."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import sys
+
+from ..errors import ShiwaError
+
+__all__ = ["add_live_commands", "run_live_command"]
+
+DEFAULT_URL = "http://127.0.0.1:8765"
+
+
+def add_live_commands(sub) -> None:
+    p = sub.add_parser("room", help="live rooms: `shiwa room create` prints a room id and its tokens")
+    rs = p.add_subparsers(dest="room_command", required=True)
+    c = rs.add_parser("create", help="a new room with a sender token and a viewer token")
+    c.add_argument("--ttl", default="1d", help="how long the tokens are valid: 90s, 30m, 12h, 1d, 2w (default 1d)")
+    c.add_argument("--url", default=DEFAULT_URL, help=f"the server's base URL, for the printed URLs (default {DEFAULT_URL})")
+    c.add_argument("--json", action="store_true", help="print {room, sender_token, viewer_token, sender_url, viewer_url} as JSON")
+
+    p = sub.add_parser("send", help="send a stream into a live room: a capture/timeline file, Live Link Face or VMC")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("source", nargs="?", help="a capture (.csv, .json) or a shiwa timeline (.json) to replay")
+    g.add_argument("--live-link", action="store_true", help="receive Live Link Face (UDP) and forward it")
+    g.add_argument("--vmc", action="store_true", help="receive VMC (OSC over UDP) and forward it")
+    p.add_argument("--url", required=True, help="the room's WebSocket URL, ws://HOST:PORT/live/ROOM")
+    p.add_argument("--token", required=True, help="the room's sender token")
+    p.add_argument("--port", type=int, help="UDP port to listen on (Live Link Face 11111, VMC 39539)")
+    p.add_argument("--bind", default="0.0.0.0", help="UDP address to listen on (default all)")
+    p.add_argument("--loop", action="store_true", help="replay the file again and again")
+    p.add_argument("--fps", type=float, default=60.0, help="sampling rate of a timeline (default 60)")
+    p.add_argument("--speed", type=float, default=1.0, help="replay speed factor (default 1)")
+
+    p = sub.add_parser("relay-vmc", help="drive a VMC-speaking avatar app from a live room")
+    p.add_argument("room", help="the room id")
+    p.add_argument("--to", required=True, help="the app's VMC address, HOST:PORT")
+    p.add_argument("--url", default="ws://127.0.0.1:8765", help="the relay (default ws://127.0.0.1:8765)")
+    p.add_argument("--token", required=True, help="the room's viewer token")
+
+
+def run_live_command(args) -> int:
+    if args.command == "room":
+        return _room(args)
+    try:
+        if args.command == "send":
+            return asyncio.run(_send(args))
+        return asyncio.run(_relay_vmc(args))
+    except KeyboardInterrupt:
+        return 0
+
+
+def _room(args) -> int:
+    from .tokens import create_room, load_secret, parse_ttl
+
+    room = create_room(load_secret(), ttl_s=parse_ttl(args.ttl), base_url=args.url)
+    if args.json:
+        print(json.dumps({k: room[k] for k in ("room", "sender_token", "viewer_token", "sender_url", "viewer_url")}))
+    else:
+        print(f"room          {room['room']}")
+        print(f"sender token  {room['sender_token']}")
+        print(f"viewer token  {room['viewer_token']}")
+        print(f"send with     shiwa send FILE --url {room['sender_url']} --token {room['sender_token']}")
+        print(f"watch at      {room['viewer_url']}")
+    return 0
+
+
+def _check_port(port, default: int) -> int:
+    port = default if port is None else port
+    if not 0 <= port <= 65535:
+        raise ShiwaError(f"--port: expected a UDP port in [0, 65535], got {port}")
+    return port
+
+
+async def _send(args) -> int:
+    from .client import LiveSender
+
+    if args.source is not None:
+        from .replay import load_replay, replay
+
+        perf = load_replay(args.source, fps=args.fps)
+        sender = LiveSender(args.url, args.token, perf.names, head=perf.head is not None)
+        await sender.start()
+        print(f"shiwa send: {perf.label}: {len(perf.times)} frames, {len(perf.names)} names, {perf.duration:.2f} s"
+              f"{' (looping)' if args.loop else ''} -> {args.url}", file=sys.stderr, flush=True)
+        try:
+            n = await replay(perf, sender, loop=args.loop, speed=args.speed)
+        finally:
+            await sender.close()
+        print(f"shiwa send: sent {sender.sent} of {n} frames ({sender.dropped} dropped while disconnected)", file=sys.stderr)
+        return 0
+    loop = asyncio.get_running_loop()
+    if args.live_link:
+        from .livelink import FORWARDED_NAMES, LiveLinkForwarder
+
+        sender = LiveSender(args.url, args.token, FORWARDED_NAMES, head=True, gaze=True)
+        factory, port, what = (lambda: LiveLinkForwarder(sender)), _check_port(args.port, 11111), "Live Link Face"
+    else:
+        from ..runtime.controls import ARKIT_BLENDSHAPES
+        from .vmc import VmcForwarder
+
+        sender = LiveSender(args.url, args.token, ARKIT_BLENDSHAPES)
+        factory, port, what = (lambda: VmcForwarder(sender)), _check_port(args.port, 39539), "VMC"
+    await sender.start()
+    try:
+        transport, proto = await loop.create_datagram_endpoint(factory, local_addr=(args.bind, port))
+    except OSError as e:
+        await sender.close()
+        raise ShiwaError(f"expected to listen for {what} on UDP {args.bind}:{port}, but the system refused: {e.strerror or e}") from None
+    print(f"shiwa send: listening for {what} on UDP {args.bind}:{transport.get_extra_info('sockname')[1]} -> {args.url}", file=sys.stderr, flush=True)
+    try:
+        while True:
+            await asyncio.sleep(5.0)
+            print(f"shiwa send: {proto.counts}", file=sys.stderr, flush=True)
+    finally:
+        transport.close()
+        await sender.close()
+
+
+async def _relay_vmc(args) -> int:
+    import socket
+
+    from .client import watch
+    from .tokens import check_room_id
+    from .vmc import VmcRelay, parse_destination
+
+    host, port = parse_destination(args.to)
+    room = check_room_id(args.room)
+    base = args.url.rstrip("/")
+    url = base if "/live/" in base else f"{base}/live/{room}"
+    relay = VmcRelay()
+    sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setblocking(False)
+
+    def on_message(data: bytes) -> None:
+        dgram = relay.message(data)
+        if dgram is not None:
+            try:
+                sock.sendto(dgram, (host, port))
+            except OSError:
+                relay.counts["send_errors"] = relay.counts.get("send_errors", 0) + 1
+
+    print(f"shiwa relay-vmc: {url} -> VMC at {host}:{port}", file=sys.stderr, flush=True)
+    try:
+        await watch(url, args.token, on_message)
+    finally:
+        sock.close()
+    return 0
+

@@ -1,0 +1,191 @@
+"""Clients of the relay: ``LiveSender`` (one stream into a room) and ``watch`` (a viewer).
+
+Both reconnect with jittered exponential backoff (0.1 s doubling to 2 s) and stop for good on
+a refusal (close codes 4400-4499: a bad token, a malformed message, a full room), which they
+raise as ``LiveError``. The sender re-sends its schema on every (re)connection and keeps its
+stream id and sequence numbers, so viewers see one continuing stream.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import os
+import random
+import time
+from urllib.parse import parse_qsl, urlencode, urlsplit, urlunsplit
+
+from ..errors import ShiwaError
+from .protocol import End, FrameMessage, Schema, encode_end, encode_frame, encode_schema
+
+__all__ = ["LiveError", "LiveSender", "with_token", "watch", "now_us"]
+
+
+class LiveError(ShiwaError):
+    """The relay refused a client (the message gives the close code and reason), or an URL
+    is malformed."""
+
+
+def now_us() -> int:
+    """Wall-clock microseconds (the capture clock of live senders)."""
+    return time.time_ns() // 1000
+
+
+def with_token(url: str, token: str | None) -> str:
+    """``url`` with ``?token=`` set (a ws:// or wss:// URL of a room)."""
+    parts = urlsplit(url)
+    if parts.scheme not in ("ws", "wss") or not parts.netloc or not parts.path.startswith("/live/"):
+        raise LiveError(f"--url: expected ws://HOST:PORT/live/ROOM (or wss://), got {url!r}")
+    q = [(k, v) for k, v in parse_qsl(parts.query) if k != "token"]
+    if token:
+        q.append(("token", token))
+    return urlunsplit(parts._replace(query=urlencode(q)))
+
+
+def _refusal(exc) -> LiveError | None:
+    rcvd = getattr(exc, "rcvd", None)
+    if rcvd is not None and 4400 <= rcvd.code < 4500:
+        return LiveError(f"the relay refused the connection: {rcvd.code} {rcvd.reason}")
+    return None
+
+
+class LiveSender:
+    """Sends one stream: ``await start()``, then ``send(values, ...)`` per frame, ``close()``.
+
+    names : the control names, in the order of ``values``
+    head, gaze : whether frames carry head pose (yaw, pitch, roll) / eye gaze (4 angles)
+    """
+
+    def __init__(self, url: str, token: str | None, names, *, head: bool = False, gaze: bool = False, stream: int | None = None):
+        self.url = with_token(url, token)
+        self.schema = Schema(int.from_bytes(os.urandom(4), "little") if stream is None else stream, tuple(names), head=head, gaze=gaze)
+        self._schema_bytes = encode_schema(self.schema)
+        self.seq = 0
+        self.sent = 0
+        self.dropped = 0
+        self.connects = 0
+        self.error: LiveError | None = None
+        self._ws = None
+        self._task: asyncio.Task | None = None
+        self._closing = False
+        self._up = asyncio.Event()
+
+    async def start(self, *, wait: float | None = 5.0) -> None:
+        """Connect in the background; wait up to ``wait`` seconds for the first connection."""
+        self._task = asyncio.get_running_loop().create_task(self._run())
+        if wait:
+            with contextlib.suppress(asyncio.TimeoutError):
+                await asyncio.wait_for(self._up.wait(), wait)
+        if self.error is not None:
+            raise self.error
+
+    async def _run(self) -> None:
+        from websockets.asyncio.client import connect
+        from websockets.exceptions import ConnectionClosed
+
+        delay = 0.1
+        while not self._closing:
+            try:
+                async with connect(self.url, max_size=2**16, open_timeout=3, ping_interval=10) as ws:
+                    await ws.send(self._schema_bytes)
+                    self._ws = ws
+                    self.connects += 1
+                    self._up.set()
+                    delay = 0.1
+                    with contextlib.suppress(ConnectionClosed):
+                        async for _ in ws:  # the relay sends nothing to senders; this waits for the close
+                            pass
+                    err = _refusal(ws.protocol.close_exc) if ws.protocol.close_exc is not None else None
+                    if err is not None:
+                        self.error = err
+                        self._up.set()
+                        return
+            except asyncio.CancelledError:
+                raise
+            except Exception:
+                pass
+            finally:
+                self._ws = None
+            if self._closing:
+                return
+            await asyncio.sleep(delay * (0.5 + random.random()))
+            delay = min(2.0, delay * 2)
+
+    @property
+    def connected(self) -> bool:
+        return self._ws is not None
+
+    async def send(self, values, *, time_us: int | None = None, head=None, gaze=None) -> bool:
+        """Send one frame (values in [0, 1], one per name). False when not connected (the
+        frame is dropped and counted: a live stream does not queue)."""
+        if self.error is not None:
+            raise self.error
+        self.seq += 1
+        frame = FrameMessage(self.schema.stream, self.seq, now_us() if time_us is None else time_us, values,
+                             head=head if self.schema.head else None, gaze=gaze if self.schema.gaze else None)
+        data = encode_frame(frame)
+        ws = self._ws
+        if ws is None:
+            self.dropped += 1
+            return False
+        try:
+            await ws.send(data)
+        except Exception:
+            self.dropped += 1
+            return False
+        self.sent += 1
+        return True
+
+    async def close(self, *, end: bool = True) -> None:
+        self._closing = True
+        ws = self._ws
+        if ws is not None:
+            with contextlib.suppress(Exception):
+                if end:
+                    await ws.send(encode_end(End(self.schema.stream)))
+                await ws.close()
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(BaseException):
+                await self._task
+
+
+async def watch(url: str, token: str | None, on_message, *, reconnect: bool = True, stop: asyncio.Event | None = None) -> None:
+    """Watch a room: ``on_message(bytes)`` for every message received (schema first), until
+    ``stop`` is set (or the connection ends, without ``reconnect``)."""
+    from websockets.asyncio.client import connect
+    from websockets.exceptions import ConnectionClosed
+
+    full = with_token(url, token)
+    delay = 0.1
+    while stop is None or not stop.is_set():
+        try:
+            async with connect(full, max_size=2**16, open_timeout=3) as ws:
+                delay = 0.1
+                reader = asyncio.ensure_future(_pump(ws, on_message))
+                waiter = asyncio.ensure_future(stop.wait()) if stop is not None else None
+                done, _ = await asyncio.wait({reader} | ({waiter} if waiter else set()), return_when=asyncio.FIRST_COMPLETED)
+                for t in (reader, waiter):
+                    if t is not None and t not in done:
+                        t.cancel()
+                if reader in done and isinstance(reader.exception(), ConnectionClosed):
+                    err = _refusal(reader.exception())
+                    if err is not None:
+                        raise err
+        except LiveError:
+            raise
+        except asyncio.CancelledError:
+            raise
+        except Exception:
+            pass
+        if not reconnect or (stop is not None and stop.is_set()):
+            return
+        await asyncio.sleep(delay * (0.5 + random.random()))
+        delay = min(2.0, delay * 2)
+
+
+async def _pump(ws, on_message) -> None:
+    while True:
+        data = await ws.recv()
+        if isinstance(data, bytes):
+            on_message(data)
