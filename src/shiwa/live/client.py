@@ -88,6 +88,15 @@ class LiveSender:
             try:
                 async with connect(self.url, max_size=2**16, open_timeout=3, ping_interval=10) as ws:
                     await ws.send(self._schema_bytes)
+                    try:  # the relay checks the token before anything else: a refusal comes before the pong
+                        await asyncio.wait_for(await ws.ping(), 3)
+                    except ConnectionClosed as e:
+                        err = _refusal(e)
+                        if err is not None:
+                            self.error = err
+                            self._up.set()
+                            return
+                        raise
                     self._ws = ws
                     self.connects += 1
                     self._up.set()

@@ -171,7 +171,7 @@ def encode_frame(frame: FrameMessage) -> bytes:
     bad = ~((v >= 0.0) & (v <= 1.0))
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise ProtocolError(f"values[{i}]: expected a value in [0, 1], got {v[i]!r}")
+        raise ProtocolError(f"values[{i}]: expected a value in [0, 1], got {float(v[i])!r}")
     q = np.rint(v * _Q_VALUE).astype("<u2")
     parts = [_HEADER.pack(VERSION, FRAME, frame.flags, stream), _FRAME_HEAD.pack(seq, int(t), v.size), q.tobytes()]
     if frame.head is not None:

@@ -247,6 +247,8 @@ class Relay:
                 self.dispatch(room, data, t_recv, origin=True)
                 if kind == END:
                     schema = None
+                # frames that arrived back to back: let the viewers' writers take this one first
+                await asyncio.sleep(0)
         finally:
             room.sender = None
             if self.recorder is not None and room.stream is not None:
