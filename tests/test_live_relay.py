@@ -182,7 +182,7 @@ def test_a_viewer_that_stops_reading_is_closed_and_skips_instead_of_queueing():
         # the sender carried on past the stall; the relay skipped frames for the stalled viewer
         # (one slot) instead of queueing them, and then closed it
         assert n * (22 + 2 * 256) > 200_000
-        assert and viewers == 1 and relay.closed["not-reading"] == 1
+        assert viewers == 1 and relay.closed["not-reading"] == 1
         assert skipped > 0 and good.in_order() and got == n
 
 
