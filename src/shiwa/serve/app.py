@@ -19,11 +19,16 @@ aborted after a grace period instead of holding its socket and buffers forever.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from pathlib import Path
 
-__all__ = ["make_app", "relay_protocol_class", "HTTP_MIME"]
+__all__ = ["make_app", "relay_protocol_class", "HTTP_MIME", "SEND_BUFFER"]
+
+SEND_BUFFER = 64 * 1024
+"""Bytes: a connection's kernel send buffer and its write buffer above it (so a viewer that
+stops reading holds at most about 200 KiB of the relay's memory before it is closed)."""
 
 HTTP_MIME = {
     ".html": "text/html; charset=utf-8",
@@ -138,11 +143,22 @@ def make_app(content, relay):
 
 
 def relay_protocol_class():
-    """uvicorn's sans-I/O ``websockets`` protocol, aborting connections whose peer stopped
-    reading once the app is done with them (2 s grace for the closing handshake)."""
+    """uvicorn's sans-I/O ``websockets`` protocol with fixed send buffers (``SEND_BUFFER``),
+    aborting connections whose peer stopped reading once the app is done with them (2 s grace
+    for the closing handshake)."""
     from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
 
+    import socket
+
     class RelayWebSocketProtocol(WebSocketsSansIOProtocol):
+        def connection_made(self, transport) -> None:
+            super().connection_made(transport)
+            sock = transport.get_extra_info("socket")
+            if sock is not None:  # a fixed kernel buffer: what a stalled peer can hold is bounded
+                with contextlib.suppress(OSError):
+                    sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER)
+            transport.set_write_buffer_limits(high=SEND_BUFFER)
+
         async def run_asgi(self) -> None:
             await super().run_asgi()
             self.loop.call_later(2.0, self._abort_if_stuck)
