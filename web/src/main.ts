@@ -1,5 +1,6 @@
 import { CapturePerformance } from "./CapturePerformance";
 import { ControlPanel } from "./ControlPanel";
+import { LiveSession } from "./LiveSession";
 import type { Performance } from "./Performance";
 import { ShiwaTimeline } from "./ShiwaTimeline";
 import { TestHook } from "./TestHook";
@@ -112,6 +113,8 @@ const rigUrl = params.get("rig") ?? "rig.glb";
 say("loading the rig…");
 loadRig(rigUrl)
   .then(() => {
+    // ?room=R&token=T: play a live room, or broadcast the sliders into it (docs/live.md)
+    Object.assign(hook, { live: LiveSession.start(viewer, params, say) });
     hook.ready = true;
   })
   .catch(report);

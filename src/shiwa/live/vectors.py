@@ -36,7 +36,7 @@ def reference_vectors() -> dict:
     ok.append(_frame(1, 2, 16_667, [0.5, 0.25]))
     ok.append(_frame(0xDEADBEEF, 4_000_000_000, 1_765_000_000_123_456, [0.1, 0.9, 1 / 3],
                      head=[0.25, -0.5, math.pi], gaze=[-math.pi, 0.1, 0.0, -0.2]))
-    ok.append(_frame(7, 3, 2**53, [1.0, 0.0], head=[0.0, 0.0, 0.0]))
+    ok.append(_frame(7, 3, 2**53 - 1, [1.0, 0.0], head=[0.0, 0.0, 0.0]))  # the largest time exact in JavaScript
     ok.append({"kind": "end", "hex": encode_end(End(42)).hex(), "stream": 42})
     schema = bytes.fromhex(ok[0]["hex"])
     frame = bytes.fromhex(ok[3]["hex"])
