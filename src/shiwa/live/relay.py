@@ -53,7 +53,8 @@ class RelayLimits:
 class _Viewer:
     """One viewer's delivery state: a control queue and the latest-frame slot."""
 
-    __slots__ = ("ws", "control", "frame", "wake", "sending_since", "skipped", "sent", "task", "closed_reason", "close_code")
+    __slots__ = ("ws", "control", "frame", "wake", "sending_since", "skipped", "sent", "task", "closed_reason", "close_code",
+                 "busy", "finisher")
 
     def __init__(self, ws, limit: int):
         self.ws = ws
@@ -66,6 +67,35 @@ class _Viewer:
         self.task: asyncio.Task | None = None
         self.closed_reason: str | None = None
         self.close_code = 4408
+        self.busy = False
+        self.finisher: asyncio.Task | None = None
+
+
+class _Resume:
+    """Awaits the rest of a coroutine that was started by hand (``coro.send(None)``) and
+    suspended on ``fut``: the relay sends to a viewer at once when its connection can take the
+    bytes (no task switch per viewer), and only a send that has to wait becomes a task."""
+
+    __slots__ = ("coro", "fut")
+
+    def __init__(self, coro, fut):
+        self.coro, self.fut = coro, fut
+
+    def __await__(self):
+        coro, fut = self.coro, self.fut
+        while True:
+            try:
+                yield fut
+            except BaseException as exc:  # cancelled while waiting: pass it into the coroutine
+                try:
+                    fut = coro.throw(exc)
+                except StopIteration as stop:
+                    return stop.value
+                continue
+            try:
+                fut = coro.send(None)
+            except StopIteration as stop:
+                return stop.value
 
 
 @dataclass
@@ -158,6 +188,8 @@ class Relay:
                         room.closed_slow += 1
                         self.closed["not-reading"] += 1
                         v.task.cancel()
+                        if v.finisher is not None:
+                            v.finisher.cancel()
 
     def _room(self, name: str, *, create: bool) -> Room | None:
         room = self.rooms.get(name)
@@ -277,11 +309,15 @@ class Relay:
             st.recent.append(time.time())
             item = (data, t_recv)
             for v in room.viewers:
-                if v.frame is not None:
-                    v.skipped += 1
-                    st.skipped += 1
-                v.frame = item
-                v.wake.set()
+                if v.busy or v.control or v.frame is not None:  # its writer has it in hand: the slot
+                    if v.frame is not None:
+                        v.skipped += 1
+                        st.skipped += 1
+                    v.frame = item
+                    v.wake.set()
+                else:
+                    self._send_now(v, data)
+            st.relay_ms.append((time.monotonic() - t_recv) * 1e3)
         else:
             if kind == SCHEMA:
                 if stream != room.stream or room.schema != data:
@@ -299,6 +335,39 @@ class Relay:
             self.recorder.write(room.name, data)
         if origin and self.fanout is not None:
             self.fanout.publish(room.name, data)
+
+    def _send_now(self, v: _Viewer, data: bytes) -> None:
+        """Send ``data`` to ``v`` without a task switch when its connection takes it at once;
+        otherwise the send goes on in a task and ``v`` is busy until it completes."""
+        coro = v.ws.send_bytes(data)
+        try:
+            fut = coro.send(None)
+        except StopIteration:
+            v.sent += 1
+            return
+        except Exception:  # the connection is gone: its handler cleans up
+            coro.close()
+            if v.task is not None:
+                v.task.cancel()
+            return
+        v.busy = True
+        v.sending_since = time.monotonic()
+        v.finisher = asyncio.get_running_loop().create_task(self._finish(v, coro, fut))
+
+    async def _finish(self, v: _Viewer, coro, fut) -> None:
+        try:
+            await _Resume(coro, fut)
+            v.sent += 1
+        except Exception:
+            if v.task is not None:
+                v.task.cancel()
+            return
+        finally:
+            v.busy = False
+            v.sending_since = 0.0
+            v.finisher = None
+        if v.frame is not None or v.control:
+            v.wake.set()
 
     def deliver_remote(self, room_name: str, data: bytes) -> None:
         """A message another relay published (through the fan-out)."""
@@ -336,6 +405,8 @@ class Relay:
         finally:
             room.viewers.discard(v)
             v.task.cancel()
+            if v.finisher is not None:
+                v.finisher.cancel()
             reader.cancel()
             if v.closed_reason is not None:
                 with contextlib.suppress(Exception):
@@ -355,28 +426,33 @@ class Relay:
             return
 
     async def _write(self, v: _Viewer, room: Room) -> None:
+        """The viewer's writer: its control queue, then the latest frame of its slot."""
         send = v.ws.send_bytes
         try:
             while True:
                 await v.wake.wait()
                 v.wake.clear()
-                while v.control:
-                    data = v.control.popleft()
-                    v.sending_since = time.monotonic()
-                    await send(data)
+                if v.busy:
+                    continue  # a send in flight; it wakes this writer when it is done
+                v.busy = True
+                try:
+                    while v.control:
+                        data = v.control.popleft()
+                        v.sending_since = time.monotonic()
+                        await send(data)
+                    item = v.frame
+                    if item is not None:
+                        v.frame = None
+                        v.sending_since = time.monotonic()
+                        await send(item[0])
+                        v.sent += 1
+                        if room.stats is not None:
+                            room.stats.relay_ms.append((time.monotonic() - item[1]) * 1e3)
+                finally:
+                    v.busy = False
                     v.sending_since = 0.0
-                item = v.frame
-                if item is None:
-                    continue
-                v.frame = None
-                v.sending_since = time.monotonic()
-                await send(item[0])
-                done = time.monotonic()
-                v.sending_since = 0.0
-                v.sent += 1
-                st = room.stats
-                if st is not None:
-                    st.relay_ms.append((done - item[1]) * 1e3)
+                if v.frame is not None or v.control:
+                    v.wake.set()
         except (asyncio.CancelledError, Exception):
             return
 

@@ -71,6 +71,32 @@ def static_file(root: Path, path: str) -> Path | None:
     return candidate if candidate.is_file() else None
 
 
+class LiveSocket:
+    """The relay's view of one ASGI WebSocket: ``accept``, ``receive`` (ASGI messages),
+    ``send_bytes`` (the server's own send coroutine, so the relay can complete it without a
+    task switch when the connection can take the bytes) and ``close``."""
+
+    __slots__ = ("_receive", "_send")
+
+    def __init__(self, receive, send):
+        self._receive, self._send = receive, send
+
+    async def accept(self) -> None:
+        message = await self._receive()
+        if message["type"] != "websocket.connect":
+            raise RuntimeError(f"expected websocket.connect, got {message['type']}")
+        await self._send({"type": "websocket.accept"})
+
+    def receive(self):
+        return self._receive()
+
+    def send_bytes(self, data: bytes):
+        return self._send({"type": "websocket.send", "bytes": data})
+
+    async def close(self, code: int = 1000, reason: str = "") -> None:
+        await self._send({"type": "websocket.close", "code": code, "reason": reason})
+
+
 def make_app(content, relay):
     """The starlette app serving ``content`` (a ``ViewerContent``) and ``relay`` (a
     ``shiwa.live.relay.Relay``, or None for no live link)."""
@@ -117,8 +143,13 @@ def make_app(content, relay):
             return respond(json.dumps({"error": r.reason}).encode(), HTTP_MIME[".json"], 401 if r.code == 4401 else 403)
         return respond(json.dumps(relay.stats(room)).encode(), HTTP_MIME[".json"])
 
-    async def live(ws):
-        await relay.handle(ws, ws.path_params["room"], ws.query_params.get("token"))
+    class Live:  # a raw ASGI endpoint (starlette hands a class instance the ASGI messages)
+        async def __call__(self, scope, receive, send):
+            from urllib.parse import parse_qs
+
+            query = parse_qs(scope.get("query_string", b"").decode("latin-1"))
+            token = query.get("token", [None])[0]
+            await relay.handle(LiveSocket(receive, send), scope["path_params"]["room"], token)
 
     routes = [
         Route("/rig.glb", rig, methods=["GET"]),
@@ -126,7 +157,7 @@ def make_app(content, relay):
         Route("/api/info.json", info, methods=["GET"]),
     ]
     if relay is not None:
-        routes += [Route("/live/stats", stats, methods=["GET"]), WebSocketRoute("/live/{room}", live)]
+        routes += [Route("/live/stats", stats, methods=["GET"]), WebSocketRoute("/live/{room}", Live())]
     routes.append(Route("/{path:path}", files, methods=["GET"]))
 
     @asynccontextmanager
