@@ -5,7 +5,7 @@
 PY      ?= python3
 UV      := $(PY) -m uv
 RUN     := $(UV) run --frozen
-APT_PKGS := libegl1 libgl1 libgl1-mesa-dri chromium
+APT_PKGS := libegl1 libgl1 libgl1-mesa-dri chromium redis-server
 WEB_STATIC := src/shiwa/serve/static/index.html
 
 .PHONY: demo test test-python bench serve setup system web testvectors clean
@@ -33,7 +33,8 @@ setup: .venv/.installed system
 	$(UV) sync --frozen --all-extras
 	@touch $@
 
-# Debian packages: EGL/Mesa for the offscreen renderer, chromium for the browser tests.
+# Debian packages: EGL/Mesa for the offscreen renderer, chromium for the browser tests,
+# redis-server for the live relay's fan-out tests.
 system:
 	@missing=""; for p in $(APT_PKGS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ]; then \

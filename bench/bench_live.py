@@ -87,35 +87,82 @@ def _bare_server(port: int) -> None:
 
 
 # -- viewers (in client processes) ----------------------------------------------------------
+def _handshake(url: str):
+    import base64
+    import socket
+    from urllib.parse import urlsplit
+
+    u = urlsplit(url)
+    sock = socket.create_connection((u.hostname, u.port), timeout=30)
+    key = base64.b64encode(os.urandom(16)).decode()
+    path = u.path + (f"?{u.query}" if u.query else "")
+    sock.sendall((f"GET {path} HTTP/1.1\r\nHost: {u.netloc}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                  f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n").encode())
+    head = b""
+    while b"\r\n\r\n" not in head:
+        chunk = sock.recv(4096)
+        if not chunk:
+            raise ConnectionError("closed during the handshake")
+        head += chunk
+    if not head.startswith(b"HTTP/1.1 101"):
+        raise ConnectionError(head[:80])
+    sock.setblocking(False)
+    return sock, head.split(b"\r\n\r\n", 1)[1]
+
+
 def _viewers(url: str, n: int, done, ready, results) -> None:
-    from websockets.asyncio.client import connect
+    """``n`` viewers in one process: plain sockets and a minimal WebSocket frame reader (the
+    client's cost per message is a few microseconds, so the server is what is measured)."""
+    import selectors
+    import struct
 
-    async def main():
-        counts = [0] * n
-        lat: list[float] = []
-        stop = asyncio.Event()
-
-        async def one(i: int):
-            async with connect(url, max_size=4096, open_timeout=30, ping_interval=None) as ws:
-                ready.put(1)
-                while not stop.is_set():
-                    try:
-                        data = await asyncio.wait_for(ws.recv(), 1.0)
-                    except asyncio.TimeoutError:
-                        continue
-                    if isinstance(data, bytes) and len(data) > 20 and data[1] == 2:
-                        counts[i] += 1
-                        if (counts[i] & 3) == 0 or n < 200:  # a sample of the latencies
-                            lat.append(time.time() * 1e3 - int.from_bytes(data[12:20], "little") / 1e3)
-
-        tasks = [asyncio.ensure_future(one(i)) for i in range(n)]
-        while not done.is_set():
-            await asyncio.sleep(0.2)
-        stop.set()
-        await asyncio.gather(*tasks, return_exceptions=True)
-        results.put((sum(counts), lat))
-
-    asyncio.run(main())
+    sel = selectors.DefaultSelector()
+    buffers, counts, lat = {}, {}, []
+    for _ in range(n):
+        sock, rest = _handshake(url)
+        buffers[sock] = bytearray(rest)
+        counts[sock] = 0
+        sel.register(sock, selectors.EVENT_READ)
+        ready.put(1)
+    while not done.is_set():
+        for key, _ in sel.select(timeout=0.2):
+            sock = key.fileobj
+            try:
+                chunk = sock.recv(1 << 16)
+            except (BlockingIOError, InterruptedError):
+                continue
+            except OSError:
+                chunk = b""
+            if not chunk:
+                sel.unregister(sock)
+                continue
+            buf = buffers[sock]
+            buf += chunk
+            at, end = 0, len(buf)
+            now = time.time() * 1e3
+            while end - at >= 2:
+                size, hdr = buf[at + 1] & 0x7F, 2
+                if size == 126:
+                    if end - at < 4:
+                        break
+                    size, hdr = struct.unpack_from(">H", buf, at + 2)[0], 4
+                elif size == 127:
+                    if end - at < 10:
+                        break
+                    size, hdr = struct.unpack_from(">Q", buf, at + 2)[0], 10
+                if end - at < hdr + size:
+                    break
+                opcode, p = buf[at] & 0x0F, at + hdr
+                if opcode == 2 and size > 20 and buf[p + 1] == 2:
+                    counts[sock] += 1
+                    if (counts[sock] & 3) == 0 or n < 200:  # a sample of the latencies
+                        lat.append(now - int.from_bytes(buf[p + 12 : p + 20], "little") / 1e3)
+                elif opcode == 9:  # ping -> pong (masked with a zero key, as a client must)
+                    with __import__("contextlib").suppress(OSError):
+                        sock.send(bytes([0x8A, 0x80 | size, 0, 0, 0, 0]) + bytes(buf[p : p + size]))
+                at += hdr + size
+            del buf[:at]
+    results.put((sum(counts.values()), lat))
 
 
 def _run(server_pid: int, viewer_url: str, sender_url: str, token: str | None, n: int, seconds: float, procs: int) -> dict:

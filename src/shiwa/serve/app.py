@@ -170,7 +170,21 @@ def make_app(content, relay):
             if relay is not None:
                 await relay.stop()
 
-    return Starlette(routes=routes, lifespan=lifespan)
+    app = Starlette(routes=routes, lifespan=lifespan)
+    if relay is None:
+        return app
+    live_endpoint = Live()
+
+    async def asgi(scope, receive, send):
+        """``/live/ROOM`` WebSockets go straight to the relay (no middleware around the hot
+        path of the fan-out); everything else through starlette."""
+        path = scope.get("path", "")
+        if scope["type"] == "websocket" and path.startswith("/live/") and path.count("/") == 2:
+            scope["path_params"] = {"room": path[6:]}
+            return await live_endpoint(scope, receive, send)
+        return await app(scope, receive, send)
+
+    return asgi
 
 
 def relay_protocol_class():
