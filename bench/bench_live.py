@@ -1,7 +1,7 @@
 """The live relay's throughput and latency on loopback, against a bare ``websockets`` broadcast.
 
 One sender at 60 Hz sends frames of the 52 ARKit names (126 bytes) into one room for a few
-seconds; N viewers (100, 300, 1000; ``--quick``: 50, 150) spread over client processes count
+seconds; N viewers (100, 300, 500, 1000; ``--quick``: 50, 150) spread over client processes count
 every frame and its end-to-end latency (the sender's encode-time stamp in the frame -> the
 viewer's decode, one machine's clock). The same bytes go through:
 
@@ -253,7 +253,7 @@ def _relay(port: int, redis: str | None = None) -> subprocess.Popen:
 def main(quick: bool = False) -> dict:
     from shiwa.live.tokens import create_room
 
-    sizes = (50, 150) if quick else (100, 300, 1000)
+    sizes = (50, 150) if quick else (100, 300, 500, 1000)
     seconds = 3.0 if quick else 6.0
     procs = max(1, min(4, (os.cpu_count() or 2)))
     out: dict = {"rate_hz": RATE, "seconds": seconds, "client_processes": procs, "runs": []}
