@@ -144,7 +144,7 @@ class RelayProcess:
             cmd += ["--record", self.record]
         env = dict(os.environ, SHIWA_SECRET=SECRET.decode(), PYTHONUNBUFFERED="1")
         self.proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        wait_port(self.port, proc=self.proc)
+        wait_serving(self.base, proc=self.proc)
         return self
 
     def stop(self, *, kill: bool = True) -> None:
@@ -164,6 +164,24 @@ def wait_port(port: int, *, timeout: float = 30.0, proc=None) -> None:
                 return
         time.sleep(0.05)
     raise TimeoutError(f"nothing listening on port {port} after {timeout} s")
+
+
+def wait_serving(base: str, *, timeout: float = 30.0, proc=None) -> None:
+    """Until the server answers HTTP (its port opens before its app is ready)."""
+    import urllib.request
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if proc is not None and proc.poll() is not None:
+            raise RuntimeError(f"process exited: {proc.stderr.read().decode() if proc.stderr else ''}")
+        try:
+            with urllib.request.urlopen(base + "/api/info.json", timeout=1) as r:
+                if r.status == 200:
+                    return
+        except OSError:
+            pass
+        time.sleep(0.02)
+    raise TimeoutError(f"{base} did not answer after {timeout} s")
 
 
 async def until(predicate, timeout: float, step: float = 0.02) -> bool:

@@ -222,10 +222,10 @@ _MIXED_TIMELINE = {
     "version": 1,
     "keyframes": [
         {"time": 0.0, "controls": {"AU1": 0.2}, "n_s": 0.5, "head": [0.0, 0.0, 0.0]},
-        {"time": 1.0, "controls": {"AU1": 1.0, "AU12": 0.5}, "n_s": 2.0, "n_t": {"forehead": 1.0},
+        {"time": 1.0, "controls": {"AU1": 1.0, "AU12": 0.5}, "n_s": 2.0, "n_t": {"forehead_left": 1.0},
          "head": [0.2, -0.1, 0.05], "transition": {"kind": "blend", "n_t": 2.0, "order": 1}},
-        {"time": 2.5, "controls": {"AU12": 1.0}, "n_s": {"forehead": -0.5}, "n_t": {"forehead": 3.0}, "transition": "hold"},
-        {"time": 3.0, "controls": {}, "n_s": {"forehead": 1.5}},
+        {"time": 2.5, "controls": {"AU12": 1.0}, "n_s": {"forehead_left": -0.5}, "n_t": {"forehead_left": 3.0}, "transition": "hold"},
+        {"time": 3.0, "controls": {}, "n_s": {"forehead_left": 1.5}},
     ],
 }
 

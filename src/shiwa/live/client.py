@@ -1,6 +1,6 @@
 """Clients of the relay: ``LiveSender`` (one stream into a room) and ``watch`` (a viewer).
 
-Both reconnect with jittered exponential backoff (0.1 s doubling to 1 s, times 0.5-1.5) and stop for good on
+Both reconnect with jittered exponential backoff (0.1 s doubling to 0.5 s, times 0.5-1.5) and stop for good on
 a refusal (close codes 4400-4499: a bad token, a malformed message, a full room), which they
 raise as ``LiveError``. The sender re-sends its schema on every (re)connection and keeps its
 stream id and sequence numbers, so viewers see one continuing stream.
@@ -118,7 +118,7 @@ class LiveSender:
             if self._closing:
                 return
             await asyncio.sleep(delay * (0.5 + random.random()))
-            delay = min(1.0, delay * 2)
+            delay = min(0.5, delay * 2)
 
     @property
     def connected(self) -> bool:
@@ -190,7 +190,7 @@ async def watch(url: str, token: str | None, on_message, *, reconnect: bool = Tr
         if not reconnect or (stop is not None and stop.is_set()):
             return
         await asyncio.sleep(delay * (0.5 + random.random()))
-        delay = min(1.0, delay * 2)
+        delay = min(0.5, delay * 2)
 
 
 async def _pump(ws, on_message) -> None:
