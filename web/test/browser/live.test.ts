@@ -78,4 +78,19 @@ describe.skipIf(reason !== null)("the live link in chromium", () => {
     await page.waitForFunction(() => (window as unknown as { shiwa: LiveHookView }).shiwa.live?.state() === "stalled", null, { timeout: 10_000 });
     expect(await call(page, (s) => s.live?.text() ?? "")).toContain("stream stalled");
   });
+
+  it("a page opened with the sender token broadcasts its sliders to the room's viewers", async () => {
+    const { page: own } = await h.open(`panel=0&overlay=0&room=${room.room}&token=${room.sender_token}`);
+    expect(await own.evaluate(() => (window as unknown as { shiwa: { live: { role: string } } }).shiwa.live.role)).toBe("sender");
+    await own.evaluate(() => {
+      const s = (window as unknown as { shiwa: { setControls(v: Record<string, number>): void; live: { broadcast(on: boolean): void } } }).shiwa;
+      s.setControls({ AU12: 1 });
+      s.live.broadcast(true);
+    });
+    await own.waitForFunction(() => ((window as unknown as { shiwa: { live: { stats(): Record<string, number> } } }).shiwa.live.stats()["sent"] ?? 0) > 10, null, { timeout: 20_000 });
+    await page.waitForFunction(() => (window as unknown as { shiwa: LiveHookView }).shiwa.live?.state() === "live", null, { timeout: 20_000 });
+    expect(await call(page, (s) => s.live?.text() ?? "")).toMatch(/^live \d+ fps/);
+    await own.evaluate(() => (window as unknown as { shiwa: { live: { broadcast(on: boolean): void } } }).shiwa.live.broadcast(false));
+    await own.close();
+  });
 });
