@@ -253,3 +253,52 @@ def test_load_replay_of_a_timeline_and_bad_files(tmp_path):
         load_replay(bad)
     with pytest.raises(TimelineError, match="--fps"):
         load_replay(tl, fps=0)
+
+
+def test_shiwa_relay_vmc_end_to_end():
+    """A room's frames come out of `shiwa relay-vmc` as VMC bundles on UDP."""
+    from pythonosc.osc_packet import OscPacket
+
+    from shiwa.live.client import LiveSender
+
+    app = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # the avatar app
+    app.bind(("127.0.0.1", 0))
+    app.setblocking(False)
+    with relay_thread() as (base, relay):
+        r = room(base)
+
+        async def main():
+            proc = await asyncio.create_subprocess_exec(
+                sys.executable, "-m", "shiwa.cli", "relay-vmc", r["room"], "--to", f"127.0.0.1:{app.getsockname()[1]}",
+                "--url", base.replace("http", "ws"), "--token", r["viewer_token"], cwd=REPO, env=_env(), stderr=asyncio.subprocess.PIPE)
+            got = []
+            try:
+                assert b"relay-vmc" in await asyncio.wait_for(proc.stderr.readline(), 60)
+                assert await until(lambda: r["room"] in relay.rooms and len(relay.rooms[r["room"]].viewers) == 1, 10)
+                sender = LiveSender(r["sender_url"], r["sender_token"], ["jawOpen", "AU1"])
+                await sender.start()
+                for i in range(10):
+                    await sender.send([i / 10, 1.0])
+                    await asyncio.sleep(1 / 60)
+                    while True:
+                        try:
+                            got.append(app.recv(65536))
+                        except BlockingIOError:
+                            break
+                await asyncio.sleep(0.3)
+                while True:
+                    try:
+                        got.append(app.recv(65536))
+                    except BlockingIOError:
+                        break
+                await sender.close()
+            finally:
+                proc.terminate()
+                await proc.wait()
+            return got
+
+        got = asyncio.run(main())
+    app.close()
+    assert len(got) >= 8
+    msgs = [(m.message.address, m.message.params) for m in OscPacket(got[-1]).messages]
+    assert msgs == [(V.VAL, ["JawOpen", pytest.approx(0.9, abs=1e-4)]), (V.APPLY, [])]  # AU1 has no perfect-sync name

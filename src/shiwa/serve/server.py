@@ -214,6 +214,15 @@ def _relay_from_args(args):
     return Relay(load_secret(), fanout=fanout, recorder=recorder)
 
 
+def _is_loopback(host: str) -> bool:
+    import ipaddress
+
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return host == "localhost"
+
+
 def cli_serve(args) -> int:
     relay = _relay_from_args(args)
     if getattr(args, "no_rig", False):
@@ -225,7 +234,7 @@ def cli_serve(args) -> int:
     host, port = server.server_address[:2]
     if not (STATIC_DIR / "index.html").is_file():
         print("shiwa serve: note: the viewer is not built (run `make web`); serving the rig only", file=sys.stderr)
-    if host not in ("127.0.0.1", "::1", "localhost"):
+    if not _is_loopback(host):
         print(f"shiwa serve: warning: listening on {host} without TLS: tokens and frames travel in plain text; "
               "put the server behind a TLS reverse proxy (docs/live.md)", file=sys.stderr)
     shown = f"[{host}]" if ":" in str(host) else host
