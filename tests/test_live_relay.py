@@ -214,3 +214,10 @@ def test_record_writes_a_capture_per_stream(tmp_path):
     assert "notAControl" not in files[0].read_text().splitlines()[0]
     assert last.head == pytest.approx((0.1, 0.0, -0.1), abs=1e-3)
     assert last.controls["eye_look_out_left"] == pytest.approx(0.26 / np.radians(30), abs=1e-3)
+
+
+def test_plain_text_warning_is_for_addresses_off_this_machine():
+    from shiwa.serve.server import _is_loopback
+
+    assert all(_is_loopback(h) for h in ("127.0.0.1", "127.0.0.9", "::1", "localhost"))
+    assert not any(_is_loopback(h) for h in ("0.0.0.0", "192.168.1.20", "::", "example.org"))
