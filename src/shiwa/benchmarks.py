@@ -14,7 +14,7 @@ from pathlib import Path
 
 from .errors import ShiwaError
 
-ORDER = ("homotopy", "face", "animation", "viewer", "arkit")
+ORDER = ("homotopy", "face", "animation", "viewer", "arkit", "live")
 
 
 def bench_dir() -> Path:
