@@ -2,8 +2,8 @@
 
 The ICT-FaceKit generic head (``shared/data/meshes/ict-facekit``, see its SOURCE.txt) comes with
 its artists' 57 ARKit-named blendshapes as displacements in the OBJ's ``v`` order. The head is
-rigged with ``shiwa.build_rig``, its eyeballs, teeth and gums passed as parts by SOURCE.txt's
-vertex ranges (the gaze turns the eyeballs; no muscle moves what sits on bone), and
+rigged with ``shiwa.build_rig``, its parts found from the file (the gaze turns the eyeballs;
+no muscle moves what sits on bone; the lower teeth slide with the jaw), and
 for each ARKit name the rig's displacement at weight 1 (``original_vertices(evaluate({name: 1}))
 - original_vertices(rest)``, cm, the OBJ's order) is compared with ICT's:
 
@@ -34,11 +34,9 @@ REPO = Path(__file__).resolve().parents[1]
 ICT = REPO.parent / "shared" / "data" / "meshes" / "ict-facekit"
 TARGET_MEDIAN, TARGET_MIN, TARGET_RATIO = 0.8, 0.5, (0.7, 1.4)
 
-# 0-based inclusive vertex ranges from SOURCE.txt: the eyeballs (Sclera + Iris), turned by the
-# gaze; the teeth, and the gums with the tongue, which sit on bone (no muscle moves them; the
-# rig's jaw weights carry the lower ones)
+# 0-based inclusive vertex ranges from SOURCE.txt: the eyeballs (Sclera + Iris), left out of
+# the comparison (ICT's blendshapes never move them)
 EYEBALLS = {"eyeball_left": (21451, 23020), "eyeball_right": (23021, 24590)}
-BONE = {"teeth": (17039, 21450), "teeth_gums": (14062, 17038)}
 N_VERTICES = 26719
 
 
@@ -87,9 +85,9 @@ def eyeball_vertices() -> np.ndarray:
 def rig_ict(progress: bool = False):
     import shiwa
 
-    parts = {k: np.arange(lo, hi + 1) for k, (lo, hi) in {**EYEBALLS, **BONE}.items()}
-    return shiwa.build_rig(ICT / "generic_neutral_mesh.obj", ICT / "landmarks.json", parts=parts,
-                           progress=progress)
+    # the head's parts (eyeballs, teeth, gums, tongue, lashes, shells) are found from the file
+    # itself, as for any user's head; passing SOURCE.txt's ranges gives the same table
+    return shiwa.build_rig(ICT / "generic_neutral_mesh.obj", ICT / "landmarks.json", progress=progress)
 
 
 def _cos_ratio(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float, float]:

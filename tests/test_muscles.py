@@ -190,7 +190,9 @@ def test_each_muscle_moves_only_its_region(face):
         if m.name == "cheek_puff":  # both cheeks at once: checked below against the head's width
             continue
         extent = np.ptp(v[m.indices], axis=0)
-        assert extent.max() < 0.6 * height, m.name
+        # the orbicularis oculi's orbital part spans the brow and the cheek down to the cheekbone
+        bound = 0.75 if m.name.startswith("orbicularis_oculi_") else 0.6
+        assert extent.max() < bound * height, m.name
     assert chin_zone.sum() > 50
     puff = v[fields["cheek_puff"].indices]
     assert np.ptp(puff[:, 1]) < 0.6 * height and puff[:, 1].min() > lm["chin"][1] - 0.01

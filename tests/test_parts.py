@@ -487,8 +487,15 @@ def test_the_builtin_head_has_teeth_and_a_tongue_that_follow_the_jaw():
     for name in ("teeth_upper", "teeth_lower", "tongue", "eyeball_left", "eyeball_right"):
         part[rig.parts[name]] = True
     for m in rig.muscle_fields:
-        if m.name in PART_FIELDS:  # the tongue's own muscle moves the tongue only
+        if m.name == "tongue_out":  # the tongue's own muscle moves the tongue only
             assert set(rig.parts["tongue"]) >= set(m.indices.tolist()), m.name
+            continue
+        if m.name in PART_FIELDS:  # the jaw slid: the mandible's parts with it, nothing on the skull
+            fixed = np.zeros(len(rest), dtype=bool)
+            for name in ("teeth_upper", "eyeball_left", "eyeball_right"):
+                fixed[rig.parts[name]] = True
+            assert not fixed[m.indices].any(), m.name
+            assert set(m.indices.tolist()) >= set(rig.parts["teeth_lower"].tolist()), m.name
             continue
         assert not part[m.indices].any(), m.name
     for w in rig.wrinkle_regions:

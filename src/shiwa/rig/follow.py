@@ -31,11 +31,14 @@ from .muscles import _raised_cos, _smoother, below_mouth_line
 
 __all__ = ["JAW_SLIDE_FORWARD", "JAW_SLIDE_SIDE", "LID_FOLLOW", "FOLLOW_FIELDS", "follow_fields"]
 
-JAW_SLIDE_FORWARD = 0.17
-"""Jaw protrusion at ``jaw_forward`` 1, in eye distances (about 11 mm on an adult)."""
-JAW_SLIDE_SIDE = 0.14
-"""Lateral jaw excursion at ``jaw_left`` / ``jaw_right`` 1, in eye distances (about 9 mm)."""
-LID_FOLLOW = {"up": (0.75, 0.35), "down": (1.0, 0.45), "in": (0.35, 0.35), "out": (0.35, 0.35)}
+JAW_SLIDE_FORWARD = 0.15
+"""Jaw protrusion at ``jaw_forward`` 1, in eye distances (about 10 mm on an adult)."""
+JAW_SLIDE_DROP = 0.17
+"""How far the protruded jaw drops per unit forward: the condyles slide forward and down the
+articular eminence, so the mandible moves along (0, -0.17, 1)."""
+JAW_SLIDE_SIDE = 0.12
+"""Lateral jaw excursion at ``jaw_left`` / ``jaw_right`` 1, in eye distances (about 8 mm)."""
+LID_FOLLOW = {"up": (0.5, 0.25), "down": (1.0, 0.45), "in": (0.35, 0.35), "out": (0.35, 0.35)}
 """Gaze direction -> (upper lid, lower lid) share of the eyeball's turn the lids follow."""
 
 FOLLOW_FIELDS: tuple[str, ...] = (
@@ -66,8 +69,14 @@ def follow_fields(v: np.ndarray, lm: Mapping[str, np.ndarray], skeleton: Skeleto
     w_jaw = np.where(sk.joints == jaw_j, sk.weights, 0.0).sum(axis=1)
     angle = {dr.actuator: (dr.axis, dr.angle) for dr in drives}
     w_slide = _slide_weight(v, lm, w_jaw, d)
+    # what sits on the mandible (lower teeth, lower gums, the tongue) slides with it whole; what
+    # sits on the maxilla (upper teeth and gums) stays
+    for name, on_jaw in (("teeth_lower", 1.0), ("gums_lower", 1.0), ("tongue", 1.0),
+                         ("teeth_upper", 0.0), ("gums_upper", 0.0)):
+        if name in parts and len(parts[name]):
+            w_slide[np.asarray(parts[name], dtype=np.int64)] = on_jaw
     out: dict[str, np.ndarray] = {
-        "jaw_forward": (JAW_SLIDE_FORWARD * d * w_slide)[:, None] * Z,
+        "jaw_forward": (JAW_SLIDE_FORWARD * d * w_slide)[:, None] * (Z - JAW_SLIDE_DROP * Y),
         "jaw_left": (JAW_SLIDE_SIDE * d * w_slide)[:, None] * X,
         "jaw_right": (-JAW_SLIDE_SIDE * d * w_slide)[:, None] * X,
     }

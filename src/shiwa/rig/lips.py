@@ -16,6 +16,9 @@ centre cannot make. They are the actions of the orbicularis oris' parts and its 
 - **buccinator_*** (``mouthDimple*``, AU14): the corner drawn straight back against the teeth;
 - **cheek_puff** (``cheekPuff``): the cheeks blown out by air pressure (the buccinators
   relaxed): the cheek skin pushed out along its normal;
+- **orbicularis_oris_press_*** (``mouthPress*``, one side of AU24): the lower lip pressed up
+  against the upper one on one side, the corner and the chin's skin carried up with it (the
+  marginal orbicularis with the mentalis pushing from below), fading across the midline;
 - **mouth_shift_*** (``mouthLeft`` / ``mouthRight``): the closed mouth slid toward one side
   (that side's buccinator and risorius with the other side yielding), the lips as a whole,
   sliding round the dental arch.
@@ -30,8 +33,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .muscles import (LinearMuscle, SphincterMuscle, _raised_cos, below_mouth_line, linear_displacement,
-                      sphincter_displacement)
+from .muscles import (LinearMuscle, SphincterMuscle, _raised_cos, _smoother, below_mouth_line,
+                      linear_displacement, sphincter_displacement)
 
 __all__ = ["LIP_ACTIONS", "lip_fields", "mouth_frame"]
 
@@ -48,6 +51,8 @@ LIP_ACTIONS: tuple[str, ...] = (
     "cheek_puff",
     "mouth_shift_left",
     "mouth_shift_right",
+    "orbicularis_oris_press_left",
+    "orbicularis_oris_press_right",
 )
 """The displacement fields this module places (``actuators.MUSCLES`` names)."""
 
@@ -104,6 +109,7 @@ def lip_fields(v: np.ndarray, n: np.ndarray, lm: Mapping[str, np.ndarray], movab
     X, Y, Z = np.eye(3)
     mouth, half, gap, d = mouth_frame(lm)
     below = below_mouth_line(v, lm, band=0.04 * d)
+    soft_below = below_mouth_line(v, lm, band=0.3 * d)  # across the lips and their neighbours
     mov = movable.astype(np.float64)
     ay = gap + 0.12 * d
     lips = _zone(v, mouth, 1.25 * half, ay, 0.45 * d, core=0.3) * mov
@@ -146,6 +152,12 @@ def lip_fields(v: np.ndarray, n: np.ndarray, lm: Mapping[str, np.ndarray], movab
         # the mouth slid toward this side: the lips as a whole, fading into the cheeks
         shift = _zone(v, mouth, 1.7 * half, ay + 0.2 * d, 0.5 * d, core=0.35) * mov
         out[f"mouth_shift_{s}"] = (0.26 * d * shift)[:, None] * _round_mouth(v, mouth, d, lateral)
+        # one side pressed: the lower lip, the corner and the chin below up and a little forward
+        side = _smoother(sign * (v[:, 0] - mouth[0]) / (0.7 * half) + 0.3)
+        press = _zone(v, lm["lower_lip"] + lateral * 0.7 * half - Y * 0.15 * d, 1.3 * half, 0.5 * d, 0.5 * d,
+                      core=0.3) * mov
+        w = 0.075 * d * press * side * (0.15 + 0.85 * soft_below)
+        out[f"orbicularis_oris_press_{s}"] = w[:, None] * (np.array([0.0, 1.0, 0.55]) / np.hypot(1.0, 0.55))
 
     # the cheeks blown out: the mouth's walls (skin and the socket inside alike) pushed away
     # from a vertical axis behind the mouth, the lips forward a little

@@ -40,6 +40,8 @@ __all__ = [
     "LinearMuscle",
     "SphincterMuscle",
     "SheetMuscle",
+    "OrbicularisOculi",
+    "orbicularis_oculi_displacement",
     "sheet_displacement",
     "place_muscles",
     "muscle_fields",
@@ -87,6 +89,36 @@ class SphincterMuscle:
     push: float = 0.0
     inner: float = 0.0
     ball: np.ndarray | None = None
+    lid_lift: float = 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class OrbicularisOculi:
+    """The orbicularis oculi of one eye, one of its two parts (rig frame, metres).
+
+    ``centre`` the eye's midpoint (between its corners), ``width`` the corners' distance,
+    ``sign`` +1 for the subject's left (+X), -1 for the right, ``ball`` the eyeball's centre,
+    ``k`` the largest skin motion at activation 1 (m):
+
+    - ``part="orbital"`` (AU6, cheek raiser): the ring round the orbit gathers the skin toward
+      the eye: the cheek below rises (and bunches forward) over a broad area reaching down to
+      the cheekbone and out past the eye's outer corner, the brow above is drawn down a little
+      (``brow`` of ``k``); the lids inside stay, but the lower lid is turned up ``lid_lift``
+      on the eyeball;
+    - ``part="palpebral"`` (AU7, lid tightener): the lid part narrows the eye from below: the
+      lower lid and the skin just under it rise and are drawn toward the inner corner, where
+      the muscle is anchored (the medial palpebral ligament); the lid margin turned on the
+      eyeball, so it stays on the eye; the upper lid stays.
+    """
+
+    name: str
+    part: str
+    centre: np.ndarray
+    width: float
+    sign: float
+    ball: np.ndarray
+    k: float
+    brow: float = 0.0
     lid_lift: float = 0.0
 
 
@@ -278,6 +310,60 @@ def sphincter_displacement(vertices: np.ndarray, normals: np.ndarray, muscle: Sp
     return out
 
 
+def _ellipse(rel_x, rel_y, cx, cy, ax, ay) -> np.ndarray:
+    return np.sqrt(((rel_x - cx) / ax) ** 2 + ((rel_y - cy) / ay) ** 2)
+
+
+def _turn_on_ball(vertices, ball, lift) -> np.ndarray:
+    """(V, 3): each vertex turned up about +X through ``ball`` by ``lift`` (V,) metres of arc,
+    so it keeps its distance to the eyeball's centre."""
+    rel = vertices - ball
+    r = np.linalg.norm(rel, axis=1)
+    theta = -lift / np.maximum(r, 1e-6)  # negative about +X turns the front up
+    c, s_ = np.cos(theta), np.sin(theta)
+    out = np.zeros_like(vertices)
+    out[:, 1] = rel[:, 1] * c - rel[:, 2] * s_ - rel[:, 1]
+    out[:, 2] = rel[:, 1] * s_ + rel[:, 2] * c - rel[:, 2]
+    return out
+
+
+def orbicularis_oculi_displacement(vertices: np.ndarray, muscle: OrbicularisOculi, *,
+                                   movable: np.ndarray) -> np.ndarray:
+    """(V, 3) displacement (m) of one part of the orbicularis oculi at activation 1 (see
+    ``OrbicularisOculi``); exactly zero outside its compact support and on vertices not
+    ``movable``. Placed in eye widths ``w`` about the eye's midpoint; ``x`` runs laterally."""
+    m, w = muscle, muscle.width
+    rel = vertices - m.centre
+    x, y = m.sign * rel[:, 0] / w, rel[:, 1] / w
+    depth = _raised_cos(np.clip(-rel[:, 2], 0.0, None) / (1.2 * w))  # the skin in front only
+    front = (vertices[:, 2] > m.ball[2]).astype(np.float64)
+    mov = movable * depth
+    lid = _ellipse(x, y, 0.0, -0.02, 0.62, 0.32)  # the lids: inside 1
+    out = np.zeros_like(vertices)
+    if m.part == "orbital":
+        # the cheek, out and down from the eye; the side of the nose stays
+        cheek = _raised_cos((_ellipse(x, y, 0.55, -1.35, 1.35, 1.5) - 0.25) / 0.75) * _smoother((x + 0.3) / 0.5)
+        # the lids stay (the lower one turned on the ball below), full from 1.6 lid radii
+        outside = _smoother((lid - 1.0) / 1.3)
+        below = 1.0 - _smoother(y / 0.5 + 0.5)
+        up = np.array([0.0, 1.0, 0.4]) / np.linalg.norm([0.0, 1.0, 0.4])
+        out += (m.k * cheek * outside * below * mov)[:, None] * up
+        brow = _raised_cos((_ellipse(x, y, 0.2, 0.85, 1.4, 0.75) - 0.2) / 0.8) * (1.0 - below) * outside
+        out[:, 1] -= m.brow * m.k * brow * mov
+        lower = below * _raised_cos((lid - 0.6) / 0.6) * front
+        out += _turn_on_ball(vertices, m.ball, m.lid_lift * lower * mov)
+    else:
+        zone = _raised_cos((_ellipse(x, y, -0.1, -0.55, 0.95, 0.75) - 0.2) / 0.8)
+        below = 1.0 - _smoother(y / 0.3 + 0.5)  # 1 under the corners' line, 0 on the upper lid
+        weight = m.k * zone * below * mov
+        on_ball = _raised_cos((lid - 0.7) / 0.6) * front  # the lid margin: turned on the eye
+        out[:, 0] = -m.sign * 0.75 * weight
+        slide = np.zeros_like(vertices)
+        slide[:, 1], slide[:, 2] = weight, 0.25 * weight
+        out += (1.0 - on_ball)[:, None] * slide + _turn_on_ball(vertices, m.ball, weight * on_ball)
+    return out
+
+
 def _lower_lid_lift(vertices, muscle: SphincterMuscle, e, weight) -> np.ndarray:
     """(V, 3): the lower lid turned up about the eyeball's centre (a rotation about +X, so
     each lid vertex keeps its distance to the centre), by ``lid_lift`` at the margin, fading
@@ -325,8 +411,8 @@ def _lip_region(vertices, landmarks, eye_distance) -> np.ndarray:
     return _raised_cos((np.maximum(ex, ey) - 1.0) / 0.3)
 
 
-def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple[LinearMuscle | SphincterMuscle | SheetMuscle, ...]:
-    """The rig's Waters muscles (the first 19 of ``actuators.MUSCLES``) placed from landmarks
+def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple:
+    """The rig's Waters muscles (the first 21 of ``actuators.MUSCLES``) placed from landmarks
     in the rig frame."""
     lm = {k: np.asarray(v, dtype=np.float64) for k, v in landmarks.items()}
     X, Y, Z = np.eye(3)
@@ -358,8 +444,10 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple[LinearMuscle | S
         # the orbital part only: the lids (inside ``inner``) stay on the eyeball; the ring lifts
         # the cheek toward the eye and draws the skin at the eye corner in (crow's feet)
         ball = lm.get(f"eye_center_{s}", eye[s] - Z * 0.25 * ew)
-        out.append(SphincterMuscle(f"orbicularis_oculi_{s}", eye[s], (1.35 * ew, 1.15 * ew), 0.005, inner=0.35,
-                                   ball=ball, lid_lift=0.0015))
+        out.append(OrbicularisOculi(f"orbicularis_oculi_{s}", "orbital", eye[s], ew, sign, ball, 0.0055,
+                                    brow=0.2, lid_lift=0.0015))
+        out.append(OrbicularisOculi(f"orbicularis_oculi_palpebral_{s}", "palpebral", eye[s], ew, sign, ball,
+                                    0.0033))
         att = 0.6 * ei + 0.4 * eye[s] - Y * 0.3 * d
         ins = 0.55 * lm["upper_lip"] + 0.45 * corner + Y * 0.03 * d
         out.append(LinearMuscle(f"levator_labii_superioris_{s}", att, ins, np.radians(25), 0.2 * d, 0.006,
@@ -424,6 +512,8 @@ def muscle_fields(vertices: np.ndarray, normals: np.ndarray, landmarks: Mapping[
             disp = slide + (_onto_skin(v, n, slide, mov, tree) - slide) * (1.0 - region)[:, None]
             if m.bulge:
                 disp += linear_displacement(v, n, m, movable=mov, lip_weight=lip) - slide
+        elif isinstance(m, OrbicularisOculi):
+            disp = orbicularis_oculi_displacement(v, m, movable=mov)
         elif isinstance(m, SheetMuscle):
             disp = _onto_skin(v, n, sheet_displacement(v, n, m, movable=mov), mov, tree)
         else:

@@ -418,8 +418,9 @@ def find_mouth_socket(vertices: np.ndarray, skin_faces: np.ndarray, landmarks: M
     return np.unique(np.concatenate(keep)) if keep else np.zeros(0, dtype=np.int64)
 
 
-PART_FIELDS = frozenset({"tongue_out"})
-"""Fields that move a part rather than skin: they keep their part vertices."""
+PART_FIELDS = frozenset({"tongue_out", "jaw_forward", "jaw_left", "jaw_right"})
+"""Fields that move a part rather than skin: they keep their part vertices (the tongue put out,
+the lower teeth and gums slid with the mandible)."""
 
 
 def ride_on_skin(found: FileParts, skeleton: Skeleton, fields: Sequence[MuscleField], *,

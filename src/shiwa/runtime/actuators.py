@@ -25,6 +25,8 @@ MUSCLES: tuple[str, ...] = (
     "procerus",
     "orbicularis_oculi_left",
     "orbicularis_oculi_right",
+    "orbicularis_oculi_palpebral_left",
+    "orbicularis_oculi_palpebral_right",
     "levator_labii_superioris_left",
     "levator_labii_superioris_right",
     "zygomaticus_major_left",
@@ -48,6 +50,8 @@ MUSCLES: tuple[str, ...] = (
     "cheek_puff",
     "mouth_shift_left",
     "mouth_shift_right",
+    "orbicularis_oris_press_left",
+    "orbicularis_oris_press_right",
     # fields that follow the skeleton (shiwa.rig.follow)
     "jaw_forward",
     "jaw_left",

@@ -175,7 +175,9 @@ def _sided(side: str) -> dict[str, _Map]:
         # the eyeball turns (a joint) and the lids and the skin around follow (a field)
         **{f"eyeLook{g.capitalize()}{s}": {f"eye_look_{g}_{side}": 1.0, f"lid_follow_{g}_{side}": 1.0}
            for g in ("down", "in", "out", "up")},
-        f"eyeSquint{s}": one("AU7"),
+        # the eye narrowed from below as ARKit's captures show it: the palpebral part raises the
+        # lower lid and draws it toward the inner corner; the upper lid comes down a little
+        f"eyeSquint{s}": {f"orbicularis_oculi_palpebral_{side}": 1.0, f"eyelid_{side}": 0.12},
         f"eyeWide{s}": {f"levator_palpebrae_{side}": 1.0},
         # the smile of ARKit's captures: the corner drawn up (zygomaticus major) and out and back
         # (risorius), the upper lip raised with it (levator labii superioris)
@@ -184,8 +186,8 @@ def _sided(side: str) -> dict[str, _Map]:
         f"mouthFrown{s}": one("AU15"),
         f"mouthDimple{s}": {f"buccinator_{side}": 1.0},
         f"mouthStretch{s}": one("AU20"),
-        # pressing one side: half of the (unsided) orbicularis oris, so both sides give AU24
-        f"mouthPress{s}": {"orbicularis_oris": 0.4, "mentalis": 0.15},
+        # one side's lips pressed together: the lower lip pushed up against the upper one
+        f"mouthPress{s}": {f"orbicularis_oris_press_{side}": 1.0},
         f"mouthLowerDown{s}": {f"depressor_labii_inferioris_{side}": 1.0},
         f"mouthUpperUp{s}": one("AU10"),
         f"browDown{s}": one("AU4"),
