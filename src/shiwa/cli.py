@@ -59,6 +59,9 @@ def parser() -> argparse.ArgumentParser:
     p = sub.add_parser("serve", help="serve the real-time web viewer")
     p.add_argument("--host", default="127.0.0.1", help="bind address (default loopback)")
     p.add_argument("--port", type=int, default=8765)
+    p.add_argument("--allow-host", action="append", metavar="NAME",
+                   help="a host name the server answers to besides loopback's and the bound address "
+                        "(the name behind a reverse proxy); others get 421 (DNS-rebinding guard)")
     p.add_argument("--redis", metavar="URL", help="fan rooms out over Redis pub/sub (redis://HOST:PORT), for several relays")
     p.add_argument("--record", metavar="DIR", help="write each live stream as a capture file in DIR")
     p.add_argument("--no-rig", action="store_true", help="serve the live link and the viewer without preparing a rig")

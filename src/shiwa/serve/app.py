@@ -24,7 +24,7 @@ import json
 import os
 from pathlib import Path
 
-__all__ = ["make_app", "relay_protocol_class", "HTTP_MIME", "SEND_BUFFER"]
+__all__ = ["make_app", "guard_hosts", "host_name", "relay_protocol_class", "http_protocol_class", "HTTP_MIME", "SEND_BUFFER", "LOOPBACK_HOSTS"]
 
 SEND_BUFFER = 64 * 1024
 """Bytes: a connection's kernel send buffer and its write buffer above it (so a viewer that
@@ -62,13 +62,16 @@ def _content_type(name: str) -> str:
 
 def static_file(root: Path, path: str) -> Path | None:
     """The file under ``root`` for a URL path, or None (missing, a folder, or outside root)."""
-    if "\x00" in path:
+    if "\x00" in path or len(path) > MAX_PATH:
         return None
-    root = root.resolve()
-    candidate = (root / path.lstrip("/")).resolve()
-    if root != candidate and root not in candidate.parents:
+    try:
+        root = root.resolve()
+        candidate = (root / path.lstrip("/")).resolve()
+        if root != candidate and root not in candidate.parents:
+            return None
+        return candidate if candidate.is_file() else None
+    except OSError:  # a name the file system cannot hold: no such file
         return None
-    return candidate if candidate.is_file() else None
 
 
 class LiveSocket:
@@ -97,9 +100,59 @@ class LiveSocket:
         await self._send({"type": "websocket.close", "code": code, "reason": reason})
 
 
-def make_app(content, relay):
+LOOPBACK_HOSTS = ("localhost", "127.0.0.1", "::1")
+"""The host names a loopback server answers to (anything else may be DNS rebinding)."""
+
+
+def host_name(header: bytes | None) -> str | None:
+    """The name in a Host header (``name``, ``name:port``, ``[v6]:port``), lower-case."""
+    if not header:
+        return None
+    text = header.decode("latin-1").strip().lower()
+    if text.startswith("["):
+        end = text.find("]")
+        return text[1:end] if end > 0 else None
+    return text.rsplit(":", 1)[0] if text.count(":") == 1 else text
+
+
+def guard_hosts(app, allowed):
+    """``app`` answering only requests whose Host header names one of ``allowed``: a page on
+    another site that rebinds its DNS name to 127.0.0.1 sends its own name as the Host, and
+    is refused (HTTP 421, a WebSocket closed before it is accepted) instead of reading the rig
+    (a user's face scan) or joining a room."""
+    names = frozenset(h.lower().strip("[]") for h in allowed)
+
+    async def guarded(scope, receive, send):
+        if scope["type"] == "http" and len(scope.get("path", "")) > MAX_PATH:
+            body = f"URI too long: at most {MAX_PATH} characters of path\n".encode()
+            await send({"type": "http.response.start", "status": 414,
+                        "headers": [(b"content-type", b"text/plain; charset=utf-8"),
+                                    (b"content-length", str(len(body)).encode())]})
+            await send({"type": "http.response.body", "body": body})
+            return
+        if scope["type"] in ("http", "websocket"):
+            host = host_name(dict(scope.get("headers") or ()).get(b"host"))
+            if host not in names:
+                if scope["type"] == "websocket":
+                    await receive()  # websocket.connect
+                    await send({"type": "websocket.close", "code": 4403})
+                    return
+                body = (f"misdirected request: this server answers to {', '.join(sorted(names))}, "
+                        f"not {host!r} (shiwa serve --allow-host NAME adds a name)\n").encode()
+                await send({"type": "http.response.start", "status": 421,
+                            "headers": [(b"content-type", b"text/plain; charset=utf-8"),
+                                        (b"content-length", str(len(body)).encode())]})
+                await send({"type": "http.response.body", "body": body})
+                return
+        await app(scope, receive, send)
+
+    return guarded
+
+
+def make_app(content, relay, *, allowed_hosts=LOOPBACK_HOSTS):
     """The starlette app serving ``content`` (a ``ViewerContent``) and ``relay`` (a
-    ``shiwa.live.relay.Relay``, or None for no live link)."""
+    ``shiwa.live.relay.Relay``, or None for no live link), answering only the host names of
+    ``allowed_hosts`` (``guard_hosts``; None: any)."""
     from contextlib import asynccontextmanager
 
     from starlette.applications import Starlette
@@ -171,8 +224,9 @@ def make_app(content, relay):
                 await relay.stop()
 
     app = Starlette(routes=routes, lifespan=lifespan)
+    guard = (lambda a: a) if allowed_hosts is None else (lambda a: guard_hosts(a, allowed_hosts))
     if relay is None:
-        return app
+        return guard(app)
     live_endpoint = Live()
 
     async def asgi(scope, receive, send):
@@ -184,7 +238,58 @@ def make_app(content, relay):
             return await live_endpoint(scope, receive, send)
         return await app(scope, receive, send)
 
-    return asgi
+    return guard(asgi)
+
+
+HEADER_TIMEOUT = 10.0
+"""Seconds a connection may take to send a request's headers (from connecting, or from the end
+of the previous response): an idle socket or a client dribbling its headers a byte at a time is
+closed instead of holding a connection open for ever."""
+
+MAX_PATH = 2048
+"""The longest URL path served (a longer one is answered 414 at once)."""
+
+
+def http_protocol_class():
+    """uvicorn's h11 protocol with a deadline for each request's headers (``HEADER_TIMEOUT``),
+    which uvicorn itself has not: its keep-alive timer only runs after a response."""
+    from uvicorn.protocols.http.h11_impl import H11Protocol
+
+    class GuardedH11Protocol(H11Protocol):
+        def connection_made(self, transport) -> None:
+            super().connection_made(transport)
+            self._deadline = None
+            self._arm()
+
+        def _arm(self) -> None:
+            self._awaiting = self.cycle
+            self._deadline = self.loop.call_later(HEADER_TIMEOUT, self._expire)
+
+        def _expire(self) -> None:
+            self._deadline = None
+            transport = self.transport
+            # still no new request, and the socket is still ours (not handed to a WebSocket)
+            if self.cycle is self._awaiting and not transport.is_closing() and transport.get_protocol() is self:
+                transport.close()
+
+        def data_received(self, data: bytes) -> None:
+            super().data_received(data)
+            if self._deadline is not None and (self.cycle is not self._awaiting or self.transport.get_protocol() is not self):
+                self._deadline.cancel()
+                self._deadline = None
+
+        def on_response_complete(self) -> None:
+            super().on_response_complete()
+            if self._deadline is None and not self.transport.is_closing():
+                self._arm()
+
+        def connection_lost(self, exc) -> None:
+            if self._deadline is not None:
+                self._deadline.cancel()
+                self._deadline = None
+            super().connection_lost(exc)
+
+    return GuardedH11Protocol
 
 
 def relay_protocol_class():

@@ -52,14 +52,14 @@ class LiveServer:
     def __init__(self, app, sock: socket.socket, *, quiet: bool, max_message: int):
         import uvicorn
 
-        from .app import relay_protocol_class
+        from .app import http_protocol_class, relay_protocol_class
 
         self._sock = sock
         self.server_address = sock.getsockname()[:2]
         config = uvicorn.Config(
             app, ws=relay_protocol_class(), ws_max_size=max_message, ws_ping_interval=10.0, ws_ping_timeout=10.0,
-            log_level="warning" if quiet else "info", access_log=not quiet, lifespan="on", http="h11",
-            timeout_graceful_shutdown=2,
+            log_level="warning" if quiet else "info", access_log=not quiet, lifespan="on", http=http_protocol_class(),
+            timeout_graceful_shutdown=2, server_header=False, timeout_keep_alive=5,
         )
         self._server = uvicorn.Server(config)
         self._done = threading.Event()
@@ -94,7 +94,8 @@ def _bind(host: str, port: int) -> socket.socket:
     return sock
 
 
-def make_server(content: ViewerContent, *, host: str = "127.0.0.1", port: int = 8765, quiet: bool = False, relay=None) -> LiveServer:
+def make_server(content: ViewerContent, *, host: str = "127.0.0.1", port: int = 8765, quiet: bool = False, relay=None,
+                allow_hosts=()) -> LiveServer:
     """A ready, bound (not yet serving) server for ``content`` and the live ``relay`` (a
     ``shiwa.live.relay.Relay``; None: a relay with the secret of ``shiwa.live.tokens.load_secret``
     is made). Port 0 picks a free port."""
@@ -108,7 +109,14 @@ def make_server(content: ViewerContent, *, host: str = "127.0.0.1", port: int = 
         relay = Relay(load_secret())
     from .app import make_app
 
-    return LiveServer(make_app(content, relay), sock, quiet=quiet, max_message=relay.limits.max_message)
+    from .app import LOOPBACK_HOSTS
+
+    # the names it answers to: loopback's, the address it was bound to, and those it is told
+    allowed = set(LOOPBACK_HOSTS) | {str(host).strip("[]").lower()} | {str(h).lower() for h in allow_hosts}
+    allowed.discard("0.0.0.0")
+    allowed.discard("::")
+    return LiveServer(make_app(content, relay, allowed_hosts=tuple(sorted(allowed))), sock, quiet=quiet,
+                      max_message=relay.limits.max_message)
 
 
 # -- the rig, exported once and cached ----------------------------------------------------------
@@ -230,7 +238,8 @@ def cli_serve(args) -> int:
     else:
         print("shiwa serve: preparing the rig ...", file=sys.stderr, flush=True)
         content = build_content(args.mesh, args.landmarks)
-    server = make_server(content, host=args.host, port=args.port, relay=relay, quiet=getattr(args, "quiet", False))
+    server = make_server(content, host=args.host, port=args.port, relay=relay, quiet=getattr(args, "quiet", False),
+                         allow_hosts=getattr(args, "allow_host", None) or ())
     host, port = server.server_address[:2]
     if not (STATIC_DIR / "index.html").is_file():
         print("shiwa serve: note: the viewer is not built (run `make web`); serving the rig only", file=sys.stderr)
