@@ -137,8 +137,16 @@ def test_missing_and_unreadable_files(tmp_path):
         load_landmarks(tmp_path / "nope.json")
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
-    with pytest.raises(LandmarkError, match="could not read"):
+    with pytest.raises(LandmarkError, match=r"bad.json: not valid JSON \(line 1, column 2"):
         load_landmarks(bad)
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(LandmarkError, match="nested deeper than the JSON parser can follow"):
+        load_landmarks(deep)
+    latin = tmp_path / "latin.json"
+    latin.write_bytes(b'{"landmarks": {"nose_tip": [0, 0, 1]}, "note": "caf\xe9"}')
+    with pytest.raises(LandmarkError, match="expected UTF-8 text, got a byte 0xe9"):
+        load_landmarks(latin)
 
 
 def test_missing_required_names_are_all_listed():

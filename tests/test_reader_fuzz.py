@@ -65,3 +65,17 @@ def test_landmarks_reader_raises_only_shiwa_errors(tmp_path, data):
             load_landmarks(source, np.zeros((4, 3)))
         except ShiwaError:
             pass
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(raw=st.binary(max_size=400), suffix=st.sampled_from([".ply", ".stl", ".glb", ".gltf", ".off"]),
+       head=st.sampled_from([b"", b"ply\nformat ascii 1.0\n", b"solid x\n", b"glTF\x02\x00\x00\x00", b"{\"asset\":"]))
+def test_other_mesh_formats_raise_only_shiwa_errors(tmp_path, raw, suffix, head):
+    from shiwa.mesh import load_mesh
+
+    p = tmp_path / f"m{suffix}"
+    p.write_bytes(head + raw)
+    try:
+        load_mesh(p)
+    except ShiwaError:
+        pass

@@ -19,7 +19,6 @@ The rig frame is glTF's: +Y up, the face looks toward +Z, metres, the subject's 
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -118,10 +117,9 @@ def load_landmarks(source, vertices=None) -> dict[str, np.ndarray]:
         path = Path(source)
         if not path.is_file():
             raise LandmarkError(f"expected a landmarks JSON file, got {str(path)!r}, which does not exist")
-        try:
-            source = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise LandmarkError(f"could not read {str(path)!r} as landmarks JSON: {exc}") from exc
+        from ..jsontext import parse_json, read_json_text
+
+        source = parse_json(read_json_text(path, error=LandmarkError, what="landmarks"), str(path), error=LandmarkError)
     if not isinstance(source, Mapping):
         raise LandmarkError(f"expected landmarks as a path or a mapping, got {type(source).__name__}")
     table = source.get("landmarks", source)

@@ -39,7 +39,6 @@ gums of the nearer tooth row.
 
 from __future__ import annotations
 
-import json
 import os
 import re
 from collections.abc import Mapping, Sequence
@@ -127,11 +126,10 @@ def load_parts_map(source) -> dict | None:
     of integers). Checked against a mesh by ``face_labels``.
     """
     if isinstance(source, (str, os.PathLike)):
+        from ..jsontext import parse_json, read_json_text
+
         path = Path(source)
-        try:
-            source = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise LandmarkError(f"could not read {str(path)!r} as landmarks JSON: {exc}") from exc
+        source = parse_json(read_json_text(path, error=LandmarkError, what="landmarks"), str(path), error=LandmarkError)
     if not isinstance(source, Mapping) or "parts" not in source:
         return None
     table = source["parts"]
