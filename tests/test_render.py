@@ -630,3 +630,26 @@ def test_textured_head_shows_its_texture_and_the_plain_head_its_skin(egl, tmp_pa
     bare = next(render_frames(shiwa.build_rig((head.vertices, head.faces), head.landmarks, quality="low", refine=False),
                               [Frame({})], size=(160, 160))).astype(int)
     assert not ((bare[..., 1] > bare[..., 0] + 40) & (bare[..., 1] > bare[..., 2] + 40)).any()
+
+
+def test_a_head_with_eye_shells_renders_through_render_frames():
+    """The ICT head has transparent eye shells (parts shell_*): the frame renderer draws them
+    blended with its surface, or leaves them out without one, and never mismatches the two."""
+    from pathlib import Path
+
+    ict = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes" / "ict-facekit"
+    if not ict.is_dir():
+        pytest.skip(f"ICT-FaceKit data not found at {ict}")
+    import warnings
+
+    import shiwa
+    from shiwa.frame import Frame
+    from shiwa.render.cli import render_frames
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the OBJ names an MTL file the folder lacks
+        rig = shiwa.build_rig(ict / "generic_neutral_mesh.obj", ict / "landmarks.json", quality="low")
+    assert any(k.startswith("shell_") for k in rig.parts)
+    for options in ({}, {"surface": None}):
+        (image,) = render_frames(rig, [Frame({"surprise": 1.0})], size=(96, 96), **options)
+        assert image.shape == (96, 96, 3) and image.std() > 5

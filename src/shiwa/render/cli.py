@@ -117,7 +117,9 @@ def render_frames(rig, frames: Iterable, *, view: str = "front", size=(768, 768)
         options["colors"] = rig_colors(rig)
     options.setdefault("surface", getattr(rig, "surface", None))
     options.setdefault("cull_back", True)  # a rig's mesh faces outward: its builder checks
-    faces = opaque_faces(rig)
+    # with a surface the renderer draws the shells itself (blended, after the opaque faces);
+    # without one they are left out, so they never cover the eyes as opaque skin
+    faces = rig.faces if options["surface"] is not None else opaque_faces(rig)
     for frame in frames:
         vertices, normals = rig.evaluate_with_normals(dict(frame.controls), n_s=frame.n_s, n_t=frame.n_t, head=frame.head)
         yield render(vertices, faces, normals, size=size, camera=cam, **options)
