@@ -12,12 +12,14 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from gltf_read import read_accessor
 from gltf_rig import tiny_runtime, tiny_samples
 
 from shiwa.errors import ExportError
 from shiwa.export.gltf import EXTENSION, export_gltf, rotation_quaternions
 from shiwa.export.samples import Sample, evaluate_sample, samples_from
 from shiwa.runtime.fields import axis_angle_matrix
+from shiwa.runtime.controls import PRESETS
 
 NODE_DIR = Path(__file__).resolve().parent / "node"
 TOLERANCE_M = 1e-4  # 0.1 mm: a standard glTF player must reproduce shiwa's frames this closely
@@ -61,7 +63,7 @@ def tiny(tmp_path_factory):
     folder = tmp_path_factory.mktemp("gltf")
     rt = tiny_runtime()
     samples = tiny_samples()
-    static = export_gltf(rt, folder / "static.glb")
+    static = export_gltf(rt, folder / "static.glb", presets=False)
     animated = export_gltf(rt, folder / "animated.glb", animation=samples, fps=10)
     return rt, samples, static, animated
 
@@ -74,7 +76,7 @@ def test_validator_reports_no_errors_or_warnings(tiny, node_dir):
         assert report["issues"]["numErrors"] == 0
         assert report["issues"]["numWarnings"] == 0, report["issues"]["messages"]
     info = validate(node_dir, animated)["info"]
-    assert info["animationCount"] == 1
+    assert info["animationCount"] == 1 + len(PRESETS)  # performance, then one clip per preset
     assert info["hasMorphTargets"] is True and info["hasSkins"] is True
     assert info["totalVertexCount"] == 81 and info["totalTriangleCount"] == 128
 
@@ -86,7 +88,7 @@ def test_three_loads_targets_and_clip(tiny, node_dir):
     assert r["isSkinned"] is True
     assert r["targetNames"] == ["zygomaticus_major_left", "wrinkle_forehead"]
     assert r["extrasTargetNames"] == r["targetNames"]
-    assert [c["name"] for c in r["clips"]] == ["performance"]
+    assert [c["name"] for c in r["clips"]] == ["performance", *PRESETS]
     assert r["clips"][0]["duration"] == pytest.approx(samples[-1].time, abs=1e-6)
 
 
@@ -125,12 +127,8 @@ def test_sample_times_between_keys_interpolate(tiny, node_dir):
 
 # -- the extension, read back with pygltflib --------------------------------------------------------
 def _accessor(gltf, blob: bytes, index: int) -> np.ndarray:
-    acc = gltf.accessors[index]
-    view = gltf.bufferViews[acc.bufferView]
-    dtype = {5126: np.float32, 5125: np.uint32, 5123: np.uint16, 5121: np.uint8}[acc.componentType]
-    n = {"SCALAR": 1, "VEC3": 3, "VEC4": 4, "MAT4": 16}[acc.type]
-    start = (view.byteOffset or 0) + (acc.byteOffset or 0)
-    return np.frombuffer(blob, dtype=dtype, count=acc.count * n, offset=start).reshape(acc.count, n).squeeze(-1 if n == 1 else None)
+    out = read_accessor(gltf, blob, index)
+    return out[:, 0] if out.shape[1] == 1 else out
 
 
 def test_pygltflib_round_trip_of_the_extension(tiny):
@@ -139,7 +137,8 @@ def test_pygltflib_round_trip_of_the_extension(tiny):
     rt, _, _, animated = tiny
     gltf = pygltflib.GLTF2().load(str(animated))
     blob = gltf.binary_blob()
-    assert gltf.extensionsUsed == [EXTENSION]
+    assert gltf.extensionsUsed == [EXTENSION, "KHR_mesh_quantization"]
+    assert gltf.extensionsRequired == ["KHR_mesh_quantization"]
     ext = gltf.extensions[EXTENSION]
     assert ext["version"] == 1
     assert ext["muscles"] == [{"name": "zygomaticus_major_left", "target": 0}]
@@ -173,14 +172,27 @@ def test_pygltflib_round_trip_of_the_extension(tiny):
     for n_s in (0.0, 1.5, 4.0):
         np.testing.assert_allclose(rebuilt.displacement(n_s), w.compute_displacement(n_s), atol=1e-7)
 
-    # the wrinkle morph target is D at the region's n_s, sparse over the region's vertices
-    target = gltf.accessors[gltf.meshes[0].primitives[0].targets[1]["POSITION"]]
-    assert target.bufferView is None and target.sparse.count == w.indices.size
+    # the wrinkle morph target is D at the region's n_s, sparse over the region's vertices and
+    # the ring around them whose normals turn; its NORMAL delta (same indices) is the normal of
+    # the folded shape minus the rest normal, exact at weight 1
+    from shiwa.mesh import vertex_normals
+
+    prim = gltf.meshes[0].primitives[0]
+    target = gltf.accessors[prim.targets[1]["POSITION"]]
+    normal = gltf.accessors[prim.targets[1]["NORMAL"]]
+    assert target.bufferView is None and normal.sparse.indices.bufferView == target.sparse.indices.bufferView
     idx = np.frombuffer(blob, np.uint16, target.sparse.count, gltf.bufferViews[target.sparse.indices.bufferView].byteOffset)
-    val = np.frombuffer(blob, np.float32, 3 * target.sparse.count,
-                        gltf.bufferViews[target.sparse.values.bufferView].byteOffset).reshape(-1, 3)
-    np.testing.assert_array_equal(idx, w.indices)
-    np.testing.assert_allclose(val, w.displacement(), atol=1e-7)
+    assert set(w.indices.tolist()) <= set(idx.tolist())
+    pos = _accessor(gltf, blob, prim.targets[1]["POSITION"])
+    want = np.zeros_like(rt.rest_vertices)
+    want[w.indices] = w.displacement()
+    np.testing.assert_allclose(pos, want, atol=1e-7)
+    rest = _accessor(gltf, blob, prim.attributes.NORMAL)
+    folded = vertex_normals(rt.rest_vertices + want, rt.faces)
+    got = rest + _accessor(gltf, blob, prim.targets[1]["NORMAL"])
+    got /= np.linalg.norm(got, axis=1, keepdims=True)
+    # byte rest normals and byte deltas: each within half a step (0.5 / 127) per component
+    assert np.degrees(np.arccos(np.clip((got * folded).sum(1), -1, 1))).max() < 1.0
 
 
 def test_baked_weights_are_activations_and_time_weights(tiny):
@@ -189,8 +201,8 @@ def test_baked_weights_are_activations_and_time_weights(tiny):
     rt, samples, _, animated = tiny
     gltf = pygltflib.GLTF2().load(str(animated))
     blob = gltf.binary_blob()
-    (anim,) = gltf.animations
-    assert anim.name == "performance"
+    anim = gltf.animations[0]
+    assert [a.name for a in gltf.animations] == ["performance", *PRESETS]
     ch = next(c for c in anim.channels if c.target.path == "weights")
     sampler = anim.samplers[ch.sampler]
     assert sampler.interpolation == "LINEAR"
@@ -220,19 +232,7 @@ def _play(path: Path) -> list[np.ndarray]:
     blob = g.binary_blob()
 
     def read(i):
-        a = g.accessors[i]
-        n = {"SCALAR": 1, "VEC3": 3, "VEC4": 4, "MAT4": 16}[a.type]
-        dt = {5126: np.float32, 5125: np.uint32, 5123: np.uint16, 5121: np.uint8}[a.componentType]
-        if a.bufferView is None:
-            out = np.zeros((a.count, n))
-        else:
-            out = np.frombuffer(blob, dt, a.count * n, g.bufferViews[a.bufferView].byteOffset).reshape(a.count, n).astype(np.float64)
-        if a.sparse is not None:
-            sp = a.sparse
-            it = {5125: np.uint32, 5123: np.uint16, 5121: np.uint8}[sp.indices.componentType]
-            idx = np.frombuffer(blob, it, sp.count, g.bufferViews[sp.indices.bufferView].byteOffset)
-            out[idx] = np.frombuffer(blob, dt, sp.count * n, g.bufferViews[sp.values.bufferView].byteOffset).reshape(-1, n)
-        return out
+        return read_accessor(g, blob, i).astype(np.float64)
 
     prim = g.meshes[0].primitives[0]
     pos = read(prim.attributes.POSITION)
@@ -418,11 +418,12 @@ def test_vertex_colors_and_landmarks(tmp_path, node_dir):
     gltf = pygltflib.GLTF2().load(str(path))
     prim = gltf.meshes[0].primitives[0]
     acc = gltf.accessors[prim.attributes.COLOR_0]
-    assert (acc.type, acc.componentType, acc.count) == ("VEC3", 5126, len(rig.rest_vertices))
+    # normalised bytes (KHR_mesh_quantization): within half a step of the albedo
+    assert (acc.type, acc.componentType, acc.normalized, acc.count) == ("VEC3", 5121, True, len(rig.rest_vertices))
     colors = _accessor(gltf, gltf.binary_blob(), prim.attributes.COLOR_0)
-    np.testing.assert_allclose(colors, rig_albedo(rig), atol=1e-7)
-    np.testing.assert_allclose(colors[:3], [LIP_ALBEDO] * 3, atol=1e-7)
-    np.testing.assert_allclose(colors[5], SKIN_ALBEDO, atol=1e-7)
+    np.testing.assert_allclose(colors, rig_albedo(rig), atol=0.5 / 255 + 1e-9)
+    np.testing.assert_allclose(colors[:3], [LIP_ALBEDO] * 3, atol=0.5 / 255 + 1e-9)
+    np.testing.assert_allclose(colors[5], SKIN_ALBEDO, atol=0.5 / 255 + 1e-9)
     assert gltf.materials[0].pbrMetallicRoughness.baseColorFactor == [1.0, 1.0, 1.0, 1.0]
     ext = gltf.extensions[EXTENSION]
     assert set(ext["landmarks"]) == {"nose_tip", "eye_center_left"}
@@ -430,7 +431,7 @@ def test_vertex_colors_and_landmarks(tmp_path, node_dir):
     # colours given outright, or none at all
     own = np.full((len(rig.rest_vertices), 3), 0.25)
     gltf = pygltflib.GLTF2().load(str(export_gltf(rig, tmp_path / "own.glb", colors=own)))
-    np.testing.assert_allclose(_accessor(gltf, gltf.binary_blob(), gltf.meshes[0].primitives[0].attributes.COLOR_0), own)
+    np.testing.assert_allclose(_accessor(gltf, gltf.binary_blob(), gltf.meshes[0].primitives[0].attributes.COLOR_0), own, atol=0.5 / 255 + 1e-9)
     gltf = pygltflib.GLTF2().load(str(export_gltf(rig, tmp_path / "plain.glb", colors=None)))
     assert gltf.meshes[0].primitives[0].attributes.COLOR_0 is None
     assert gltf.materials[0].pbrMetallicRoughness.baseColorFactor == [0.80, 0.62, 0.52, 1.0]
@@ -512,13 +513,13 @@ def test_real_rig_exports_valid_and_matches(real_rig, node_dir, tmp_path):
 
     gltf = pygltflib.GLTF2().load(str(path))  # eyes and lips coloured, landmarks for the viewer
     colors = _accessor(gltf, gltf.binary_blob(), gltf.meshes[0].primitives[0].attributes.COLOR_0)
-    np.testing.assert_allclose(colors, rig_albedo(real_rig)[real_rig.mesh_order], atol=1e-6)
+    np.testing.assert_allclose(colors, rig_albedo(real_rig)[real_rig.mesh_order], atol=0.5 / 255 + 1e-9)
     assert set(gltf.extensions[EXTENSION]["landmarks"]) == set(real_rig.landmarks)
     r = three_load(node_dir, path)
     rt = real_rig.runtime
     names = [m.name for m in rt.muscles] + [f"wrinkle_{w.name}" for w in rt.wrinkles]
     assert r["targetNames"] == names
-    assert [c["name"] for c in r["clips"]] == ["performance"]
+    assert [c["name"] for c in r["clips"]] == ["performance", *PRESETS]
     src = real_rig.mesh_order  # the file lists the head's vertices in the head's own order
     for pos, s, f in zip(r["positions"], samples_from(frames), frames):
         ref = evaluate_sample(rt, s)

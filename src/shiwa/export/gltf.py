@@ -27,126 +27,20 @@ from ..errors import ExportError
 from ..runtime.actuators import ACTUATORS
 from ..runtime.fields import MuscleField, RigRuntime, WrinkleField, _pick
 from ..mesh import vertex_normals
+from .gltf_buffer import ARRAY_BUFFER as _ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER as _ELEMENT_ARRAY_BUFFER
+from .gltf_buffer import MESHOPT, QUANTIZATION, GltfBuffer as _Buffer
+from .gltf_clips import PRESET_CLIP_S, arkit_weights, bake_animation, baked_n_s, preset_samples, rotation_quaternions
 from .gltf_surface import TextureTable, gltf_material, primitive_groups
+from .gltf_targets import arkit_targets, check_target_set, rig_targets
 from .layout import VertexLayout, vertex_layout
-from .samples import Sample, as_runtime, samples_from
+from .samples import as_runtime, samples_from
 
 __all__ = ["export_gltf", "bake_animation", "rotation_quaternions", "EXTENSION", "MESH_NODE"]
 
 EXTENSION = "SHIWA_rig"
-EXTENSION_VERSION = 1
+EXTENSION_VERSION = 1  # additions (targets, per-target normals) keep version 1 readable
 MESH_NODE = "face"
 ANIMATION = "performance"
-
-# glTF enums
-_FLOAT, _UINT, _USHORT, _UBYTE = 5126, 5125, 5123, 5121
-_ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
-_NCOMP = {"SCALAR": 1, "VEC3": 3, "VEC4": 4, "MAT4": 16}
-
-
-class _Buffer:
-    """The binary chunk being assembled: bufferViews and accessors as plain glTF dicts."""
-
-    def __init__(self) -> None:
-        self.chunks: list[bytes] = []
-        self.size = 0
-        self.views: list[dict] = []
-        self.accessors: list[dict] = []
-
-    def view(self, data: np.ndarray, *, target: int | None = None) -> int:
-        raw = np.ascontiguousarray(data).tobytes()
-        pad = -self.size % 4
-        if pad:
-            self.chunks.append(b"\0" * pad)
-            self.size += pad
-        view = {"buffer": 0, "byteOffset": self.size, "byteLength": len(raw)}
-        if target is not None:
-            view["target"] = target
-        self.chunks.append(raw)
-        self.size += len(raw)
-        self.views.append(view)
-        return len(self.views) - 1
-
-    def accessor(self, data: np.ndarray, kind: str, *, target: int | None = None, bounds: bool = False,
-                 name: str | None = None) -> int:
-        ctype = {np.float32: _FLOAT, np.uint32: _UINT, np.uint16: _USHORT, np.uint8: _UBYTE}[data.dtype.type]
-        acc = {
-            "bufferView": self.view(data, target=target),
-            "componentType": ctype,
-            "count": int(data.shape[0]),
-            "type": kind,
-        }
-        if bounds:
-            flat = data.reshape(data.shape[0], -1)
-            acc["min"] = [_num(x) for x in flat.min(axis=0)]
-            acc["max"] = [_num(x) for x in flat.max(axis=0)]
-        if name:
-            acc["name"] = name
-        self.accessors.append(acc)
-        return len(self.accessors) - 1
-
-    def sparse_vec3(self, count: int, indices: np.ndarray, values: np.ndarray, *, name: str) -> int:
-        """A VEC3 float accessor of ``count`` elements, zero except ``values`` at ``indices``
-        (sorted, unique); min/max as glTF requires for POSITION (over all elements)."""
-        values = np.asarray(values, dtype=np.float32).reshape(-1, 3)
-        acc: dict = {"componentType": _FLOAT, "count": int(count), "type": "VEC3", "name": name}
-        if indices.size == 0:
-            lo = hi = np.zeros(3, np.float32)
-        else:
-            lo, hi = values.min(axis=0), values.max(axis=0)
-            if indices.size < count:
-                lo, hi = np.minimum(lo, 0.0), np.maximum(hi, 0.0)
-            itype = np.uint16 if count <= 0xFFFF else np.uint32
-            acc["sparse"] = {
-                "count": int(indices.size),
-                "indices": {"bufferView": self.view(indices.astype(itype)),
-                            "componentType": _USHORT if itype is np.uint16 else _UINT},
-                "values": {"bufferView": self.view(values)},
-            }
-        acc["min"] = [_num(x) for x in lo]
-        acc["max"] = [_num(x) for x in hi]
-        self.accessors.append(acc)
-        return len(self.accessors) - 1
-
-    def blob(self) -> bytes:
-        pad = -self.size % 4
-        return b"".join(self.chunks) + b"\0" * pad
-
-
-def _num(x) -> float | int:
-    x = x.item() if hasattr(x, "item") else x
-    return x if isinstance(x, int) else float(x)
-
-
-# -- joints ------------------------------------------------------------------------------------
-def rotation_quaternions(rotations: np.ndarray) -> np.ndarray:
-    """Unit quaternions ``(..., 4)`` as glTF stores them (x, y, z, w) from rotation matrices
-    ``(..., 3, 3)``, with ``w >= 0``."""
-    m = np.asarray(rotations, dtype=np.float64)
-    shape = m.shape[:-2]
-    m = m.reshape(-1, 3, 3)
-    q = np.empty((m.shape[0], 4))
-    tr = np.trace(m, axis1=1, axis2=2)
-    for i, r in enumerate(m):
-        # pick the largest of w, x, y, z to divide by (numerically stable, Shepperd)
-        cand = (tr[i], r[0, 0], r[1, 1], r[2, 2])
-        k = int(np.argmax(cand))
-        if k == 0:
-            s = 2.0 * np.sqrt(1.0 + tr[i])
-            q[i] = ((r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, s / 4)
-        elif k == 1:
-            s = 2.0 * np.sqrt(max(1.0 + r[0, 0] - r[1, 1] - r[2, 2], 0.0))
-            q[i] = (s / 4, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s, (r[2, 1] - r[1, 2]) / s)
-        elif k == 2:
-            s = 2.0 * np.sqrt(max(1.0 + r[1, 1] - r[0, 0] - r[2, 2], 0.0))
-            q[i] = ((r[0, 1] + r[1, 0]) / s, s / 4, (r[1, 2] + r[2, 1]) / s, (r[0, 2] - r[2, 0]) / s)
-        else:
-            s = 2.0 * np.sqrt(max(1.0 + r[2, 2] - r[0, 0] - r[1, 1], 0.0))
-            q[i] = ((r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, s / 4, (r[1, 0] - r[0, 1]) / s)
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    q[q[:, 3] < 0] *= -1.0
-    return q.reshape(*shape, 4)
-
 
 def _skin_attributes(runtime: RigRuntime) -> tuple[np.ndarray, np.ndarray]:
     """JOINTS_0 (V, 4) and WEIGHTS_0 (V, 4) float32: duplicate joints merged (LBS is linear in
@@ -174,49 +68,6 @@ def _skin_attributes(runtime: RigRuntime) -> tuple[np.ndarray, np.ndarray]:
     w32[:, 0] += np.float32(1.0) - w32.sum(axis=1, dtype=np.float32)  # exact float32 sum
     jtype = np.uint8 if n_j <= 255 else np.uint16
     return j.astype(jtype), w32
-
-
-# -- animation ---------------------------------------------------------------------------------
-def _baked_n_s(runtime: RigRuntime, samples: list[Sample]) -> dict[str, float]:
-    """Each region's n_s for its morph target: its default, or the one value the animation
-    uses. A morph target is one fixed shape, so an n_s changing over time cannot be baked."""
-    out = {}
-    for w in runtime.wrinkles:
-        values = {w.n_s if v is None else float(v) for v in (_pick(s.n_s, w.name) for s in samples)}
-        if len(values) > 1:
-            raise ExportError(
-                f"expected one n_s per wrinkle region over the animation (a glTF morph target is one "
-                f"fixed shape), got region {w.name!r} with n_s in [{min(values)}, {max(values)}]"
-            )
-        out[w.name] = values.pop() if values else w.n_s
-    return out
-
-
-def bake_animation(runtime: RigRuntime, samples: list[Sample]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Sampled glTF animation values.
-
-    Returns ``times (T,)`` s, ``weights (T, M + W)`` (muscle activations, then each wrinkle
-    region's time weight ``R(t_r; n_t)``, eq. 6) and ``rotations (T, J, 4)`` joint quaternions
-    (x, y, z, w), hemisphere-continuous so that LINEAR (slerp) keeps the short way.
-    """
-    times = np.array([s.time for s in samples])
-    weights = np.zeros((len(samples), len(runtime.muscles) + len(runtime.wrinkles)))
-    rot = np.empty((len(samples), len(runtime.skeleton.names), 3, 3))
-    for i, s in enumerate(samples):
-        a = s.activations
-        for k, m in enumerate(runtime.muscles):
-            weights[i, k] = a.get(m.name, 0.0)
-        for k, w in enumerate(runtime.wrinkles, start=len(runtime.muscles)):
-            t = w.activation(a)
-            weights[i, k] = w.time_weight(t, _pick(s.n_t, w.name)) if t > 0.0 else 0.0
-        rot[i] = runtime.local_rotations(a, s.head)
-    quat = rotation_quaternions(rot)
-    for i in range(1, len(samples)):
-        flip = np.einsum("jc,jc->j", quat[i], quat[i - 1]) < 0
-        quat[i, flip] *= -1.0
-    if not np.all(np.isfinite(weights)):
-        raise ExportError("expected finite morph weights, got non-finite values (check the activations)")
-    return times, weights, quat
 
 
 # -- the file ----------------------------------------------------------------------------------
@@ -331,7 +182,7 @@ def _landmarks(rig_or_runtime) -> dict[str, list[float]] | None:
 
 
 def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name: str = MESH_NODE,
-                colors="auto") -> Path:
+                colors="auto", targets: str = "rig", presets: bool = True, compress: bool = False) -> Path:
     """Write the rig (a ``FaceRig`` or ``RigRuntime``) as a .glb at ``path``; return the path.
 
     animation : None, a Timeline (sampled at ``fps``), a Capture, or a list of Frames (or of
@@ -340,15 +191,24 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     colors : vertex colours COLOR_0: "auto" (``rig.albedo.rig_albedo`` of a rig that names
         its parts: eyes and lips), None (none), or ``(V, 3)`` linear RGB in [0, 1]. With
         colours the material's base colour is white, so COLOR_0 is the albedo.
+    targets : "rig" (one morph target per muscle and wrinkle region, and a skin: exact for any
+        mix of controls) or "arkit" (the 52 ARKit blendshapes, each the rig's response at 1,
+        joint motion included; no skin). Every target has POSITION and NORMAL deltas
+        (``gltf_targets``).
+    presets : with rig targets, one clip per emotion preset (``PRESET_CLIP_S`` long, named
+        as the preset) after ``performance``.
+    compress : encode the buffer with ``EXT_meshopt_compression`` (needs ``meshopt``).
 
     A ``FaceRig``'s ``landmarks`` go into ``SHIWA_rig.landmarks`` (rig frame, metres).
 
     Units metres, glTF frame. Written atomically.
     """
+    check_target_set(targets)
     rt = as_runtime(rig_or_runtime)
     _check_runtime(rt)
     samples = None if animation is None else samples_from(animation, fps=fps)
-    n_s = {w.name: w.n_s for w in rt.wrinkles} if samples is None else _baked_n_s(rt, samples)
+    n_s = {w.name: w.n_s for w in rt.wrinkles} if samples is None else baked_n_s(rt, samples)
+    skinned = targets == "rig"
 
     buf = _Buffer()
     layout = vertex_layout(rig_or_runtime)
@@ -356,25 +216,22 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     rest_rig = np.asarray(rt.rest_vertices, dtype=np.float64)
     rest = rest_rig[src]
     n_v = rest.shape[0]
-    normals = vertex_normals(rest_rig, np.asarray(rt.faces, dtype=np.int64))[src].astype(np.float32)
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    joints, weights = _skin_attributes(rt)
-    joints, weights = joints[src], weights[src]
+    normals = vertex_normals(rest_rig, np.asarray(rt.faces, dtype=np.int64))[src]
     vertex_colors = _vertex_colors(rig_or_runtime, colors, len(rest_rig), layout.surface)
     if vertex_colors is not None:
         vertex_colors = vertex_colors[src]
     landmarks = _landmarks(rig_or_runtime)
     attributes = {
         "POSITION": buf.accessor(rest.astype(np.float32), "VEC3", target=_ARRAY_BUFFER, bounds=True),
-        "NORMAL": buf.accessor(normals, "VEC3", target=_ARRAY_BUFFER),
-        "JOINTS_0": buf.accessor(joints, "VEC4", target=_ARRAY_BUFFER),
-        "WEIGHTS_0": buf.accessor(weights, "VEC4", target=_ARRAY_BUFFER),
+        "NORMAL": buf.unit_vectors(normals),
     }
+    if skinned:
+        joints, weights = _skin_attributes(rt)
+        attributes["JOINTS_0"], attributes["WEIGHTS_0"] = buf.skin(joints[src], weights[src])
     if layout.uv is not None:  # glTF's UV origin is the image's top left: v flipped
-        texcoord = np.column_stack([layout.uv[:, 0], 1.0 - layout.uv[:, 1]]).astype(np.float32)
-        attributes["TEXCOORD_0"] = buf.accessor(texcoord, "VEC2", target=_ARRAY_BUFFER)
+        attributes["TEXCOORD_0"] = buf.texcoords(np.column_stack([layout.uv[:, 0], 1.0 - layout.uv[:, 1]]))
     if vertex_colors is not None:
-        attributes["COLOR_0"] = buf.accessor(vertex_colors, "VEC3", target=_ARRAY_BUFFER)
+        attributes["COLOR_0"] = buf.colors(vertex_colors)
     itype = np.uint16 if n_v <= 0xFFFF else np.uint32
     textures = TextureTable(buf)
     primitives, materials = [], []
@@ -385,41 +242,35 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
         indices = buf.accessor(layout.faces[rows].astype(itype).ravel(), "SCALAR", target=_ELEMENT_ARRAY_BUFFER)
         primitives.append({"attributes": attributes, "indices": indices, "mode": 4, "material": len(materials) - 1})
 
-    targets, target_names = [], []
-    for m in rt.muscles:
-        idx, d = layout.sparse(m.indices, m.displacement)
-        targets.append({"POSITION": buf.sparse_vec3(n_v, idx, d, name=m.name)})
-        target_names.append(m.name)
-    for w in rt.wrinkles:
-        tname = f"wrinkle_{w.name}"
-        idx, d = layout.sparse(w.indices, w.displacement(n_s[w.name]))
-        targets.append({"POSITION": buf.sparse_vec3(n_v, idx, d, name=tname)})
-        target_names.append(tname)
+    target_list = rig_targets(rt, n_s) if skinned else arkit_targets(rt)
+    gltf_targets, target_names = [], []
+    for t in target_list:
+        idx, d, dn = layout.sparse(t.indices, t.position, t.normal)
+        gltf_targets.append(buf.sparse_target(n_v, idx, d, dn, name=t.name))
+        target_names.append(t.name)
 
     mesh = {"name": name, "primitives": primitives}
-    if targets:
+    if gltf_targets:
         for primitive in primitives:
-            primitive["targets"] = targets
-        mesh["weights"] = [0.0] * len(targets)
+            primitive["targets"] = gltf_targets
+        mesh["weights"] = [0.0] * len(gltf_targets)
         mesh["extras"] = {"targetNames": target_names}
 
     # joints: node 0 is the mesh, nodes 1 + j the joints; translation = pivot - parent pivot
     sk = rt.skeleton
     pivots = np.asarray(sk.pivots, dtype=np.float64)
-    nodes = [{"name": name, "mesh": 0, "skin": 0}]
-    for j, (jname, parent) in enumerate(zip(sk.names, sk.parents)):
-        rel = pivots[j] - (pivots[parent] if parent >= 0 else 0.0)
-        node = {"name": jname, "translation": [float(x) for x in rel]}
-        children = [1 + c for c, p in enumerate(sk.parents) if p == j]
-        if children:
-            node["children"] = children
-        nodes.append(node)
-    ibm = np.repeat(np.eye(4)[None], len(sk.names), axis=0)
-    ibm[:, :3, 3] = -pivots  # inverse bind = T(-pivot): the joints are unrotated at bind
-    ibm_acc = buf.accessor(ibm.transpose(0, 2, 1).reshape(-1, 16).astype(np.float32), "MAT4")
-    skin = {"joints": [1 + j for j in range(len(sk.names))], "inverseBindMatrices": ibm_acc,
-            "skeleton": 1 + sk.index("head"), "name": "skeleton"}
-    roots = [1 + j for j, p in enumerate(sk.parents) if p < 0]
+    nodes = [{"name": name, "mesh": 0}]
+    roots: list[int] = []
+    if skinned:
+        nodes[0]["skin"] = 0
+        for j, (jname, parent) in enumerate(zip(sk.names, sk.parents)):
+            rel = pivots[j] - (pivots[parent] if parent >= 0 else 0.0)
+            node = {"name": jname, "translation": [float(x) for x in rel]}
+            children = [1 + c for c, p in enumerate(sk.parents) if p == j]
+            if children:
+                node["children"] = children
+            nodes.append(node)
+        roots = [1 + j for j, p in enumerate(sk.parents) if p < 0]
 
     doc: dict = {
         "asset": {"version": "2.0", "generator": "shiwa"},
@@ -427,55 +278,101 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
         "scenes": [{"name": "shiwa", "nodes": [0, *roots]}],
         "nodes": nodes,
         "meshes": [mesh],
-        "skins": [skin],
         "materials": materials,
     }
+    if skinned:
+        ibm = np.repeat(np.eye(4)[None], len(sk.names), axis=0)
+        ibm[:, :3, 3] = -pivots  # inverse bind = T(-pivot): the joints are unrotated at bind
+        ibm_acc = buf.accessor(ibm.transpose(0, 2, 1).reshape(-1, 16).astype(np.float32), "MAT4")
+        doc["skins"] = [{"joints": [1 + j for j in range(len(sk.names))], "inverseBindMatrices": ibm_acc,
+                         "skeleton": 1 + sk.index("head"), "name": "skeleton"}]
     textures.write_into(doc)
+    animations = _animations(buf, rt, samples, fps, skinned=skinned, presets=presets and skinned,
+                             n_targets=len(gltf_targets), target_names=tuple(target_names))
+    if animations:
+        doc["animations"] = animations
 
-    if samples is not None:
-        times, w_t, quat = bake_animation(rt, samples)
-        t_acc = buf.accessor(times.astype(np.float32), "SCALAR", bounds=True, name="time")
-        samplers, channels = [], []
-        if targets:
-            samplers.append({"input": t_acc, "interpolation": "LINEAR",
-                             "output": buf.accessor(w_t.astype(np.float32).ravel(), "SCALAR", name="weights")})
-            channels.append({"sampler": 0, "target": {"node": 0, "path": "weights"}})
-        for j, jname in enumerate(sk.names):
-            samplers.append({"input": t_acc, "interpolation": "LINEAR",
-                             "output": buf.accessor(quat[:, j].astype(np.float32), "VEC4", name=f"{jname}.rotation")})
-            channels.append({"sampler": len(samplers) - 1, "target": {"node": 1 + j, "path": "rotation"}})
-        doc["animations"] = [{"name": ANIMATION, "samplers": samplers, "channels": channels}]
-
-    controls, presets = _controls_metadata()
+    controls, preset_names = _controls_metadata()
     doc["extensionsUsed"] = [EXTENSION]
-    doc["extensions"] = {EXTENSION: {
+    ext = {
         "version": EXTENSION_VERSION,
+        "targets": targets,
         "actuators": list(ACTUATORS),
         "controls": controls,
-        "presets": presets,
-        "muscles": [{"name": m.name, "target": k} for k, m in enumerate(rt.muscles)],
-        "wrinkles": [{
+        "presets": preset_names,
+        "drives": [{"actuator": d.actuator, "joint": d.joint,
+                    "axis": [float(x) for x in np.asarray(d.axis)], "angle": float(d.angle)} for d in rt.drives],
+        "joints": [{"name": jn, "parent": None if p < 0 else sk.names[p], "node": 1 + j if skinned else None,
+                    "pivot": [float(x) for x in pivots[j]]} for j, (jn, p) in enumerate(zip(sk.names, sk.parents))],
+    }
+    if skinned:  # the run time shiwa's viewer rebuilds (muscle + wrinkle targets only)
+        ext["muscles"] = [{"name": m.name, "target": k} for k, m in enumerate(rt.muscles)]
+        ext["wrinkles"] = [{
             "name": w.name,
             "target": len(rt.muscles) + k,
             "drivers": {m: float(c) for m, c in w.drivers.items()},
             "order": int(w.order), "n_s": float(n_s[w.name]),
             "order_t": int(w.order_t), "n_t": float(w.n_t),
             "accessors": _wrinkle_accessors(buf, w, layout),
-        } for k, w in enumerate(rt.wrinkles)],
-        "drives": [{"actuator": d.actuator, "joint": d.joint,
-                    "axis": [float(x) for x in np.asarray(d.axis)], "angle": float(d.angle)} for d in rt.drives],
-        "joints": [{"name": jn, "parent": None if p < 0 else sk.names[p], "node": 1 + j,
-                    "pivot": [float(x) for x in pivots[j]]} for j, (jn, p) in enumerate(zip(sk.names, sk.parents))],
-    }}
+        } for k, w in enumerate(rt.wrinkles)]
+    doc["extensions"] = {EXTENSION: ext}
     if landmarks is not None:
-        doc["extensions"][EXTENSION]["landmarks"] = landmarks
-    doc["extensions"][EXTENSION]["vertices"] = _vertices_metadata(buf, layout)
+        ext["landmarks"] = landmarks
+    ext["vertices"] = _vertices_metadata(buf, layout)
+    if buf.quantized:
+        doc["extensionsUsed"].append(QUANTIZATION)
+        doc["extensionsRequired"] = [QUANTIZATION]
 
-    blob = buf.blob()
-    doc["buffers"] = [{"byteLength": len(blob)}]
-    doc["bufferViews"] = buf.views
     doc["accessors"] = buf.accessors
+    if compress:
+        blob, views, buffers = buf.compressed()
+        doc["extensionsUsed"].append(MESHOPT)
+        doc["extensionsRequired"] = [*doc.get("extensionsRequired", []), MESHOPT]
+        doc["buffers"], doc["bufferViews"] = buffers, views
+    else:
+        blob = buf.blob()
+        doc["buffers"] = [{"byteLength": len(blob)}]
+        doc["bufferViews"] = buf.views
     return write_atomic(path, _glb(doc, blob))
+
+
+def _animations(buf: _Buffer, rt: RigRuntime, samples, fps: float, *, skinned: bool, presets: bool,
+                n_targets: int, target_names: tuple[str, ...]) -> list[dict]:
+    """``performance`` (from ``samples``) and, with ``presets``, one clip per emotion preset."""
+    from ..runtime.controls import PRESETS
+
+    out = []
+    shared_time: dict[bytes, int] = {}
+
+    def clip(name: str, times: np.ndarray, w_t: np.ndarray, quat: np.ndarray | None) -> dict:
+        t32 = times.astype(np.float32)
+        key = t32.tobytes()
+        if key not in shared_time:
+            shared_time[key] = buf.accessor(t32, "SCALAR", bounds=True, name="time")
+        t_acc = shared_time[key]
+        samplers, channels = [], []
+        if n_targets:
+            samplers.append({"input": t_acc, "interpolation": "LINEAR",
+                             "output": buf.accessor(w_t.astype(np.float32).ravel(), "SCALAR", name=f"{name}.weights")})
+            channels.append({"sampler": 0, "target": {"node": 0, "path": "weights"}})
+        if quat is not None:
+            for j, jname in enumerate(rt.skeleton.names):
+                samplers.append({"input": t_acc, "interpolation": "LINEAR",
+                                 "output": buf.accessor(quat[:, j].astype(np.float32), "VEC4", name=f"{name}.{jname}.rotation")})
+                channels.append({"sampler": len(samplers) - 1, "target": {"node": 1 + j, "path": "rotation"}})
+        return {"name": name, "samplers": samplers, "channels": channels}
+
+    if samples is not None:
+        if skinned:
+            times, w_t, quat = bake_animation(rt, samples)
+        else:
+            (times, w_t), quat = arkit_weights(samples, target_names), None
+        out.append(clip(ANIMATION, times, w_t, quat))
+    if presets:
+        for preset in PRESETS:
+            times, w_t, quat = bake_animation(rt, preset_samples(preset, fps))
+            out.append(clip(preset, times, w_t, quat))
+    return [c for c in out if c["channels"]]
 
 
 def _glb(doc: dict, blob: bytes) -> bytes:

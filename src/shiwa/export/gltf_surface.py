@@ -65,7 +65,7 @@ class TextureTable:
     def texture(self, path: Path) -> int:
         if path not in self.by_path:
             data, mime = _image_bytes(path)
-            view = self.buf.view(np.frombuffer(data, dtype=np.uint8))
+            view = self.buf.view(np.frombuffer(data, dtype=np.uint8), mode=None)  # images stay as they are
             self.images.append({"bufferView": view, "mimeType": mime, "name": Path(path).stem})
             self.textures.append({"sampler": 0, "source": len(self.images) - 1})
             self.by_path[path] = len(self.textures) - 1

@@ -18,13 +18,15 @@ __all__ = ["Sample", "as_runtime", "samples_from", "evaluate_sample"]
 class Sample:
     """One evaluated instant: ``time`` s, actuator ``activations`` in [0, 1], the ``n_s`` /
     ``n_t`` overrides (None, a float, or region name -> value) and ``head`` (yaw, pitch,
-    roll) radians or None."""
+    roll) radians or None; ``controls`` the control values it was resolved from (None for a
+    Sample given as activations)."""
 
     time: float
     activations: Mapping[str, float]
     n_s: object = None
     n_t: object = None
     head: tuple[float, float, float] | None = None
+    controls: Mapping[str, float] | None = None  # the frame's control values, when it had them
 
 
 def as_runtime(rig_or_runtime) -> RigRuntime:
@@ -93,7 +95,7 @@ def samples_from(animation, *, fps: float = 30.0) -> list[Sample]:
     out = []
     for f, ti in zip(frames, t):
         if isinstance(f, Sample):  # already resolved to actuator activations
-            out.append(Sample(float(ti), dict(f.activations), n_s=f.n_s, n_t=f.n_t, head=_head(f.head)))
+            out.append(Sample(float(ti), dict(f.activations), n_s=f.n_s, n_t=f.n_t, head=_head(f.head), controls=f.controls))
             continue
         controls = getattr(f, "controls", None)
         if not isinstance(controls, Mapping):
@@ -105,6 +107,7 @@ def samples_from(animation, *, fps: float = 30.0) -> list[Sample]:
                 n_s=getattr(f, "n_s", None),
                 n_t=getattr(f, "n_t", None),
                 head=_head(getattr(f, "head", None)),
+                controls=dict(controls),
             )
         )
     return out

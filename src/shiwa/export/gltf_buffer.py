@@ -1,0 +1,243 @@
+"""The binary chunk of a .glb being assembled: bufferViews and accessors as plain glTF dicts,
+quantised where ``KHR_mesh_quantization`` allows it, and optionally compressed with
+``EXT_meshopt_compression`` (meshoptimizer's codec, from the ``meshopt`` package).
+
+Quantised forms (the glTF 2.0 accessor rules with ``KHR_mesh_quantization``):
+
+- unit vectors (NORMAL) as normalised signed bytes, VEC3 in a 4-byte stride: at most
+  ``0.5 / 127`` off per component, about 0.4 degrees;
+- skin weights as normalised unsigned shorts, each row summing to exactly 65535;
+- colours as normalised unsigned bytes (VEC3, 4-byte stride), texture coordinates in [0, 1]
+  as normalised unsigned shorts;
+- morph NORMAL deltas as normalised signed bytes where every component of the target is
+  within [-1, 1] (else float32);
+- morph POSITION deltas stay float32: a normalised short steps by 1/32767 m = 0.031 mm, so
+  its rounding (up to 0.015 mm) would exceed the 0.01 mm the file promises.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ExportError
+
+__all__ = ["GltfBuffer", "num", "FLOAT", "UINT", "USHORT", "UBYTE", "BYTE", "SHORT",
+           "ARRAY_BUFFER", "ELEMENT_ARRAY_BUFFER", "MESHOPT", "QUANTIZATION"]
+
+FLOAT, UINT, USHORT, SHORT, UBYTE, BYTE = 5126, 5125, 5123, 5122, 5121, 5120
+ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
+MESHOPT = "EXT_meshopt_compression"
+QUANTIZATION = "KHR_mesh_quantization"
+_CTYPE = {np.float32: FLOAT, np.uint32: UINT, np.uint16: USHORT, np.int16: SHORT, np.uint8: UBYTE, np.int8: BYTE}
+_NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
+
+
+def num(x) -> float | int:
+    """A numpy scalar as a JSON number."""
+    x = x.item() if hasattr(x, "item") else x
+    return x if isinstance(x, int) else float(x)
+
+
+def _padded(data: np.ndarray, stride: int) -> np.ndarray:
+    """(n, k) elements as (n, stride) bytes rows, zero-padded (glTF aligns vertex attributes to 4 bytes)."""
+    rows = np.ascontiguousarray(data).reshape(data.shape[0], -1)
+    raw = rows.view(np.uint8).reshape(rows.shape[0], -1)
+    if raw.shape[1] == stride:
+        return raw
+    out = np.zeros((raw.shape[0], stride), dtype=np.uint8)
+    out[:, : raw.shape[1]] = raw
+    return out
+
+
+class GltfBuffer:
+    """The views (with what the meshopt encoder needs to know of each) and the accessors."""
+
+    def __init__(self) -> None:
+        self.chunks: list[bytes] = []
+        self.size = 0
+        self.views: list[dict] = []
+        self.accessors: list[dict] = []
+        self.codec: list[tuple[str, int] | None] = []  # per view: (mode, element size) or None (stored as is)
+        self.quantized = False
+
+    # -- views ----------------------------------------------------------------------------
+    def view(self, data: np.ndarray, *, target: int | None = None, stride: int | None = None,
+             mode: str | None = "ATTRIBUTES") -> int:
+        """A bufferView of ``data``'s rows; ``stride`` pads each row (a vertex attribute's
+        byteStride); ``mode`` is the meshopt mode (None: never compressed, e.g. images)."""
+        data = np.ascontiguousarray(data)
+        rows = _padded(data.reshape(data.shape[0] if data.ndim else 1, -1), stride) if stride else None
+        raw = (rows if rows is not None else data).tobytes()
+        pad = -self.size % 4
+        if pad:
+            self.chunks.append(b"\0" * pad)
+            self.size += pad
+        view = {"buffer": 0, "byteOffset": self.size, "byteLength": len(raw)}
+        if target is not None:
+            view["target"] = target
+        if stride and target == ARRAY_BUFFER:
+            view["byteStride"] = stride
+        self.chunks.append(raw)
+        self.size += len(raw)
+        self.views.append(view)
+        if mode is None or not raw:
+            self.codec.append(None)
+        else:
+            element = stride or (data.nbytes // max(data.shape[0], 1) if data.ndim else data.nbytes)
+            self.codec.append((mode, element))
+        return len(self.views) - 1
+
+    # -- accessors ------------------------------------------------------------------------
+    def accessor(self, data: np.ndarray, kind: str, *, target: int | None = None, bounds: bool = False,
+                 name: str | None = None, normalized: bool = False, stride: int | None = None) -> int:
+        ctype = _CTYPE[data.dtype.type]
+        if ctype != FLOAT and target == ARRAY_BUFFER and (normalized or ctype in (SHORT, BYTE)):
+            self.quantized = True
+        mode = "INDICES" if target == ELEMENT_ARRAY_BUFFER else "ATTRIBUTES"
+        if mode == "INDICES" and data.size % 3 == 0:
+            mode = "TRIANGLES"
+        acc = {"bufferView": self.view(data, target=target, stride=stride, mode=mode), "componentType": ctype,
+               "count": int(data.shape[0]) if data.ndim > 1 else int(data.size // _NCOMP[kind]), "type": kind}
+        if normalized:
+            acc["normalized"] = True
+        if bounds:
+            flat = data.reshape(acc["count"], -1)
+            acc["min"] = [num(x) for x in flat.min(axis=0)]
+            acc["max"] = [num(x) for x in flat.max(axis=0)]
+        if name:
+            acc["name"] = name
+        self.accessors.append(acc)
+        return len(self.accessors) - 1
+
+    def unit_vectors(self, n: np.ndarray, *, target: int | None = ARRAY_BUFFER) -> int:
+        """VEC3 unit vectors as normalised bytes, 4-byte stride (rounding per component)."""
+        q = np.clip(np.round(np.asarray(n, dtype=np.float64) * 127.0), -127, 127).astype(np.int8)
+        return self.accessor(q, "VEC3", target=target, normalized=True, stride=4)
+
+    def skin(self, joints: np.ndarray, w: np.ndarray) -> tuple[int, int]:
+        """(JOINTS_0, WEIGHTS_0): VEC4 weights summing to 1 as normalised ushorts, each row's
+        sum exactly 65535; a slot whose weight rounds to 0 moves to joint 0."""
+        w = np.asarray(w, dtype=np.float64)
+        q = np.floor(w * 65535.0 + 0.5).astype(np.int64)
+        q[np.arange(len(q)), np.argmax(w, axis=1)] += 65535 - q.sum(axis=1)
+        if q.min() < 0 or q.max() > 65535:
+            raise ExportError("expected skin weights in [0, 1] summing to 1 per vertex")
+        joints = np.where(q > 0, joints, 0).astype(joints.dtype)
+        return (self.accessor(joints, "VEC4", target=ARRAY_BUFFER),
+                self.accessor(q.astype(np.uint16), "VEC4", target=ARRAY_BUFFER, normalized=True))
+
+    def colors(self, c: np.ndarray) -> int:
+        """VEC3 linear colours in [0, 1] as normalised ubytes (4-byte stride)."""
+        q = np.clip(np.round(np.asarray(c, dtype=np.float64) * 255.0), 0, 255).astype(np.uint8)
+        return self.accessor(q, "VEC3", target=ARRAY_BUFFER, normalized=True, stride=4)
+
+    def texcoords(self, uv: np.ndarray) -> int:
+        """VEC2 texture coordinates: normalised ushorts when all lie in [0, 1] (a step of
+        1/65535, under a texel of any texture up to 32k), else float32."""
+        uv = np.asarray(uv, dtype=np.float64)
+        if uv.size and (uv.min() < 0.0 or uv.max() > 1.0):
+            return self.accessor(uv.astype(np.float32), "VEC2", target=ARRAY_BUFFER)
+        q = np.round(uv * 65535.0).astype(np.uint16)
+        return self.accessor(q, "VEC2", target=ARRAY_BUFFER, normalized=True)
+
+    def sparse_target(self, count: int, indices: np.ndarray, positions: np.ndarray, normals: np.ndarray | None,
+                      *, name: str) -> dict[str, int]:
+        """A morph target's sparse accessors over ``count`` vertices, zero except at sorted
+        unique ``indices``: POSITION (float32 VEC3, with min/max as glTF requires) and, when
+        given, NORMAL deltas (normalised bytes where they fit [-1, 1], else float32); both
+        read the same indices bufferView."""
+        positions = np.asarray(positions, dtype=np.float32).reshape(-1, 3)
+        out: dict[str, int] = {}
+        index_view = None
+        if indices.size:
+            itype = np.uint16 if count <= 0xFFFF else np.uint32
+            index_view = self.view(indices.astype(itype))
+        cols = {"POSITION": positions}
+        if normals is not None:
+            cols["NORMAL"] = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+        for attr, values in cols.items():
+            acc: dict = {"componentType": FLOAT, "count": int(count), "type": "VEC3", "name": f"{name}.{attr.lower()}"}
+            if attr == "NORMAL" and (values.size == 0 or np.abs(values).max() <= 1.0):
+                acc["componentType"], acc["normalized"] = BYTE, True
+                values = np.clip(np.round(values * 127.0), -127, 127).astype(np.int8)
+                self.quantized = True
+            else:
+                values = values.astype(np.float32)
+            if index_view is not None:
+                acc["sparse"] = {
+                    "count": int(indices.size),
+                    "indices": {"bufferView": index_view,
+                                "componentType": USHORT if count <= 0xFFFF else UINT},
+                    "values": {"bufferView": self.view(values)},
+                }
+            if attr == "POSITION":
+                lo = values.min(axis=0) if values.size else np.zeros(3, np.float32)
+                hi = values.max(axis=0) if values.size else np.zeros(3, np.float32)
+                if indices.size < count:
+                    lo, hi = np.minimum(lo, 0.0), np.maximum(hi, 0.0)
+                acc["min"] = [num(x) for x in lo]
+                acc["max"] = [num(x) for x in hi]
+            self.accessors.append(acc)
+            out[attr] = len(self.accessors) - 1
+        return out
+
+    # -- the chunk ------------------------------------------------------------------------
+    def blob(self) -> bytes:
+        pad = -self.size % 4
+        return b"".join(self.chunks) + b"\0" * pad
+
+    def compressed(self) -> tuple[bytes, list[dict], list[dict]]:
+        """(BIN chunk, bufferViews, buffers) with every compressible view encoded by
+        meshoptimizer (``EXT_meshopt_compression``): the views keep their offsets in a
+        fallback buffer without data (buffer 1, ``fallback: true``) and read their encoded
+        bytes from buffer 0; views kept as they are (images) move into buffer 0."""
+        try:
+            import meshopt
+        except ImportError:
+            raise ExportError("expected the meshopt package for --compress (pip install 'shiwa[compress]'), "
+                              "got none installed") from None
+        raw = self.blob()
+        chunks, size, views = [], 0, []
+        for view, codec in zip(self.views, self.codec):
+            data = raw[view["byteOffset"]: view["byteOffset"] + view["byteLength"]]
+            pad = -size % 4
+            chunks.append(b"\0" * pad)
+            size += pad
+            if codec is None:
+                chunks.append(data)
+                views.append({**view, "byteOffset": size})
+                size += len(data)
+                continue
+            mode, element = codec
+            if mode == "ATTRIBUTES" and (element % 4 or element > 256 or len(data) % element):
+                element = 4
+                data = data + b"\0" * (-len(data) % 4)
+            arr = np.frombuffer(data, dtype=np.uint8)
+            if mode == "ATTRIBUTES":
+                encoded = meshopt.encode_gltf_buffer(arr.reshape(-1, element), mode)
+                count = len(data) // element
+            else:
+                element = 2 if len(data) and self._index_width(view) == 2 else 4
+                idx = np.frombuffer(data, dtype=np.uint16 if element == 2 else np.uint32)
+                encoded = meshopt.encode_gltf_buffer(idx.astype(np.uint32), mode)
+                count = len(idx)
+            chunks.append(encoded)
+            ext = {"buffer": 0, "byteOffset": size, "byteLength": len(encoded), "byteStride": element,
+                   "count": count, "mode": mode}
+            size += len(encoded)
+            out = {**view, "buffer": 1, "extensions": {MESHOPT: ext}}
+            if out["byteLength"] < count * element:  # the padding the decoder writes
+                out["byteLength"] = count * element
+            views.append(out)
+        chunks.append(b"\0" * (-size % 4))
+        size += -size % 4
+        fallback = max((v["byteOffset"] + v["byteLength"] for v in views if v["buffer"] == 1), default=0)
+        buffers = [{"byteLength": size}, {"byteLength": max(fallback, 4), "extensions": {MESHOPT: {"fallback": True}}}]
+        return b"".join(chunks), views, buffers
+
+    def _index_width(self, view: dict) -> int:
+        i = self.views.index(view)
+        for acc in self.accessors:
+            if acc.get("bufferView") == i:
+                return 2 if acc["componentType"] == USHORT else 4
+        return 4
