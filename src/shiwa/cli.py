@@ -49,6 +49,10 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--capture", help="a captured performance to bake")
     p.add_argument("--fps", type=float, default=30.0, help="sampling rate of the baked animation")
     p.add_argument("--frames", choices=("obj", "ply"), help="write a frame sequence instead of a .glb")
+    p.add_argument("--targets", choices=("rig", "arkit"), default="rig",
+                   help="morph targets: the rig's muscles and wrinkle regions with a skin (default), "
+                        "or the 52 ARKit blendshapes with joint motion baked in")
+    p.add_argument("--compress", action="store_true", help="compress the .glb with EXT_meshopt_compression")
     _rig_args(p)
 
     p = sub.add_parser("serve", help="serve the real-time web viewer")

@@ -1,6 +1,6 @@
 """``shiwa demo`` (``make demo``): the built-in head performs neutral -> surprise -> anger ->
 happiness -> neutral (about 8 s, wrinkles forming and fading with the paper's eq. 6 timing),
-written as MP4, GIF and .glb, together with the paper's figures."""
+written as MP4, GIF and .glb (and a meshopt-compressed .glb), together with the paper's figures."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ GIF_FPS = 15.0
 def run_demo(out="out", *, fps: float = DEMO_FPS, size=(640, 640)) -> dict[str, Path]:
     """Write the demo's files into ``out``; return them by kind."""
     from .anim.timeline import demo_timeline
+    from .errors import ExportError
     from .export.gltf import export_gltf
     from .rig.build import default_rig
     from .figures import write_figures
@@ -40,6 +41,10 @@ def run_demo(out="out", *, fps: float = DEMO_FPS, size=(640, 640)) -> dict[str, 
     )
     written["mp4"], written["gif"] = Path(mp4), Path(gif)
     written["glb"] = Path(export_gltf(rig, out / "demo.glb", animation=timeline, fps=fps))
+    try:  # the same file with EXT_meshopt_compression, where the encoder is installed
+        written["glb_z"] = Path(export_gltf(rig, out / "demo.meshopt.glb", animation=timeline, fps=fps, compress=True))
+    except ExportError:
+        pass
     written["sheet"] = write_expression_sheet(rig, out / "expressions.png")
     return written
 

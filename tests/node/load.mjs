@@ -10,16 +10,25 @@
 // its material's name, map, transparency and opacity).
 // With --bin, the positions go to that file instead, as raw
 // little-endian float32 (times x vertices x 3), and "positions" is null (large meshes).
+// With --normals FILE, the shading normals three.js' shader computes at the same times go to
+// that file the same way: the rest NORMAL plus each morph target's NORMAL delta times its
+// influence (morphTargetsRelative, as GLTFLoader sets it), turned by the skin matrix and
+// normalised (three.js' morphnormal_vertex and skinnormal_vertex chunks, here on the CPU).
+// --clip NAME plays that clip instead of the first. EXT_meshopt_compression files are
+// decoded with three.js' MeshoptDecoder.
 import { readFile, writeFile } from "node:fs/promises";
 import * as THREE from "three";
 import { GLTFLoader } from "three/examples/jsm/loaders/GLTFLoader.js";
+import { MeshoptDecoder } from "three/examples/jsm/libs/meshopt_decoder.module.js";
 
 function parseArgs(argv) {
-  const args = { file: null, times: "all", out: null, bin: null };
+  const args = { file: null, times: "all", out: null, bin: null, normals: null, clip: null };
   for (let i = 0; i < argv.length; i++) {
     if (argv[i] === "--times") args.times = argv[++i];
     else if (argv[i] === "--out") args.out = argv[++i];
     else if (argv[i] === "--bin") args.bin = argv[++i];
+    else if (argv[i] === "--normals") args.normals = argv[++i];
+    else if (argv[i] === "--clip") args.clip = argv[++i];
     else args.file = argv[i];
   }
   if (!args.file) {
@@ -48,7 +57,7 @@ class StandInTextures {
   }
 }
 const gltf = await new Promise((resolve, reject) =>
-  new GLTFLoader().register((parser) => new StandInTextures(parser)).parse(data, "", resolve, reject),
+  new GLTFLoader().setMeshoptDecoder(MeshoptDecoder).register((parser) => new StandInTextures(parser)).parse(data, "", resolve, reject),
 );
 
 let mesh = null;
@@ -83,10 +92,63 @@ function positionsNow() {
   return out;
 }
 
+const nrm = new THREE.Vector3();
+const tmp = new THREE.Vector3();
+const skinM = new THREE.Matrix4();
+const boneM = new THREE.Matrix4();
+function normalsNow() {
+  gltf.scene.updateMatrixWorld(true);
+  const geo = mesh.geometry;
+  const base = geo.getAttribute("normal");
+  const morphs = geo.morphAttributes.normal ?? [];
+  const infl = mesh.morphTargetInfluences ?? [];
+  const relative = geo.morphTargetsRelative;
+  let sum = 0;
+  for (const w of infl) sum += w;
+  const skinned = Boolean(mesh.isSkinnedMesh);
+  let si, sw, bones;
+  if (skinned) {
+    mesh.skeleton.update();
+    si = geo.getAttribute("skinIndex");
+    sw = geo.getAttribute("skinWeight");
+    bones = mesh.skeleton.boneMatrices;
+  }
+  const out = new Float32Array(count * 3);
+  for (let i = 0; i < count; i++) {
+    nrm.fromBufferAttribute(base, i).multiplyScalar(relative ? 1 : 1 - sum);
+    for (let k = 0; k < morphs.length; k++) {
+      const w = infl[k];
+      if (w) nrm.addScaledVector(tmp.fromBufferAttribute(morphs[k], i), w);
+    }
+    if (skinned) {
+      const e = skinM.elements;
+      e.fill(0);
+      for (let s = 0; s < 4; s++) {
+        const w = sw.getComponent(i, s);
+        if (!w) continue;
+        boneM.fromArray(bones, 16 * si.getComponent(i, s));
+        for (let c = 0; c < 16; c++) e[c] += w * boneM.elements[c];
+      }
+      skinM.premultiply(mesh.bindMatrixInverse).multiply(mesh.bindMatrix);
+      nrm.transformDirection(skinM); // the upper 3x3, normalised
+    }
+    nrm.normalize();
+    out[3 * i] = nrm.x;
+    out[3 * i + 1] = nrm.y;
+    out[3 * i + 2] = nrm.z;
+  }
+  return out;
+}
+
 let times = [];
 const positions = [];
+const normals = [];
 if (gltf.animations.length > 0) {
-  const clip = gltf.animations[0];
+  const clip = args.clip === null ? gltf.animations[0] : gltf.animations.find((c) => c.name === args.clip);
+  if (clip === undefined) {
+    console.error(`no clip ${args.clip} in ${args.file}`);
+    process.exit(1);
+  }
   if (args.times === "all") {
     const keys = new Set();
     for (const t of clip.tracks) for (const k of t.times) keys.add(k);
@@ -102,10 +164,17 @@ if (gltf.animations.length > 0) {
   for (const t of times) {
     mixer.setTime(t);
     positions.push(positionsNow());
+    if (args.normals) normals.push(normalsNow());
   }
 } else {
   times = [0];
   positions.push(positionsNow());
+  if (args.normals) normals.push(normalsNow());
+}
+if (args.normals) {
+  const all = new Float32Array(normals.length * count * 3);
+  normals.forEach((p, k) => all.set(p, k * count * 3));
+  await writeFile(args.normals, new Uint8Array(all.buffer));
 }
 
 let positionsOut = positions.map((p) => Array.from(p));

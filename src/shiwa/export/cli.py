@@ -55,6 +55,7 @@ def cli_export(args) -> int:
         return 0
     from .gltf import export_gltf
 
-    path = export_gltf(rig, out, animation=animation, fps=fps)
+    path = export_gltf(rig, out, animation=animation, fps=fps, targets=getattr(args, "targets", "rig"),
+                       compress=bool(getattr(args, "compress", False)))
     print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
     return 0

@@ -1,0 +1,118 @@
+"""A stock glTF player's shading normals (three.js under Node, morph normals on) against
+shiwa's exact ones, on the wrinkles, at the demo's peak frames; and the ARKit target set."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from canonical import canonical_face
+from test_gltf import node_dir, validate, errors_of  # noqa: F401  (fixture and helpers)
+
+from shiwa.anim.timeline import demo_timeline
+from shiwa.export.gltf import export_gltf
+from shiwa.export.layout import vertex_layout
+
+FPS = 30.0
+PEAKS = {"surprise": 2.0, "anger": 3.8, "happiness": 5.6}  # s: the demo's holds (anim/timeline.py)
+WRINKLES = ("forehead", "glabella", "crows_feet")
+P95_DEG, MAX_DEG = 5.0, 15.0  # the player's normal vs shiwa's, over the wrinkle regions' vertices
+# Where linear deltas cannot reach that: at anger the glabella fold sits on the corrugator,
+# procerus and depressor fields, and a player sums their normal deltas where shiwa takes the
+# normal of the summed shape (measured on the low head: p95 6.1, max 8.7 degrees).
+OVERLAP = {("anger", "glabella"): (8.0, 12.0)}
+
+
+def player_normals(node: Path, path: Path, times: list[float], tmp: Path) -> np.ndarray:
+    """(T, N, 3) three.js' shading normals at ``times`` of the first clip (load.mjs --normals)."""
+    out, nrm = tmp / "r.json", tmp / "n.bin"
+    subprocess.run(["node", str(node / "load.mjs"), str(path), "--times", ",".join(map(repr, times)),
+                    "--out", str(out), "--bin", str(tmp / "p.bin"), "--normals", str(nrm)], check=True)
+    return np.fromfile(nrm, dtype=np.float32).reshape(len(times), -1, 3).astype(np.float64)
+
+
+def shading_angles(rig, node: Path, tmp: Path) -> dict[str, dict[str, np.ndarray]]:
+    """Per peak, per wrinkle family: the angles (degrees) between three.js' normal and shiwa's
+    ``evaluate_with_normals`` at the family's region vertices."""
+    path = export_gltf(rig, tmp / "demo.glb", animation=demo_timeline(), fps=FPS)
+    frames = demo_timeline().sample(FPS)
+    src = vertex_layout(rig).source
+    got = player_normals(node, path, list(PEAKS.values()), tmp)
+    out = {}
+    for k, (peak, t) in enumerate(PEAKS.items()):
+        f = frames[int(round(t * FPS))]
+        _, want = rig.evaluate_with_normals(f.controls, n_s=f.n_s, n_t=f.n_t, head=f.head)
+        want = np.asarray(want, dtype=np.float64)[src]
+        cos = np.clip(np.einsum("ij,ij->i", got[k], want / np.linalg.norm(want, axis=1, keepdims=True)), -1, 1)
+        angle = np.degrees(np.arccos(cos))
+        fam = {}
+        for family in WRINKLES:
+            mask = np.zeros(len(rig.rest_vertices), dtype=bool)
+            for w in rig.runtime.wrinkles:
+                if w.name.startswith(family):
+                    mask[w.indices] = True
+            fam[family] = angle[mask[src]]
+        out[peak] = fam
+    return out
+
+
+@pytest.fixture(scope="module")
+def builtin_low():
+    from shiwa.rig.build import default_rig
+
+    return default_rig("low")
+
+
+def _check(angles):
+    for peak, fam in angles.items():
+        for family, a in fam.items():
+            if a.size == 0:
+                continue
+            p95, top = OVERLAP.get((peak, family), (P95_DEG, MAX_DEG))
+            assert np.percentile(a, 95) <= p95, (peak, family, np.percentile(a, 95))
+            assert a.max() <= top, (peak, family, a.max())
+
+
+def test_three_shading_normals_follow_shiwa_on_the_builtin_head(builtin_low, node_dir, tmp_path):
+    _check(shading_angles(builtin_low, node_dir, tmp_path))
+
+
+def test_three_shading_normals_follow_shiwa_on_the_canonical_face(node_dir, tmp_path):
+    from shiwa.rig.build import build_rig
+
+    v, f, lm = canonical_face()
+    _check(shading_angles(build_rig((v, f), lm, quality="low"), node_dir, tmp_path))
+
+
+def test_arkit_targets_are_the_rig_at_each_control(builtin_low, node_dir, tmp_path):
+    """52 targets named exactly as ARKit's, each the rig's skinned response at 1 (1e-5 m),
+    no skin; the file validates clean and three.js sees the names."""
+    import pygltflib
+    from gltf_read import read_accessor
+
+    from shiwa.runtime.controls import ARKIT_BLENDSHAPES
+
+    rig = builtin_low
+    path = export_gltf(rig, tmp_path / "arkit.glb", targets="arkit")
+    report = validate(node_dir, path)
+    assert errors_of(report) == [] and report["issues"]["numWarnings"] == 0
+    g = pygltflib.GLTF2().load(str(path))
+    blob = g.binary_blob()
+    assert g.meshes[0].extras["targetNames"] == list(ARKIT_BLENDSHAPES) and len(ARKIT_BLENDSHAPES) == 52
+    assert g.skins == [] and g.nodes[0].skin is None
+    prim = g.meshes[0].primitives[0]
+    rest = read_accessor(g, blob, prim.attributes.POSITION)
+    src = vertex_layout(rig).source
+    moved = 0
+    for name, t in zip(ARKIT_BLENDSHAPES, prim.targets):
+        want = np.asarray(rig.evaluate({name: 1.0}), dtype=np.float64)[src]
+        got = rest + read_accessor(g, blob, t["POSITION"])
+        assert np.abs(got - want).max() < 1e-5, name
+        moved += np.abs(want - rest).max() > 1e-4
+    assert moved >= 40  # the set is not empty shapes: most controls move the face by > 0.1 mm
+    r = json.loads(subprocess.run(["node", str(node_dir / "load.mjs"), str(path), "--times", "0"],
+                                  capture_output=True, text=True, check=True).stdout)
+    assert r["targetNames"] == list(ARKIT_BLENDSHAPES)
