@@ -116,3 +116,21 @@ def test_arkit_targets_are_the_rig_at_each_control(builtin_low, node_dir, tmp_pa
     r = json.loads(subprocess.run(["node", str(node_dir / "load.mjs"), str(path), "--times", "0"],
                                   capture_output=True, text=True, check=True).stdout)
     assert r["targetNames"] == list(ARKIT_BLENDSHAPES)
+
+
+def test_compressed_file_loads_in_three_as_the_plain_one(builtin_low, node_dir, tmp_path):
+    """EXT_meshopt_compression: smaller, still validating, and three.js (MeshoptDecoder)
+    plays it to the same vertices as the uncompressed file."""
+    pytest.importorskip("meshopt", reason="the meshopt encoder (shiwa[compress]) is not installed")
+    from test_gltf import three_load
+
+    frames = demo_timeline()
+    plain = export_gltf(builtin_low, tmp_path / "plain.glb", animation=frames, fps=FPS)
+    small = export_gltf(builtin_low, tmp_path / "small.glb", animation=frames, fps=FPS, compress=True)
+    assert small.stat().st_size < 0.7 * plain.stat().st_size
+    report = validate(node_dir, small)
+    assert errors_of(report) == [] and report["issues"]["numWarnings"] == 0
+    times = ",".join(map(repr, PEAKS.values()))
+    a, b = three_load(node_dir, plain, times=times), three_load(node_dir, small, times=times)
+    assert a["targetNames"] == b["targetNames"] and [c["name"] for c in b["clips"]] == [c["name"] for c in a["clips"]]
+    np.testing.assert_array_equal(np.asarray(b["positions"]), np.asarray(a["positions"]))

@@ -1,5 +1,6 @@
 import type { BufferAttribute, Group, Object3D, SkinnedMesh, Mesh, AnimationClip } from "three";
 import { GLTFLoader, type GLTF } from "three/addons/loaders/GLTFLoader.js";
+import { MeshoptDecoder } from "three/addons/libs/meshopt_decoder.module.js";
 import type { DriveData, Floats, MuscleData, RigData, WrinkleData } from "./RigData";
 
 /** The `SHIWA_rig` root extension of a .glb exported by shiwa (docs/export.md). */
@@ -49,7 +50,7 @@ export class RigFormatError extends Error {
 
 /** Loads .glb files exported by `shiwa export` / `shiwa serve` into a `RigAsset`. */
 export class RigLoader {
-  private readonly loader = new GLTFLoader();
+  private readonly loader = new GLTFLoader().setMeshoptDecoder(MeshoptDecoder); // files written with --compress
 
   async load(url: string): Promise<RigAsset> {
     const response = await fetch(url);

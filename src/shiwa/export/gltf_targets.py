@@ -49,13 +49,17 @@ class Target:
 
 
 def normal_deltas(rest: np.ndarray, faces: np.ndarray, rest_normals: np.ndarray, indices: np.ndarray,
-                  delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  delta: np.ndarray, *, base: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For a displacement ``delta (k, 3)`` at rig ``indices``: (union indices, position rows,
-    normal delta rows), the union holding every vertex that moved or whose normal turned."""
-    x = rest.copy()
+    normal delta rows), the union holding every vertex that moved or whose normal turned.
+
+    ``base`` (V, 3): the shape the delta's normal change is taken on (default the rest):
+    ``n(base + delta) - n(base)``."""
+    base = rest if base is None else base
+    x = base.copy()
     x[indices] += delta
     n1 = vertex_normals(x, faces)
-    dn = n1 - rest_normals
+    dn = n1 - (rest_normals if base is rest else vertex_normals(base, faces))
     moved = np.zeros(len(rest), dtype=bool)
     moved[indices[np.linalg.norm(delta, axis=1) > _MOVED]] = True
     turned = np.abs(dn).max(axis=1) > _TURNED
@@ -65,18 +69,32 @@ def normal_deltas(rest: np.ndarray, faces: np.ndarray, rest_normals: np.ndarray,
     return rows, pos[rows], dn[rows]
 
 
-def _target(name, rest, faces, n0, indices, delta) -> Target:
-    rows, pos, dn = normal_deltas(rest, faces, n0, np.asarray(indices, dtype=np.int64), np.asarray(delta, dtype=np.float64))
+def _target(name, rest, faces, n0, indices, delta, base=None) -> Target:
+    rows, pos, dn = normal_deltas(rest, faces, n0, np.asarray(indices, dtype=np.int64),
+                                  np.asarray(delta, dtype=np.float64), base=base)
     return Target(name, rows, pos, dn)
 
 
 def rig_targets(rt: RigRuntime, n_s: dict[str, float]) -> list[Target]:
-    """The muscle targets, then one ``wrinkle_<region>`` per region at its ``n_s``."""
+    """The muscle targets, then one ``wrinkle_<region>`` per region at its ``n_s``.
+
+    A region's NORMAL delta is taken on top of its driving muscles at full activation
+    (``base`` = rest + their displacements): the fold only shows while they pull, and at the
+    peak (drivers at 1, the fold at weight 1) the player's sum ``n_rest + sum dn_muscle +
+    dn_fold`` is then the exact normal of the folded shape, up to the muscles' overlap with
+    one another. Taken on the rest instead, the fold's and the muscles' normal changes would
+    add as if each were alone (25 to 36 degrees off at the glabella at anger)."""
     rest = np.asarray(rt.rest_vertices, dtype=np.float64)
     faces = np.asarray(rt.faces, dtype=np.int64)
     n0 = vertex_normals(rest, faces)
     out = [_target(m.name, rest, faces, n0, m.indices, m.displacement) for m in rt.muscles]
-    out += [_target(f"wrinkle_{w.name}", rest, faces, n0, w.indices, w.displacement(n_s[w.name])) for w in rt.wrinkles]
+    by_name = {m.name: m for m in rt.muscles}
+    for w in rt.wrinkles:
+        base = rest.copy()
+        for name in w.drivers:
+            if name in by_name:
+                base[by_name[name].indices] += by_name[name].displacement
+        out.append(_target(f"wrinkle_{w.name}", rest, faces, n0, w.indices, w.displacement(n_s[w.name]), base=base))
     return out
 
 
