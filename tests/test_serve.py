@@ -17,6 +17,7 @@ import pytest
 from shiwa.cli import parser
 from shiwa.errors import ShiwaError
 from shiwa.export.testvectors import synthetic_runtime
+from shiwa.runtime.controls import PRESETS
 from shiwa.serve import server as srv
 
 REPO = Path(__file__).resolve().parents[1]
@@ -209,7 +210,7 @@ def test_shiwa_serve_end_to_end():
         doc = json.loads(body[20 : 20 + int.from_bytes(body[12:16], "little")])
         ext = doc["extensions"]["SHIWA_rig"]
         assert [m["name"] for m in ext["muscles"]][:2] == ["frontalis_inner_left", "frontalis_inner_right"]
-        assert [a["name"] for a in doc["animations"]] == ["performance"]  # the demo, baked
+        assert [a["name"] for a in doc["animations"]] == ["performance", *PRESETS]  # the demo, baked, then a clip per preset
         assert json.loads(_get(url + "api/info.json")[2])["mesh"] == "builtin"
     finally:
         proc.terminate()
