@@ -14,7 +14,8 @@
 // that file the same way: the rest NORMAL plus each morph target's NORMAL delta times its
 // influence (morphTargetsRelative, as GLTFLoader sets it), turned by the skin matrix and
 // normalised (three.js' morphnormal_vertex and skinnormal_vertex chunks, here on the CPU).
-// --clip NAME plays that clip instead of the first. EXT_meshopt_compression files are
+// --rest-normals leaves the morph NORMAL deltas out (a file without them, or a player that
+// ignores them). --clip NAME plays that clip instead of the first. EXT_meshopt_compression files are
 // decoded with three.js' MeshoptDecoder.
 import { readFile, writeFile } from "node:fs/promises";
 import * as THREE from "three";
@@ -29,6 +30,7 @@ function parseArgs(argv) {
     else if (argv[i] === "--bin") args.bin = argv[++i];
     else if (argv[i] === "--normals") args.normals = argv[++i];
     else if (argv[i] === "--clip") args.clip = argv[++i];
+    else if (argv[i] === "--rest-normals") args.restNormals = true;
     else args.file = argv[i];
   }
   if (!args.file) {
@@ -100,7 +102,7 @@ function normalsNow() {
   gltf.scene.updateMatrixWorld(true);
   const geo = mesh.geometry;
   const base = geo.getAttribute("normal");
-  const morphs = geo.morphAttributes.normal ?? [];
+  const morphs = args.restNormals ? [] : geo.morphAttributes.normal ?? [];
   const infl = mesh.morphTargetInfluences ?? [];
   const relative = geo.morphTargetsRelative;
   let sum = 0;
