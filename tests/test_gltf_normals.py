@@ -120,7 +120,7 @@ def test_arkit_targets_are_the_rig_at_each_control(builtin_low, node_dir, tmp_pa
 
 def test_compressed_file_loads_in_three_as_the_plain_one(builtin_low, node_dir, tmp_path):
     """EXT_meshopt_compression: smaller, still validating, and three.js (MeshoptDecoder)
-    plays it to the same vertices as the uncompressed file."""
+    plays it to the uncompressed file's vertices within 0.02 mm."""
     pytest.importorskip("meshopt", reason="the meshopt encoder (shiwa[compress]) is not installed")
     from test_gltf import three_load
 
@@ -133,4 +133,6 @@ def test_compressed_file_loads_in_three_as_the_plain_one(builtin_low, node_dir, 
     times = ",".join(map(repr, PEAKS.values()))
     a, b = three_load(node_dir, plain, times=times), three_load(node_dir, small, times=times)
     assert a["targetNames"] == b["targetNames"] and [c["name"] for c in b["clips"]] == [c["name"] for c in a["clips"]]
-    np.testing.assert_array_equal(np.asarray(b["positions"]), np.asarray(a["positions"]))
+    # the EXPONENTIAL filter keeps the rest position and each target's delta within
+    # EXP_ERROR_M per component: a frame within that times (1 + the summed weights)
+    assert np.abs(np.asarray(b["positions"]) - np.asarray(a["positions"])).max() < 2e-5

@@ -12,7 +12,9 @@ Quantised forms (the glTF 2.0 accessor rules with ``KHR_mesh_quantization``):
 - morph NORMAL deltas as normalised signed bytes where every component of the target is
   within [-1, 1] (else float32);
 - morph POSITION deltas stay float32: a normalised short steps by 1/32767 m = 0.031 mm, so
-  its rounding (up to 0.015 mm) would exceed the 0.01 mm the file promises.
+  its rounding (up to 0.015 mm) would exceed the 0.01 mm the file promises. Compressed, the
+  float32 positions and deltas go through meshopt's EXPONENTIAL filter (bits from
+  ``EXP_ERROR_M``): still float32 to the player, within 5 um per component.
 """
 
 from __future__ import annotations
@@ -21,7 +23,12 @@ import numpy as np
 
 from ..errors import ExportError
 
-__all__ = ["GltfBuffer", "num", "FLOAT", "UINT", "USHORT", "UBYTE", "BYTE", "SHORT",
+#: m: the most a compressed file's positions and morph deltas may move per component under
+#: meshopt's EXPONENTIAL filter (relative error <= 2^-(bits-1) per component: the bits are
+#: the fewest that keep the view's largest value within this).
+EXP_ERROR_M = 5e-6
+
+__all__ = ["GltfBuffer", "EXP_ERROR_M", "num", "FLOAT", "UINT", "USHORT", "UBYTE", "BYTE", "SHORT",
            "ARRAY_BUFFER", "ELEMENT_ARRAY_BUFFER", "MESHOPT", "QUANTIZATION"]
 
 FLOAT, UINT, USHORT, SHORT, UBYTE, BYTE = 5126, 5125, 5123, 5122, 5121, 5120
@@ -36,6 +43,14 @@ def num(x) -> float | int:
     """A numpy scalar as a JSON number."""
     x = x.item() if hasattr(x, "item") else x
     return x if isinstance(x, int) else float(x)
+
+
+def _exp_bits(values: np.ndarray) -> int:
+    """Mantissa bits for the EXPONENTIAL filter keeping ``values`` within ``EXP_ERROR_M``."""
+    top = float(np.abs(values).max()) if values.size else 0.0
+    if top <= EXP_ERROR_M:
+        return 2
+    return int(min(24, max(2, np.ceil(np.log2(top / EXP_ERROR_M)) + 1)))
 
 
 def _padded(data: np.ndarray, stride: int) -> np.ndarray:
@@ -57,14 +72,16 @@ class GltfBuffer:
         self.size = 0
         self.views: list[dict] = []
         self.accessors: list[dict] = []
-        self.codec: list[tuple[str, int] | None] = []  # per view: (mode, element size) or None (stored as is)
+        self.codec: list[tuple[str, int, int] | None] = []  # per view: (mode, element size, exp bits) or None (as is)
         self.quantized = False
 
     # -- views ----------------------------------------------------------------------------
     def view(self, data: np.ndarray, *, target: int | None = None, stride: int | None = None,
-             mode: str | None = "ATTRIBUTES") -> int:
+             mode: str | None = "ATTRIBUTES", exp_bits: int = 0) -> int:
         """A bufferView of ``data``'s rows; ``stride`` pads each row (a vertex attribute's
-        byteStride); ``mode`` is the meshopt mode (None: never compressed, e.g. images)."""
+        byteStride); ``mode`` is the meshopt mode (None: never compressed, e.g. images);
+        ``exp_bits`` > 0 marks float32 VEC3 rows for meshopt's EXPONENTIAL filter with that
+        many mantissa bits, each component its own exponent (compressed files only)."""
         data = np.ascontiguousarray(data)
         rows = _padded(data.reshape(data.shape[0] if data.ndim else 1, -1), stride) if stride else None
         raw = (rows if rows is not None else data).tobytes()
@@ -84,7 +101,7 @@ class GltfBuffer:
             self.codec.append(None)
         else:
             element = stride or (data.nbytes // max(data.shape[0], 1) if data.ndim else data.nbytes)
-            self.codec.append((mode, element))
+            self.codec.append((mode, element, exp_bits))
         return len(self.views) - 1
 
     # -- accessors ------------------------------------------------------------------------
@@ -96,7 +113,8 @@ class GltfBuffer:
         mode = "INDICES" if target == ELEMENT_ARRAY_BUFFER else "ATTRIBUTES"
         if mode == "INDICES" and data.size % 3 == 0:
             mode = "TRIANGLES"
-        acc = {"bufferView": self.view(data, target=target, stride=stride, mode=mode), "componentType": ctype,
+        exp_bits = _exp_bits(data) if kind == "VEC3" and ctype == FLOAT and target == ARRAY_BUFFER else 0
+        acc = {"bufferView": self.view(data, target=target, stride=stride, mode=mode, exp_bits=exp_bits), "componentType": ctype,
                "count": int(data.shape[0]) if data.ndim > 1 else int(data.size // _NCOMP[kind]), "type": kind}
         if normalized:
             acc["normalized"] = True
@@ -168,7 +186,7 @@ class GltfBuffer:
                     "count": int(indices.size),
                     "indices": {"bufferView": index_view,
                                 "componentType": USHORT if count <= 0xFFFF else UINT},
-                    "values": {"bufferView": self.view(values)},
+                    "values": {"bufferView": self.view(values, exp_bits=_exp_bits(values) if values.dtype == np.float32 else 0)},
                 }
             if attr == "POSITION":
                 lo = values.min(axis=0) if values.size else np.zeros(3, np.float32)
@@ -208,7 +226,12 @@ class GltfBuffer:
                 views.append({**view, "byteOffset": size})
                 size += len(data)
                 continue
-            mode, element = codec
+            mode, element, exp_bits = codec
+            filt = None
+            if exp_bits:
+                floats = np.frombuffer(data, dtype=np.float32).reshape(-1, 3)
+                data = meshopt.encode_filter_exp(floats, exp_bits, "Separate").tobytes()
+                filt, element = "EXPONENTIAL", 12
             if mode == "ATTRIBUTES" and (element % 4 or element > 256 or len(data) % element):
                 element = 4
                 data = data + b"\0" * (-len(data) % 4)
@@ -224,6 +247,8 @@ class GltfBuffer:
             chunks.append(encoded)
             ext = {"buffer": 0, "byteOffset": size, "byteLength": len(encoded), "byteStride": element,
                    "count": count, "mode": mode}
+            if filt:
+                ext["filter"] = filt
             size += len(encoded)
             out = {**view, "buffer": 1, "extensions": {MESHOPT: ext}}
             if out["byteLength"] < count * element:  # the padding the decoder writes
