@@ -233,8 +233,10 @@ class GltfBuffer:
                 data = meshopt.encode_filter_exp(floats, exp_bits, "Separate").tobytes()
                 filt, element = "EXPONENTIAL", 12
             if mode == "ATTRIBUTES" and (element % 4 or element > 256 or len(data) % element):
-                element = 4
-                data = data + b"\0" * (-len(data) % 4)
+                # meshopt strides are multiples of 4: group elements so that each byte lane
+                # still holds one component (3-byte rows -> 12-byte groups of four)
+                element = int(np.lcm(element, 4)) if element <= 64 else 4
+                data = data + b"\0" * (-len(data) % element)
             arr = np.frombuffer(data, dtype=np.uint8)
             if mode == "ATTRIBUTES":
                 encoded = meshopt.encode_gltf_buffer(arr.reshape(-1, element), mode)
