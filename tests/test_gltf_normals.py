@@ -136,3 +136,15 @@ def test_compressed_file_loads_in_three_as_the_plain_one(builtin_low, node_dir, 
     # the EXPONENTIAL filter keeps the rest position and each target's delta within
     # EXP_ERROR_M per component: a frame within that times (1 + the summed weights)
     assert np.abs(np.asarray(b["positions"]) - np.asarray(a["positions"])).max() < 2e-5
+
+
+def test_without_viewer_data_no_accessor_is_unused(builtin_low, node_dir, tmp_path):
+    """The rig set without the viewer's per-vertex wrinkle data, and the ARKit set: the
+    validator reports no unused object."""
+    for path in (export_gltf(builtin_low, tmp_path / "lean.glb", animation=demo_timeline(), viewer_data=False),
+                 export_gltf(builtin_low, tmp_path / "arkit.glb", targets="arkit")):
+        report = validate(node_dir, path)
+        assert report["issues"]["numErrors"] == 0 and report["issues"]["numWarnings"] == 0
+        assert [m for m in report["issues"]["messages"] if m["code"] == "UNUSED_OBJECT"] == []
+    full = validate(node_dir, export_gltf(builtin_low, tmp_path / "full.glb", animation=demo_timeline()))
+    assert any(m["code"] == "UNUSED_OBJECT" for m in full["issues"]["messages"])  # the check can fail

@@ -53,6 +53,8 @@ def parser() -> argparse.ArgumentParser:
                    help="morph targets: the rig's muscles and wrinkle regions with a skin (default), "
                         "or the 52 ARKit blendshapes with joint motion baked in")
     p.add_argument("--compress", action="store_true", help="compress the .glb with EXT_meshopt_compression")
+    p.add_argument("--no-viewer-data", action="store_true",
+                   help="leave out the per-vertex wrinkle data only shiwa's viewer reads (live n_s)")
     _rig_args(p)
 
     p = sub.add_parser("serve", help="serve the real-time web viewer")

@@ -56,6 +56,7 @@ def cli_export(args) -> int:
     from .gltf import export_gltf
 
     path = export_gltf(rig, out, animation=animation, fps=fps, targets=getattr(args, "targets", "rig"),
-                       compress=bool(getattr(args, "compress", False)))
+                       compress=bool(getattr(args, "compress", False)),
+                       viewer_data=not getattr(args, "no_viewer_data", False))
     print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
     return 0

@@ -182,7 +182,8 @@ def _landmarks(rig_or_runtime) -> dict[str, list[float]] | None:
 
 
 def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name: str = MESH_NODE,
-                colors="auto", targets: str = "rig", presets: bool = True, compress: bool = False) -> Path:
+                colors="auto", targets: str = "rig", presets: bool = True, compress: bool = False,
+                viewer_data: bool = True) -> Path:
     """Write the rig (a ``FaceRig`` or ``RigRuntime``) as a .glb at ``path``; return the path.
 
     animation : None, a Timeline (sampled at ``fps``), a Capture, or a list of Frames (or of
@@ -198,6 +199,9 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     presets : with rig targets, one clip per emotion preset (``PRESET_CLIP_S`` long, named
         as the preset) after ``performance``.
     compress : encode the buffer with ``EXT_meshopt_compression`` (needs ``meshopt``).
+    viewer_data : write the wrinkle regions' per-vertex data that only shiwa's viewer reads
+        (live ``n_s``); without it no accessor is left that the validator reports unused,
+        and the viewer plays the file with the baked targets.
 
     A ``FaceRig``'s ``landmarks`` go into ``SHIWA_rig.landmarks`` (rig frame, metres).
 
@@ -313,7 +317,7 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
             "drivers": {m: float(c) for m, c in w.drivers.items()},
             "order": int(w.order), "n_s": float(n_s[w.name]),
             "order_t": int(w.order_t), "n_t": float(w.n_t),
-            "accessors": _wrinkle_accessors(buf, w, layout),
+            **({"accessors": _wrinkle_accessors(buf, w, layout)} if viewer_data else {}),
         } for k, w in enumerate(rt.wrinkles)]
     doc["extensions"] = {EXTENSION: ext}
     if landmarks is not None:
