@@ -90,3 +90,32 @@ def test_a_sparse_bare_list_warns_that_it_is_read_as_a_capture(tmp_path):
     with pytest.warns(RuntimeWarning, match=r'read as a captured performance .*"keyframes"'):
         frames = load_performance(p, 10.0)
     assert len(frames) == 21 and frames.fps == 10.0
+
+
+def test_an_unknown_region_in_a_timeline_is_an_error_where_it_meets_the_rig(tmp_path):
+    from shiwa.anim.timeline import timeline_from_dict
+    from shiwa.errors import ExportError
+    from shiwa.export.gltf import export_gltf
+    from shiwa.export.testvectors import synthetic_runtime
+
+    rt = synthetic_runtime()
+    regions = [w.name for w in rt.wrinkles]
+    typo = timeline_from_dict({"keyframes": [{"time": 0.0, "controls": {}, "n_s": {regions[0] + "x": 0.5}},
+                                             {"time": 1.0, "controls": {}}]})
+    with pytest.raises(ExportError, match=rf"frame 0: expected n_s keys among the wrinkle regions .*did you mean '{regions[0]}'"):
+        export_gltf(rt, tmp_path / "x.glb", animation=typo)
+    assert not (tmp_path / "x.glb").exists()
+    good = timeline_from_dict({"keyframes": [{"time": 0.0, "controls": {}, "n_s": {regions[0]: 0.5}},
+                                             {"time": 1.0, "controls": {}, "n_s": {regions[0]: 0.5}}]})
+    assert export_gltf(rt, tmp_path / "y.glb", animation=good).is_file()
+
+
+def test_export_takes_the_timelines_own_fps_and_refuses_millions_of_frames(capsys, tmp_path, monkeypatch):
+    from shiwa.export import cli as export_cli
+
+    monkeypatch.setattr(export_cli, "rig_from_args", lambda *a: pytest.fail("the rig was built before the checks"))
+    code = main(["export", "--timeline", str(_timeline(tmp_path, 100_000.0)), "--out", str(tmp_path / "x.glb")])
+    assert code == 2 and "3,000,001 frames at 30 fps" in capsys.readouterr().err
+    (tmp_path / "dir.glb").mkdir()
+    code = main(["export", "--out", str(tmp_path / "dir.glb")])
+    assert code == 2 and "got the directory" in capsys.readouterr().err

@@ -52,7 +52,10 @@ def parser() -> argparse.ArgumentParser:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--timeline", help="a shiwa timeline JSON to bake")
     g.add_argument("--capture", help="a captured performance to bake")
-    p.add_argument("--fps", type=float, default=30.0, help="sampling rate of the baked animation")
+    p.add_argument("--fps", type=float, default=None,
+                   help="sampling rate of the baked animation (default: the timeline's or capture's own, else 30)")
+    p.add_argument("--max-frames", type=int, default=None,
+                   help="refuse to sample more frames than this (default 100000)")
     p.add_argument("--frames", choices=("obj", "ply"), help="write a frame sequence instead of a .glb")
     p.add_argument("--targets", choices=("rig", "arkit"), default="rig",
                    help="morph targets: the rig's muscles and wrinkle regions with a skin (default), "

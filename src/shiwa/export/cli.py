@@ -3,11 +3,16 @@ OBJ/PLY frame sequence."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
+from ..atomic import check_writable
 from ..errors import ExportError
 
-__all__ = ["cli_export", "rig_from_args"]
+__all__ = ["cli_export", "rig_from_args", "MAX_FRAMES"]
+
+MAX_FRAMES = 100_000
+"""The most frames an export samples unless ``--max-frames`` says more (as ``shiwa animate``)."""
 
 
 def rig_from_args(mesh: str | None, landmarks: str | None):
@@ -43,9 +48,22 @@ def cli_export(args) -> int:
         raise ExportError(f"expected --out to name a .glb file (or pass --frames obj|ply), got {out}")
     if fmt is not None and out.suffix.lower() in (".glb", ".gltf", ".obj", ".ply"):
         raise ExportError(f"expected --out to name a folder for --frames {fmt}, got the file name {out}")
+    if fmt is None:
+        check_writable(out, what="--out .glb")
+    elif out.exists() and not out.is_dir():
+        raise ExportError(f"expected --out to name a folder for --frames {fmt}, got the file {out}")
     animation = _animation(args)
+    fps = getattr(args, "fps", None)
+    fps = float(getattr(animation, "fps", None) or 30.0) if fps is None else float(fps)
+    if not (math.isfinite(fps) and fps > 0):
+        raise ExportError(f"--fps: expected a positive number, got {fps!r}")
+    if animation is not None:
+        n = math.floor(animation.duration * fps + 1e-9) + 1
+        limit = int(getattr(args, "max_frames", None) or MAX_FRAMES)
+        if n > limit:
+            raise ExportError(f"{n:,} frames at {fps:g} fps ({animation.duration:,.1f} s) is more than --max-frames "
+                              f"{limit:,}; check the times and --fps, or raise --max-frames")
     rig = rig_from_args(getattr(args, "mesh", None), getattr(args, "landmarks", None))
-    fps = float(getattr(args, "fps", 30.0))
     if fmt is not None:
         from ..frame import Frame
         from .frames import write_frames

@@ -107,7 +107,7 @@ def write_frames(rig, frames, folder, *, fmt: str = "obj", fps: float = 30.0, no
     if frame == "mesh" and source is None:
         raise ExportError("expected a FaceRig built from a mesh for frame='mesh' (it knows the input's frame "
                           f"and faces), got {type(rig).__name__}; use frame='rig'")
-    samples = samples_from(frames, fps=fps)
+    samples = samples_from(frames, fps=fps, regions=[w.name for w in rt.wrinkles])
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise ExportError(f"expected a folder for the frames, got the file {folder}")

@@ -210,7 +210,7 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     check_target_set(targets)
     rt = as_runtime(rig_or_runtime)
     _check_runtime(rt)
-    samples = None if animation is None else samples_from(animation, fps=fps)
+    samples = None if animation is None else samples_from(animation, fps=fps, regions=[w.name for w in rt.wrinkles])
     n_s = {w.name: w.n_s for w in rt.wrinkles} if samples is None else baked_n_s(rt, samples)
     skinned = targets == "rig"
 

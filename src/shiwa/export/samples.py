@@ -54,12 +54,26 @@ def _head(head) -> tuple[float, float, float] | None:
     return (float(h[0]), float(h[1]), float(h[2]))
 
 
-def samples_from(animation, *, fps: float = 30.0) -> list[Sample]:
+def _check_regions(value, what: str, i: int, regions) -> None:
+    if isinstance(value, Mapping):
+        unknown = sorted(set(value) - regions)
+        if unknown:
+            import difflib
+
+            near = difflib.get_close_matches(str(unknown[0]), sorted(regions), n=1)
+            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            raise ExportError(f"frame {i}: expected {what} keys among the wrinkle regions {sorted(regions)}, got "
+                              f"{unknown}{hint}")
+
+
+def samples_from(animation, *, fps: float = 30.0, regions=None) -> list[Sample]:
     """Samples of ``animation``: a Timeline (sampled at ``fps``), a Capture (its own frames
     and times), or a sequence of Frames (their ``time``, else ``i / fps``; controls resolved
     by ``shiwa.runtime.controls.resolve``) or of Samples (activations already resolved).
 
     Times are shifted so that the first sample is at 0 s; they must increase strictly.
+    ``regions``: the rig's wrinkle region names; a frame's ``n_s`` / ``n_t`` naming another
+    region (a typo would otherwise bake the default) is an ``ExportError``.
     """
     try:
         fps = float(fps)
@@ -92,6 +106,13 @@ def samples_from(animation, *, fps: float = 30.0) -> list[Sample]:
     if bad.size:
         i = int(bad[0]) + 1
         raise ExportError(f"expected strictly increasing frame times, got frame {i} at {t[i]} s after {t[i - 1]} s")
+    if regions is not None:
+        from ..runtime.fields import REGION_NAMES
+
+        known = set(regions) | set(REGION_NAMES)
+        for i, f in enumerate(frames):
+            _check_regions(getattr(f, "n_s", None), "n_s", i, known)
+            _check_regions(getattr(f, "n_t", None), "n_t", i, known)
     out = []
     for f, ti in zip(frames, t):
         if isinstance(f, Sample):  # already resolved to actuator activations
