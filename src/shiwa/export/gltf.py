@@ -25,11 +25,11 @@ import numpy as np
 from ..atomic import write_atomic
 from ..errors import ExportError
 from ..runtime.actuators import ACTUATORS
-from ..runtime.fields import MuscleField, RigRuntime, WrinkleField, _pick
+from ..runtime.fields import MuscleField, RigRuntime, WrinkleField
 from ..mesh import vertex_normals
 from .gltf_buffer import ARRAY_BUFFER as _ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER as _ELEMENT_ARRAY_BUFFER
 from .gltf_buffer import MESHOPT, QUANTIZATION, GltfBuffer as _Buffer
-from .gltf_clips import PRESET_CLIP_S, arkit_weights, bake_animation, baked_n_s, preset_samples, rotation_quaternions
+from .gltf_clips import arkit_weights, bake_animation, baked_n_s, preset_samples, rotation_quaternions
 from .gltf_surface import TextureTable, gltf_material, primitive_groups
 from .gltf_targets import arkit_targets, check_target_set, rig_targets
 from .layout import VertexLayout, vertex_layout
