@@ -38,6 +38,11 @@ GAZE_HORIZONTAL = 0.5
 """Eye rotation for eye_look_in / eye_look_out at 1, radians."""
 GAZE_VERTICAL = 0.4
 """Eye rotation for eye_look_up / eye_look_down at 1, radians."""
+JAW_SMOOTHING = 0.15
+"""Width (in eye distances) of the surface blur of the jaw's skin weights (``_surface_smoothing``)."""
+JAW_SMOOTHING_CHIN = 0.6
+"""The same under the chin, below the mouth."""
+_NOT_SMOOTHED = ("eyeball", "teeth", "tongue", "gums", "lash", "shell")
 LID_CLOSE_COVERED = 0.45
 """Lid closure angle (rad) on meshes whose eyes are covered (no lid parts)."""
 LID_RAISE = 0.2
@@ -146,6 +151,80 @@ def _jaw_weights(v: np.ndarray, lm, piv, d: float, faces: np.ndarray | None = No
     border = angle[1] + f * (chin[1] - angle[1])
     w *= _smoothstep((v[:, 1] - border) / (0.4 * d) + 1.0)
     return w * _jaw_region(v, lm, piv, d)
+
+
+def _surface_smoothing(w: np.ndarray, v: np.ndarray, faces: np.ndarray, keep: np.ndarray, sigma: float,
+                       cut: np.ndarray | None = None, fixed: np.ndarray | None = None) -> np.ndarray:
+    """(V,) ``w`` diffused over the surface (heat flow for the time that blurs by a Gaussian of
+    width ``sigma``, m) so that it varies slowly over the skin, whatever the mesh's density.
+
+    One implicit step ``(M + t L) w' = M w`` with ``t = sigma^2 / 2``: ``L`` the cotangent
+    Laplacian (negative cotangents clipped to 0, so the flow never overshoots [0, 1]) and ``M``
+    the lumped (barycentric) vertex areas, over the faces whose three vertices are in ``keep``
+    ((V,) bool); the other vertices keep their weights. An edge whose two ends ``cut`` ((V,)
+    int, optional: 0 unlabelled, else a side) puts on two sides is left out: that is where
+    the lips part, and the step stays a step."""
+    from scipy.sparse import coo_matrix, diags
+    from scipy.sparse.linalg import spsolve
+
+    n = len(v)
+    f = faces[keep[faces].all(axis=1)]
+    if not len(f):
+        return w
+    rows, cols, vals = [], [], []
+    area = np.zeros(n)
+    p = v[f]
+    double_area = np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    np.add.at(area, f.ravel(), np.repeat(double_area / 6.0, 3))
+    for k in range(3):
+        i, j, o = f[:, (k + 1) % 3], f[:, (k + 2) % 3], f[:, k]
+        a, b = v[i] - v[o], v[j] - v[o]
+        cot = np.einsum("ij,ij->i", a, b) / np.maximum(np.linalg.norm(np.cross(a, b), axis=1), 1e-30)
+        c = 0.5 * np.clip(cot, 0.0, None)
+        if cut is not None:
+            c = c * ~((cut[i] > 0) & (cut[j] > 0) & (cut[i] != cut[j]))
+        rows += [i, j]
+        cols += [j, i]
+        vals += [c, c]
+    W = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsr()
+    L = diags(np.asarray(W.sum(axis=1)).ravel()) - W
+    used = np.zeros(n, dtype=bool)
+    used[f] = True
+    m = np.where(used, area, 1.0)
+    A = (diags(m) + 0.5 * sigma ** 2 * L).tocsr()
+    free = used if fixed is None else used & ~fixed
+    out = w.astype(np.float64).copy()
+    fi, pi = np.flatnonzero(free), np.flatnonzero(~free)
+    rhs = m[fi] * w[fi] - A[fi][:, pi] @ w[pi]
+    out[fi] = spsolve(A[fi][:, fi].tocsc(), rhs)
+    return np.where(free, np.clip(out, 0.0, 1.0), w)
+
+
+def _mirror_mean(w: np.ndarray, v: np.ndarray, faces: np.ndarray, d: float) -> np.ndarray:
+    """(V,) ``w`` made mirror-symmetric (about the rig frame's x = 0) where the mesh is: a
+    vertex whose mirror image is a vertex (within ``1e-6 d``; of two there, as where the lips
+    meet, the one whose normal mirrors its own) takes the mean of the two. The surface flow
+    follows the triangulation, and a symmetric head is seldom triangulated symmetrically (the
+    diagonals of its quads lean one way)."""
+    from scipy.spatial import cKDTree
+
+    flip = np.array([-1.0, 1.0, 1.0])
+    tri = v[faces]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    vn = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(vn, faces[:, k], fn)
+    vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-30)
+    dist, j = cKDTree(v).query(v * flip, k=2)
+    near = dist < 1e-6 * d
+    facing = np.einsum("ikj,ij->ik", vn[j], vn * flip)
+    pick = np.where(near[:, 1] & (facing[:, 1] > facing[:, 0]), 1, 0)
+    rows = np.arange(len(v))
+    pair = near[rows, pick]
+    partner = j[rows, pick]
+    out = w.copy()
+    out[pair] = 0.5 * (w[pair] + w[partner[pair]])
+    return out
 
 
 def _jaw_region(v: np.ndarray, lm, piv, d: float) -> np.ndarray:
@@ -281,6 +360,39 @@ def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
         jaw = np.clip(np.asarray(jaw_weight, dtype=np.float64), 0.0, 1.0).copy()
     else:
         jaw = _jaw_weights(v, landmarks, piv, d, None if faces is None else np.asarray(faces, dtype=np.int64))
+    if faces is not None and len(faces):
+        # the weights vary slowly over the skin: a band of partial weight a centimetre wide
+        # under the chin or at the lip corners shears the skin over itself as the jaw turns
+        fc = np.asarray(faces, dtype=np.int64)
+        keep = np.ones(n, dtype=bool)
+        for name, idx in parts.items():
+            if name.startswith(_NOT_SMOOTHED):
+                keep[np.asarray(idx, dtype=np.int64)] = False
+        # where the lips part (between the corners), the weights keep their step: the edges
+        # joining the two lips' sides are left out of the flow
+        split, known, trust = _lip_sides(v, fc, landmarks, d, 0.04 * d)
+        cx = 0.5 * float(landmarks["mouth_left"][0] + landmarks["mouth_right"][0])
+        half_w = 0.5 * abs(float(landmarks["mouth_left"][0] - landmarks["mouth_right"][0]))
+        parting = known & (trust > 0.5) & (np.abs(v[:, 0] - cx) < 0.8 * half_w)
+        side = np.where(parting, np.where(split > 0.5, 1, 2), 0)
+        # what the jaw leaves still stays still: above the nose tip, and the upper lip's
+        # middle (the flow reaches these from the cheeks and the corners)
+        still = (jaw == 0.0) & ((v[:, 1] > float(landmarks["nose_tip"][1]))
+                                | ((v[:, 1] > float(landmarks["upper_lip"][1])) & (np.abs(v[:, 0] - cx) < 0.8 * half_w)))
+        fine = _surface_smoothing(jaw, v, fc, keep, JAW_SMOOTHING * d, cut=side, fixed=still)
+        # under the chin the jaw turns the skin back into the neck: there the weight must fall
+        # over the whole submental skin (a fall over a centimetre overtakes itself and folds),
+        # so it is blurred more below the mouth (not above: the lids keep clear of it)
+        corner_y = 0.5 * float(landmarks["mouth_left"][1] + landmarks["mouth_right"][1])
+        low = _smoothstep((corner_y - 0.3 * d - v[:, 1]) / (0.3 * d))
+        # (the mandible itself keeps its full weight: the fall widens into the neck)
+        wide = _surface_smoothing(jaw, v, fc, keep, JAW_SMOOTHING_CHIN * d, cut=side,
+                                  fixed=still | ((jaw >= 1.0 - 1e-9) & (low > 0.0)))
+        jaw = _mirror_mean(low * wide + (1.0 - low) * fine, v, fc, d)
+        # the flow reaches everywhere: a trace of weight far from the jaw (the lids, the brow)
+        # goes smoothly to nothing
+        jaw *= _smoothstep(jaw / 0.05)
+        jaw[jaw < 1e-4] = 0.0
     for name, value in (("teeth_upper", 0.0), ("teeth_lower", 1.0), ("tongue", 1.0)):
         if name in parts:
             jaw[np.asarray(parts[name], dtype=np.int64)] = value
