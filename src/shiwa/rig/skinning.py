@@ -43,6 +43,10 @@ JAW_SMOOTHING = 0.15
 JAW_SMOOTHING_CHIN = 0.6
 """The same under the chin, below the mouth."""
 _NOT_SMOOTHED = ("eyeball", "teeth", "tongue", "gums", "lash", "shell")
+LID_BELOW = 0.0
+"""Where the covered-eye lid weight starts, below the line through the eye corners (in units of
+``0.12`` eye widths): 0, the upper lid's weight rises from that line (the lower lid, below
+it, stays; a weight reaching under the line turned the lower lid down into the eye)."""
 LID_CLOSE_COVERED = 0.45
 """Lid closure angle (rad) on meshes whose eyes are covered (no lid parts)."""
 LID_RAISE = 0.2
@@ -325,7 +329,7 @@ def _lid_weights(v: np.ndarray, lm, centre: np.ndarray, side: str, part: np.ndar
     h = max(float(lm[f"brow_mid_{side}"][1] - corner_y), 1e-6)
     ew = 2.0 * half
     above = 1.0 - _smoothstep((v[:, 1] - corner_y - 0.35 * h) / (0.4 * h))
-    below = _smoothstep((v[:, 1] - corner_y) / (0.12 * ew) + 1.0)
+    below = _smoothstep((v[:, 1] - corner_y) / (0.12 * ew) + LID_BELOW)
     front = _smoothstep(rel[:, 2] / (0.15 * ew))
     return horizontal * above * below * front, LID_CLOSE_COVERED
 
