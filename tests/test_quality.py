@@ -282,3 +282,38 @@ def test_skin_leaves_out_eyeballs_and_the_inside_of_the_mouth():
     skin = skin_vertices(rig)
     assert not skin[rig.parts["eyeball_left"]].any() and not skin[rig.parts["mouth_inner"]].any()
     assert skin[rig.parts["lips_upper"]].all()
+
+
+def test_jaw_weights_vary_slowly_over_the_skin():
+    """The jaw's skin weights are blurred over the surface: under the chin and on the cheeks
+    beside the mouth they change by less than 2.2 (3.2) per eye distance along any edge (the
+    built-in head's own weights, unblurred, changed by up to 2.9 and 3.8: the chin's underside
+    overtook itself as the jaw turned and the cheek cut toward the corner)."""
+    rig, _ = _rig("builtin")
+    sk, v, f, lm = rig.skeleton, rig.rest_vertices, rig.faces, rig.landmarks
+    w = np.where(sk.joints == sk.index("jaw"), sk.weights, 0.0).sum(axis=1)
+    d = np.linalg.norm(0.5 * (lm["eye_inner_left"] + lm["eye_outer_left"])
+                       - 0.5 * (lm["eye_inner_right"] + lm["eye_outer_right"]))
+    e = np.unique(np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1), axis=0)
+    on_skin = skin_vertices(rig)[e].all(axis=1)
+    rate = np.abs(w[e[:, 0]] - w[e[:, 1]]) / np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1) * d
+    corner_y = 0.5 * (lm["mouth_left"][1] + lm["mouth_right"][1])
+    half = 0.5 * abs(lm["mouth_left"][0] - lm["mouth_right"][0])
+    under = on_skin & (v[e, 1].max(axis=1) < corner_y - 0.3 * d)
+    cheeks = on_skin & (v[e, 1].min(axis=1) > corner_y - 0.3 * d) & (np.abs(v[e, 0]).min(axis=1) > 1.2 * half)
+    assert under.sum() > 1000 and cheeks.sum() > 1000
+    assert rate[under].max() < 2.2 and rate[cheeks].max() < 3.2
+    assert w[e[under]].max() == 1.0  # the mandible keeps its full weight
+
+
+def test_jaw_weights_are_mirror_symmetric_on_a_mirrored_head():
+    pytest.importorskip("shiwa.head.builtin", reason="the built-in head module is not there")
+    from shiwa.head.builtin import builtin_head
+
+    rig, _ = _rig("builtin")
+    inverse = np.empty_like(rig.order)
+    inverse[rig.order] = np.arange(len(rig.order))
+    mirror = inverse[np.asarray(builtin_head("low").mirror_index)[rig.order]]
+    sk = rig.skeleton
+    w = np.where(sk.joints == sk.index("jaw"), sk.weights, 0.0).sum(axis=1)
+    np.testing.assert_allclose(w[mirror], w, atol=1e-12)
