@@ -47,6 +47,10 @@ LID_BELOW = 0.0
 """Where the covered-eye lid weight starts, below the line through the eye corners (in units of
 ``0.12`` eye widths): 0, the upper lid's weight rises from that line (the lower lid, below
 it, stays; a weight reaching under the line turned the lower lid down into the eye)."""
+LID_FULL_COVERED = 0.0
+"""Across a covered-eye lid (no lid parts), the weight falls from the middle of the eye
+(|x - middle| / half width = this) to nothing just past the corners: a lid full only in its
+middle half dipped into a notch there as it closed, the skin above following it."""
 LID_CLOSE_COVERED = 0.45
 """Lid closure angle (rad) on meshes whose eyes are covered (no lid parts)."""
 LID_RAISE = 0.2
@@ -326,6 +330,7 @@ def _lid_weights(v: np.ndarray, lm, centre: np.ndarray, side: str, part: np.ndar
         w = mask * horizontal * vertical
         return w, angle
     corner_y = 0.5 * (ei[1] + eo[1])
+    horizontal = 1.0 - _smoothstep((q - LID_FULL_COVERED) / (1.05 - LID_FULL_COVERED))
     h = max(float(lm[f"brow_mid_{side}"][1] - corner_y), 1e-6)
     ew = 2.0 * half
     above = 1.0 - _smoothstep((v[:, 1] - corner_y - 0.35 * h) / (0.4 * h))
