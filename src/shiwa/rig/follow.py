@@ -113,6 +113,10 @@ def _lid_follow(v, lm, centre, side, angle, movable, d) -> dict[str, np.ndarray]
     rel = v - mid
     up_side = _smoother(rel[:, 1] / (0.15 * ew) + 0.5)  # 1 on the upper lid, 0 on the lower
     ay = up_side * 0.85 * brow_h + (1.0 - up_side) * 0.6 * ew
+    # toward the corners, where the two lids are one sheet of skin, their shares meet (an upper
+    # lid turning further than the lower one beside it shears the corner into a crease)
+    across = 1.0 - _smoother((np.abs(rel[:, 0]) / (0.5 * ew) - 0.4) / 0.6)
+    up_side = 0.5 + (up_side - 0.5) * across
     e = np.sqrt((rel[:, 0] / (0.8 * ew)) ** 2 + (rel[:, 1] / ay) ** 2)
     fall = _raised_cos((e - 0.4) / 0.6)
     r = v - centre
