@@ -162,60 +162,58 @@ KNOWN = {
     "builtin": {
         "AU12": (0, 4), "AU12L": (0, 2), "AU12R": (0, 2), "AU15": (0, 10), "AU15L": (0, 5),
         "AU15R": (0, 5), "AU17": (0, 1), "AU18": (0, 11), "AU22": (0, 4), "AU23": (0, 2),
-        "AU24": (0, 2), "AU26": (0, 58), "AU27": (54, 144), "AU28": (0, 20), "cheekPuff": (0, 12), "cheek_puff": (0, 12), "depressor_anguli_oris_left": (0, 5),
+        "AU24": (0, 2), "AU26": (0, 4), "AU27": (0, 52), "AU28": (0, 20), "cheekPuff": (0, 12),
+        "cheek_puff": (0, 12), "depressor_anguli_oris_left": (0, 5),
         "depressor_anguli_oris_right": (0, 5), "happiness": (0, 4), "incisivus": (0, 11),
-        "jaw": (54, 144), "jawOpen": (54, 144), "mentalis": (0, 1), "mouthClose": (16, 18), "mouthFrownLeft": (0, 5), "mouthFrownRight": (0, 5),
+        "jaw": (0, 52), "jawForward": (0, 2), "jawOpen": (0, 52), "jaw_forward": (0, 2),
+        "mentalis": (0, 1), "mouthClose": (16, 18), "mouthFrownLeft": (0, 5), "mouthFrownRight": (0, 5),
         "mouthFunnel": (0, 4), "mouthLeft": (0, 11), "mouthPucker": (0, 11), "mouthRight": (0, 11),
         "mouthRollLower": (0, 8), "mouthRollUpper": (0, 8), "mouthShrugLower": (0, 1),
         "mouthSmileLeft": (0, 1), "mouthSmileRight": (0, 1), "mouth_shift_left": (0, 11),
-        "mouth_shift_right": (0, 11), "orbicularis_oris": (0, 2),
-        "orbicularis_oris_close": (16, 18), "orbicularis_oris_funnel": (0, 4),
-        "orbicularis_oris_roll_lower": (0, 8), "orbicularis_oris_roll_upper": (0, 8),
-        "procerus": (0, 2), "sadness": (0, 6), "surprise": (0, 6), "zygomaticus_major_left": (0, 2),
-        "zygomaticus_major_right": (0, 2),
+        "mouth_shift_right": (0, 11), "orbicularis_oris": (0, 2), "orbicularis_oris_close": (16, 18),
+        "orbicularis_oris_funnel": (0, 4), "orbicularis_oris_roll_lower": (0, 8),
+        "orbicularis_oris_roll_upper": (0, 8), "procerus": (0, 2), "sadness": (0, 6),
+        "zygomaticus_major_left": (0, 2), "zygomaticus_major_right": (0, 2),
     },
     "canonical": {
         "AU10": (0, 6), "AU10L": (0, 3), "AU10R": (0, 3), "AU17": (0, 11), "AU18": (0, 23),
-        "AU22": (0, 15), "AU24": (0, 3), "AU25": (0, 16), "AU26": (2, 84), "AU27": (42, 124),
-        "AU28": (8, 26), "AU4": (0, 6), "AU43": (0, 32), "AU43L": (0, 16), "AU43R": (0, 16),
-        "AU45": (0, 32), "AU45L": (0, 16), "AU45R": (0, 16), "AU46L": (0, 16), "AU46R": (0, 16),
-        "AU4L": (0, 3), "AU4R": (0, 3), "AU64": (0, 2), "AU64L": (0, 1), "AU64R": (0, 1), "AU9": (0, 4), "AU9L": (0, 2), "AU9R": (0, 2), "anger": (0, 6),
+        "AU22": (0, 15), "AU24": (0, 3), "AU25": (0, 8), "AU26": (0, 40), "AU27": (0, 50),
+        "AU28": (8, 26), "AU4": (0, 6), "AU43": (0, 8), "AU43L": (0, 4), "AU43R": (0, 4),
+        "AU45": (0, 8), "AU45L": (0, 4), "AU45R": (0, 4), "AU46L": (0, 4), "AU46R": (0, 4),
+        "AU4L": (0, 3), "AU4R": (0, 3), "AU9": (0, 4), "AU9L": (0, 2), "AU9R": (0, 2), "anger": (0, 6),
         "browDownLeft": (0, 3), "browDownRight": (0, 3), "cheekPuff": (0, 84), "cheek_puff": (0, 84),
         "corrugator_left": (0, 3), "corrugator_right": (0, 3), "disgust": (0, 4),
-        "eyeBlinkLeft": (0, 16), "eyeBlinkRight": (0, 16), "eyeLookDownLeft": (0, 1),
-        "eyeLookDownRight": (0, 1), "eyelid_left": (0, 16), "eyelid_right": (0, 16), "fear": (0, 24), "incisivus": (0, 23),
-        "jaw": (42, 124), "jawForward": (4, 82), "jawLeft": (35, 110), "jawOpen": (42, 124),
-        "jawRight": (35, 110), "jaw_forward": (4, 82), "jaw_left": (35, 110), "jaw_right": (35, 110), "levator_labii_superioris_left": (0, 3), "levator_labii_superioris_right": (0, 3),
-        "lid_follow_down_left": (0, 1), "lid_follow_down_right": (0, 1), "mentalis": (0, 11),
-        "mouthClose": (186, 272), "mouthFunnel": (0, 15), "mouthLeft": (0, 2), "mouthPucker": (0, 23),
-        "mouthRight": (0, 2), "mouthRollLower": (8, 42), "mouthRollUpper": (0, 12),
-        "mouthShrugLower": (0, 11), "mouthUpperUpLeft": (0, 3), "mouthUpperUpRight": (0, 3),
-        "mouth_shift_left": (0, 2), "mouth_shift_right": (0, 2), "noseSneerLeft": (0, 2),
-        "noseSneerRight": (0, 2), "orbicularis_oris_close": (186, 272),
-        "orbicularis_oris_funnel": (0, 15), "orbicularis_oris_roll_lower": (8, 42),
-        "orbicularis_oris_roll_upper": (0, 12), "surprise": (0, 64),
+        "eyeBlinkLeft": (0, 4), "eyeBlinkRight": (0, 4), "eyelid_left": (0, 4), "eyelid_right": (0, 4),
+        "fear": (0, 14), "incisivus": (0, 23), "jaw": (0, 50), "jawForward": (0, 28),
+        "jawLeft": (0, 39), "jawOpen": (0, 50), "jawRight": (0, 39), "jaw_forward": (0, 28),
+        "jaw_left": (0, 39), "jaw_right": (0, 39), "levator_labii_superioris_left": (0, 3),
+        "levator_labii_superioris_right": (0, 3), "mentalis": (0, 11), "mouthClose": (148, 198),
+        "mouthFunnel": (0, 15), "mouthLeft": (0, 2), "mouthPucker": (0, 23), "mouthRight": (0, 2),
+        "mouthRollLower": (8, 42), "mouthRollUpper": (0, 12), "mouthShrugLower": (0, 11),
+        "mouthUpperUpLeft": (0, 3), "mouthUpperUpRight": (0, 3), "mouth_shift_left": (0, 2),
+        "mouth_shift_right": (0, 2), "noseSneerLeft": (0, 2), "noseSneerRight": (0, 2),
+        "orbicularis_oris_close": (148, 198), "orbicularis_oris_funnel": (0, 15),
+        "orbicularis_oris_roll_lower": (8, 42), "orbicularis_oris_roll_upper": (0, 12),
+        "surprise": (0, 28),
     },
     "ict": {
         "AU10": (0, 26), "AU10L": (0, 13), "AU10R": (0, 13), "AU17": (0, 15), "AU18": (0, 46),
-        "AU22": (0, 52), "AU24": (0, 4), "AU25": (0, 14), "AU26": (2, 98), "AU27": (118, 173),
-        "AU28": (48, 88), "AU4": (0, 3), "AU43": (18, 149), "AU43L": (9, 78), "AU43R": (9, 71),
-        "AU45": (18, 149), "AU45L": (9, 78), "AU45R": (9, 71), "AU46L": (9, 78), "AU46R": (9, 71),
-        "AU4L": (0, 3), "AU64": (0, 40),
-        "AU64L": (0, 20), "AU64R": (0, 20), "AU7": (0, 2), "AU7L": (0, 1), "AU7R": (0, 1), "AU9": (0, 6), "AU9L": (0, 3), "AU9R": (0, 3), "anger": (0, 2), "browDownLeft": (0, 3),
-        "cheekPuff": (0, 92), "cheek_puff": (0, 92), "corrugator_left": (0, 3), "disgust": (0, 16),
-        "eyeBlinkLeft": (9, 78), "eyeBlinkRight": (9, 71), "eyeLookDownLeft": (0, 20),
-        "eyeLookDownRight": (0, 20), "eyelid_left": (9, 78),
-        "eyelid_right": (9, 71), "fear": (0, 24), "incisivus": (0, 46), "jaw": (118, 173),
-        "jawForward": (42, 86), "jawLeft": (46, 79), "jawOpen": (118, 173), "jawRight": (46, 80), "jaw_forward": (42, 86), "jaw_left": (46, 79), "jaw_right": (46, 80), "levator_labii_superioris_left": (0, 13), "levator_labii_superioris_right": (0, 13),
-        "lid_follow_down_left": (0, 20), "lid_follow_down_right": (0, 20), "mentalis": (0, 15), "mouthClose": (481, 357),
-        "mouthFunnel": (0, 52), "mouthLeft": (0, 6), "mouthPucker": (0, 46), "mouthRight": (0, 5),
-        "mouthRollLower": (74, 88), "mouthRollUpper": (62, 70), "mouthShrugLower": (0, 15),
-        "mouthShrugUpper": (0, 16), "mouthSmileLeft": (0, 2), "mouthSmileRight": (0, 2),
-        "mouthUpperUpLeft": (0, 13), "mouthUpperUpRight": (0, 13), "mouth_shift_left": (0, 6),
-        "mouth_shift_right": (0, 5), "noseSneerLeft": (0, 3), "noseSneerRight": (0, 3),
-        "orbicularis_oris_close": (481, 357), "orbicularis_oris_funnel": (0, 52),
-        "orbicularis_oris_roll_lower": (74, 88), "orbicularis_oris_roll_upper": (62, 70),
-        "orbicularis_oris_shrug_upper": (0, 16), "surprise": (0, 50),
+        "AU22": (0, 52), "AU24": (0, 4), "AU25": (0, 2), "AU26": (2, 16), "AU27": (30, 20),
+        "AU28": (48, 88), "AU4": (0, 3), "AU4L": (0, 3), "AU9": (0, 6), "AU9L": (0, 3), "AU9R": (0, 3),
+        "anger": (0, 3), "browDownLeft": (0, 3), "cheekPuff": (0, 92), "cheek_puff": (0, 92),
+        "corrugator_left": (0, 3), "disgust": (0, 16), "fear": (0, 4), "incisivus": (0, 46),
+        "jaw": (30, 20), "jawForward": (0, 10), "jawLeft": (1, 15), "jawOpen": (30, 20),
+        "jawRight": (1, 15), "jaw_forward": (0, 10), "jaw_left": (1, 15), "jaw_right": (1, 15),
+        "levator_labii_superioris_left": (0, 13), "levator_labii_superioris_right": (0, 13),
+        "mentalis": (0, 15), "mouthClose": (422, 306), "mouthFunnel": (0, 52), "mouthLeft": (0, 6),
+        "mouthPucker": (0, 46), "mouthRight": (0, 5), "mouthRollLower": (74, 88),
+        "mouthRollUpper": (62, 70), "mouthShrugLower": (0, 15), "mouthShrugUpper": (0, 16),
+        "mouthSmileLeft": (0, 2), "mouthSmileRight": (0, 2), "mouthUpperUpLeft": (0, 13),
+        "mouthUpperUpRight": (0, 13), "mouth_shift_left": (0, 6), "mouth_shift_right": (0, 5),
+        "noseSneerLeft": (0, 3), "noseSneerRight": (0, 3), "orbicularis_oris_close": (422, 306),
+        "orbicularis_oris_funnel": (0, 52), "orbicularis_oris_roll_lower": (74, 88),
+        "orbicularis_oris_roll_upper": (62, 70), "orbicularis_oris_shrug_upper": (0, 16),
+        "surprise": (0, 6),
     },
 }
 
@@ -270,3 +268,38 @@ def test_skin_leaves_out_eyeballs_and_the_inside_of_the_mouth():
     skin = skin_vertices(rig)
     assert not skin[rig.parts["eyeball_left"]].any() and not skin[rig.parts["mouth_inner"]].any()
     assert skin[rig.parts["lips_upper"]].all()
+
+
+def test_jaw_weights_vary_slowly_over_the_skin():
+    """The jaw's skin weights are blurred over the surface: under the chin and on the cheeks
+    beside the mouth they change by less than 2.2 (3.2) per eye distance along any edge (the
+    built-in head's own weights, unblurred, changed by up to 2.9 and 3.8: the chin's underside
+    overtook itself as the jaw turned and the cheek cut toward the corner)."""
+    rig, _ = _rig("builtin")
+    sk, v, f, lm = rig.skeleton, rig.rest_vertices, rig.faces, rig.landmarks
+    w = np.where(sk.joints == sk.index("jaw"), sk.weights, 0.0).sum(axis=1)
+    d = np.linalg.norm(0.5 * (lm["eye_inner_left"] + lm["eye_outer_left"])
+                       - 0.5 * (lm["eye_inner_right"] + lm["eye_outer_right"]))
+    e = np.unique(np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1), axis=0)
+    on_skin = skin_vertices(rig)[e].all(axis=1)
+    rate = np.abs(w[e[:, 0]] - w[e[:, 1]]) / np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1) * d
+    corner_y = 0.5 * (lm["mouth_left"][1] + lm["mouth_right"][1])
+    half = 0.5 * abs(lm["mouth_left"][0] - lm["mouth_right"][0])
+    under = on_skin & (v[e, 1].max(axis=1) < corner_y - 0.3 * d)
+    cheeks = on_skin & (v[e, 1].min(axis=1) > corner_y - 0.3 * d) & (np.abs(v[e, 0]).min(axis=1) > 1.2 * half)
+    assert under.sum() > 1000 and cheeks.sum() > 1000
+    assert rate[under].max() < 2.2 and rate[cheeks].max() < 3.2
+    assert w[e[under]].max() == 1.0  # the mandible keeps its full weight
+
+
+def test_jaw_weights_are_mirror_symmetric_on_a_mirrored_head():
+    pytest.importorskip("shiwa.head.builtin", reason="the built-in head module is not there")
+    from shiwa.head.builtin import builtin_head
+
+    rig, _ = _rig("builtin")
+    inverse = np.empty_like(rig.order)
+    inverse[rig.order] = np.arange(len(rig.order))
+    mirror = inverse[np.asarray(builtin_head("low").mirror_index)[rig.order]]
+    sk = rig.skeleton
+    w = np.where(sk.joints == sk.index("jaw"), sk.weights, 0.0).sum(axis=1)
+    np.testing.assert_allclose(w[mirror], w, atol=1e-12)
