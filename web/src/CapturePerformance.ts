@@ -18,8 +18,8 @@ const EYE_MAX_ANGLE = (30 * Math.PI) / 180;
 interface CaptureData {
   times: Float64Array;
   names: string[];
-  /** (N, C) values per frame for `names` */
-  values: Float64Array;
+  /** (N, C) float32 values per frame for `names` (as shiwa.anim.capture holds them) */
+  values: Float32Array;
   /** (N, 3) head angles, or null; `hasHead[i]` says whether frame i carries one */
   heads: Float64Array | null;
   hasHead: Uint8Array | null;
@@ -52,8 +52,8 @@ export class CapturePerformance implements Performance {
   readonly times: Float64Array;
   readonly controlNames: readonly string[];
   readonly unknownNames: readonly string[];
-  /** (N, C) values per frame for controlNames */
-  private readonly values: Float64Array;
+  /** (N, C) float32 values per frame for controlNames */
+  private readonly values: Float32Array;
   /** (N, 3) head angles, or null */
   private readonly heads: Float64Array | null;
   private readonly hasHead: Uint8Array | null;
@@ -140,7 +140,7 @@ export class CapturePerformance implements Performance {
     const C = names.length;
     const N = rows.length;
     const times = new Float64Array(N);
-    const values = new Float64Array(N * C);
+    const values = new Float32Array(N * C);
     const heads = hasHead ? new Float64Array(N * 3) : null;
     rows.forEach((r, i) => {
       const t = live ? (r.time[0] as number) * 3600 + (r.time[1] as number) * 60 + (r.time[2] as number) + (r.time[3] as number) / rate : (r.time[0] as number);
@@ -223,7 +223,7 @@ export class CapturePerformance implements Performance {
     const N = frames.length;
     const C = names.length;
     const times = new Float64Array(N);
-    const values = new Float64Array(N * C);
+    const values = new Float32Array(N * C);
     const anyHead = frames.some((f) => f.head !== null);
     const heads = anyHead ? new Float64Array(N * 3) : null;
     const hasHead = anyHead ? new Uint8Array(N) : null;

@@ -281,7 +281,7 @@ describe.skipIf(reason !== null)("the viewer in chromium (SwiftShader)", () => {
     await dropGlb(out, "canonical.glb", before + 1);
     const info = await hook(page).call((s) => s.info());
     expect(info.vertexCount).toBeGreaterThanOrEqual(468);
-    expect(info.muscles.length).toBe(43); // every actuators.MUSCLES field but the tongue's (the canonical face has none)
+    expect(info.muscles.length).toBe(47); // every actuators.MUSCLES field (48) but the tongue's (the canonical face has none)
     expect(info.regions.length).toBeGreaterThan(0);
     const rest = await snapshot(page);
     const raised = await show(FRONTALIS);
