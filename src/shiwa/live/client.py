@@ -18,12 +18,40 @@ from urllib.parse import parse_qsl, urlencode, urlsplit, urlunsplit
 from ..errors import ShiwaError
 from .protocol import End, FrameMessage, Schema, encode_end, encode_frame, encode_schema
 
-__all__ = ["LiveError", "LiveSender", "with_token", "watch", "now_us"]
+__all__ = ["LiveError", "LiveSender", "LatestOnly", "with_token", "watch", "now_us"]
 
 
 class LiveError(ShiwaError):
     """The relay refused a client (the message gives the close code and reason), or an URL
     is malformed."""
+
+
+class LatestOnly:
+    """Hands what a sender adapter receives to ``send`` (an ``async`` function returning True
+    when it went out), one send at a time: an item arriving while a send is in flight replaces
+    the unsent one, so a slow link skips frames instead of queueing them. Each send that went
+    out counts in ``counts["forwarded"]``."""
+
+    def __init__(self, send, counts: dict):
+        self._send, self.counts = send, counts
+        self._pending = None
+        self._busy = False
+
+    def put(self, item) -> None:
+        """Queue ``item`` (from the event loop's thread), replacing an unsent one."""
+        self._pending = item
+        if not self._busy:
+            self._busy = True
+            asyncio.get_running_loop().create_task(self._flush())
+
+    async def _flush(self) -> None:
+        try:
+            while self._pending is not None:
+                item, self._pending = self._pending, None
+                if await self._send(item):
+                    self.counts["forwarded"] += 1
+        finally:
+            self._busy = False
 
 
 def now_us() -> int:

@@ -29,6 +29,7 @@ import numpy as np
 
 from ..errors import ShiwaError
 from ..runtime.controls import ARKIT_BLENDSHAPES
+from .client import LatestOnly
 
 __all__ = ["LIVE_LINK_FACE_UDP_ORDER", "FORWARDED_NAMES", "LiveLinkError", "LiveLinkPacket", "parse_packet",
            "build_packet", "LiveLinkForwarder"]
@@ -160,8 +161,12 @@ class LiveLinkForwarder(asyncio.DatagramProtocol):
         self.sender = sender
         self.counts = {"received": 0, "malformed": 0, "face_lost": 0, "forwarded": 0}
         self.last_error: str | None = None
-        self._pending: LiveLinkPacket | None = None
-        self._busy = False
+
+        async def send(p: LiveLinkPacket) -> bool:
+            values, head, gaze = packet_frame(p)
+            return await self.sender.send(values, head=head, gaze=gaze)
+
+        self._latest = LatestOnly(send, self.counts)
 
     def datagram_received(self, data: bytes, addr) -> None:
         self.counts["received"] += 1
@@ -174,17 +179,4 @@ class LiveLinkForwarder(asyncio.DatagramProtocol):
         if p.face_lost:
             self.counts["face_lost"] += 1
             return
-        self._pending = p
-        if not self._busy:
-            self._busy = True
-            asyncio.get_running_loop().create_task(self._flush())
-
-    async def _flush(self) -> None:
-        try:
-            while self._pending is not None:
-                p, self._pending = self._pending, None
-                values, head, gaze = packet_frame(p)
-                if await self.sender.send(values, head=head, gaze=gaze):
-                    self.counts["forwarded"] += 1
-        finally:
-            self._busy = False
+        self._latest.put(p)

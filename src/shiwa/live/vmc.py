@@ -21,6 +21,7 @@ import numpy as np
 
 from ..errors import ShiwaError
 from ..runtime.controls import ARKIT_BLENDSHAPES
+from .client import LatestOnly
 from .protocol import FrameMessage, ProtocolError, Schema, decode
 
 __all__ = ["VAL", "APPLY", "VmcError", "VmcForwarder", "perfect_sync_name", "VmcRelay", "build_bundle"]
@@ -53,8 +54,7 @@ class VmcForwarder(asyncio.DatagramProtocol):
         self.values = np.zeros(len(ARKIT_BLENDSHAPES))
         self.counts = {"datagrams": 0, "malformed": 0, "ignored_names": 0, "applied": 0, "forwarded": 0}
         self.ignored: set[str] = set()
-        self._pending: np.ndarray | None = None
-        self._busy = False
+        self._latest = LatestOnly(self.sender.send, self.counts)
 
     def datagram_received(self, data: bytes, addr) -> None:
         from pythonosc.osc_packet import OscPacket, ParseError
@@ -87,19 +87,7 @@ class VmcForwarder(asyncio.DatagramProtocol):
             self.values[i] = min(1.0, max(0.0, x))
         elif address == APPLY:
             self.counts["applied"] += 1
-            self._pending = self.values.copy()
-            if not self._busy:
-                self._busy = True
-                asyncio.get_running_loop().create_task(self._flush())
-
-    async def _flush(self) -> None:
-        try:
-            while self._pending is not None:
-                v, self._pending = self._pending, None
-                if await self.sender.send(v):
-                    self.counts["forwarded"] += 1
-        finally:
-            self._busy = False
+            self._latest.put(self.values.copy())
 
 
 def build_bundle(values: dict[str, float]) -> bytes:
