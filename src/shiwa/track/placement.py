@@ -1,0 +1,390 @@
+"""The 18 named landmarks of a head mesh, found by face tracking on renders of it.
+
+``place_landmarks(mesh)`` renders the mesh offscreen, finds the face in the render with the
+face tracker (``shiwa.track.tracker``), and casts the tracked points of the named landmarks back
+onto the mesh's skin (``shiwa.track.cast``): no clicks.
+
+1. **Which way is front.** The mesh is rendered from each of its six axis directions, +Z first
+   (glTF's forward), then -Z, +Y, -Y, +X, -X, the image's up being +Y (+Z when looking along Y);
+   a face the wrong way up in the picture is tried at the picture's four quarter turns. Every
+   view where the tracker finds a face has its landmarks cast onto the mesh; a view is kept when
+   they make a face (``rig.landmarks.check_landmarks``) and at least 16 of the 18 rays meet the
+   mesh, and of those the one whose landmarks are the most mirror-symmetric (the pairs reflected
+   across the face's midplane, in eye distances) wins. No view with a face:
+   ``NoFaceFound``, listing what each view gave.
+2. **Frontally, upright, many times.** From the first estimate's own frame (eye line, chin to
+   forehead, the face's forward) the face is rendered again: centred, upright, straight on, the
+   face filling about half the picture, and from four views a few degrees off (left, right, up,
+   down). Each render is tracked and cast; a landmark is the median of its casts, put back
+   onto the skin. The tracker's own depth (``z``) is never used: the ray cast gives depth.
+3. **Skin, not parts.** The mesh's materials and groups name its parts (``rig.parts``:
+   eyeballs, lashes, the eyes' shells, teeth; or ``parts=`` by vertex index). A ray whose first
+   hit is on a part gives the skin point nearest that hit.
+
+Any units and orientation: the views are framed on the mesh's bounding box and then on the
+face, so a head in millimetres, metres or centimetres, Z-up or Y-forward, is found the same.
+The 18 names are all on the front of the face (none at the ears or under the chin), so the
+frontal views see them all.
+
+Which tracked point is which landmark: the tracker's first 468 points are in the vertex order of
+MediaPipe's canonical face mesh (``mediapipe/modules/face_geometry/data/canonical_face_model.obj``,
+Apache License 2.0); ``TRACKED_POINTS`` names the indices of that order the 18 landmarks are at
+(indices only; no data of the mesh is copied).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import LandmarkError, ShiwaError
+from ..render.camera import DEFAULT_FOV_Y, Camera, frame_mesh
+from ..rig.landmarks import REQUIRED_LANDMARKS, check_landmarks, mesh_to_rig
+from .cast import cast, snap_to_skin
+
+__all__ = ["TRACKED_POINTS", "NoFaceFound", "Placement", "ViewTried", "place_landmarks", "skin_faces",
+           "AXIS_VIEWS", "JITTER_DEGREES"]
+
+TRACKED_POINTS: dict[str, int] = {
+    "nose_tip": 4,
+    "forehead_top": 10,
+    "glabella": 168,
+    "chin": 152,
+    "eye_outer_right": 33,
+    "eye_inner_right": 133,
+    "eye_outer_left": 263,
+    "eye_inner_left": 362,
+    "mouth_right": 61,
+    "mouth_left": 291,
+    "upper_lip": 0,
+    "lower_lip": 17,
+    "brow_inner_right": 107,
+    "brow_mid_right": 105,
+    "brow_outer_right": 70,
+    "brow_inner_left": 336,
+    "brow_mid_left": 334,
+    "brow_outer_left": 300,
+}
+"""Landmark name -> index of the tracked point (MediaPipe's canonical face vertex order; the
+subject's own left and right)."""
+
+# (label, forward axis, image-up axis): the directions tried, in order
+AXIS_VIEWS: tuple[tuple[str, tuple[int, int, int], tuple[int, int, int]], ...] = (
+    ("+Z", (0, 0, 1), (0, 1, 0)),
+    ("-Z", (0, 0, -1), (0, 1, 0)),
+    ("+Y", (0, 1, 0), (0, 0, 1)),
+    ("-Y", (0, -1, 0), (0, 0, 1)),
+    ("+X", (1, 0, 0), (0, 1, 0)),
+    ("-X", (-1, 0, 0), (0, 1, 0)),
+)
+"""The views tried for "front": the mesh axis the face would look along, and the axis shown up."""
+
+JITTER_DEGREES = 4.0
+"""How far off straight-on the extra frontal views turn (yaw left and right, pitch up and down)."""
+
+MIN_HITS = 16
+"""A view is kept when at least this many of the 18 landmark rays meet the mesh."""
+
+FACE_FILL = 0.5
+"""The fraction of the picture's height the face (chin to forehead top) fills in the frontal views."""
+
+SEARCH_SIZE = 512
+"""Pixels (square) of the renders that look for the face."""
+
+
+class NoFaceFound(ShiwaError):
+    """The tracker found no face in any view of the mesh."""
+
+
+@dataclass(frozen=True)
+class ViewTried:
+    """What one axis view gave: ``label`` (+Z, ...), ``turn`` (quarter turns of the picture the
+    face was found at, or None: no face), ``asymmetry`` (eye distances; None without a face)
+    and ``note`` (why it was not kept, or "")."""
+
+    label: str
+    turn: int | None
+    asymmetry: float | None
+    note: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class Placement:
+    """Landmarks found on a mesh.
+
+    landmarks : name -> (3,) float64 point on the skin, the mesh's own units and frame
+    spread : name -> the largest distance of one frontal view's cast from the landmark, mesh units
+    view : the axis view that found the face (``AXIS_VIEWS`` label)
+    image : (H, W, 3) uint8, the straight-on render the landmarks were tracked in
+    pixels : name -> (2,) the landmark's tracked point in ``image`` (x right, y down)
+    camera : the camera of ``image``; ``frame`` : (3, 3) rotation mesh -> the face's frame
+    views : every axis view tried, in order
+    renders : how many renders were tracked
+    """
+
+    landmarks: dict[str, np.ndarray]
+    spread: dict[str, float]
+    view: str
+    image: np.ndarray
+    pixels: dict[str, np.ndarray]
+    camera: Camera
+    views: tuple[ViewTried, ...]
+    renders: int
+    frame: np.ndarray = field(default_factory=lambda: np.eye(3))
+
+    @property
+    def eye_distance(self) -> float:
+        """Distance between the eye centres (each eye's corners' mean), mesh units."""
+        lm = self.landmarks
+        return float(np.linalg.norm(0.5 * (lm["eye_inner_left"] + lm["eye_outer_left"])
+                                    - 0.5 * (lm["eye_inner_right"] + lm["eye_outer_right"])))
+
+    def as_json(self, *, mesh_name: str | None = None) -> dict:
+        """The landmarks file's content (``docs/formats.md``): points, no vertex indices."""
+        out = {}
+        if mesh_name:
+            out["mesh"] = mesh_name
+        out["source"] = (f"placed by face tracking on {self.renders} renders of the mesh (front: its {self.view} "
+                         "axis); points are on the skin, in the mesh's units and frame")
+        out["view"] = self.view
+        out["left_right"] = "'left' and 'right' are the subject's own"
+        out["landmarks"] = {n: {"point": [round(float(c), 6) for c in self.landmarks[n]]} for n in REQUIRED_LANDMARKS}
+        return out
+
+
+def skin_faces(mesh, parts: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
+    """(F,) bool: the faces of the skin, every vertex outside the parts (``rig.parts``) the
+    file's materials and groups name, and outside ``parts`` (role -> vertex indices)."""
+    from ..rig.parts import ROLES, face_labels
+
+    labels, _ = face_labels(len(mesh.faces), len(mesh.vertices), face_material=mesh.face_material,
+                            materials=mesh.materials, face_group=mesh.face_group, groups=mesh.groups)
+    skin = labels < 0
+    if parts:
+        part = np.zeros(len(mesh.vertices), dtype=bool)
+        for name, idx in parts.items():
+            if name in ROLES:
+                part[np.asarray(idx, dtype=np.int64)] = True
+        skin &= ~part[mesh.faces].any(axis=1)
+    return skin
+
+
+class _Scene:
+    """One mesh, rendered and cast from any camera: its look, its skin, its normals."""
+
+    def __init__(self, mesh, skin: np.ndarray, colors=None):
+        from ..materials import Surface
+        from ..mesh import vertex_normals
+
+        self.mesh = mesh
+        self.v = mesh.vertices
+        self.f = mesh.faces
+        self.skin = skin
+        self.colors = colors
+        self.surface = Surface.of_mesh(mesh)
+        self.normals = vertex_normals(self.v, self.f)
+        lo, hi = self.v.min(axis=0), self.v.max(axis=0)
+        self.centre = 0.5 * (lo + hi)
+        self.extent = float(np.linalg.norm(hi - lo))
+
+    def render(self, camera: Camera, size: tuple[int, int]) -> np.ndarray:
+        from ..render.offscreen import render
+
+        return render(self.v, self.f, self.normals, camera=camera, size=size, surface=self.surface,
+                      colors=self.colors)
+
+    def cast_landmarks(self, camera: Camera, pixels: np.ndarray, size) -> tuple[np.ndarray, np.ndarray]:
+        """((18, 3) points on the skin, (18,) bool hit) of the named landmarks' pixels."""
+        hits = cast(self.v, self.f, camera, pixels, size)
+        points = hits.points.copy()
+        on_part = hits.hit & ~self.skin[np.maximum(hits.faces, 0)]
+        if on_part.any():
+            points[on_part] = snap_to_skin(points[on_part], self.v, self.f, self.skin)
+        return points, hits.hit
+
+
+def _turned_back(points: np.ndarray, turns: int, size: tuple[int, int]) -> np.ndarray:
+    """Points found in ``np.rot90(image, turns)`` in the coordinates of ``image`` (size w, h)."""
+    p = np.asarray(points, dtype=np.float64)[:, :2].copy()
+    w, h = size
+    for k in range(turns % 4):
+        # one counter-clockwise turn of an image whose width is then (h if k even else w)
+        width = w if k % 2 == 0 else h
+        p = np.stack([width - p[:, 1], p[:, 0]], axis=1)
+    return p
+
+
+def _track(tracker, image: np.ndarray, turns=(0, 1, 3, 2)) -> tuple[np.ndarray | None, int | None]:
+    """The named landmarks' pixels (18, 2) in ``image`` (trying the given quarter turns), and the
+    turn it was found at; (None, None) without a face."""
+    h, w = image.shape[:2]
+    idx = np.array([TRACKED_POINTS[n] for n in REQUIRED_LANDMARKS])
+    for k in turns:
+        found = tracker.track(np.ascontiguousarray(np.rot90(image, k)))
+        if found is not None:
+            return _turned_back(found.points[idx], k, (w, h)), k
+    return None, None
+
+
+def _asymmetry(lm: Mapping[str, np.ndarray]) -> float:
+    """RMS distance, in eye distances, between each left landmark and its right twin reflected
+    across the face's midplane (through the eyes' midpoint, normal to the eye line), with the
+    midline landmarks' distances from that plane."""
+    axes = mesh_to_rig(lm, units=1.0).rotation
+    mid = 0.5 * (0.5 * (lm["eye_inner_left"] + lm["eye_outer_left"]) + 0.5 * (lm["eye_inner_right"] + lm["eye_outer_right"]))
+    d = float(np.linalg.norm(0.5 * (lm["eye_inner_left"] + lm["eye_outer_left"])
+                             - 0.5 * (lm["eye_inner_right"] + lm["eye_outer_right"])))
+    local = {n: axes @ (p - mid) / d for n, p in lm.items()}
+    err = []
+    for n in REQUIRED_LANDMARKS:
+        if n.endswith("_left"):
+            a, b = local[n], local[n[: -len("left")] + "right"] * (-1.0, 1.0, 1.0)
+            err.append(float(np.sum((a - b) ** 2)))
+        elif not n.endswith("_right"):
+            err.append(float(local[n][0] ** 2))
+    return math.sqrt(sum(err) / len(err))
+
+
+def _axis_camera(scene: _Scene, forward, up, size) -> tuple[Camera, np.ndarray]:
+    """A camera looking at the mesh from its ``forward`` axis with ``up`` shown up."""
+    back = np.asarray(forward, dtype=np.float64)
+    up = np.asarray(up, dtype=np.float64)
+    right = np.cross(up, back)
+    rot = np.stack([right, up, back])  # mesh -> view frame rows
+    local = frame_mesh((scene.v - scene.centre) @ rot.T, view="front", size=size)
+    eye = scene.centre + local.eye @ rot
+    return Camera(eye=eye, target=scene.centre + local.target @ rot, up=up, fov_y=local.fov_y,
+                  near=local.near, far=local.far), rot
+
+
+def _face_camera(scene: _Scene, lm: Mapping[str, np.ndarray], axes: np.ndarray, size, *, yaw=0.0, pitch=0.0) -> Camera:
+    """A camera straight on the face of ``lm`` (its frame ``axes`` rows x, y, z in mesh
+    coordinates), turned by ``yaw`` and ``pitch`` (degrees) about the face's centre."""
+    x, y, z = axes
+    centre = (lm["forehead_top"] + lm["chin"] + 0.5 * (lm["eye_outer_left"] + lm["eye_outer_right"])) / 3.0
+    height = float(np.linalg.norm(lm["forehead_top"] - lm["chin"]))
+    a, b = math.radians(yaw), math.radians(pitch)
+    back = math.cos(b) * (math.cos(a) * z + math.sin(a) * x) + math.sin(b) * y
+    distance = 0.5 * height / FACE_FILL / math.tan(math.radians(DEFAULT_FOV_Y) / 2.0)
+    eye = centre + distance * back
+    nearest = float(np.min(np.linalg.norm(scene.v - eye, axis=1)))
+    near = max(1e-6 * scene.extent, 0.5 * nearest)
+    return Camera(eye=eye, target=centre, up=y, fov_y=DEFAULT_FOV_Y, near=near, far=distance + 2.0 * scene.extent)
+
+
+def _as_dict(points: np.ndarray) -> dict[str, np.ndarray]:
+    return {n: points[i] for i, n in enumerate(REQUIRED_LANDMARKS)}
+
+
+def place_landmarks(mesh, *, parts: Mapping[str, np.ndarray] | None = None, colors=None, size: int = 512,
+                    jitter: bool = True, progress: bool = False) -> Placement:
+    """The 18 named landmarks of a head mesh, by face tracking on its renders (module docstring).
+
+    mesh : a path (OBJ, PLY, GLB/glTF, STL), a ``shiwa.mesh.Mesh`` or ``(vertices, faces)``, any
+        units and orientation
+    parts : optional role -> vertex indices of parts that are not skin (``rig.parts.ROLES``),
+        besides those the file's materials and groups name
+    colors : optional (V, 3) albedo in [0, 1] for the renders (else the file's materials, or skin)
+    size : pixels (square) of the frontal renders
+    jitter : also track four views a few degrees off straight-on and take the median
+
+    Raises ``NoFaceFound`` when no view shows a face, ``TrackerUnavailable`` without the
+    ``track`` extra, ``MeshError`` for a mesh that is not one.
+    """
+    from tqdm import tqdm
+
+    from ..mesh import load_mesh
+    from .tracker import FaceTracker
+
+    m = load_mesh(mesh)
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or not 128 <= size <= 4096:
+        raise ShiwaError(f"expected size as an integer number of pixels in [128, 4096], got {size!r}")
+    scene = _Scene(m, skin_faces(m, parts), colors)
+    if not scene.skin.any():
+        raise ShiwaError("expected a mesh with skin to place landmarks on, got every face in a part (eyes, teeth, ...)")
+    offsets = [(0.0, 0.0)] + ([(JITTER_DEGREES, 0.0), (-JITTER_DEGREES, 0.0), (0.0, JITTER_DEGREES),
+                                (0.0, -JITTER_DEGREES)] if jitter else [])
+    bar = tqdm(total=len(AXIS_VIEWS) + len(offsets), desc="landmarks", disable=not progress, leave=False)
+    search = (SEARCH_SIZE, SEARCH_SIZE)
+    tried: list[ViewTried] = []
+    best = None
+    renders = 0
+    with FaceTracker(video=False, iris=False) as tracker:
+        for label, forward, up in AXIS_VIEWS:
+            camera, _ = _axis_camera(scene, forward, up, search)
+            image = scene.render(camera, search)
+            renders += 1
+            pixels, turn = _track(tracker, image)
+            bar.update()
+            if pixels is None:
+                tried.append(ViewTried(label, None, None, "no face"))
+                continue
+            points, hit = scene.cast_landmarks(camera, pixels, search)
+            if hit.sum() < MIN_HITS:
+                tried.append(ViewTried(label, turn, None, f"only {int(hit.sum())} of 18 rays meet the mesh"))
+                continue
+            for i in np.flatnonzero(~hit):  # a point just past the silhouette
+                points[i] = _nearest_along_ray(scene, camera, pixels[i], search, points[hit])
+            lm = _as_dict(points)
+            try:
+                check_landmarks(lm)
+            except LandmarkError as exc:
+                tried.append(ViewTried(label, turn, None, f"not a face: {exc}"))
+                continue
+            asym = _asymmetry(lm)
+            tried.append(ViewTried(label, turn, asym))
+            if best is None or asym < best[1]:
+                best = (label, asym, lm)
+        bar.update(len(AXIS_VIEWS) - len(tried))
+        if best is None:
+            bar.close()
+            said = "; ".join(f"{t.label}: {t.note}" for t in tried)
+            raise NoFaceFound(f"expected a face in one of the mesh's six axis views, got none ({said})")
+        label, _, lm = best
+        axes = mesh_to_rig(lm, units=1.0).rotation
+        full = (int(size), int(size))
+        casts, first = [], None
+        for yaw, pitch in offsets:
+            camera = _face_camera(scene, lm, axes, full, yaw=yaw, pitch=pitch)
+            image = scene.render(camera, full)
+            renders += 1
+            pixels, _ = _track(tracker, image, turns=(0,))
+            bar.update()
+            if pixels is None:
+                continue
+            points, hit = scene.cast_landmarks(camera, pixels, full)
+            if hit.sum() < MIN_HITS:
+                continue
+            for i in np.flatnonzero(~hit):
+                points[i] = _nearest_along_ray(scene, camera, pixels[i], full, points[hit])
+            casts.append(points)
+            if first is None and (yaw, pitch) == (0.0, 0.0):
+                first = (image, pixels, camera)
+        bar.close()
+    if not casts:
+        raise NoFaceFound(f"found a face in the mesh's {label} view but lost it in the frontal views of it")
+    stack = np.stack(casts)
+    median = snap_to_skin(np.median(stack, axis=0), scene.v, scene.f, scene.skin)
+    spread = np.linalg.norm(stack - median[None], axis=2).max(axis=0)
+    if first is None:  # the straight-on view lost the face; show the first view that had it
+        camera = _face_camera(scene, lm, axes, full)
+        image = scene.render(camera, full)
+        first = (image, camera.project(median, full)[0], camera)
+    image, pixels, camera = first
+    found = _as_dict(median)
+    return Placement(found, {n: float(spread[i]) for i, n in enumerate(REQUIRED_LANDMARKS)}, label, image,
+                     {n: pixels[i] for i, n in enumerate(REQUIRED_LANDMARKS)}, camera, tuple(tried), renders,
+                     mesh_to_rig(found, units=1.0).rotation)
+
+
+def _nearest_along_ray(scene: _Scene, camera: Camera, pixel, size, others: np.ndarray) -> np.ndarray:
+    """For a ray that misses the mesh (a point tracked just past the silhouette): the skin
+    point nearest the ray at the depth of the other landmarks."""
+    from .cast import pixel_rays
+
+    origin, d = pixel_rays(camera, np.asarray(pixel)[None], size)
+    depth = float(np.median((others - origin) @ d[0]))
+    return snap_to_skin((origin + depth * d[0])[None], scene.v, scene.f, scene.skin)[0]
