@@ -47,6 +47,17 @@ def parser() -> argparse.ArgumentParser:
     _rig_args(p)
     _view_args(p)
 
+    from .track.cli import HELP as LANDMARKS_HELP
+
+    p = sub.add_parser("landmarks", help="find a head mesh's 18 landmarks by face tracking (no clicks)",
+                       description=LANDMARKS_HELP)
+    p.add_argument("mesh", help="a head mesh (OBJ, PLY, GLB/glTF, STL), any units and orientation")
+    p.add_argument("--out", required=True, help="the landmarks JSON to write (docs/formats.md)")
+    p.add_argument("--preview", metavar="PNG", help="also write a picture of the landmarks on the render, to check")
+    p.add_argument("--size", type=int, default=512, help="pixels of the frontal renders (default 512)")
+    p.add_argument("--no-jitter", action="store_true",
+                   help="track the straight-on render only (faster; by default four views a few degrees off too)")
+
     p = sub.add_parser("export", help="export the rig (and an animation) as glTF .glb, or OBJ/PLY frames")
     p.add_argument("--out", required=True, help="output .glb, or a folder for --frames")
     g = p.add_mutually_exclusive_group()
@@ -103,6 +114,8 @@ def main(argv: list[str] | None = None) -> int:
             from .render.cli import cli_render as run
         elif args.command == "animate":
             from .render.cli import cli_animate as run
+        elif args.command == "landmarks":
+            from .track.cli import cli_landmarks as run
         elif args.command == "export":
             from .export.cli import cli_export as run
         elif args.command == "serve":
@@ -119,6 +132,13 @@ def main(argv: list[str] | None = None) -> int:
             raise AssertionError(args.command)
         return int(run(args) or 0)
     except ShiwaError as exc:
+        print(f"shiwa {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except ImportError as exc:  # the face tracker's missing extra, named in the message
+        from .track.tracker import TrackerUnavailable
+
+        if not isinstance(exc, TrackerUnavailable):
+            raise
         print(f"shiwa {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

@@ -40,7 +40,7 @@ QUALITY_SPACING = {"high": 0.0012, "medium": 0.002, "low": 0.0035}
 
 
 # -- building ------------------------------------------------------------------------------
-def build_rig(mesh, landmarks, *, quality: str = "high", refine: bool = True, units="auto",
+def build_rig(mesh, landmarks=None, *, quality: str = "high", refine: bool = True, units="auto",
               parts: Mapping[str, np.ndarray] | None = None, parts_from_file: bool = True,
               eye_radius: float | None = None, wrinkles: bool = True, progress: bool = False) -> FaceRig:
     """Rig a face mesh from its landmarks.
@@ -50,7 +50,9 @@ def build_rig(mesh, landmarks, *, quality: str = "high", refine: bool = True, un
     mesh : a path (OBJ, PLY, GLB/glTF, STL), a ``Mesh``, or a ``(vertices, faces)`` pair, in
         any units and orientation
     landmarks : a landmarks.json path or mapping (names -> points and/or vertex indices) in the
-        mesh's frame; at least ``landmarks.REQUIRED_LANDMARKS``
+        mesh's frame; at least ``landmarks.REQUIRED_LANDMARKS``. None: found by face tracking
+        on renders of the mesh (``shiwa.track.placement``, the ``track`` extra), with a warning
+        that says so and how to write them to a file (``shiwa landmarks``) to check and reuse
     quality : "high" | "medium" | "low": vertex spacing the wrinkle areas are refined to
         (``QUALITY_SPACING``) when the mesh is coarser
     refine : refine coarse wrinkle areas (needs ``shiwa.rig.refine``)
@@ -70,11 +72,15 @@ def build_rig(mesh, landmarks, *, quality: str = "high", refine: bool = True, un
     LandmarkError : missing or non-finite landmarks, landmarks far from the surface, landmarks
         inconsistent with a face, or a face looking the wrong way (mirrored landmarks, faces
         wound inward)
+    NoFaceFound : landmarks None and no view of the mesh shows the tracker a face
+    TrackerUnavailable : landmarks None without the ``track`` extra (the message names it)
     """
     if quality not in QUALITY_SPACING:
         raise ShiwaError(f"expected quality among {sorted(QUALITY_SPACING)}, got {quality!r}")
     m = load_mesh(mesh)
     _check_welded(m)
+    if landmarks is None:
+        landmarks = _tracked_landmarks(mesh, m, parts, progress)
     lm = load_landmarks(landmarks, m.vertices) if not _is_point_dict(landmarks) else dict(landmarks)
     normals = vertex_normals(m.vertices, m.faces)
     lm = check_landmarks(lm, m.vertices, m.faces, normals)
@@ -92,6 +98,24 @@ def build_rig(mesh, landmarks, *, quality: str = "high", refine: bool = True, un
                      labels=labels, find_parts=parts_from_file, eye_radius=radius,
                      spacing=QUALITY_SPACING[quality] if refine else None, wrinkles=wrinkles, progress=progress,
                      surface=Surface.of_mesh(m))
+
+
+def _tracked_landmarks(source, m: Mesh, parts, progress: bool) -> dict[str, np.ndarray]:
+    """The landmarks of a mesh given without them, by face tracking, and a warning saying so."""
+    import warnings
+    from pathlib import Path
+
+    from ..track.placement import place_landmarks
+
+    placement = place_landmarks(m, parts=_check_parts(parts, len(m.vertices)), progress=progress)
+    name = Path(source).name if isinstance(source, (str, Path)) else "head.obj"
+    stem = Path(name).stem
+    warnings.warn(
+        f"build_rig: no landmarks given; placed the 18 by face tracking on {placement.renders} renders of "
+        f"{name} (front: its {placement.view} axis). To check them and reuse them, write them to a file: "
+        f"shiwa landmarks {name} --out {stem}.landmarks.json --preview {stem}.landmarks.png",
+        UserWarning, stacklevel=3)
+    return dict(placement.landmarks)
 
 
 SOUP_FRACTION = 0.2

@@ -20,6 +20,11 @@ onto the mesh's skin (``shiwa.track.cast``): no clicks.
 3. **Skin, not parts.** The mesh's materials and groups name its parts (``rig.parts``:
    eyeballs, lashes, the eyes' shells, teeth; or ``parts=`` by vertex index). A ray whose first
    hit is on a part gives the skin point nearest that hit.
+4. **forehead_top by its definition.** A bare forehead shows the tracker nothing where
+   ``forehead_top`` is (its point there is a guess from a face's proportions, 5-9 mm low on
+   shiwa's test heads); it is placed as the landmark files define it: on the face's midline,
+   half an eye distance above the middle of the brows (``FOREHEAD_ABOVE_BROWS``), where a ray
+   straight on meets the skin.
 
 Any units and orientation: the views are framed on the mesh's bounding box and then on the
 face, so a head in millimetres, metres or centimetres, Z-up or Y-forward, is found the same.
@@ -119,7 +124,8 @@ class Placement:
     spread : name -> the largest distance of one frontal view's cast from the landmark, mesh units
     view : the axis view that found the face (``AXIS_VIEWS`` label)
     image : (H, W, 3) uint8, the straight-on render the landmarks were tracked in
-    pixels : name -> (2,) the landmark's tracked point in ``image`` (x right, y down)
+    pixels : name -> (2,) the landmark's tracked point in ``image`` (x right, y down; for
+        ``forehead_top`` the tracker's own point, which the landmark does not use)
     camera : the camera of ``image``; ``frame`` : (3, 3) rotation mesh -> the face's frame
     views : every axis view tried, in order
     renders : how many renders were tracked
@@ -375,9 +381,36 @@ def place_landmarks(mesh, *, parts: Mapping[str, np.ndarray] | None = None, colo
         first = (image, camera.project(median, full)[0], camera)
     image, pixels, camera = first
     found = _as_dict(median)
-    return Placement(found, {n: float(spread[i]) for i, n in enumerate(REQUIRED_LANDMARKS)}, label, image,
+    found["forehead_top"] = _forehead_top(scene, found, camera, full)
+    spreads = {n: float(spread[i]) for i, n in enumerate(REQUIRED_LANDMARKS)}
+    spreads["forehead_top"] = max(spreads["brow_mid_left"], spreads["brow_mid_right"])  # placed from them
+    return Placement(found, spreads, label, image,
                      {n: pixels[i] for i, n in enumerate(REQUIRED_LANDMARKS)}, camera, tuple(tried), renders,
                      mesh_to_rig(found, units=1.0).rotation)
+
+
+FOREHEAD_ABOVE_BROWS = 0.5
+"""``forehead_top`` lies on the midline this many eye distances above the brows' middle points."""
+
+
+def _forehead_top(scene: _Scene, lm: Mapping[str, np.ndarray], camera: Camera, size) -> np.ndarray:
+    """The skin point on the face's midline ``FOREHEAD_ABOVE_BROWS`` eye distances above the
+    mean height of ``brow_mid_*`` (the landmark files' definition of ``forehead_top``), cast from
+    ``camera``: the forehead shows no feature there for the tracker to find."""
+    t = mesh_to_rig(lm, units=1.0)
+    x, y, z = t.rotation
+    left = 0.5 * (lm["eye_inner_left"] + lm["eye_outer_left"])
+    right = 0.5 * (lm["eye_inner_right"] + lm["eye_outer_right"])
+    mid, d = 0.5 * (left + right), float(np.linalg.norm(left - right))
+    brows = 0.5 * (lm["brow_mid_left"] + lm["brow_mid_right"])
+    height = float((brows - mid) @ y) + FOREHEAD_ABOVE_BROWS * d
+    front = float((lm["glabella"] - mid) @ z)
+    target = mid + height * y + front * z
+    pixel, _ = camera.project(target[None], size)
+    hit = cast(scene.v, scene.f, camera, pixel, size, face_mask=scene.skin)
+    if not hit.hit[0]:
+        return snap_to_skin(target[None], scene.v, scene.f, scene.skin)[0]
+    return hit.points[0]
 
 
 def _nearest_along_ray(scene: _Scene, camera: Camera, pixel, size, others: np.ndarray) -> np.ndarray:
