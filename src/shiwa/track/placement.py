@@ -216,8 +216,9 @@ def _turned_back(points: np.ndarray, turns: int, size: tuple[int, int]) -> np.nd
     """Points found in ``np.rot90(image, turns)`` in the coordinates of ``image`` (size w, h)."""
     p = np.asarray(points, dtype=np.float64)[:, :2].copy()
     w, h = size
-    for k in range(turns % 4):
-        # one counter-clockwise turn of an image whose width is then (h if k even else w)
+    for k in reversed(range(turns % 4)):
+        # undo the turn of the image turned k times (its width w for even k, else h): a turn
+        # counter-clockwise takes (x, y) to (y, width - x)
         width = w if k % 2 == 0 else h
         p = np.stack([width - p[:, 1], p[:, 0]], axis=1)
     return p
