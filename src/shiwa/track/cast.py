@@ -23,7 +23,7 @@ from ..errors import ShiwaError
 from ..mesh import closest_on_triangles
 from ..render.camera import Camera
 
-__all__ = ["Hits", "pixel_rays", "cast", "snap_to_skin"]
+__all__ = ["Hits", "Skin", "pixel_rays", "cast", "snap_to_skin"]
 
 
 def pixel_rays(camera: Camera, pixels, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -76,11 +76,15 @@ def cast(vertices, faces, camera: Camera, pixels, size: tuple[int, int], *, face
         return Hits(out_p, out_f, out_d)
     xy, depth = camera.project(v, size)
     tri_xy = xy[f[keep]]
-    in_front = (depth[f[keep]] > 0).all(axis=1)
     lo, hi = tri_xy.min(axis=1), tri_xy.max(axis=1)
+    # only the faces in front of the camera whose box meets the pixels' box are tried at all
+    p_lo, p_hi = pix.min(axis=0) - 1, pix.max(axis=0) + 1
+    inside = ((depth[f[keep]] > 0).all(axis=1) & (lo[:, 0] <= p_hi[0]) & (hi[:, 0] >= p_lo[0])
+              & (lo[:, 1] <= p_hi[1]) & (hi[:, 1] >= p_lo[1]))
+    keep, lo, hi = keep[inside], lo[inside], hi[inside]
     origin, dirs = pixel_rays(camera, pix, size)
     for i in range(n):
-        near = np.flatnonzero(in_front & (lo[:, 0] <= pix[i, 0] + 1) & (hi[:, 0] >= pix[i, 0] - 1)
+        near = np.flatnonzero((lo[:, 0] <= pix[i, 0] + 1) & (hi[:, 0] >= pix[i, 0] - 1)
                               & (lo[:, 1] <= pix[i, 1] + 1) & (hi[:, 1] >= pix[i, 1] - 1))
         if not near.size:
             continue
@@ -112,29 +116,40 @@ def _moller_trumbore(origin: np.ndarray, direction: np.ndarray, tri: np.ndarray)
     return t, ok
 
 
+class Skin:
+    """The skin of a mesh (the faces ``skin_faces (F,) bool`` marks), for closest-point queries:
+    ``closest(points)`` searches the faces around each point's nearest ``k`` skin vertices."""
+
+    def __init__(self, vertices, faces, skin_faces, *, k: int = 12):
+        from scipy.spatial import cKDTree
+
+        self.v = np.asarray(vertices, dtype=np.float64)
+        self.f = np.asarray(faces, dtype=np.int64)[np.asarray(skin_faces, dtype=bool)]
+        if not len(self.f):
+            raise ShiwaError("expected a mesh with skin to cast landmarks onto, got every face in a part (eyes, teeth, ...)")
+        self.used = np.unique(self.f)
+        self.tree = cKDTree(self.v[self.used])
+        self.k = min(k, len(self.used))
+        # the faces around each vertex, as a CSR table
+        self.order = np.argsort(self.f.ravel(), kind="stable")
+        self.start = np.searchsorted(self.f.ravel()[self.order], np.arange(len(self.v) + 1))
+
+    def closest(self, points) -> np.ndarray:
+        """(n, 3): the closest skin point to each of ``points (n, 3)``."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        _, near = self.tree.query(p, k=self.k)
+        near = np.asarray(near).reshape(len(p), -1)
+        out = np.empty_like(p)
+        for i, q in enumerate(p):
+            vs = self.used[near[i]]
+            rows = np.unique(np.concatenate([self.order[self.start[x]:self.start[x + 1]] // 3 for x in vs]))
+            tri = self.v[self.f[rows]]
+            c = closest_on_triangles(np.broadcast_to(q, (len(rows), 3)), tri[:, 0], tri[:, 1], tri[:, 2])
+            out[i] = c[np.argmin(np.linalg.norm(c - q, axis=1))]
+        return out
+
+
 def snap_to_skin(points, vertices, faces, skin_faces: np.ndarray, *, k: int = 12) -> np.ndarray:
     """The closest point on the skin (the faces ``skin_faces (F,) bool`` marks) to each of
-    ``points (n, 3)``: its nearest skin vertices' faces searched, so (n, 3) on the surface."""
-    from scipy.spatial import cKDTree
-
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)[np.asarray(skin_faces, dtype=bool)]
-    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    if not len(f):
-        raise ShiwaError("expected a mesh with skin to cast landmarks onto, got every face in a part (eyes, teeth, ...)")
-    used = np.unique(f)
-    tree = cKDTree(v[used])
-    _, near = tree.query(p, k=min(k, len(used)))
-    near = np.atleast_2d(near).reshape(len(p), -1)
-    # faces around each vertex, as a CSR table
-    order = np.argsort(f.ravel(), kind="stable")
-    vert_of = f.ravel()[order]
-    start = np.searchsorted(vert_of, np.arange(len(v) + 1))
-    out = np.empty_like(p)
-    for i, q in enumerate(p):
-        vs = used[near[i]]
-        rows = np.unique(np.concatenate([order[start[x]:start[x + 1]] // 3 for x in vs]))
-        tri = v[f[rows]]
-        c = closest_on_triangles(np.broadcast_to(q, (len(rows), 3)), tri[:, 0], tri[:, 1], tri[:, 2])
-        out[i] = c[np.argmin(np.linalg.norm(c - q, axis=1))]
-    return out
+    ``points (n, 3)``: (n, 3) on the surface (``Skin.closest``)."""
+    return Skin(vertices, faces, skin_faces, k=k).closest(points)

@@ -48,7 +48,7 @@ import numpy as np
 from ..errors import LandmarkError, ShiwaError
 from ..render.camera import DEFAULT_FOV_Y, Camera, frame_mesh
 from ..rig.landmarks import REQUIRED_LANDMARKS, check_landmarks, mesh_to_rig
-from .cast import cast, snap_to_skin
+from .cast import Skin, cast
 
 __all__ = ["TRACKED_POINTS", "NoFaceFound", "Placement", "ViewTried", "place_landmarks", "skin_faces",
            "AXIS_VIEWS", "JITTER_DEGREES"]
@@ -89,6 +89,10 @@ AXIS_VIEWS: tuple[tuple[str, tuple[int, int, int], tuple[int, int, int]], ...] =
 
 JITTER_DEGREES = 4.0
 """How far off straight-on the extra frontal views turn (yaw left and right, pitch up and down)."""
+
+JITTER_VIEWS: tuple[tuple[float, float], ...] = ((0.0, 0.0), (JITTER_DEGREES, 0.0), (-JITTER_DEGREES, 0.0),
+                                                (0.0, JITTER_DEGREES), (0.0, -JITTER_DEGREES))
+"""(yaw, pitch) in degrees of the frontal views, straight on first."""
 
 MIN_HITS = 16
 """A view is kept when at least this many of the 18 landmark rays meet the mesh."""
@@ -189,6 +193,7 @@ class _Scene:
         self.v = mesh.vertices
         self.f = mesh.faces
         self.skin = skin
+        self.skin_surface = Skin(self.v, self.f, skin) if skin.any() else None
         self.colors = colors
         self.surface = Surface.of_mesh(mesh)
         self.normals = vertex_normals(self.v, self.f)
@@ -208,7 +213,7 @@ class _Scene:
         points = hits.points.copy()
         on_part = hits.hit & ~self.skin[np.maximum(hits.faces, 0)]
         if on_part.any():
-            points[on_part] = snap_to_skin(points[on_part], self.v, self.f, self.skin)
+            points[on_part] = self.skin_surface.closest(points[on_part])
         return points, hits.hit
 
 
@@ -234,6 +239,26 @@ def _track(tracker, image: np.ndarray, turns=(0, 1, 3, 2)) -> tuple[np.ndarray |
         if found is not None:
             return _turned_back(found.points[idx], k, (w, h)), k
     return None, None
+
+
+MIRROR = True
+"""Also track each frontal render mirrored (left and right swapped back): the tracker's own
+leanings to one side cancel."""
+
+_SWAPPED = [REQUIRED_LANDMARKS.index(n.replace("_left", "_R").replace("_right", "_left").replace("_R", "_right"))
+            for n in REQUIRED_LANDMARKS]
+
+
+def _track_mirrored(tracker, image: np.ndarray) -> np.ndarray | None:
+    """The named landmarks' pixels (18, 2) in ``image`` found in its mirror image: the mirror's
+    subject's left is the image's right, so each name takes its twin's point, mirrored back."""
+    w = image.shape[1]
+    pixels, _ = _track(tracker, np.ascontiguousarray(image[:, ::-1]), turns=(0,))
+    if pixels is None:
+        return None
+    out = pixels[_SWAPPED].copy()
+    out[:, 0] = w - out[:, 0]
+    return out
 
 
 def _asymmetry(lm: Mapping[str, np.ndarray]) -> float:
@@ -312,8 +337,7 @@ def place_landmarks(mesh, *, parts: Mapping[str, np.ndarray] | None = None, colo
     scene = _Scene(m, skin_faces(m, parts), colors)
     if not scene.skin.any():
         raise ShiwaError("expected a mesh with skin to place landmarks on, got every face in a part (eyes, teeth, ...)")
-    offsets = [(0.0, 0.0)] + ([(JITTER_DEGREES, 0.0), (-JITTER_DEGREES, 0.0), (0.0, JITTER_DEGREES),
-                                (0.0, -JITTER_DEGREES)] if jitter else [])
+    offsets = JITTER_VIEWS if jitter else JITTER_VIEWS[:1]
     bar = tqdm(total=len(AXIS_VIEWS) + len(offsets), desc="landmarks", disable=not progress, leave=False)
     search = (SEARCH_SIZE, SEARCH_SIZE)
     tried: list[ViewTried] = []
@@ -358,23 +382,24 @@ def place_landmarks(mesh, *, parts: Mapping[str, np.ndarray] | None = None, colo
             camera = _face_camera(scene, lm, axes, full, yaw=yaw, pitch=pitch)
             image = scene.render(camera, full)
             renders += 1
-            pixels, _ = _track(tracker, image, turns=(0,))
             bar.update()
-            if pixels is None:
-                continue
-            points, hit = scene.cast_landmarks(camera, pixels, full)
-            if hit.sum() < MIN_HITS:
-                continue
-            for i in np.flatnonzero(~hit):
-                points[i] = _nearest_along_ray(scene, camera, pixels[i], full, points[hit])
-            casts.append(points)
-            if first is None and (yaw, pitch) == (0.0, 0.0):
-                first = (image, pixels, camera)
+            for mirrored in (False, True) if MIRROR else (False,):
+                pixels = _track_mirrored(tracker, image) if mirrored else _track(tracker, image, turns=(0,))[0]
+                if pixels is None:
+                    continue
+                points, hit = scene.cast_landmarks(camera, pixels, full)
+                if hit.sum() < MIN_HITS:
+                    continue
+                for i in np.flatnonzero(~hit):
+                    points[i] = _nearest_along_ray(scene, camera, pixels[i], full, points[hit])
+                casts.append(points)
+                if first is None and (yaw, pitch) == (0.0, 0.0) and not mirrored:
+                    first = (image, pixels, camera)
         bar.close()
     if not casts:
         raise NoFaceFound(f"found a face in the mesh's {label} view but lost it in the frontal views of it")
     stack = np.stack(casts)
-    median = snap_to_skin(np.median(stack, axis=0), scene.v, scene.f, scene.skin)
+    median = scene.skin_surface.closest(np.median(stack, axis=0))
     spread = np.linalg.norm(stack - median[None], axis=2).max(axis=0)
     if first is None:  # the straight-on view lost the face; show the first view that had it
         camera = _face_camera(scene, lm, axes, full)
@@ -410,7 +435,7 @@ def _forehead_top(scene: _Scene, lm: Mapping[str, np.ndarray], camera: Camera, s
     pixel, _ = camera.project(target[None], size)
     hit = cast(scene.v, scene.f, camera, pixel, size, face_mask=scene.skin)
     if not hit.hit[0]:
-        return snap_to_skin(target[None], scene.v, scene.f, scene.skin)[0]
+        return scene.skin_surface.closest(target[None])[0]
     return hit.points[0]
 
 
@@ -421,4 +446,4 @@ def _nearest_along_ray(scene: _Scene, camera: Camera, pixel, size, others: np.nd
 
     origin, d = pixel_rays(camera, np.asarray(pixel)[None], size)
     depth = float(np.median((others - origin) @ d[0]))
-    return snap_to_skin((origin + depth * d[0])[None], scene.v, scene.f, scene.skin)[0]
+    return scene.skin_surface.closest((origin + depth * d[0])[None])[0]
