@@ -239,18 +239,41 @@ def test_cli_writes_the_file_and_the_preview(tmp_path, capsys):
     from shiwa.cli import main
     from shiwa.head.builtin import builtin_head
 
+    import json
+
     h = builtin_head("low")
     path = tmp_path / "head.obj"
     trimesh.Trimesh(h.vertices * 100.0, h.faces, process=False).export(path)  # in centimetres
+    hand = tmp_path / "hand.json"
+    hand.write_text(json.dumps({"landmarks": {n: (np.asarray(h.landmarks[n]) * 100.0).tolist() for n in REQUIRED_LANDMARKS}}))
     out, png = tmp_path / "lm.json", tmp_path / "lm.png"
-    assert main(["landmarks", str(path), "--out", str(out), "--preview", str(png), "--no-jitter"]) == 0
+    assert main(["landmarks", str(path), "--out", str(out), "--preview", str(png), "--no-jitter",
+                 "--compare", str(hand)]) == 0
     mesh = load_mesh(path)
     lm = load_landmarks(out, mesh.vertices)
     check_landmarks(lm, mesh.vertices, mesh.faces)
     from PIL import Image
 
     assert Image.open(png).size[1] == 512
-    assert "front: the mesh's +Z axis" in capsys.readouterr().out
+    said = capsys.readouterr().out
+    assert "front: the mesh's +Z axis" in said
+    # the printed distances are this test's own
+    err = mm_errors(lm, load_landmarks(hand))
+    for name in ("nose_tip", "chin"):
+        assert f"  {name:18s} {err[name]:5.1f}" in said
+    assert "within 3 mm" in said
+
+
+def test_distances_are_in_mm_at_head_scale():
+    from shiwa.track.cli import distances_mm
+
+    ref = {n: np.zeros(3) for n in REQUIRED_LANDMARKS}
+    ref.update(eye_inner_left=np.array([1.0, 0, 0]), eye_outer_left=np.array([5.0, 0, 0]),
+               eye_inner_right=np.array([-1.0, 0, 0]), eye_outer_right=np.array([-5.0, 0, 0]))  # eye distance 6 units
+    found = {n: p + (0.0, 0.3, 0.4) for n, p in ref.items()}  # 0.5 units off
+    assert distances_mm(found, ref) == pytest.approx({n: 0.5 * 63.0 / 6.0 for n in REQUIRED_LANDMARKS})
+    with pytest.raises(ShiwaError, match="eyes apart"):
+        distances_mm(found, {n: np.zeros(3) for n in REQUIRED_LANDMARKS})
 
 
 def test_cli_errors(tmp_path, capsys, monkeypatch):

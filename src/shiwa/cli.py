@@ -55,6 +55,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="the landmarks JSON to write (docs/formats.md)")
     p.add_argument("--preview", metavar="PNG", help="also write a picture of the landmarks on the render, to check")
     p.add_argument("--size", type=int, default=512, help="pixels of the frontal renders (default 512)")
+    p.add_argument("--compare", metavar="JSON",
+                   help="landmarks to compare with (a hand-made file): prints each one's distance in mm at head scale")
     p.add_argument("--no-jitter", action="store_true",
                    help="track the straight-on render only (faster; by default four views a few degrees off too)")
 

@@ -7,6 +7,7 @@ a landmarks file (``docs/formats.md``), with a picture of them to check.
 from __future__ import annotations
 
 import json
+import statistics
 from pathlib import Path
 
 from ..atomic import check_writable, write_atomic
@@ -30,6 +31,22 @@ def write_landmarks(placement, path, *, mesh_name: str | None = None) -> Path:
     return write_atomic(Path(path), text.encode("utf-8"))
 
 
+def distances_mm(found, reference) -> dict[str, float]:
+    """Each landmark's distance from the ``reference`` one (both name -> (3,) points in one
+    mesh's frame), in millimetres at head scale: scaled so the reference's eye distance (between
+    the means of each eye's corners) is the adult 63 mm."""
+    import numpy as np
+
+    from ..rig.landmarks import REQUIRED_LANDMARKS, TYPICAL_EYE_DISTANCE
+
+    eyes = float(np.linalg.norm(0.5 * (reference["eye_inner_left"] + reference["eye_outer_left"])
+                                - 0.5 * (reference["eye_inner_right"] + reference["eye_outer_right"])))
+    if not eyes > 0:
+        raise ShiwaError("--compare: expected reference landmarks with the eyes apart, got both eyes at one point")
+    scale = 1000.0 * TYPICAL_EYE_DISTANCE / eyes
+    return {n: float(np.linalg.norm(np.asarray(found[n]) - np.asarray(reference[n]))) * scale for n in REQUIRED_LANDMARKS}
+
+
 def cli_landmarks(args) -> int:
     from ..render.offscreen import save_png
     from .placement import place_landmarks
@@ -50,7 +67,20 @@ def cli_landmarks(args) -> int:
     spread = max(placement.spread.values()) / placement.eye_distance
     print(f"{mesh.name}: 18 landmarks from {placement.renders} renders (front: the mesh's {placement.view} axis; "
           f"the views agree within {spread:.1%} of the eye distance) -> {out}")
+    reference = None
+    if getattr(args, "compare", None) is not None:
+        from ..mesh import load_mesh
+        from ..rig.landmarks import load_landmarks
+
+        reference = load_landmarks(args.compare, load_mesh(mesh).vertices)
+        err = distances_mm(placement.landmarks, reference)
+        print(f"distance from {args.compare}, mm at head scale (its eye distance = 63 mm):")
+        for name, e in err.items():
+            print(f"  {name:18s} {e:5.1f}")
+        values = list(err.values())
+        print(f"  median {statistics.median(values):.1f}, mean {statistics.fmean(values):.1f}, largest "
+              f"{max(values):.1f}; {sum(v <= 3.0 for v in values)} of {len(values)} within 3 mm")
     if preview is not None:
-        save_png(preview_image(placement), preview)
+        save_png(preview_image(placement, reference=reference), preview)
         print(preview)
     return 0

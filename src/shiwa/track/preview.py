@@ -59,4 +59,6 @@ def preview_image(placement, *, reference=None) -> np.ndarray:
     draw.text((w + size, size), "landmarks", fill=(230, 230, 230), font=font)
     for k, name in enumerate(names, start=1):
         draw.text((w + size, size + line * (k + 1)), f"{k:2d} {name}", fill=_colour(name), font=small)
+    if reference is not None:
+        draw.text((w + size, size + line * (len(names) + 1.6)), " x  reference", fill=(255, 255, 255), font=small)
     return np.asarray(image)
