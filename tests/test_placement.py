@@ -42,12 +42,23 @@ def assert_close(found, reference):
     assert max(err.values()) <= WORST_MM, table
 
 
-@pytest.fixture(scope="module")
-def builtin():
+def _builtin(quality):
     from shiwa.head.builtin import builtin_head
 
-    h = builtin_head("high")
+    h = builtin_head(quality)
     return Mesh(h.vertices, h.faces), {n: np.asarray(h.landmarks[n]) for n in REQUIRED_LANDMARKS}, h.parts
+
+
+@pytest.fixture(scope="module")
+def builtin():
+    """The built-in head at the default rig's quality (170,175 vertices)."""
+    return _builtin("high")
+
+
+@pytest.fixture(scope="module")
+def builtin_medium():
+    """The built-in head at medium quality (58,707 vertices): a third of the time to render."""
+    return _builtin("medium")
 
 
 @pytest.fixture(scope="module")
@@ -150,12 +161,12 @@ def test_written_file_reads_back_and_preview_is_drawn(builtin_placement, tmp_pat
     assert np.abs(image[y, x].astype(int) - builtin_placement.image[y, x]).sum() > 30
 
 
-def test_other_units_and_orientation(builtin):
+def test_other_units_and_orientation(builtin_medium):
     """The built-in head in millimetres, Z up and looking toward -Y (Blender's front view)."""
     needs_tracker()
     from shiwa.track.placement import place_landmarks
 
-    mesh, reference, parts = builtin
+    mesh, reference, parts = builtin_medium
     rot = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # +Y up -> +Z up, +Z forward -> -Y
     to_mm = lambda p: 1000.0 * np.asarray(p) @ rot.T + np.array([12.0, -40.0, 900.0])
     turned = Mesh(to_mm(mesh.vertices), mesh.faces)
@@ -204,11 +215,11 @@ def test_shared_heads(name, obj):
 
 
 # -- build_rig without landmarks, and without the tracker --------------------------------
-def test_build_rig_places_the_landmarks_and_says_so(builtin):
+def test_build_rig_places_the_landmarks_and_says_so(builtin_medium):
     needs_tracker()
     from shiwa.rig.build import build_rig
 
-    mesh, reference, _ = builtin
+    mesh, reference, _ = builtin_medium
     with pytest.warns(UserWarning, match=r"no landmarks given.*shiwa landmarks head\.obj --out head\.landmarks\.json"):
         rig = build_rig(mesh, refine=False, wrinkles=False)
     found = {n: rig.transform.invert(rig.landmarks[n]) for n in REQUIRED_LANDMARKS}

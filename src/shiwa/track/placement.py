@@ -321,7 +321,8 @@ def place_landmarks(mesh, *, parts: Mapping[str, np.ndarray] | None = None, colo
         besides those the file's materials and groups name
     colors : optional (V, 3) albedo in [0, 1] for the renders (else the file's materials, or skin)
     size : pixels (square) of the frontal renders
-    jitter : also track four views a few degrees off straight-on and take the median
+    jitter : also track four views a few degrees off straight-on (each render is tracked as it
+        is and mirrored) and take the median
 
     Raises ``NoFaceFound`` when no view shows a face, ``TrackerUnavailable`` without the
     ``track`` extra, ``MeshError`` for a mesh that is not one.
@@ -401,7 +402,7 @@ def place_landmarks(mesh, *, parts: Mapping[str, np.ndarray] | None = None, colo
     stack = np.stack(casts)
     median = scene.skin_surface.closest(np.median(stack, axis=0))
     spread = np.linalg.norm(stack - median[None], axis=2).max(axis=0)
-    if first is None:  # the straight-on view lost the face; show the first view that had it
+    if first is None:  # the straight-on view lost the face: show it with the landmarks projected
         camera = _face_camera(scene, lm, axes, full)
         image = scene.render(camera, full)
         first = (image, camera.project(median, full)[0], camera)
