@@ -108,13 +108,14 @@ def _tracked_landmarks(source, m: Mesh, parts, progress: bool) -> dict[str, np.n
     from ..track.placement import place_landmarks
 
     placement = place_landmarks(m, parts=_check_parts(parts, len(m.vertices)), progress=progress)
-    name = Path(source).name if isinstance(source, (str, Path)) else "head.obj"
+    is_path = isinstance(source, (str, Path))
+    name = Path(source).name if is_path else "head.obj"
     stem = Path(name).stem
     warnings.warn(
         f"build_rig: no landmarks given; placed the 18 by face tracking on {placement.renders} renders of "
-        f"{name} (front: its {placement.view} axis). To check them and reuse them, write them to a file: "
-        f"shiwa landmarks {name} --out {stem}.landmarks.json --preview {stem}.landmarks.png",
-        UserWarning, stacklevel=3)
+        f"{name if is_path else 'the mesh'} (front: its {placement.view} axis). To check them and reuse them, "
+        f"write them to a file: shiwa landmarks {name} --out {stem}.landmarks.json --preview {stem}.landmarks.png"
+        + ("" if is_path else f" (with the mesh saved as {name})"), UserWarning, stacklevel=3)
     return dict(placement.landmarks)
 
 

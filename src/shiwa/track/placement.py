@@ -398,7 +398,8 @@ def place_landmarks(mesh, *, parts: Mapping[str, np.ndarray] | None = None, colo
                     first = (image, pixels, camera)
         bar.close()
     if not casts:
-        raise NoFaceFound(f"found a face in the mesh's {label} view but lost it in the frontal views of it")
+        raise NoFaceFound(f"expected the face found in the mesh's {label} view in the frontal views of it too, "
+                          f"got no face in any of the {len(offsets)}")
     stack = np.stack(casts)
     median = scene.skin_surface.closest(np.median(stack, axis=0))
     spread = np.linalg.norm(stack - median[None], axis=2).max(axis=0)
