@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from shiwa.errors import ShiwaError
 from shiwa.mesh import Mesh, load_mesh
@@ -104,6 +106,27 @@ def test_cast_meets_the_nearest_surface_and_misses_outside():
     # with the near square masked off, the centre ray goes through to the far one
     masked = cast(v, f, cam, xy[:1], (200, 200), face_mask=np.array([False, False, True, True]))
     np.testing.assert_allclose(masked.points[0], [0.0, 0.0, -0.5], atol=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-1.0, 1.0), min_size=9, max_size=9), st.floats(0.05, 0.9), st.floats(0.05, 0.9),
+       st.floats(-0.4, 0.4), st.floats(-0.4, 0.4))
+def test_a_cast_finds_the_point_it_was_projected_from(corners, a, b, yaw, pitch):
+    """Any point of a (not edge-on) triangle, projected into a picture and cast back, is itself."""
+    from shiwa.render.camera import Camera
+
+    tri = np.array(corners).reshape(3, 3)
+    normal = np.cross(tri[1] - tri[0], tri[2] - tri[0])
+    eye = 6.0 * np.array([np.sin(yaw) * np.cos(pitch), np.sin(pitch), np.cos(yaw) * np.cos(pitch)])
+    assume(np.linalg.norm(normal) > 0.05 and abs(normal @ eye) > 0.2 * np.linalg.norm(normal) * 6.0)
+    w1, w2 = a * (1 - b), b * (1 - a)  # inside the triangle, off its edges
+    point = tri[0] + w1 * (tri[1] - tri[0]) + w2 * (tri[2] - tri[0])
+    cam = Camera(eye=eye, target=np.zeros(3), up=np.array([0.0, 1.0, 0.0]))
+    xy, _ = cam.project(point[None], (320, 240))
+    hits = cast(tri, np.array([[0, 1, 2]]), cam, xy, (320, 240))
+    assert hits.hit[0]
+    np.testing.assert_allclose(hits.points[0], point, atol=1e-7)
+    assert hits.depth[0] == pytest.approx(np.linalg.norm(point - eye))
 
 
 def test_snap_to_skin_is_the_closest_point_on_the_skin():
