@@ -15,8 +15,9 @@ onto the mesh's skin (``shiwa.track.cast``): no clicks.
 2. **Frontally, upright, many times.** From the first estimate's own frame (eye line, chin to
    forehead, the face's forward) the face is rendered again: centred, upright, straight on, the
    face filling about half the picture, and from four views a few degrees off (left, right, up,
-   down). Each render is tracked and cast; a landmark is the median of its casts, put back
-   onto the skin. The tracker's own depth (``z``) is never used: the ray cast gives depth.
+   down). Each render is tracked as it is and mirrored (left and right swapped back, so the
+   tracker's leanings to one side cancel) and cast; a landmark is the median of its casts, put
+   back onto the skin. The tracker's own depth (``z``) is never used: the ray cast gives depth.
 3. **Skin, not parts.** The mesh's materials and groups name its parts (``rig.parts``:
    eyeballs, lashes, the eyes' shells, teeth; or ``parts=`` by vertex index). A ray whose first
    hit is on a part gives the skin point nearest that hit.
@@ -189,7 +190,6 @@ class _Scene:
         from ..materials import Surface
         from ..mesh import vertex_normals
 
-        self.mesh = mesh
         self.v = mesh.vertices
         self.f = mesh.faces
         self.skin = skin
@@ -280,7 +280,7 @@ def _asymmetry(lm: Mapping[str, np.ndarray]) -> float:
     return math.sqrt(sum(err) / len(err))
 
 
-def _axis_camera(scene: _Scene, forward, up, size) -> tuple[Camera, np.ndarray]:
+def _axis_camera(scene: _Scene, forward, up, size) -> Camera:
     """A camera looking at the mesh from its ``forward`` axis with ``up`` shown up."""
     back = np.asarray(forward, dtype=np.float64)
     up = np.asarray(up, dtype=np.float64)
@@ -289,7 +289,7 @@ def _axis_camera(scene: _Scene, forward, up, size) -> tuple[Camera, np.ndarray]:
     local = frame_mesh((scene.v - scene.centre) @ rot.T, view="front", size=size)
     eye = scene.centre + local.eye @ rot
     return Camera(eye=eye, target=scene.centre + local.target @ rot, up=up, fov_y=local.fov_y,
-                  near=local.near, far=local.far), rot
+                  near=local.near, far=local.far)
 
 
 def _face_camera(scene: _Scene, lm: Mapping[str, np.ndarray], axes: np.ndarray, size, *, yaw=0.0, pitch=0.0) -> Camera:
@@ -346,7 +346,7 @@ def place_landmarks(mesh, *, parts: Mapping[str, np.ndarray] | None = None, colo
     renders = 0
     with FaceTracker(video=False, iris=False) as tracker:
         for label, forward, up in AXIS_VIEWS:
-            camera, _ = _axis_camera(scene, forward, up, search)
+            camera = _axis_camera(scene, forward, up, search)
             image = scene.render(camera, search)
             renders += 1
             pixels, turn = _track(tracker, image)
