@@ -17,7 +17,9 @@ onto the mesh's skin (``shiwa.track.cast``): no clicks.
    face filling about half the picture, and from four views a few degrees off (left, right, up,
    down). Each render is tracked as it is and mirrored (left and right swapped back, so the
    tracker's leanings to one side cancel) and cast; a landmark is the median of its casts, put
-   back onto the skin. The tracker's own depth (``z``) is never used: the ray cast gives depth.
+   back onto the skin. When those landmarks give the face a frame more than
+   ``REFRAME_DEGREES`` from the one the views were made in (a head off its axes, seen
+   obliquely by its axis view), the frontal views are made again in the new frame. The tracker's own depth (``z``) is never used: the ray cast gives depth.
 3. **Skin, not parts.** The mesh's materials and groups name its parts (``rig.parts``:
    eyeballs, lashes, the eyes' shells, teeth; or ``parts=`` by vertex index). A ray whose first
    hit is on a part gives the skin point nearest that hit.
@@ -94,6 +96,14 @@ JITTER_DEGREES = 4.0
 JITTER_VIEWS: tuple[tuple[float, float], ...] = ((0.0, 0.0), (JITTER_DEGREES, 0.0), (-JITTER_DEGREES, 0.0),
                                                 (0.0, JITTER_DEGREES), (0.0, -JITTER_DEGREES))
 """(yaw, pitch) in degrees of the frontal views, straight on first."""
+
+REFRAME_DEGREES = 3.0
+"""When the frontal views' landmarks give the face a frame turned more than this from the one
+they were rendered in (a head off its axes: the axis view saw it obliquely), the frontal views
+are made again in the new frame."""
+
+MAX_PASSES = 3
+"""The most rounds of frontal views."""
 
 MIN_HITS = 16
 """A view is kept when at least this many of the 18 landmark rays meet the mesh."""
@@ -376,26 +386,39 @@ def place_landmarks(mesh, *, parts: Mapping[str, np.ndarray] | None = None, colo
             said = "; ".join(f"{t.label}: {t.note}" for t in tried)
             raise NoFaceFound(f"expected a face in one of the mesh's six axis views, got none ({said})")
         label, _, lm = best
-        axes = mesh_to_rig(lm, units=1.0).rotation
         full = (int(size), int(size))
-        casts, first = [], None
-        for yaw, pitch in offsets:
-            camera = _face_camera(scene, lm, axes, full, yaw=yaw, pitch=pitch)
-            image = scene.render(camera, full)
-            renders += 1
-            bar.update()
-            for mirrored in (False, True) if MIRROR else (False,):
-                pixels = _track_mirrored(tracker, image) if mirrored else _track(tracker, image, turns=(0,))[0]
-                if pixels is None:
-                    continue
-                points, hit = scene.cast_landmarks(camera, pixels, full)
-                if hit.sum() < MIN_HITS:
-                    continue
-                for i in np.flatnonzero(~hit):
-                    points[i] = _nearest_along_ray(scene, camera, pixels[i], full, points[hit])
-                casts.append(points)
-                if first is None and (yaw, pitch) == (0.0, 0.0) and not mirrored:
-                    first = (image, pixels, camera)
+        axes = mesh_to_rig(lm, units=1.0).rotation
+        previous: tuple[list, tuple | None] = ([], None)
+        for round_ in range(MAX_PASSES):
+            if round_:
+                bar.total += len(offsets)
+                bar.refresh()
+            casts, first = [], None
+            for yaw, pitch in offsets:
+                camera = _face_camera(scene, lm, axes, full, yaw=yaw, pitch=pitch)
+                image = scene.render(camera, full)
+                renders += 1
+                bar.update()
+                for mirrored in (False, True) if MIRROR else (False,):
+                    pixels = _track_mirrored(tracker, image) if mirrored else _track(tracker, image, turns=(0,))[0]
+                    if pixels is None:
+                        continue
+                    points, hit = scene.cast_landmarks(camera, pixels, full)
+                    if hit.sum() < MIN_HITS:
+                        continue
+                    for i in np.flatnonzero(~hit):
+                        points[i] = _nearest_along_ray(scene, camera, pixels[i], full, points[hit])
+                    casts.append(points)
+                    if first is None and (yaw, pitch) == (0.0, 0.0) and not mirrored:
+                        first = (image, pixels, camera)
+            if not casts:  # this round lost the face: keep the last round's
+                casts, first = previous
+                break
+            previous = casts, first
+            lm = _as_dict(np.median(np.stack(casts), axis=0))
+            moved, axes = axes, mesh_to_rig(lm, units=1.0).rotation
+            if _angle(moved, axes) <= REFRAME_DEGREES:
+                break
         bar.close()
     if not casts:
         raise NoFaceFound(f"expected the face found in the mesh's {label} view in the frontal views of it too, "
@@ -439,6 +462,12 @@ def _forehead_top(scene: _Scene, lm: Mapping[str, np.ndarray], camera: Camera, s
     if not hit.hit[0]:
         return scene.skin_surface.closest(target[None])[0]
     return hit.points[0]
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    """The angle in degrees of the rotation between two frames (rows x, y, z)."""
+    c = (float(np.trace(a @ b.T)) - 1.0) / 2.0
+    return math.degrees(math.acos(min(1.0, max(-1.0, c))))
 
 
 def _nearest_along_ray(scene: _Scene, camera: Camera, pixel, size, others: np.ndarray) -> np.ndarray:
