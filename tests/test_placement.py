@@ -184,19 +184,26 @@ def test_written_file_reads_back_and_preview_is_drawn(builtin_placement, tmp_pat
     assert np.abs(image[y, x].astype(int) - builtin_placement.image[y, x]).sum() > 30
 
 
-def test_other_units_and_orientation(builtin_medium):
-    """The built-in head in millimetres, Z up and looking toward -Y (Blender's front view)."""
+@pytest.mark.parametrize("yaw", [0.0, 35.0])
+def test_other_units_and_orientation(builtin_medium, yaw):
+    """The built-in head in millimetres, Z up and looking toward -Y (Blender's front view), and
+    the same turned 35 degrees about its up axis: the -Y view sees it obliquely, and the frontal
+    views are made again in the face's own frame."""
     needs_tracker()
-    from shiwa.track.placement import place_landmarks
+    from shiwa.track.placement import AXIS_VIEWS, JITTER_VIEWS, place_landmarks
 
     mesh, reference, parts = builtin_medium
-    rot = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # +Y up -> +Z up, +Z forward -> -Y
+    a = np.radians(yaw)
+    turn = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
+    rot = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]) @ turn  # +Y up -> +Z up, +Z forward -> -Y
     to_mm = lambda p: 1000.0 * np.asarray(p) @ rot.T + np.array([12.0, -40.0, 900.0])
-    turned = Mesh(to_mm(mesh.vertices), mesh.faces)
-    p = place_landmarks(turned, parts=parts, jitter=False)
+    p = place_landmarks(Mesh(to_mm(mesh.vertices), mesh.faces), parts=parts)
     assert p.view == "-Y"
     assert_close(p.landmarks, {n: to_mm(q) for n, q in reference.items()})
     np.testing.assert_allclose(p.frame[1], [0.0, 0.0, 1.0], atol=0.1)  # the face's up is the mesh's +Z
+    np.testing.assert_allclose(p.frame[2], rot @ [0.0, 0.0, 1.0], atol=0.1)  # and its forward the turned -Y
+    rounds = (p.renders - len(AXIS_VIEWS)) // len(JITTER_VIEWS)
+    assert rounds == 1 if yaw == 0.0 else rounds >= 2
 
 
 def test_a_sphere_has_no_face():
