@@ -63,6 +63,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--compress", action="store_true", help="compress the .glb with EXT_meshopt_compression")
     p.add_argument("--no-viewer-data", action="store_true",
                    help="leave out the per-vertex wrinkle data only shiwa's viewer reads (live n_s)")
+    p.add_argument("--lean", action="store_true",
+                   help="positions and morph deltas as normalised shorts on a 10 um grid (KHR_mesh_quantization), "
+                        "without the viewer's per-vertex wrinkle data: the smallest file for glTF players")
     _rig_args(p)
 
     p = sub.add_parser("serve", help="serve the real-time web viewer")

@@ -40,9 +40,12 @@ def run_demo(out="out", *, fps: float = DEMO_FPS, size=(640, 640)) -> dict[str, 
         n_frames=len(frames),
     )
     written["mp4"], written["gif"] = Path(mp4), Path(gif)
-    written["glb"] = Path(export_gltf(rig, out / "demo.glb", animation=timeline, fps=fps))
+    # for glTF players: lean (positions on a 10 um grid, no data only shiwa's viewer reads,
+    # which `shiwa serve` exports for itself)
+    lean = {"positions": "int16", "viewer_data": False}
+    written["glb"] = Path(export_gltf(rig, out / "demo.glb", animation=timeline, fps=fps, **lean))
     try:  # the same file with EXT_meshopt_compression, where the encoder is installed
-        written["glb_z"] = Path(export_gltf(rig, out / "demo.meshopt.glb", animation=timeline, fps=fps, compress=True))
+        written["glb_z"] = Path(export_gltf(rig, out / "demo.meshopt.glb", animation=timeline, fps=fps, compress=True, **lean))
     except ExportError:
         pass
     written["sheet"] = write_expression_sheet(rig, out / "expressions.png")

@@ -4,7 +4,7 @@
 // Usage: node load.mjs FILE.glb [--times all|T1,T2,...] [--out RESULT.json] [--bin POSITIONS]
 // Prints (or writes) JSON: {targetNames, meshName, clips: [{name, duration, tracks}],
 // times, positions: [[x0,y0,z0,x1,...] per time]}. Without a clip, positions holds the bind
-// pose once (times = [0]). Images are not decoded (Node has no DOM): a loader plugin stands
+// pose once (times = [0]), in the scene's frame (an unskinned mesh's node transform applied). Images are not decoded (Node has no DOM): a loader plugin stands
 // in for each texture with an empty THREE.Texture named after its image, so the materials
 // still come out as three.js makes them ("materials" in the result: per mesh of the face,
 // its material's name, map, transparency and opacity).
@@ -87,6 +87,7 @@ function positionsNow() {
   const out = new Float64Array(count * 3);
   for (let i = 0; i < count; i++) {
     mesh.getVertexPosition(i, v); // morph targets, then the skin (SkinnedMesh)
+    if (!mesh.isSkinnedMesh) v.applyMatrix4(mesh.matrixWorld); // e.g. a quantised mesh's node scale
     out[3 * i] = v.x;
     out[3 * i + 1] = v.y;
     out[3 * i + 2] = v.z;

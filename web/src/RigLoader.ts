@@ -24,6 +24,8 @@ export interface ShiwaRigExtension {
   joints: Array<{ name: string; parent: string | null; pivot: [number, number, number]; node?: number }>;
   /** optional: named landmarks of the rest mesh, metres (rig frame) */
   landmarks?: Record<string, [number, number, number]>;
+  /** the vertex list's layout; `grid` when positions are normalised shorts: metres = offset + scale * value */
+  vertices?: { grid?: { offset: [number, number, number]; scale: number } };
 }
 
 /** A loaded rig: the three.js scene plus the run-time data the viewer evaluates. */
@@ -74,8 +76,10 @@ export class RigLoader {
     const position = geometry.getAttribute("position") as BufferAttribute;
     const V = position.count;
     const morphs = (geometry.morphAttributes["position"] ?? []) as BufferAttribute[];
+    const grid = ext.vertices?.grid;
+    const scale = grid?.scale ?? 1;
 
-    const muscles: MuscleData[] = ext.muscles.map((m) => RigLoader.sparseMuscle(m.name, morphs[m.target]));
+    const muscles: MuscleData[] = ext.muscles.map((m) => RigLoader.sparseMuscle(m.name, morphs[m.target], scale));
     const parser = gltf.parser;
     const accessor = async (index: number | undefined, what: string): Promise<BufferAttribute> => {
       if (index === undefined) throw new RigFormatError(`expected the accessor '${what}' in SHIWA_rig, got none`);
@@ -115,7 +119,7 @@ export class RigLoader {
     const weights = skinWeight ? RigLoader.normalisedWeights(skinWeight) : RigLoader.rootWeights(V);
     const rig: RigData = {
       vertexCount: V,
-      rest: Float32Array.from(position.array as ArrayLike<number>),
+      rest: RigLoader.positions(position, grid),
       muscles,
       wrinkles,
       skeleton: {
@@ -151,19 +155,33 @@ export class RigLoader {
     return out;
   }
 
-  /** A dense morph target as (indices, displacement) over its nonzero rows. */
-  static sparseMuscle(name: string, attr: BufferAttribute | undefined): MuscleData {
+  /** A dense morph target as (indices, displacement) over its nonzero rows; `scale` takes a
+   * delta on the position grid (normalised shorts) to metres (1 for float32 metres). */
+  static sparseMuscle(name: string, attr: BufferAttribute | undefined, scale = 1): MuscleData {
     if (attr === undefined) throw new RigFormatError(`expected a morph target for the muscle '${name}', got none`);
     const a = attr.array as ArrayLike<number>;
     const rows: number[] = [];
     for (let i = 0; i < attr.count; i++) if (a[3 * i] !== 0 || a[3 * i + 1] !== 0 || a[3 * i + 2] !== 0) rows.push(i);
     const displacement = new Float32Array(rows.length * 3);
     rows.forEach((r, k) => {
-      displacement[3 * k] = a[3 * r] as number;
-      displacement[3 * k + 1] = a[3 * r + 1] as number;
-      displacement[3 * k + 2] = a[3 * r + 2] as number;
+      // getX() de-normalises integer deltas (KHR_mesh_quantization)
+      displacement[3 * k] = scale * attr.getX(r);
+      displacement[3 * k + 1] = scale * attr.getY(r);
+      displacement[3 * k + 2] = scale * attr.getZ(r);
     });
     return { name, indices: Uint32Array.from(rows), displacement };
+  }
+
+  /** The rest positions in metres: float32 as they are, or normalised shorts off the grid. */
+  private static positions(attr: BufferAttribute, grid: { offset: [number, number, number]; scale: number } | undefined): Float32Array {
+    if (grid === undefined) return Float32Array.from(attr.array as ArrayLike<number>);
+    const out = new Float32Array(attr.count * 3);
+    for (let i = 0; i < attr.count; i++) {
+      out[3 * i] = grid.offset[0] + grid.scale * attr.getX(i);
+      out[3 * i + 1] = grid.offset[1] + grid.scale * attr.getY(i);
+      out[3 * i + 2] = grid.offset[2] + grid.scale * attr.getZ(i);
+    }
+    return out;
   }
 
   private static floats(attr: BufferAttribute): Floats {

@@ -73,8 +73,10 @@ def cli_export(args) -> int:
         return 0
     from .gltf import export_gltf
 
+    lean = bool(getattr(args, "lean", False))
     path = export_gltf(rig, out, animation=animation, fps=fps, targets=getattr(args, "targets", "rig"),
                        compress=bool(getattr(args, "compress", False)),
-                       viewer_data=not getattr(args, "no_viewer_data", False))
+                       viewer_data=not (lean or getattr(args, "no_viewer_data", False)),
+                       positions="int16" if lean else "float32")
     print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
     return 0

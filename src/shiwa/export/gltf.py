@@ -28,7 +28,8 @@ from ..runtime.actuators import ACTUATORS
 from ..runtime.fields import MuscleField, RigRuntime, WrinkleField
 from ..mesh import vertex_normals
 from .gltf_buffer import ARRAY_BUFFER as _ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER as _ELEMENT_ARRAY_BUFFER
-from .gltf_buffer import MESHOPT, QUANTIZATION, GltfBuffer as _Buffer
+from .gltf_buffer import MESHOPT, QUANTIZATION, GltfBuffer as _Buffer, cache_order
+from .gltf_quantize import POSITION_CODINGS, position_grid
 from .gltf_clips import arkit_weights, bake_animation, baked_n_s, preset_samples, rotation_quaternions
 from .gltf_surface import TextureTable, gltf_material, primitive_groups
 from .gltf_targets import arkit_targets, check_target_set, rig_targets
@@ -183,7 +184,7 @@ def _landmarks(rig_or_runtime) -> dict[str, list[float]] | None:
 
 def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name: str = MESH_NODE,
                 colors="auto", targets: str = "rig", presets: bool = True, compress: bool = False,
-                viewer_data: bool = True) -> Path:
+                viewer_data: bool = True, positions: str = "float32") -> Path:
     """Write the rig (a ``FaceRig`` or ``RigRuntime``) as a .glb at ``path``; return the path.
 
     animation : None, a Timeline (sampled at ``fps``), a Capture, or a list of Frames (or of
@@ -202,12 +203,22 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     viewer_data : write the wrinkle regions' per-vertex data that only shiwa's viewer reads
         (live ``n_s``); without it no accessor is left that the validator reports unused,
         and the viewer plays the file with the baked targets.
+    positions : "float32" (metres) or "int16": POSITION and the morph POSITION deltas as
+        normalised shorts on a 10 um grid (``gltf_quantize``; 5 um rounding), the grid undone
+        by the inverse bind matrices (by the node transform without a skin); needs
+        ``viewer_data=False`` (the viewer's per-vertex wrinkle data is in metres). A mesh too
+        large for the grid within 0.01 mm keeps float32.
 
     A ``FaceRig``'s ``landmarks`` go into ``SHIWA_rig.landmarks`` (rig frame, metres).
 
     Units metres, glTF frame. Written atomically.
     """
     check_target_set(targets)
+    if positions not in POSITION_CODINGS:
+        raise ExportError(f"expected positions among {list(POSITION_CODINGS)}, got {positions!r}")
+    if positions == "int16" and viewer_data:
+        raise ExportError("expected viewer_data=False with positions='int16' (the viewer's per-vertex wrinkle "
+                          "data is in metres, not on the position grid), got viewer_data=True")
     rt = as_runtime(rig_or_runtime)
     _check_runtime(rt)
     samples = None if animation is None else samples_from(animation, fps=fps, regions=[w.name for w in rt.wrinkles])
@@ -225,8 +236,11 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     if vertex_colors is not None:
         vertex_colors = vertex_colors[src]
     landmarks = _landmarks(rig_or_runtime)
+    target_list = rig_targets(rt, n_s) if skinned else arkit_targets(rt)
+    reach = max((float(np.abs(t.position).max()) for t in target_list if t.position.size), default=0.0)
+    grid = position_grid(rest, reach) if positions == "int16" else None
     attributes = {
-        "POSITION": buf.accessor(rest.astype(np.float32), "VEC3", target=_ARRAY_BUFFER, bounds=True),
+        "POSITION": buf.positions(rest, grid),
         "NORMAL": buf.unit_vectors(normals),
     }
     if skinned:
@@ -243,14 +257,14 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
         material = None if m < 0 else layout.surface.materials[m]
         materials.append(gltf_material(material, vertex_colors=vertex_colors is not None,
                                        textures=textures if layout.uv is not None else None))
-        indices = buf.accessor(layout.faces[rows].astype(itype).ravel(), "SCALAR", target=_ELEMENT_ARRAY_BUFFER)
+        tris = cache_order(layout.faces[rows]) if compress else layout.faces[rows]
+        indices = buf.accessor(tris.astype(itype).ravel(), "SCALAR", target=_ELEMENT_ARRAY_BUFFER)
         primitives.append({"attributes": attributes, "indices": indices, "mode": 4, "material": len(materials) - 1})
 
-    target_list = rig_targets(rt, n_s) if skinned else arkit_targets(rt)
     gltf_targets, target_names = [], []
     for t in target_list:
         idx, d, dn = layout.sparse(t.indices, t.position, t.normal)
-        gltf_targets.append(buf.sparse_target(n_v, idx, d, dn, name=t.name))
+        gltf_targets.append(buf.sparse_target(n_v, idx, d, dn, name=t.name, grid=grid))
         target_names.append(t.name)
 
     mesh = {"name": name, "primitives": primitives}
@@ -264,6 +278,9 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     sk = rt.skeleton
     pivots = np.asarray(sk.pivots, dtype=np.float64)
     nodes = [{"name": name, "mesh": 0}]
+    if grid is not None and not skinned:  # the grid back to metres (a skinned mesh: in the IBMs)
+        nodes[0]["translation"] = [float(x) for x in grid.offset]
+        nodes[0]["scale"] = [float(grid.scale)] * 3
     roots: list[int] = []
     if skinned:
         nodes[0]["skin"] = 0
@@ -287,6 +304,8 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     if skinned:
         ibm = np.repeat(np.eye(4)[None], len(sk.names), axis=0)
         ibm[:, :3, 3] = -pivots  # inverse bind = T(-pivot): the joints are unrotated at bind
+        if grid is not None:  # ... applied to the grid's metres: T(-pivot) M
+            ibm = ibm @ grid.matrix()
         ibm_acc = buf.accessor(ibm.transpose(0, 2, 1).reshape(-1, 16).astype(np.float32), "MAT4")
         doc["skins"] = [{"joints": [1 + j for j in range(len(sk.names))], "inverseBindMatrices": ibm_acc,
                          "skeleton": 1 + sk.index("head"), "name": "skeleton"}]
@@ -323,6 +342,8 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     if landmarks is not None:
         ext["landmarks"] = landmarks
     ext["vertices"] = _vertices_metadata(buf, layout)
+    if grid is not None:
+        ext["vertices"]["grid"] = grid.metadata()
     if buf.quantized:
         doc["extensionsUsed"].append(QUANTIZATION)
         doc["extensionsRequired"] = [QUANTIZATION]

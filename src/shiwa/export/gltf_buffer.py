@@ -11,9 +11,10 @@ Quantised forms (the glTF 2.0 accessor rules with ``KHR_mesh_quantization``):
   as normalised unsigned shorts;
 - morph NORMAL deltas as normalised signed bytes where every component of the target is
   within [-1, 1] (else float32);
-- morph POSITION deltas stay float32: a normalised short steps by 1/32767 m = 0.031 mm, so
-  its rounding (up to 0.015 mm) would exceed the 0.01 mm the file promises. Compressed, the
-  float32 positions and deltas go through meshopt's EXPONENTIAL filter (bits from
+- POSITION and morph POSITION deltas as float32 metres, or (``positions="int16"``) as
+  normalised shorts on the grid of ``gltf_quantize`` (a 10 um step, 5 um rounding), the grid
+  undone by the inverse bind matrices (or the node transform of an unskinned mesh).
+  Compressed, float32 positions and deltas go through meshopt's EXPONENTIAL filter (bits from
   ``EXP_ERROR_M``): still float32 to the player, within 5 um per component.
 """
 
@@ -22,13 +23,17 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ExportError
+from .gltf_quantize import PositionGrid
 
 #: m: the most a compressed file's positions and morph deltas may move per component under
 #: meshopt's EXPONENTIAL filter (relative error <= 2^-(bits-1) per component: the bits are
 #: the fewest that keep the view's largest value within this).
 EXP_ERROR_M = 5e-6
 
-__all__ = ["GltfBuffer", "EXP_ERROR_M", "num", "FLOAT", "UINT", "USHORT", "UBYTE", "BYTE", "SHORT",
+#: a compressed float32 morph NORMAL delta's error per component: half a normalised byte's step
+NORMAL_EXP_ERROR = 0.5 / 127.0
+
+__all__ = ["GltfBuffer", "cache_order", "EXP_ERROR_M", "num", "FLOAT", "UINT", "USHORT", "UBYTE", "BYTE", "SHORT",
            "ARRAY_BUFFER", "ELEMENT_ARRAY_BUFFER", "MESHOPT", "QUANTIZATION"]
 
 FLOAT, UINT, USHORT, SHORT, UBYTE, BYTE = 5126, 5125, 5123, 5122, 5121, 5120
@@ -45,12 +50,21 @@ def num(x) -> float | int:
     return x if isinstance(x, int) else float(x)
 
 
-def _exp_bits(values: np.ndarray) -> int:
-    """Mantissa bits for the EXPONENTIAL filter keeping ``values`` within ``EXP_ERROR_M``."""
+def _exp_bits(values: np.ndarray, error: float = EXP_ERROR_M) -> int:
+    """Mantissa bits for the EXPONENTIAL filter keeping ``values`` within ``error``."""
     top = float(np.abs(values).max()) if values.size else 0.0
-    if top <= EXP_ERROR_M:
+    if top <= error:
         return 2
-    return int(min(24, max(2, np.ceil(np.log2(top / EXP_ERROR_M)) + 1)))
+    return int(min(24, max(2, np.ceil(np.log2(top / error)) + 1)))
+
+
+def _fits_bytes(normals: np.ndarray) -> bool:
+    """Morph NORMAL deltas fit normalised bytes: every component within [-1, 1]."""
+    return normals.size == 0 or float(np.abs(normals).max()) <= 1.0
+
+
+def _normal_bytes(normals: np.ndarray) -> np.ndarray:
+    return np.clip(np.round(normals * 127.0), -127, 127).astype(np.int8)
 
 
 def _padded(data: np.ndarray, stride: int) -> np.ndarray:
@@ -62,6 +76,32 @@ def _padded(data: np.ndarray, stride: int) -> np.ndarray:
     out = np.zeros((raw.shape[0], stride), dtype=np.uint8)
     out[:, : raw.shape[1]] = raw
     return out
+
+
+def cache_order(faces: np.ndarray) -> np.ndarray:
+    """The triangles ``faces (F, 3)`` in the order a GPU's vertex cache likes (meshoptimizer's),
+    each with its own corners and winding, the vertex numbering untouched: meshopt's
+    TRIANGLES codec then finds most edges in its FIFO (half the encoded size of the mesh's
+    own order on the built-in head)."""
+    meshopt = _meshopt()
+    faces = np.asarray(faces)
+    if faces.size == 0:
+        return faces
+    new, remap, _ = meshopt.reorder_mesh(faces.astype(np.uint32).ravel(), True, False)
+    remap = np.asarray(remap, dtype=np.int64)
+    used = np.flatnonzero(remap != 0xFFFFFFFF)
+    back = np.empty(int(remap[used].max()) + 1, dtype=np.int64)
+    back[remap[used]] = used
+    return back[np.asarray(new, dtype=np.int64)].reshape(-1, 3).astype(faces.dtype)
+
+
+def _meshopt():
+    try:
+        import meshopt
+    except ImportError:
+        raise ExportError("expected the meshopt package for --compress (pip install 'shiwa[compress]'), "
+                          "got none installed") from None
+    return meshopt
 
 
 class GltfBuffer:
@@ -159,12 +199,23 @@ class GltfBuffer:
         return self.accessor(q, "VEC2", target=ARRAY_BUFFER, normalized=True)
 
     def sparse_target(self, count: int, indices: np.ndarray, positions: np.ndarray, normals: np.ndarray | None,
-                      *, name: str) -> dict[str, int]:
+                      *, name: str, grid: PositionGrid | None = None) -> dict[str, int]:
         """A morph target's sparse accessors over ``count`` vertices, zero except at sorted
-        unique ``indices``: POSITION (float32 VEC3, with min/max as glTF requires) and, when
-        given, NORMAL deltas (normalised bytes where they fit [-1, 1], else float32); both
-        read the same indices bufferView."""
-        positions = np.asarray(positions, dtype=np.float32).reshape(-1, 3)
+        unique ``indices``: POSITION (float32 VEC3, or with a ``grid`` normalised shorts, with
+        min/max as glTF requires) and, when given, NORMAL deltas (normalised bytes where they
+        fit [-1, 1], else float32); both read the same indices bufferView. Quantised, a row
+        whose every stored value rounds to 0 is left out (the player reads 0 there anyway)."""
+        normals = None if normals is None else np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+        if grid is not None:
+            positions = grid.deltas(np.asarray(positions, dtype=np.float64).reshape(-1, 3))
+            keep = np.any(positions != 0, axis=1)
+            if normals is not None:
+                keep |= np.any(_normal_bytes(normals) != 0, axis=1) if _fits_bytes(normals) else np.any(normals != 0, axis=1)
+            indices, positions = np.asarray(indices)[keep], positions[keep]
+            normals = None if normals is None else normals[keep]
+            self.quantized = True
+        else:
+            positions = np.asarray(positions, dtype=np.float32).reshape(-1, 3)
         out: dict[str, int] = {}
         index_view = None
         if indices.size:
@@ -172,25 +223,30 @@ class GltfBuffer:
             index_view = self.view(indices.astype(itype))
         cols = {"POSITION": positions}
         if normals is not None:
-            cols["NORMAL"] = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+            cols["NORMAL"] = normals
         for attr, values in cols.items():
             acc: dict = {"componentType": FLOAT, "count": int(count), "type": "VEC3", "name": f"{name}.{attr.lower()}"}
-            if attr == "NORMAL" and (values.size == 0 or np.abs(values).max() <= 1.0):
+            if attr == "NORMAL" and _fits_bytes(values):
                 acc["componentType"], acc["normalized"] = BYTE, True
-                values = np.clip(np.round(values * 127.0), -127, 127).astype(np.int8)
+                values = _normal_bytes(values)
                 self.quantized = True
+            elif values.dtype == np.int16:
+                acc["componentType"], acc["normalized"] = SHORT, True
             else:
                 values = values.astype(np.float32)
+            # compressed float32 deltas: positions within EXP_ERROR_M, normals within the
+            # normalised bytes' half step
+            error = NORMAL_EXP_ERROR if attr == "NORMAL" else EXP_ERROR_M
             if index_view is not None:
                 acc["sparse"] = {
                     "count": int(indices.size),
                     "indices": {"bufferView": index_view,
                                 "componentType": USHORT if count <= 0xFFFF else UINT},
-                    "values": {"bufferView": self.view(values, exp_bits=_exp_bits(values) if values.dtype == np.float32 else 0)},
+                    "values": {"bufferView": self.view(values, exp_bits=_exp_bits(values, error) if values.dtype == np.float32 else 0)},
                 }
             if attr == "POSITION":
-                lo = values.min(axis=0) if values.size else np.zeros(3, np.float32)
-                hi = values.max(axis=0) if values.size else np.zeros(3, np.float32)
+                lo = values.min(axis=0) if values.size else np.zeros(3, values.dtype)
+                hi = values.max(axis=0) if values.size else np.zeros(3, values.dtype)
                 if indices.size < count:
                     lo, hi = np.minimum(lo, 0.0), np.maximum(hi, 0.0)
                 acc["min"] = [num(x) for x in lo]
@@ -198,6 +254,13 @@ class GltfBuffer:
             self.accessors.append(acc)
             out[attr] = len(self.accessors) - 1
         return out
+
+    def positions(self, rest: np.ndarray, grid: PositionGrid | None) -> int:
+        """POSITION: float32 metres, or on ``grid`` normalised shorts (8-byte stride); min/max
+        as stored (integers for the shorts, as glTF defines bounds of normalised accessors)."""
+        if grid is None:
+            return self.accessor(np.asarray(rest, dtype=np.float32), "VEC3", target=ARRAY_BUFFER, bounds=True)
+        return self.accessor(grid.positions(rest), "VEC3", target=ARRAY_BUFFER, bounds=True, normalized=True, stride=8)
 
     # -- the chunk ------------------------------------------------------------------------
     def blob(self) -> bytes:
@@ -209,11 +272,7 @@ class GltfBuffer:
         meshoptimizer (``EXT_meshopt_compression``): the views keep their offsets in a
         fallback buffer without data (buffer 1, ``fallback: true``) and read their encoded
         bytes from buffer 0; views kept as they are (images) move into buffer 0."""
-        try:
-            import meshopt
-        except ImportError:
-            raise ExportError("expected the meshopt package for --compress (pip install 'shiwa[compress]'), "
-                              "got none installed") from None
+        meshopt = _meshopt()
         raw = self.blob()
         chunks, size, views = [], 0, []
         for view, codec in zip(self.views, self.codec):

@@ -299,8 +299,9 @@ def _bare_runtime(rt: RigRuntime) -> RigRuntime:
     return RigRuntime(rt.rest_vertices, rt.faces, (), (), skeleton, ())
 
 
-def _rig_glb(rt: RigRuntime) -> str | None:
-    """The synthetic rig as ``shiwa.export.gltf`` writes it (base64), for the viewer's loader."""
+def _rig_glb(rt: RigRuntime, **options) -> str | None:
+    """The synthetic rig as ``shiwa.export.gltf`` writes it (base64, with ``export_gltf``'s
+    ``options``), for the viewer's loader."""
     try:
         from .gltf import export_gltf
     except ImportError:
@@ -309,7 +310,7 @@ def _rig_glb(rt: RigRuntime) -> str | None:
     import tempfile
 
     with tempfile.TemporaryDirectory() as d:
-        path = export_gltf(rt, Path(d) / "synthetic.glb")
+        path = export_gltf(rt, Path(d) / "synthetic.glb", **options)
         return base64.b64encode(Path(path).read_bytes()).decode("ascii")
 
 
@@ -387,6 +388,7 @@ def reference_vectors(seed: int = 0) -> dict:
     if glb is not None:
         out["glb"] = glb
         out["glbBare"] = _rig_glb(_bare_runtime(rt))
+        out["glbLean"] = _rig_glb(rt, positions="int16", viewer_data=False)  # positions on the grid
     capture_section = _capture_section()
     if capture_section is not None:
         out["capture"] = capture_section

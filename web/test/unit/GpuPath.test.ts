@@ -114,6 +114,33 @@ describe.skipIf(glb === undefined)("GPU path (emulated) against RigRuntime.evalu
     expect(inf[asset.targets.get("frontalis_inner_left") ?? -1]).toBeCloseTo(0.7, 6);
   });
 
+  it.skipIf(vectors.glbLean === undefined)("a lean file (positions on the grid of shorts) loads to the same metres, and three skins it there", async () => {
+    const full = await new RigLoader().parse(bytes(glb ?? ""));
+    const lean = await new RigLoader().parse(bytes(vectors.glbLean ?? ""));
+    expect(lean.extension.vertices?.grid?.scale).toBeGreaterThan(0);
+    expect(lean.perVertexWrinkles).toBe(false);
+    const V = full.rig.vertexCount;
+    expect(lean.rig.vertexCount).toBe(V);
+    const grid = 5e-6 + 1e-7; // the grid's rounding (docs/export.md), plus float32's
+    let worst = 0;
+    for (let i = 0; i < 3 * V; i++) worst = Math.max(worst, Math.abs((lean.rig.rest[i] as number) - (full.rig.rest[i] as number)));
+    expect(worst).toBeLessThan(grid);
+    full.rig.muscles.forEach((m, k) => {
+      const dense = new Float64Array(3 * V);
+      const l = lean.rig.muscles[k];
+      if (l === undefined) throw new Error(`no muscle ${m.name} in the lean file`);
+      l.indices.forEach((v, r) => [0, 1, 2].forEach((c) => (dense[3 * v + c] = l.displacement[3 * r + c] as number)));
+      m.indices.forEach((v, r) => [0, 1, 2].forEach((c) => expect(Math.abs((dense[3 * v + c] as number) - (m.displacement[3 * r + c] as number))).toBeLessThan(grid)));
+    });
+    const mesh = lean.mesh as SkinnedMesh; // three's skinning undoes the grid through the inverse bind matrices
+    lean.scene.updateMatrixWorld(true);
+    const p = new Vector3();
+    for (let i = 0; i < V; i += Math.max(1, Math.floor(V / 50))) {
+      mesh.getVertexPosition(i, p);
+      expect(Math.abs(p.x - (full.rig.rest[3 * i] as number)) + Math.abs(p.y - (full.rig.rest[3 * i + 1] as number)) + Math.abs(p.z - (full.rig.rest[3 * i + 2] as number))).toBeLessThan(3 * grid);
+    }
+  });
+
   it("loads a rig without morph targets (head joint only) and drives it", async () => {
     const asset = await new RigLoader().parse(bytes(vectors.glbBare ?? ""));
     expect(asset.rig.muscles).toEqual([]);

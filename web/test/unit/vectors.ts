@@ -35,6 +35,8 @@ export interface Vectors {
   glb?: string;
   /** the same mesh with no morph targets and the head joint only */
   glbBare?: string;
+  /** the synthetic rig with positions and morph deltas on the grid of normalised shorts, no viewer data */
+  glbLean?: string;
   capture?: {
     csv: string;
     fps: number;

@@ -1,0 +1,86 @@
+"""The demo's .glb sizes, and what takes the bytes.
+
+Exports the built-in head's demo performance (``demo_timeline``, 30 fps) three ways: the full
+file (float32 positions, the viewer's per-vertex wrinkle data), the lean file ``shiwa demo``
+writes (``positions="int16"``, no viewer data) and the lean file compressed
+(``EXT_meshopt_compression``), and prints for each the bytes per kind of data: the mesh's
+attributes and indices, the morph targets' POSITION and NORMAL values and their sparse indices,
+the viewer's wrinkle data, the clips. Compressed views count their encoded bytes.
+
+Targets (issue 10): the lean file <= 8 MB, compressed <= 3 MB. Not a speed benchmark: sizes
+are deterministic; ``quick`` uses the built-in head's ``"low"`` quality.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import tempfile
+from collections import Counter
+from pathlib import Path
+
+TARGET_PLAIN_MB, TARGET_COMPRESSED_MB = 8.0, 3.0
+
+
+def breakdown(path: Path) -> Counter:
+    """Bytes per kind of data in a .glb (compressed views: their encoded bytes)."""
+    data = path.read_bytes()
+    n_json = struct.unpack("<I", data[12:16])[0]
+    doc = json.loads(data[20:20 + n_json])
+    kinds: dict[int, str] = {}
+    labels: dict[int, str] = {}
+    for p in doc["meshes"][0]["primitives"]:
+        for attr, i in p["attributes"].items():
+            labels[i] = f"mesh {attr}"
+        labels[p["indices"]] = "mesh indices"
+        for t in p.get("targets", []):
+            for attr, i in t.items():
+                labels[i] = f"targets {attr}"
+    for i, a in enumerate(doc["accessors"]):
+        label = labels.get(i, "viewer data" if "." in a.get("name", "") and a.get("name", "").split(".")[-1]
+                           in ("indices", "v", "rest_offset", "target_lo", "target_hi", "weight", "normal", "shift")
+                           else "clips and skin")
+        if "bufferView" in a:
+            kinds.setdefault(a["bufferView"], label)
+        if "sparse" in a:
+            kinds.setdefault(a["sparse"]["indices"]["bufferView"], "targets sparse indices")
+            kinds.setdefault(a["sparse"]["values"]["bufferView"], label)
+    out: Counter = Counter()
+    for i, view in enumerate(doc["bufferViews"]):
+        view = view.get("extensions", {}).get("EXT_meshopt_compression", view)
+        out[kinds.get(i, "images")] += view["byteLength"]
+    out["JSON"] = n_json
+    return out
+
+
+def main(quick: bool = False) -> dict:
+    from shiwa.anim.timeline import demo_timeline
+    from shiwa.export.gltf import export_gltf
+    from shiwa.rig.build import default_rig
+
+    rig = default_rig("low" if quick else "high")
+    timeline = demo_timeline()
+    lean = {"positions": "int16", "viewer_data": False}
+    results = {}
+    with tempfile.TemporaryDirectory(prefix="shiwa-bench-glb-") as tmp:
+        files = {"full": export_gltf(rig, Path(tmp) / "full.glb", animation=timeline, fps=30)}
+        files["lean"] = export_gltf(rig, Path(tmp) / "lean.glb", animation=timeline, fps=30, **lean)
+        try:
+            files["lean+compress"] = export_gltf(rig, Path(tmp) / "z.glb", animation=timeline, fps=30, compress=True, **lean)
+        except Exception as exc:  # no meshopt: the compressed size is not measured
+            print(f"  compressed file skipped: {exc}")
+        for name, path in files.items():
+            size = path.stat().st_size
+            parts = breakdown(path)
+            print(f"  {name}: {size / 1e6:.2f} MB")
+            for kind, n in parts.most_common():
+                print(f"    {kind:26s} {n / 1e6:6.3f} MB")
+            results[name] = {"bytes": size, "parts": dict(parts)}
+    results["lean_within_target"] = results["lean"]["bytes"] <= TARGET_PLAIN_MB * 1e6
+    if "lean+compress" in results:
+        results["compressed_within_target"] = results["lean+compress"]["bytes"] <= TARGET_COMPRESSED_MB * 1e6
+    return results
+
+
+if __name__ == "__main__":
+    main()
