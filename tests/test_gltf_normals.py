@@ -20,10 +20,6 @@ FPS = 30.0
 PEAKS = {"surprise": 2.0, "anger": 3.8, "happiness": 5.6}  # s: the demo's holds (anim/timeline.py)
 WRINKLES = ("forehead", "glabella", "crows_feet")
 P95_DEG, MAX_DEG = 5.0, 15.0  # the player's normal vs shiwa's, over the wrinkle regions' vertices
-# Where linear deltas cannot reach that: at anger the glabella fold sits on the corrugator,
-# procerus and depressor fields, and a player sums their normal deltas where shiwa takes the
-# normal of the summed shape (measured on the low head: p95 6.1, max 8.7 degrees).
-OVERLAP = {("anger", "glabella"): (8.0, 12.0)}
 
 
 def player_normals(node: Path, path: Path, times: list[float], tmp: Path) -> np.ndarray:
@@ -34,10 +30,11 @@ def player_normals(node: Path, path: Path, times: list[float], tmp: Path) -> np.
     return np.fromfile(nrm, dtype=np.float32).reshape(len(times), -1, 3).astype(np.float64)
 
 
-def shading_angles(rig, node: Path, tmp: Path) -> dict[str, dict[str, np.ndarray]]:
+def shading_angles(rig, node: Path, tmp: Path, **options) -> dict[str, dict[str, np.ndarray]]:
     """Per peak, per wrinkle family: the angles (degrees) between three.js' normal and shiwa's
-    ``evaluate_with_normals`` at the family's region vertices."""
-    path = export_gltf(rig, tmp / "demo.glb", animation=demo_timeline(), fps=FPS)
+    ``evaluate_with_normals`` at the family's region vertices (the demo exported with
+    ``export_gltf``'s ``options``)."""
+    path = export_gltf(rig, tmp / "demo.glb", animation=demo_timeline(), fps=FPS, **options)
     frames = demo_timeline().sample(FPS)
     src = vertex_layout(rig).source
     got = player_normals(node, path, list(PEAKS.values()), tmp)
@@ -71,9 +68,8 @@ def _check(angles):
         for family, a in fam.items():
             if a.size == 0:
                 continue
-            p95, top = OVERLAP.get((peak, family), (P95_DEG, MAX_DEG))
-            assert np.percentile(a, 95) <= p95, (peak, family, np.percentile(a, 95))
-            assert a.max() <= top, (peak, family, a.max())
+            assert np.percentile(a, 95) <= P95_DEG, (peak, family, np.percentile(a, 95))
+            assert a.max() <= MAX_DEG, (peak, family, a.max())
 
 
 def test_three_shading_normals_follow_shiwa_on_the_builtin_head(builtin_low, node_dir, tmp_path):

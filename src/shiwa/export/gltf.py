@@ -5,7 +5,8 @@ vertices first, then refinement's, then a copy of each UV-seam vertex per extra 
 node ``face`` with one primitive per material (``gltf_surface``), all sharing POSITION, NORMAL,
 TEXCOORD_0, JOINTS_0, WEIGHTS_0 and, for a rig that names its parts, COLOR_0 (the linear
 per-vertex albedo of ``rig.albedo.rig_albedo``: eyes and lips); one morph target per muscle field (POSITION deltas at
-activation 1) and per wrinkle region (its ``D(n_s)``, eq. 4-5), as sparse accessors; a skin
+activation 1) and per wrinkle region (its ``D(n_s)``, eq. 4-5), then a NORMAL-only corrective per emotion preset
+(``gltf_correctives``), as sparse accessors; a skin
 with one joint node per skeleton joint; an optional animation ``performance`` of sampled
 morph weights (a muscle's activation, a region's time weight ``R(t; n_t)``, eq. 6) and joint
 rotations, LINEAR. glTF evaluates morphs in the bind pose and then skins, which is
@@ -31,6 +32,7 @@ from .gltf_buffer import ARRAY_BUFFER as _ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER as 
 from .gltf_buffer import MESHOPT, QUANTIZATION, GltfBuffer as _Buffer, cache_order
 from .gltf_quantize import POSITION_CODINGS, position_grid
 from .gltf_clips import arkit_weights, bake_animation, baked_n_s, preset_samples, rotation_quaternions
+from .gltf_correctives import corrective_weights, preset_correctives
 from .gltf_surface import TextureTable, gltf_material, primitive_groups
 from .gltf_targets import arkit_targets, check_target_set, rig_targets
 from .layout import VertexLayout, vertex_layout
@@ -184,7 +186,7 @@ def _landmarks(rig_or_runtime) -> dict[str, list[float]] | None:
 
 def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name: str = MESH_NODE,
                 colors="auto", targets: str = "rig", presets: bool = True, compress: bool = False,
-                viewer_data: bool = True, positions: str = "float32") -> Path:
+                viewer_data: bool = True, positions: str = "float32", correctives: bool = True) -> Path:
     """Write the rig (a ``FaceRig`` or ``RigRuntime``) as a .glb at ``path``; return the path.
 
     animation : None, a Timeline (sampled at ``fps``), a Capture, or a list of Frames (or of
@@ -208,6 +210,9 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
         by the inverse bind matrices (by the node transform without a skin); needs
         ``viewer_data=False`` (the viewer's per-vertex wrinkle data is in metres). A mesh too
         large for the grid within 0.01 mm keeps float32.
+    correctives : with rig targets, one NORMAL-only target per emotion preset
+        (``gltf_correctives``) correcting what a player's linear blend of normal deltas gets
+        wrong where the preset's targets overlap; weighted in the clips by the preset's value.
 
     A ``FaceRig``'s ``landmarks`` go into ``SHIWA_rig.landmarks`` (rig frame, metres).
 
@@ -237,6 +242,8 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
         vertex_colors = vertex_colors[src]
     landmarks = _landmarks(rig_or_runtime)
     target_list = rig_targets(rt, n_s) if skinned else arkit_targets(rt)
+    fixes = preset_correctives(rt, target_list) if skinned and correctives else []
+    target_list = [*target_list, *(t for _, t in fixes)]
     reach = max((float(np.abs(t.position).max()) for t in target_list if t.position.size), default=0.0)
     grid = position_grid(rest, reach) if positions == "int16" else None
     attributes = {
@@ -311,7 +318,8 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
                          "skeleton": 1 + sk.index("head"), "name": "skeleton"}]
     textures.write_into(doc)
     animations = _animations(buf, rt, samples, fps, skinned=skinned, presets=presets and skinned,
-                             n_targets=len(gltf_targets), target_names=tuple(target_names))
+                             n_targets=len(gltf_targets), target_names=tuple(target_names),
+                             corrected=[p for p, _ in fixes])
     if animations:
         doc["animations"] = animations
 
@@ -338,6 +346,8 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
             "order_t": int(w.order_t), "n_t": float(w.n_t),
             **({"accessors": _wrinkle_accessors(buf, w, layout)} if viewer_data else {}),
         } for k, w in enumerate(rt.wrinkles)]
+        first = len(rt.muscles) + len(rt.wrinkles)
+        ext["correctives"] = [{"name": t.name, "target": first + k, "control": p} for k, (p, t) in enumerate(fixes)]
     doc["extensions"] = {EXTENSION: ext}
     if landmarks is not None:
         ext["landmarks"] = landmarks
@@ -362,8 +372,9 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
 
 
 def _animations(buf: _Buffer, rt: RigRuntime, samples, fps: float, *, skinned: bool, presets: bool,
-                n_targets: int, target_names: tuple[str, ...]) -> list[dict]:
-    """``performance`` (from ``samples``) and, with ``presets``, one clip per emotion preset."""
+                n_targets: int, target_names: tuple[str, ...], corrected: list[str]) -> list[dict]:
+    """``performance`` (from ``samples``) and, with ``presets``, one clip per emotion preset;
+    the ``corrected`` presets' corrective targets weighted by the preset's value."""
     from ..runtime.controls import PRESETS
 
     out = []
@@ -387,15 +398,19 @@ def _animations(buf: _Buffer, rt: RigRuntime, samples, fps: float, *, skinned: b
                 channels.append({"sampler": len(samplers) - 1, "target": {"node": 1 + j, "path": "rotation"}})
         return {"name": name, "samplers": samplers, "channels": channels}
 
+    def baked(s):
+        times, w_t, quat = bake_animation(rt, s)
+        return times, np.hstack([w_t, corrective_weights(s, corrected)]), quat
+
     if samples is not None:
         if skinned:
-            times, w_t, quat = bake_animation(rt, samples)
+            times, w_t, quat = baked(samples)
         else:
             (times, w_t), quat = arkit_weights(samples, target_names), None
         out.append(clip(ANIMATION, times, w_t, quat))
     if presets:
         for preset in PRESETS:
-            times, w_t, quat = bake_animation(rt, preset_samples(preset, fps))
+            times, w_t, quat = baked(preset_samples(preset, fps))
             out.append(clip(preset, times, w_t, quat))
     return [c for c in out if c["channels"]]
 

@@ -237,7 +237,9 @@ class GltfBuffer:
             # compressed float32 deltas: positions within EXP_ERROR_M, normals within the
             # normalised bytes' half step
             error = NORMAL_EXP_ERROR if attr == "NORMAL" else EXP_ERROR_M
-            if index_view is not None:
+            if attr == "POSITION" and not np.any(values):
+                pass  # e.g. a NORMAL-only corrective: no data, all zeros (glTF's accessor without a view)
+            elif index_view is not None:
                 acc["sparse"] = {
                     "count": int(indices.size),
                     "indices": {"bufferView": index_view,
