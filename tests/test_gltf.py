@@ -518,6 +518,8 @@ def test_real_rig_exports_valid_and_matches(real_rig, node_dir, tmp_path):
     r = three_load(node_dir, path)
     rt = real_rig.runtime
     names = [m.name for m in rt.muscles] + [f"wrinkle_{w.name}" for w in rt.wrinkles]
+    names += [f"corrective_{p}" for p in PRESETS]  # each preset's NORMAL-only corrective (gltf_correctives)
+    assert [f["name"] for f in gltf.extensions[EXTENSION]["correctives"]] == names[-len(PRESETS):]
     assert r["targetNames"] == names
     assert [c["name"] for c in r["clips"]] == ["performance", *PRESETS]
     src = real_rig.mesh_order  # the file lists the head's vertices in the head's own order
@@ -626,7 +628,7 @@ def test_cli_export_of_a_mesh_with_landmarks(tmp_path, node_dir):
     from shiwa.runtime.actuators import MUSCLES
 
     assert len(r["times"]) == 3
-    muscles = [n for n in r["targetNames"] if not n.startswith("wrinkle_")]
+    muscles = [n for n in r["targetNames"] if not n.startswith(("wrinkle_", "corrective_"))]
     assert muscles and set(muscles) <= set(MUSCLES)
     assert len(r["targetNames"]) > len(muscles)  # wrinkle regions too
     assert np.abs(r["positions"][-1] - r["positions"][0]).max() > 1e-3  # the face moved

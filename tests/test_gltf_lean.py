@@ -152,3 +152,14 @@ def test_cli_lean_flag(tmp_path, monkeypatch):
     assert position.componentType == 5122 and position.normalized
     assert all("accessors" not in w for w in lean.extensions[EXTENSION]["wrinkles"])
     assert all("accessors" in w for w in full.extensions[EXTENSION]["wrinkles"])
+
+
+def test_lean_compressed_file_shades_as_shiwa_at_the_holds(builtin_low, node_dir, tmp_path):
+    """The lean file compressed (float32 NORMAL deltas through the EXPONENTIAL filter within half
+    a byte step): three.js' normals at the demo's holds still within p95 5 / max 15 degrees."""
+    pytest.importorskip("meshopt", reason="the meshopt encoder (shiwa[compress]) is not installed")
+    from test_gltf_normals import _check, shading_angles
+
+    angles = shading_angles(builtin_low, node_dir, tmp_path, positions="int16", viewer_data=False, compress=True)
+    _check(angles)
+    assert max(np.percentile(a, 95) for fam in angles.values() for a in fam.values() if a.size) < 2.0
