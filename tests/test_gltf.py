@@ -518,8 +518,9 @@ def test_real_rig_exports_valid_and_matches(real_rig, node_dir, tmp_path):
     r = three_load(node_dir, path)
     rt = real_rig.runtime
     names = [m.name for m in rt.muscles] + [f"wrinkle_{w.name}" for w in rt.wrinkles]
-    names += [f"corrective_{p}" for p in PRESETS]  # each preset's NORMAL-only corrective (gltf_correctives)
-    assert [f["name"] for f in gltf.extensions[EXTENSION]["correctives"]] == names[-len(PRESETS):]
+    fixes = gltf.extensions[EXTENSION]["correctives"]  # NORMAL-only (gltf_correctives): a preset's, a mix's
+    names += [f["name"] for f in fixes]
+    assert [f["controls"] for f in fixes][:len(PRESETS)] == [[p] for p in PRESETS]
     assert r["targetNames"] == names
     assert [c["name"] for c in r["clips"]] == ["performance", *PRESETS]
     src = real_rig.mesh_order  # the file lists the head's vertices in the head's own order

@@ -8,7 +8,9 @@ import pytest
 from gltf_read import read_accessor
 
 from shiwa.export.gltf import EXTENSION, export_gltf
-from shiwa.export.gltf_correctives import PREFIX, corrective_weights
+from shiwa.anim.timeline import demo_timeline
+from shiwa.export.gltf_correctives import PREFIX, Corrective, corrective_weights, mixed_pairs
+from shiwa.export.gltf_targets import Target
 from shiwa.export.layout import vertex_layout
 from shiwa.export.samples import Sample
 from shiwa.mesh import vertex_normals
@@ -21,10 +23,11 @@ def files(tmp_path_factory):
 
     rig = default_rig("low")
     folder = tmp_path_factory.mktemp("correctives")
-    return rig, export_gltf(rig, folder / "c.glb"), export_gltf(rig, folder / "n.glb", correctives=False)
+    return (rig, export_gltf(rig, folder / "c.glb", animation=demo_timeline()),
+            export_gltf(rig, folder / "n.glb", animation=demo_timeline(), correctives=False))
 
 
-def _player_angles(rig, path) -> dict[str, np.ndarray]:
+def _player_angles(rig, path, clips=PRESETS, drop=()) -> dict[str, np.ndarray]:
     """Per preset clip, at its last key: the angle (degrees) between the bind-pose normal a
     linear player shades (``n_rest + sum w dn``, every target, the file's bytes) and the exact
     normal of the morphed bind-pose shape the same weights give."""
@@ -40,10 +43,12 @@ def _player_angles(rig, path) -> dict[str, np.ndarray]:
     faces = vertex_layout(rig).faces
     out = {}
     for anim in g.animations:
-        if anim.name not in PRESETS:
+        if anim.name not in clips:
             continue
         ch = next(c for c in anim.channels if c.target.path == "weights")
         w = read_accessor(g, blob, anim.samplers[ch.sampler].output)[:, 0].reshape(-1, len(prim.targets))[-1]
+        for name in drop:  # as if the file had no such target
+            w[g.meshes[0].extras["targetNames"].index(name)] = 0.0
         x = rest + sum(wi * di for wi, di in zip(w, d))
         s = n0 + sum(wi * di for wi, di in zip(w, dn))
         exact = vertex_normals(x, faces)
@@ -59,10 +64,13 @@ def test_correctives_are_normal_only_targets_weighted_by_their_preset(files):
     g = pygltflib.GLTF2().load(str(path))
     names = g.meshes[0].extras["targetNames"]
     fixes = g.extensions[EXTENSION]["correctives"]
-    assert [f["control"] for f in fixes] == [p for p in PRESETS if PREFIX + p in names] and len(fixes) >= 3
+    singles = [f for f in fixes if len(f["controls"]) == 1]
+    assert [f["controls"][0] for f in singles] == [p for p in PRESETS if PREFIX + p in names] and len(singles) >= 3
+    # the demo mixes surprise with anger and anger with happiness: one corrective per mix
+    assert [f["controls"] for f in fixes[len(singles):]] == [["happiness", "anger"], ["surprise", "anger"]]  # PRESETS order
     prim = g.meshes[0].primitives[0]
     for f in fixes:
-        assert names[f["target"]] == f["name"] == PREFIX + f["control"]
+        assert names[f["target"]] == f["name"] == PREFIX + "_".join(f["controls"])
         pos = g.accessors[prim.targets[f["target"]]["POSITION"]]
         assert pos.bufferView is None and pos.sparse is None  # zeros, no data
         assert g.accessors[prim.targets[f["target"]]["NORMAL"]].sparse.count > 0
@@ -71,7 +79,7 @@ def test_correctives_are_normal_only_targets_weighted_by_their_preset(files):
         ch = next(c for c in anim.channels if c.target.path == "weights")
         w = read_accessor(g, blob, anim.samplers[ch.sampler].output)[:, 0].reshape(-1, len(names))
         for f in fixes:
-            want = 1.0 if anim.name == f["control"] else 0.0
+            want = 1.0 if [anim.name] == f["controls"] else 0.0
             if anim.name in PRESETS:
                 assert w[-1, f["target"]] == pytest.approx(want)
     g0 = pygltflib.GLTF2().load(str(plain))
@@ -91,7 +99,31 @@ def test_a_linear_player_shades_each_preset_hold_exactly(files):
     assert max(a.max() for a in before.values()) > 5.0
 
 
-def test_corrective_weights_are_clipped_preset_values():
+def test_corrective_weights_are_clipped_preset_values_and_pair_products():
     s = [Sample(0.0, {}, controls={"anger": 0.4, "AU12": 1.0}), Sample(0.1, {}, controls={"anger": 1.7}),
-         Sample(0.2, {}), Sample(0.3, {}, controls={"surprise": -0.2, "anger": 0.0})]
-    np.testing.assert_allclose(corrective_weights(s, ["anger", "surprise"]), [[0.4, 0], [1, 0], [0, 0], [0, 0]])
+         Sample(0.2, {}), Sample(0.3, {}, controls={"surprise": -0.2, "anger": 0.0}),
+         Sample(0.4, {}, controls={"surprise": 0.5, "anger": 0.5}), Sample(0.5, {}, controls={"surprise": 0.3, "anger": 0.7})]
+    t = Target("x", np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)))
+    fixes = [Corrective(("anger",), t), Corrective(("surprise",), t), Corrective(("surprise", "anger"), t)]
+    np.testing.assert_allclose(corrective_weights(s, fixes),
+                               [[0.4, 0, 0], [1, 0, 0], [0, 0, 0], [0, 0, 0], [0.5, 0.5, 1.0], [0.7, 0.3, 0.84]])
+    assert mixed_pairs(s) == [("surprise", "anger")] and mixed_pairs(None) == []
+
+
+def test_a_mix_of_two_presets_gets_its_own_corrective(files, tmp_path):
+    """An animation ending on half surprise, half anger: its pair corrective (weight 4 p q = 1
+    there) brings the linear player within 3 degrees at every vertex; the two presets'
+    correctives alone, blended, do not."""
+    import pygltflib
+
+    from shiwa.frame import Frame
+
+    rig = files[0]
+    frames = [Frame({}, time=0.0), Frame({"surprise": 0.5, "anger": 0.5}, time=0.5)]
+    path = export_gltf(rig, tmp_path / "mix.glb", animation=frames, presets=False)
+    fixes = pygltflib.GLTF2().load(str(path)).extensions[EXTENSION]["correctives"]
+    assert [f["controls"] for f in fixes if len(f["controls"]) == 2] == [["surprise", "anger"]]
+    mixed = _player_angles(rig, path, clips=("performance",))["performance"]
+    assert mixed.max() < 3.0
+    without = _player_angles(rig, path, clips=("performance",), drop=("corrective_surprise_anger",))["performance"]
+    assert without.max() > 5.0

@@ -18,6 +18,8 @@ from shiwa.export.layout import vertex_layout
 
 FPS = 30.0
 PEAKS = {"surprise": 2.0, "anger": 3.8, "happiness": 5.6}  # s: the demo's holds (anim/timeline.py)
+# s: between them: rising from neutral, surprise -> anger (0.31 / 0.69), anger -> happiness
+BETWEEN = {"onset": 1.0, "surprise-anger": 3.0, "anger-happiness": 4.7}
 WRINKLES = ("forehead", "glabella", "crows_feet")
 P95_DEG, MAX_DEG = 5.0, 15.0  # the player's normal vs shiwa's, over the wrinkle regions' vertices
 
@@ -30,16 +32,16 @@ def player_normals(node: Path, path: Path, times: list[float], tmp: Path) -> np.
     return np.fromfile(nrm, dtype=np.float32).reshape(len(times), -1, 3).astype(np.float64)
 
 
-def shading_angles(rig, node: Path, tmp: Path, **options) -> dict[str, dict[str, np.ndarray]]:
+def shading_angles(rig, node: Path, tmp: Path, peaks=PEAKS, **options) -> dict[str, dict[str, np.ndarray]]:
     """Per peak, per wrinkle family: the angles (degrees) between three.js' normal and shiwa's
     ``evaluate_with_normals`` at the family's region vertices (the demo exported with
     ``export_gltf``'s ``options``)."""
     path = export_gltf(rig, tmp / "demo.glb", animation=demo_timeline(), fps=FPS, **options)
     frames = demo_timeline().sample(FPS)
     src = vertex_layout(rig).source
-    got = player_normals(node, path, list(PEAKS.values()), tmp)
+    got = player_normals(node, path, list(peaks.values()), tmp)
     out = {}
-    for k, (peak, t) in enumerate(PEAKS.items()):
+    for k, (peak, t) in enumerate(peaks.items()):
         f = frames[int(round(t * FPS))]
         _, want = rig.evaluate_with_normals(f.controls, n_s=f.n_s, n_t=f.n_t, head=f.head)
         want = np.asarray(want, dtype=np.float64)[src]
@@ -74,6 +76,11 @@ def _check(angles):
 
 def test_three_shading_normals_follow_shiwa_on_the_builtin_head(builtin_low, node_dir, tmp_path):
     _check(shading_angles(builtin_low, node_dir, tmp_path))
+
+
+def test_three_shading_normals_between_the_holds(builtin_low, node_dir, tmp_path):
+    """Between the holds too (a preset rising, two presets mixed: the pair correctives)."""
+    _check(shading_angles(builtin_low, node_dir, tmp_path, peaks=BETWEEN))
 
 
 def test_three_shading_normals_follow_shiwa_on_the_canonical_face(node_dir, tmp_path):

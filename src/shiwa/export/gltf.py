@@ -32,7 +32,7 @@ from .gltf_buffer import ARRAY_BUFFER as _ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER as 
 from .gltf_buffer import MESHOPT, QUANTIZATION, GltfBuffer as _Buffer, cache_order
 from .gltf_quantize import POSITION_CODINGS, position_grid
 from .gltf_clips import arkit_weights, bake_animation, baked_n_s, preset_samples, rotation_quaternions
-from .gltf_correctives import corrective_weights, preset_correctives
+from .gltf_correctives import corrective_weights, mixed_pairs, preset_correctives
 from .gltf_surface import TextureTable, gltf_material, primitive_groups
 from .gltf_targets import arkit_targets, check_target_set, rig_targets
 from .layout import VertexLayout, vertex_layout
@@ -210,9 +210,10 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
         by the inverse bind matrices (by the node transform without a skin); needs
         ``viewer_data=False`` (the viewer's per-vertex wrinkle data is in metres). A mesh too
         large for the grid within 0.01 mm keeps float32.
-    correctives : with rig targets, one NORMAL-only target per emotion preset
-        (``gltf_correctives``) correcting what a player's linear blend of normal deltas gets
-        wrong where the preset's targets overlap; weighted in the clips by the preset's value.
+    correctives : with rig targets, one NORMAL-only target per emotion preset, and one per pair
+        of presets the animation mixes (``gltf_correctives``), correcting what a player's
+        linear blend of normal deltas gets wrong where the targets overlap; weighted in the
+        clips by the presets' values.
 
     A ``FaceRig``'s ``landmarks`` go into ``SHIWA_rig.landmarks`` (rig frame, metres).
 
@@ -242,8 +243,8 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
         vertex_colors = vertex_colors[src]
     landmarks = _landmarks(rig_or_runtime)
     target_list = rig_targets(rt, n_s) if skinned else arkit_targets(rt)
-    fixes = preset_correctives(rt, target_list) if skinned and correctives else []
-    target_list = [*target_list, *(t for _, t in fixes)]
+    fixes = preset_correctives(rt, target_list, mixed_pairs(samples)) if skinned and correctives else []
+    target_list = [*target_list, *(c.target for c in fixes)]
     reach = max((float(np.abs(t.position).max()) for t in target_list if t.position.size), default=0.0)
     grid = position_grid(rest, reach) if positions == "int16" else None
     attributes = {
@@ -319,7 +320,7 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     textures.write_into(doc)
     animations = _animations(buf, rt, samples, fps, skinned=skinned, presets=presets and skinned,
                              n_targets=len(gltf_targets), target_names=tuple(target_names),
-                             corrected=[p for p, _ in fixes])
+                             corrected=fixes)
     if animations:
         doc["animations"] = animations
 
@@ -347,7 +348,8 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
             **({"accessors": _wrinkle_accessors(buf, w, layout)} if viewer_data else {}),
         } for k, w in enumerate(rt.wrinkles)]
         first = len(rt.muscles) + len(rt.wrinkles)
-        ext["correctives"] = [{"name": t.name, "target": first + k, "control": p} for k, (p, t) in enumerate(fixes)]
+        ext["correctives"] = [{"name": c.target.name, "target": first + k, "controls": list(c.controls)}
+                              for k, c in enumerate(fixes)]
     doc["extensions"] = {EXTENSION: ext}
     if landmarks is not None:
         ext["landmarks"] = landmarks
@@ -372,9 +374,9 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
 
 
 def _animations(buf: _Buffer, rt: RigRuntime, samples, fps: float, *, skinned: bool, presets: bool,
-                n_targets: int, target_names: tuple[str, ...], corrected: list[str]) -> list[dict]:
+                n_targets: int, target_names: tuple[str, ...], corrected: list) -> list[dict]:
     """``performance`` (from ``samples``) and, with ``presets``, one clip per emotion preset;
-    the ``corrected`` presets' corrective targets weighted by the preset's value."""
+    the ``corrected`` targets (``gltf_correctives.Corrective``) weighted by their presets' values."""
     from ..runtime.controls import PRESETS
 
     out = []
