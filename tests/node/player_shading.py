@@ -1,7 +1,7 @@
 """Render the demo's peaks three ways, side by side, for docs/export.md (run by hand):
-shiwa's own frame (exact normals), the .glb as three.js plays it (its positions and its
-morph-normal shading normals, from load.mjs --normals), and the same without the NORMAL
-deltas (load.mjs --rest-normals: how a stock player showed the file before). All three are
+shiwa's own frame (exact normals), the lean .glb ``shiwa demo`` writes as three.js plays it
+(its positions and its morph-normal shading normals with the corrective targets, from
+load.mjs --normals), and the same without the NORMAL deltas (load.mjs --rest-normals: how a stock player showed the file before). All three are
 drawn by shiwa's renderer, so only the normals differ.
 
     .venv/bin/python tests/node/player_shading.py OUT.png [low|medium|high]
@@ -48,7 +48,7 @@ def main(out: str, quality: str = "high") -> None:
     cam = rig_camera(rig, view="three-quarter", size=(TILE, TILE))
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        path = export_gltf(rig, tmp / "demo.glb", animation=demo_timeline(), fps=FPS)
+        path = export_gltf(rig, tmp / "demo.glb", animation=demo_timeline(), fps=FPS, positions="int16", viewer_data=False)
         pos, nrm = three(path, times, tmp)
         _, old = three(path, times, tmp, "--rest-normals")
     sheet = Image.new("RGB", (3 * TILE, len(times) * TILE), (24, 26, 30))
@@ -56,7 +56,7 @@ def main(out: str, quality: str = "high") -> None:
     for k, (peak, t) in enumerate(PEAKS.items()):
         f = frames[int(round(t * FPS))]
         x, n = rig.evaluate_with_normals(dict(f.controls), n_s=f.n_s, n_t=f.n_t, head=f.head)
-        panels = [("shiwa", x, n), ("three.js, NORMAL deltas", pos[k][rig_rows], nrm[k][rig_rows]),
+        panels = [("shiwa", x, n), ("three.js, NORMAL deltas + correctives", pos[k][rig_rows], nrm[k][rig_rows]),
                   ("three.js, rest normals (before)", pos[k][rig_rows], old[k][rig_rows])]
         for j, (label, v, nn) in enumerate(panels):
             img = render(v, faces, nn, size=(TILE, TILE), camera=cam, colors=colors, cull_back=True)
