@@ -5,7 +5,8 @@ vertices first, then refinement's, then a copy of each UV-seam vertex per extra 
 node ``face`` with one primitive per material (``gltf_surface``), all sharing POSITION, NORMAL,
 TEXCOORD_0, JOINTS_0, WEIGHTS_0 and, for a rig that names its parts, COLOR_0 (the linear
 per-vertex albedo of ``rig.albedo.rig_albedo``: eyes and lips); one morph target per muscle field (POSITION deltas at
-activation 1) and per wrinkle region (its ``D(n_s)``, eq. 4-5), as sparse accessors; a skin
+activation 1) and per wrinkle region (its ``D(n_s)``, eq. 4-5), then a NORMAL-only corrective per emotion preset
+(``gltf_correctives``), as sparse accessors; a skin
 with one joint node per skeleton joint; an optional animation ``performance`` of sampled
 morph weights (a muscle's activation, a region's time weight ``R(t; n_t)``, eq. 6) and joint
 rotations, LINEAR. glTF evaluates morphs in the bind pose and then skins, which is
@@ -28,8 +29,10 @@ from ..runtime.actuators import ACTUATORS
 from ..runtime.fields import MuscleField, RigRuntime, WrinkleField
 from ..mesh import vertex_normals
 from .gltf_buffer import ARRAY_BUFFER as _ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER as _ELEMENT_ARRAY_BUFFER
-from .gltf_buffer import MESHOPT, QUANTIZATION, GltfBuffer as _Buffer
+from .gltf_buffer import MESHOPT, QUANTIZATION, GltfBuffer as _Buffer, cache_order
+from .gltf_quantize import POSITION_CODINGS, position_grid
 from .gltf_clips import arkit_weights, bake_animation, baked_n_s, preset_samples, rotation_quaternions
+from .gltf_correctives import corrective_weights, mixed_pairs, preset_correctives
 from .gltf_surface import TextureTable, gltf_material, primitive_groups
 from .gltf_targets import arkit_targets, check_target_set, rig_targets
 from .layout import VertexLayout, vertex_layout
@@ -183,7 +186,7 @@ def _landmarks(rig_or_runtime) -> dict[str, list[float]] | None:
 
 def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name: str = MESH_NODE,
                 colors="auto", targets: str = "rig", presets: bool = True, compress: bool = False,
-                viewer_data: bool = True) -> Path:
+                viewer_data: bool = True, positions: str = "float32", correctives: bool = True) -> Path:
     """Write the rig (a ``FaceRig`` or ``RigRuntime``) as a .glb at ``path``; return the path.
 
     animation : None, a Timeline (sampled at ``fps``), a Capture, or a list of Frames (or of
@@ -202,12 +205,26 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     viewer_data : write the wrinkle regions' per-vertex data that only shiwa's viewer reads
         (live ``n_s``); without it no accessor is left that the validator reports unused,
         and the viewer plays the file with the baked targets.
+    positions : "float32" (metres) or "int16": POSITION and the morph POSITION deltas as
+        normalised shorts on a 10 um grid (``gltf_quantize``; 5 um rounding), the grid undone
+        by the inverse bind matrices (by the node transform without a skin); needs
+        ``viewer_data=False`` (the viewer's per-vertex wrinkle data is in metres). A mesh too
+        large for the grid within 0.01 mm keeps float32.
+    correctives : with rig targets, one NORMAL-only target per emotion preset, and one per pair
+        of presets the animation mixes (``gltf_correctives``), correcting what a player's
+        linear blend of normal deltas gets wrong where the targets overlap; weighted in the
+        clips by the presets' values.
 
     A ``FaceRig``'s ``landmarks`` go into ``SHIWA_rig.landmarks`` (rig frame, metres).
 
     Units metres, glTF frame. Written atomically.
     """
     check_target_set(targets)
+    if positions not in POSITION_CODINGS:
+        raise ExportError(f"expected positions among {list(POSITION_CODINGS)}, got {positions!r}")
+    if positions == "int16" and viewer_data:
+        raise ExportError("expected viewer_data=False with positions='int16' (the viewer's per-vertex wrinkle "
+                          "data is in metres, not on the position grid), got viewer_data=True")
     rt = as_runtime(rig_or_runtime)
     _check_runtime(rt)
     samples = None if animation is None else samples_from(animation, fps=fps, regions=[w.name for w in rt.wrinkles])
@@ -225,8 +242,13 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     if vertex_colors is not None:
         vertex_colors = vertex_colors[src]
     landmarks = _landmarks(rig_or_runtime)
+    target_list = rig_targets(rt, n_s) if skinned else arkit_targets(rt)
+    fixes = preset_correctives(rt, target_list, mixed_pairs(samples)) if skinned and correctives else []
+    target_list = [*target_list, *(c.target for c in fixes)]
+    reach = max((float(np.abs(t.position).max()) for t in target_list if t.position.size), default=0.0)
+    grid = position_grid(rest, reach) if positions == "int16" else None
     attributes = {
-        "POSITION": buf.accessor(rest.astype(np.float32), "VEC3", target=_ARRAY_BUFFER, bounds=True),
+        "POSITION": buf.positions(rest, grid),
         "NORMAL": buf.unit_vectors(normals),
     }
     if skinned:
@@ -243,14 +265,14 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
         material = None if m < 0 else layout.surface.materials[m]
         materials.append(gltf_material(material, vertex_colors=vertex_colors is not None,
                                        textures=textures if layout.uv is not None else None))
-        indices = buf.accessor(layout.faces[rows].astype(itype).ravel(), "SCALAR", target=_ELEMENT_ARRAY_BUFFER)
+        tris = cache_order(layout.faces[rows]) if compress else layout.faces[rows]
+        indices = buf.accessor(tris.astype(itype).ravel(), "SCALAR", target=_ELEMENT_ARRAY_BUFFER)
         primitives.append({"attributes": attributes, "indices": indices, "mode": 4, "material": len(materials) - 1})
 
-    target_list = rig_targets(rt, n_s) if skinned else arkit_targets(rt)
     gltf_targets, target_names = [], []
     for t in target_list:
         idx, d, dn = layout.sparse(t.indices, t.position, t.normal)
-        gltf_targets.append(buf.sparse_target(n_v, idx, d, dn, name=t.name))
+        gltf_targets.append(buf.sparse_target(n_v, idx, d, dn, name=t.name, grid=grid))
         target_names.append(t.name)
 
     mesh = {"name": name, "primitives": primitives}
@@ -264,6 +286,9 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     sk = rt.skeleton
     pivots = np.asarray(sk.pivots, dtype=np.float64)
     nodes = [{"name": name, "mesh": 0}]
+    if grid is not None and not skinned:  # the grid back to metres (a skinned mesh: in the IBMs)
+        nodes[0]["translation"] = [float(x) for x in grid.offset]
+        nodes[0]["scale"] = [float(grid.scale)] * 3
     roots: list[int] = []
     if skinned:
         nodes[0]["skin"] = 0
@@ -287,12 +312,15 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     if skinned:
         ibm = np.repeat(np.eye(4)[None], len(sk.names), axis=0)
         ibm[:, :3, 3] = -pivots  # inverse bind = T(-pivot): the joints are unrotated at bind
+        if grid is not None:  # ... applied to the grid's metres: T(-pivot) M
+            ibm = ibm @ grid.matrix()
         ibm_acc = buf.accessor(ibm.transpose(0, 2, 1).reshape(-1, 16).astype(np.float32), "MAT4")
         doc["skins"] = [{"joints": [1 + j for j in range(len(sk.names))], "inverseBindMatrices": ibm_acc,
                          "skeleton": 1 + sk.index("head"), "name": "skeleton"}]
     textures.write_into(doc)
     animations = _animations(buf, rt, samples, fps, skinned=skinned, presets=presets and skinned,
-                             n_targets=len(gltf_targets), target_names=tuple(target_names))
+                             n_targets=len(gltf_targets), target_names=tuple(target_names),
+                             corrected=fixes)
     if animations:
         doc["animations"] = animations
 
@@ -319,10 +347,15 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
             "order_t": int(w.order_t), "n_t": float(w.n_t),
             **({"accessors": _wrinkle_accessors(buf, w, layout)} if viewer_data else {}),
         } for k, w in enumerate(rt.wrinkles)]
+        first = len(rt.muscles) + len(rt.wrinkles)
+        ext["correctives"] = [{"name": c.target.name, "target": first + k, "controls": list(c.controls)}
+                              for k, c in enumerate(fixes)]
     doc["extensions"] = {EXTENSION: ext}
     if landmarks is not None:
         ext["landmarks"] = landmarks
     ext["vertices"] = _vertices_metadata(buf, layout)
+    if grid is not None:
+        ext["vertices"]["grid"] = grid.metadata()
     if buf.quantized:
         doc["extensionsUsed"].append(QUANTIZATION)
         doc["extensionsRequired"] = [QUANTIZATION]
@@ -341,8 +374,9 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
 
 
 def _animations(buf: _Buffer, rt: RigRuntime, samples, fps: float, *, skinned: bool, presets: bool,
-                n_targets: int, target_names: tuple[str, ...]) -> list[dict]:
-    """``performance`` (from ``samples``) and, with ``presets``, one clip per emotion preset."""
+                n_targets: int, target_names: tuple[str, ...], corrected: list) -> list[dict]:
+    """``performance`` (from ``samples``) and, with ``presets``, one clip per emotion preset;
+    the ``corrected`` targets (``gltf_correctives.Corrective``) weighted by their presets' values."""
     from ..runtime.controls import PRESETS
 
     out = []
@@ -366,15 +400,19 @@ def _animations(buf: _Buffer, rt: RigRuntime, samples, fps: float, *, skinned: b
                 channels.append({"sampler": len(samplers) - 1, "target": {"node": 1 + j, "path": "rotation"}})
         return {"name": name, "samplers": samplers, "channels": channels}
 
+    def baked(s):
+        times, w_t, quat = bake_animation(rt, s)
+        return times, np.hstack([w_t, corrective_weights(s, corrected)]), quat
+
     if samples is not None:
         if skinned:
-            times, w_t, quat = bake_animation(rt, samples)
+            times, w_t, quat = baked(samples)
         else:
             (times, w_t), quat = arkit_weights(samples, target_names), None
         out.append(clip(ANIMATION, times, w_t, quat))
     if presets:
         for preset in PRESETS:
-            times, w_t, quat = bake_animation(rt, preset_samples(preset, fps))
+            times, w_t, quat = baked(preset_samples(preset, fps))
             out.append(clip(preset, times, w_t, quat))
     return [c for c in out if c["channels"]]
 
