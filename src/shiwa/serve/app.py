@@ -7,6 +7,8 @@ Routes::
     /rig.glb              the rig (model/gltf-binary)
     /timeline/demo.json   the demo sequence, shiwa timeline JSON
     /api/info.json        what is served
+    /track/NAME.tflite    the "send my face" page's face models (the built viewer's copies,
+                          else the installed track extra's; 404 saying what to install)
     /live/ROOM            WebSocket, ``?token=T``: a sender token sends, a viewer token watches
                           (docs/live.md, docs/live-protocol.md)
     /live/stats           JSON, ``?room=ROOM&token=T`` (either of the room's tokens): the room's
@@ -44,6 +46,7 @@ HTTP_MIME = {
     ".ico": "image/x-icon",
     ".wasm": "application/wasm",
     ".csv": "text/csv; charset=utf-8",
+    ".tflite": "application/octet-stream",
 }
 
 NOT_BUILT = b"""<!doctype html><meta charset="utf-8"><title>shiwa viewer not built</title>
@@ -159,6 +162,8 @@ def make_app(content, relay, *, allowed_hosts=LOOPBACK_HOSTS):
     from starlette.responses import Response
     from starlette.routing import Route, WebSocketRoute
 
+    from ..track.web_models import WEB_MODELS
+
     def respond(body: bytes, ctype: str, status: int = 200, cache: str = "no-cache") -> Response:
         return Response(body, status_code=status, media_type=None,
                         headers={"Content-Type": ctype, "Cache-Control": cache, "X-Content-Type-Options": "nosniff"})
@@ -171,6 +176,20 @@ def make_app(content, relay, *, allowed_hosts=LOOPBACK_HOSTS):
 
     async def info(request):
         return respond(json.dumps(content.info).encode(), HTTP_MIME[".json"])
+
+    async def face_model(request):
+        from ..track.tracker import TrackerUnavailable
+        from ..track.web_models import model_files
+
+        name = request.url.path.rsplit("/", 1)[-1]
+        built = static_file(content.static_dir, f"track/{name}")
+        if built is not None:
+            return respond(built.read_bytes(), HTTP_MIME[".tflite"])
+        try:
+            return respond(model_files()[name].read_bytes(), HTTP_MIME[".tflite"])
+        except TrackerUnavailable as exc:
+            body = f"the face model {name} is not installed: {exc}; then rebuild the viewer (make web) or restart shiwa serve\n"
+            return respond(body.encode(), "text/plain; charset=utf-8", 404)
 
     async def files(request):
         path = request.url.path
@@ -208,6 +227,7 @@ def make_app(content, relay, *, allowed_hosts=LOOPBACK_HOSTS):
         Route("/rig.glb", rig, methods=["GET"]),
         Route("/timeline/demo.json", timeline, methods=["GET"]),
         Route("/api/info.json", info, methods=["GET"]),
+        *(Route(f"/track/{name}", face_model, methods=["GET"]) for name in WEB_MODELS),
     ]
     if relay is not None:
         routes += [Route("/live/stats", stats, methods=["GET"]), WebSocketRoute("/live/{room}", Live())]
