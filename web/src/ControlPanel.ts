@@ -15,6 +15,8 @@ const AU = /^AU\d+[LR]?$/;
 export interface ControlPanelActions {
   playDemo: () => void;
   openFile: () => void;
+  /** switch to "send my face" (the webcam tracked in the page) */
+  sendFace: () => void;
 }
 
 /**
@@ -134,6 +136,9 @@ export class ControlPanel {
     tl.add({ stop: () => viewer.stop() }, "stop");
     tl.add(this.player, "loop").onChange((v: boolean) => (viewer.loop = v));
     tl.add(viewer.options, "continuous").name("draw every frame").onChange(() => viewer.invalidate());
+
+    const live = gui.addFolder("Live");
+    live.add({ send: () => this.actions.sendFace() }, "send").name("send my face (webcam)…");
   }
 
   /** Every slider's value from `values` (others 0); stops a playing performance. */

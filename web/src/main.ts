@@ -83,7 +83,14 @@ picker.addEventListener("change", () => {
   picker.value = "";
 });
 
-const panel = new ControlPanel(viewer, { playDemo: () => void playDemo().catch(report), openFile: () => picker.click() });
+/** the same page in "send my face" mode, in the same room */
+function sendFace(): void {
+  const q = new URLSearchParams(params);
+  q.set("track", "1");
+  location.search = q.toString();
+}
+
+const panel = new ControlPanel(viewer, { playDemo: () => void playDemo().catch(report), openFile: () => picker.click(), sendFace });
 
 window.addEventListener("dragover", (e) => {
   e.preventDefault();
@@ -111,10 +118,17 @@ viewer.onFrame = (v) => {
 const hook = Object.assign(TestHook.install(viewer, panel, loadRig, playDemo), { dropped: 0 });
 const rigUrl = params.get("rig") ?? "rig.glb";
 say("loading the rig…");
+/** ?track=1: "send my face", the webcam tracked in the page (loaded only in this mode) */
+async function startTracking(): Promise<void> {
+  const { FaceSend } = await import("./FaceSend");
+  Object.assign(hook, { track: FaceSend.run(viewer, params, say, null) });
+}
+
 loadRig(rigUrl)
-  .then(() => {
+  .then(async () => {
+    if (params.get("track") === "1") await startTracking();
     // ?room=R&token=T: play a live room, or broadcast the sliders into it (docs/live.md)
-    Object.assign(hook, { live: LiveSession.start(viewer, params, say) });
+    else Object.assign(hook, { live: LiveSession.start(viewer, params, say) });
     hook.ready = true;
   })
   .catch(report);

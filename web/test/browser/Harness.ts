@@ -44,7 +44,8 @@ export class Harness {
   url = "";
   serverLog = "";
 
-  async start(): Promise<void> {
+  /** `chromiumArgs`: more command-line switches for chromium (a fake camera, say) */
+  async start(chromiumArgs: readonly string[] = []): Promise<void> {
     const port = await freePort();
     const venv = `${REPO}.venv/bin/shiwa`;
     const [cmd, args] = existsSync(venv) ? [venv, ["serve", "--port", String(port)]] : ["uv", ["run", "--frozen", "shiwa", "serve", "--port", String(port)]];
@@ -67,7 +68,7 @@ export class Harness {
         reject(new Error(`shiwa serve exited with ${code}:\n${this.serverLog}`));
       });
     });
-    this.browser = await chromium.launch({ executablePath: CHROMIUM, headless: true, args: ARGS });
+    this.browser = await chromium.launch({ executablePath: CHROMIUM, headless: true, args: [...ARGS, ...chromiumArgs] });
   }
 
   async stop(): Promise<void> {

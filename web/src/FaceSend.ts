@@ -1,0 +1,282 @@
+import { FaceTracker } from "./FaceTracker";
+import { LiveLink } from "./LiveLink";
+import { LiveSender } from "./LiveSender";
+import { OneEuro } from "./OneEuro";
+import type { Viewer } from "./Viewer";
+
+/**
+ * "Send my face" (`?track=1`, docs/viewer.md): the webcam (getUserMedia) tracked in the page
+ * (`FaceTracker`: MediaPipe's face landmarker), the points turned into controls and a head pose
+ * by a solver (`TrackSolver`: shiwa's expression solver in TypeScript), smoothed (One-Euro),
+ * shown on the viewer's face and, with a room's sender token (`&room=R&token=SENDER_TOKEN`),
+ * sent to the room as its stream (`LiveSender`, with the head).
+ *
+ * Each new camera frame (`requestVideoFrameCallback`) is tracked once; the face is drawn once
+ * per tracked frame. `window.shiwa.track` exposes the state to scripts and the browser tests.
+ */
+
+/** What the page needs of a solver: the control names it sets, and one solve per frame. */
+export interface TrackSolver {
+  readonly names: readonly string[];
+  /** from the 468 points (pixels, `FaceTracker.points`) of an image `width` x `height`,
+   * writes `out` (no allocation) */
+  solveInto(points: Float64Array, width: number, height: number, out: TrackSolution): void;
+  reset(): void;
+}
+
+export interface TrackSolution {
+  /** aligned with the solver's `names`, in [0, 1] */
+  controls: Float64Array;
+  /** yaw, pitch, roll radians */
+  head: Float64Array;
+  /** in [0, 1]; 0 when the points could not be solved */
+  confidence: number;
+  residual: number;
+}
+
+export interface FaceSendOptions {
+  /** the camera's requested size, pixels */
+  width?: number;
+  height?: number;
+  /** One-Euro settings for the controls and the head */
+  face?: { minCutoff: number; beta: number };
+  head?: { minCutoff: number; beta: number };
+  /** solutions below this confidence leave the face as it was */
+  minConfidence?: number;
+}
+
+export const FACE_SEND_DEFAULTS: Required<FaceSendOptions> = {
+  width: 640, height: 480, face: { minCutoff: 3.0, beta: 1.0 }, head: { minCutoff: 1.5, beta: 0.5 }, minConfidence: 0.2,
+};
+
+export type FaceSendState = "loading" | "camera" | "tracking" | "no face" | "failed";
+
+export interface FaceSendHook {
+  state(): FaceSendState;
+  text(): string;
+  error(): string | null;
+  stats(): Record<string, number>;
+  /** the last found points (468 x 3, pixels) as a plain array, or null */
+  landmarks(): number[] | null;
+  /** the last solution's controls by name (smoothed), {} without a solver */
+  controls(): Record<string, number>;
+  head(): number[];
+  sending(on: boolean): void;
+}
+
+const FPS_WINDOW = 1000;
+
+export class FaceSend {
+  readonly options: Required<FaceSendOptions>;
+  state: FaceSendState = "loading";
+  error: string | null = null;
+  tracker: FaceTracker | null = null;
+  sender: LiveSender | null = null;
+  readonly video: HTMLVideoElement;
+  private readonly overlay: HTMLCanvasElement | null;
+  private solution: TrackSolution | null = null;
+  private faceFilter = new OneEuro(0);
+  private readonly headFilter: OneEuro;
+  private readonly head = new Float64Array(3);
+  private readonly viewerHead: [number, number, number] = [0, 0, 0];
+  private controlIndex = new Int32Array(0);
+  private lastTime = -1;
+  private hasPoints = false;
+  private readonly stats = { frames: 0, found: 0, solved: 0, fps: 0, detectMs: 0, solveMs: 0, sent: 0, width: 0, height: 0 };
+  private fpsCount = 0;
+  private fpsStart = -1;
+
+  constructor(private readonly viewer: Viewer, private solver: TrackSolver | null, options: FaceSendOptions = {}, showPreview = true) {
+    this.options = { ...FACE_SEND_DEFAULTS, ...options };
+    this.headFilter = new OneEuro(3, this.options.head);
+    this.video = document.createElement("video");
+    this.video.muted = true;
+    this.video.playsInline = true;
+    this.video.id = "camera";
+    const box = "position:absolute;right:8px;top:8px;width:200px;transform:scaleX(-1);border-radius:4px;";
+    this.video.style.cssText = box;
+    this.overlay = showPreview ? document.createElement("canvas") : null;
+    if (this.overlay !== null) {
+      this.overlay.style.cssText = `${box}pointer-events:none;`;
+      document.body.append(this.video, this.overlay);
+    } else {
+      this.video.style.display = "none";
+      document.body.append(this.video);
+    }
+    if (solver !== null) this.setSolver(solver);
+  }
+
+  /** Use `solver` (its names mapped onto the viewer's controls; names the rig lacks are
+   * solved and sent, not shown). */
+  setSolver(solver: TrackSolver): void {
+    this.solver = solver;
+    const n = solver.names.length;
+    this.solution = { controls: new Float64Array(n), head: new Float64Array(3), confidence: 0, residual: 0 };
+    this.faceFilter = new OneEuro(n, this.options.face);
+    const map = this.viewer.driver?.controlMap;
+    this.controlIndex = Int32Array.from(solver.names, (name) => map?.indexOf(name) ?? -1);
+  }
+
+  /** Send the solved face into the room at `url` (a sender token's WebSocket URL). */
+  sendTo(url: string): LiveSender | null {
+    if (this.solver === null) return null;
+    this.sender = new LiveSender(url, this.solver.names, { head: true });
+    this.sender.start();
+    return this.sender;
+  }
+
+  /** Load the tracker, open the camera, and track every new frame. */
+  async start(): Promise<void> {
+    try {
+      this.tracker = await FaceTracker.create();
+      this.state = "camera";
+      if (navigator.mediaDevices?.getUserMedia === undefined) throw new Error("expected a browser with camera access (navigator.mediaDevices.getUserMedia), got none: open the page over http://localhost or https");
+      const stream = await navigator.mediaDevices.getUserMedia({ video: { width: this.options.width, height: this.options.height }, audio: false });
+      this.video.srcObject = stream;
+      await this.video.play();
+      this.state = "no face";
+      this.schedule();
+    } catch (e) {
+      this.state = "failed";
+      this.error = e instanceof Error ? e.message : String(e);
+      throw e;
+    }
+  }
+
+  private schedule(): void {
+    const v = this.video as HTMLVideoElement & { requestVideoFrameCallback?: (cb: (now: number) => void) => number };
+    if (typeof v.requestVideoFrameCallback === "function") v.requestVideoFrameCallback((now) => this.frame(now));
+    else requestAnimationFrame((now) => this.frame(now));
+  }
+
+  /** One camera frame: track, solve, smooth, show, send. */
+  private frame(now: number): void {
+    const tracker = this.tracker;
+    if (tracker === null) return;
+    const v = this.video;
+    const found = tracker.detect(v, now);
+    this.stats.frames++;
+    this.stats.detectMs += (tracker.lastMs - this.stats.detectMs) / 8;
+    this.stats.width = v.videoWidth;
+    this.stats.height = v.videoHeight;
+    this.countFps(now);
+    this.hasPoints = found;
+    this.state = found ? "tracking" : "no face";
+    if (found) {
+      this.stats.found++;
+      this.solve(tracker.points, v.videoWidth, v.videoHeight, now);
+    }
+    this.drawPoints(found ? tracker.points : null);
+    this.schedule();
+  }
+
+  private solve(points: Float64Array, width: number, height: number, now: number): void {
+    const solver = this.solver;
+    const s = this.solution;
+    if (solver === null || s === null) return;
+    const t0 = performance.now();
+    solver.solveInto(points, width, height, s);
+    this.stats.solveMs += (performance.now() - t0 - this.stats.solveMs) / 8;
+    if (!(s.confidence >= this.options.minConfidence)) return;
+    this.stats.solved++;
+    const dt = this.lastTime < 0 ? 0 : (now - this.lastTime) / 1000;
+    this.lastTime = now;
+    this.faceFilter.filter(s.controls, dt);
+    for (let k = 0; k < 3; k++) this.head[k] = s.head[k] as number;
+    this.headFilter.filter(this.head, dt);
+    // onto the viewer's face
+    const viewer = this.viewer;
+    if (viewer.performance !== null) viewer.stop();
+    for (let k = 0; k < this.controlIndex.length; k++) {
+      const i = this.controlIndex[k] as number;
+      if (i >= 0) viewer.controls[i] = s.controls[k] as number;
+    }
+    for (let k = 0; k < 3; k++) this.viewerHead[k] = this.head[k] as number;
+    viewer.frame.head = this.viewerHead;
+    viewer.invalidate();
+    if (this.sender?.send(s.controls, this.head, Date.now())) this.stats.sent = this.sender.sent;
+  }
+
+  private countFps(now: number): void {
+    if (this.fpsStart < 0) this.fpsStart = now;
+    this.fpsCount++;
+    if (now - this.fpsStart >= FPS_WINDOW) {
+      this.stats.fps = (this.fpsCount * 1000) / (now - this.fpsStart);
+      this.fpsStart = now;
+      this.fpsCount = 0;
+    }
+  }
+
+  /** The camera picture's found points as dots over the preview. */
+  private drawPoints(points: Float64Array | null): void {
+    const c = this.overlay;
+    if (c === null) return;
+    const w = this.video.videoWidth;
+    const h = this.video.videoHeight;
+    if (c.width !== w || c.height !== h) {
+      c.width = w;
+      c.height = h;
+    }
+    const g = c.getContext("2d");
+    if (g === null) return;
+    g.clearRect(0, 0, w, h);
+    if (points === null) return;
+    g.fillStyle = "#7fd0ff";
+    const r = Math.max(1, w / 320);
+    for (let i = 0; i < points.length; i += 3) g.fillRect((points[i] as number) - r / 2, (points[i + 1] as number) - r / 2, r, r);
+  }
+
+  /** One line for the status overlay. */
+  describe(): string {
+    if (this.state === "failed") return `send my face: ${this.error ?? "failed"}`;
+    if (this.state === "loading") return "send my face: loading the face model…";
+    if (this.state === "camera") return "send my face: waiting for the camera…";
+    const st = this.stats;
+    const solver = this.solver === null ? " · no solver" : "";
+    const sending = this.sender === null ? "" : ` · room ${this.sender.state}${this.sender.refusal !== null ? ` (${this.sender.refusal})` : ""}, ${st.sent} sent`;
+    return `${this.state === "tracking" ? "tracking" : "no face found"} · ${st.fps.toFixed(1)} fps · landmarks ${st.detectMs.toFixed(0)} ms${solver}${sending}`;
+  }
+
+  hook(): FaceSendHook {
+    return {
+      state: () => this.state,
+      text: () => this.describe(),
+      error: () => this.error,
+      stats: () => ({ ...this.stats, trackerFrames: this.tracker?.frames ?? 0, trackerFound: this.tracker?.found ?? 0 }),
+      landmarks: () => (this.hasPoints && this.tracker !== null ? Array.from(this.tracker.points) : null),
+      controls: () => {
+        const out: Record<string, number> = {};
+        const s = this.solution;
+        this.solver?.names.forEach((n, i) => (out[n] = (s?.controls[i] as number | undefined) ?? 0));
+        return out;
+      },
+      head: () => Array.from(this.head),
+      sending: (on) => {
+        if (this.sender === null) return;
+        if (on) this.sender.start();
+        else this.sender.stop();
+      },
+    };
+  }
+
+  /** The page's `?track=1` mode: start, and send into `?room=R&token=T` when T is its
+   * sender token. Returns the hook for `window.shiwa.track`. */
+  static run(viewer: Viewer, params: URLSearchParams, say: (text: string) => void, solver: TrackSolver | null): FaceSendHook {
+    const show = params.get("overlay") !== "0";
+    const send = new FaceSend(viewer, solver, {}, show);
+    const room = params.get("room");
+    const token = params.get("token");
+    if (room !== null && token !== null) {
+      if (!token.startsWith("v1.s.")) say("send my face: the token is not the room's sender token (shiwa room create prints both)");
+      else if (solver === null) say("send my face: no solver, so nothing is sent to the room");
+      else send.sendTo(LiveLink.roomUrl(location, room, token));
+    }
+    const status = document.createElement("div");
+    status.id = "track";
+    status.style.cssText = "position:absolute;right:8px;bottom:8px;padding:4px 8px;background:rgba(0,0,0,.55);border-radius:4px;font-variant-numeric:tabular-nums;";
+    if (show) document.body.appendChild(status);
+    setInterval(() => (status.textContent = send.describe()), 250);
+    send.start().catch((e: unknown) => say(e instanceof Error ? e.message : String(e)));
+    return send.hook();
+  }
+}
