@@ -1,0 +1,296 @@
+"""The expression solver: tracked points -> controls, head pose, gaze (shiwa.track.solver)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from shiwa.errors import ShiwaError
+from shiwa.runtime.controls import ARKIT_BLENDSHAPES
+from shiwa.runtime.fields import head_rotation_matrix
+from shiwa.track.basis import (
+    GAZE_CONTROLS,
+    SOLVED_CONTROLS,
+    UNSEEN_CONTROLS,
+    SolverBasis,
+    _load_cached,
+    _save_cached,
+    basis_from_rig,
+    canonical_face_paths,
+)
+from shiwa.track.pose import camera_points, fit_similarity, head_angles
+from shiwa.track.solver import ExpressionSolver, Solution, box_least_squares
+from shiwa.track.tracker import N_MESH, FaceLandmarks
+
+PIXELS_PER_METRE = 2500.0  # a face about 220 px wide: a 640x480 webcam frame at arm's length
+CENTRE = np.array([320.0, 240.0, 0.0])
+
+
+@pytest.fixture(scope="module")
+def rig():
+    from shiwa.rig.build import build_rig
+
+    return build_rig(*canonical_face_paths())
+
+
+@pytest.fixture(scope="module")
+def basis(rig):
+    return basis_from_rig(rig, key="test")
+
+
+def to_pixels(rig_points, *, head=(0.0, 0.0, 0.0), scale=PIXELS_PER_METRE, shift=(0.0, 0.0, 0.0)):
+    """Rig-frame points seen by the tracker: turned by ``head`` about the origin, scaled, in
+    pixels (y down, z away)."""
+    p = rig_points @ head_rotation_matrix(*head).T * scale
+    p[:, 1:] *= -1.0
+    return p + CENTRE + np.asarray(shift)
+
+
+def rig_points(rig, controls):
+    return rig.evaluate(controls)[np.asarray(rig.mesh_order[:N_MESH])]
+
+
+def random_expression(rng, names, n=4):
+    truth = dict.fromkeys(names, 0.0)
+    for name in rng.choice(names, n, replace=False):
+        truth[str(name)] = float(rng.uniform(0.2, 0.9))
+    return truth
+
+
+# -- known answers ---------------------------------------------------------------------------
+@pytest.mark.parametrize("noise", [0.0, 0.2])
+def test_recovers_known_controls_and_pose(rig, basis, noise):
+    """Random mixes of four controls under random similarities; with 0.2 px of tracker noise
+    (a face 180-310 px wide) single controls may stray where their neighbours look alike
+    (smile, stretch and dimple share the risorius), so the noisy case bounds the mean."""
+    rng = np.random.default_rng(7)
+    solver = ExpressionSolver(basis, smoothness=0.0)
+    names = [n for n in SOLVED_CONTROLS if n != "mouthClose"]  # mouthClose needs an open jaw
+    errors = []
+    for _ in range(8):
+        truth = random_expression(rng, names)
+        head = tuple(rng.uniform(-0.35, 0.35, 3))
+        pix = to_pixels(rig_points(rig, truth), head=head, scale=rng.uniform(2000, 3500),
+                        shift=rng.uniform(-50, 50, 3))
+        pix += rng.normal(0.0, noise, pix.shape) if noise else 0.0
+        sol = solver.solve(FaceLandmarks(pix, (640, 480)))
+        err = np.array([abs(sol.controls[n] - truth[n]) for n in names])
+        errors.append(err)
+        if not noise:
+            assert err.max() < 0.08, (names[int(err.argmax())], err.max(), {n: v for n, v in truth.items() if v})
+            assert sol.residual < 0.002
+        assert np.degrees(np.abs(np.subtract(sol.head, head))).max() < 0.5
+        assert sol.confidence > 0.8
+        solver.reset()
+    errors = np.array(errors)
+    assert errors.mean() < (0.005 if not noise else 0.02)
+    assert np.percentile(errors, 99) < (0.05 if not noise else 0.15)
+
+
+def test_exact_points_give_exact_controls(rig, basis):
+    solver = ExpressionSolver(basis, smoothness=0.0, sparsity=0.0)
+    truth = {"mouthSmileLeft": 0.6, "browInnerUp": 0.5, "eyeBlinkRight": 0.7}
+    sol = solver.solve(FaceLandmarks(to_pixels(rig_points(rig, truth)), (640, 480)))
+    for n in SOLVED_CONTROLS:
+        assert sol.controls[n] == pytest.approx(truth.get(n, 0.0), abs=0.03), n
+    assert np.abs(sol.head).max() < 1e-3
+
+
+def test_jaw_open_with_other_controls_uses_the_open_basis(rig, basis):
+    truth = {"jawOpen": 0.8, "mouthSmileLeft": 0.7, "mouthSmileRight": 0.7}
+    pix = to_pixels(rig_points(rig, truth))
+    errors = {}
+    for relinearise in (False, True):
+        solver = ExpressionSolver(basis, smoothness=0.0, sparsity=0.0)
+        solver.relinearise = relinearise
+        sol = solver.solve(FaceLandmarks(pix, (640, 480)))
+        errors[relinearise] = max(abs(sol.controls[n] - truth.get(n, 0.0)) for n in SOLVED_CONTROLS)
+        solver.reset()
+    assert errors[True] < 0.1
+    assert errors[True] <= errors[False]
+
+
+def test_calibration_removes_another_identitys_rest_offset(rig, basis):
+    rng = np.random.default_rng(3)
+    rest = basis.neutral
+    # another face: wider, a longer lower face, a smooth random bump field (~3 % of the face)
+    size = basis.face_size
+    offset = np.zeros_like(rest)
+    offset[:, 0] = 0.06 * rest[:, 0]
+    offset[:, 1] = np.where(rest[:, 1] < 0, 0.05 * rest[:, 1], 0.0)
+    centres = rest[rng.choice(N_MESH, 6, replace=False)]
+    for c in centres:
+        bump = np.exp(-np.sum((rest - c) ** 2, axis=1) / (0.3 * size) ** 2)
+        offset += 0.03 * size * bump[:, None] * rng.normal(size=3)
+    truth = {"mouthSmileRight": 0.5, "browDownLeft": 0.6}
+    expression = rig_points(rig, truth) - rest
+    person_rest = to_pixels(rest + offset)
+    person_expr = to_pixels(rest + offset + expression, head=(0.2, -0.1, 0.05))
+
+    naive = ExpressionSolver(basis, smoothness=0.0)
+    rest_reading = naive.solve(FaceLandmarks(person_rest, (640, 480)))
+    spurious = sum(rest_reading.controls.values())
+    assert spurious > 0.3  # without calibration the other face reads as an expression
+
+    solver = ExpressionSolver(basis, smoothness=0.0)
+    noisy = [FaceLandmarks(person_rest + rng.normal(0, 0.3, person_rest.shape), (640, 480)) for _ in range(10)]
+    solver.calibrate(noisy)
+    at_rest = solver.solve(FaceLandmarks(person_rest, (640, 480)))
+    assert sum(at_rest.controls.values()) < 0.1 * spurious
+    sol = solver.solve(FaceLandmarks(person_expr, (640, 480)))
+    for n in SOLVED_CONTROLS:
+        assert sol.controls[n] == pytest.approx(truth.get(n, 0.0), abs=0.08), n
+    assert np.degrees(np.abs(np.subtract(sol.head, (0.2, -0.1, 0.05)))).max() < 0.5
+
+
+def iris_points(basis, turns):
+    """(10, 3) rig-frame iris points (centre then 4 rim points per eye, right then left) of
+    eyeballs turned by ``turns`` = ((yaw, pitch) right eye, (yaw, pitch) left eye) radians."""
+    out = []
+    for centre, (yaw, pitch) in zip(basis.eye_centers, turns):
+        rot = head_rotation_matrix(yaw, -pitch, 0.0)  # pitch up: a turn about -X
+        front = centre + rot @ np.array([0.0, 0.0, basis.eye_radius])
+        rim = [centre + rot @ np.array([dx, dy, 0.9 * basis.eye_radius])
+               for dx, dy in ((0.005, 0), (0, 0.005), (-0.005, 0), (0, -0.005))]
+        out += [front, *rim]
+    return np.array(out)
+
+
+def test_gaze_from_the_iris_points(basis):
+    solver = ExpressionSolver(basis, smoothness=0.0)
+    gh, gv = basis.gaze_angles
+    mesh = basis.neutral
+    # both eyes turned toward the subject's left by half the full turn, and up by a quarter
+    turns = ((0.5 * gh, 0.25 * gv), (0.5 * gh, 0.25 * gv))
+    pts = to_pixels(np.concatenate([mesh, iris_points(basis, turns)]))
+    sol = solver.solve(FaceLandmarks(pts, (640, 480)))
+    assert sol.controls["eyeLookOutLeft"] == pytest.approx(0.5, abs=0.03)
+    assert sol.controls["eyeLookInRight"] == pytest.approx(0.5, abs=0.03)
+    assert sol.controls["eyeLookUpLeft"] == pytest.approx(0.25, abs=0.03)
+    assert sol.controls["eyeLookUpRight"] == pytest.approx(0.25, abs=0.03)
+    for n in ("eyeLookInLeft", "eyeLookOutRight", "eyeLookDownLeft", "eyeLookDownRight"):
+        assert sol.controls[n] == 0.0
+
+
+def test_solution_names_every_arkit_control_and_leaves_the_unseen_at_zero(rig, basis):
+    solver = ExpressionSolver(basis)
+    sol = solver.solve(FaceLandmarks(to_pixels(rig_points(rig, {"jawOpen": 0.5})), (640, 480)))
+    assert isinstance(sol, Solution)
+    assert list(sol.controls) == list(ARKIT_BLENDSHAPES)
+    assert all(0.0 <= v <= 1.0 for v in sol.controls.values())
+    for n in UNSEEN_CONTROLS:
+        assert sol.controls[n] == 0.0
+    assert set(SOLVED_CONTROLS) | set(GAZE_CONTROLS) | set(UNSEEN_CONTROLS) == set(ARKIT_BLENDSHAPES)
+    assert sol.controls["jawOpen"] == pytest.approx(0.5, abs=0.05)
+
+
+def test_smoothness_pulls_toward_the_previous_frame_until_reset(rig, basis):
+    solver = ExpressionSolver(basis, smoothness=1.0, sparsity=0.0)
+    open_pts = FaceLandmarks(to_pixels(rig_points(rig, {"jawOpen": 0.8})), (640, 480))
+    closed = FaceLandmarks(to_pixels(rig_points(rig, {})), (640, 480))
+    solver.solve(open_pts)
+    lagged = solver.solve(closed).controls["jawOpen"]
+    assert lagged > 0.2  # half way back: equal weight on the last frame and this one
+    solver.reset()
+    solver.solve(open_pts)
+    solver.reset()
+    assert solver.solve(closed).controls["jawOpen"] < 0.02
+
+
+# -- pieces ----------------------------------------------------------------------------------
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 12), st.integers(0, 10_000))
+def test_box_least_squares_matches_scipy(k, seed):
+    from scipy.optimize import lsq_linear
+
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(3 * k, k))
+    b = rng.normal(size=3 * k) * 2.0
+    h, g = a.T @ a + 1e-6 * np.eye(k), a.T @ b
+    x = box_least_squares(h, g, rng.uniform(-0.5, 1.5, k))
+    ref = lsq_linear(a, b, bounds=(0.0, 1.0), method="bvls", tol=1e-12).x
+    assert ((x >= 0) & (x <= 1)).all()
+    cost = lambda v: 0.5 * v @ h @ v - g @ v
+    assert cost(x) <= cost(ref) + 1e-9 * (1 + abs(cost(ref)))
+    np.testing.assert_allclose(x, ref, atol=1e-5)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(-1.2, 1.2), st.floats(-1.2, 1.2), st.floats(-1.2, 1.2))
+def test_head_angles_invert_the_head_rotation(yaw, pitch, roll):
+    got = head_angles(head_rotation_matrix(yaw, pitch, roll))
+    np.testing.assert_allclose(got, (yaw, pitch, roll), atol=1e-9)
+
+
+def test_robust_pose_ignores_a_moving_mouth(basis):
+    rng = np.random.default_rng(1)
+    rest = basis.neutral
+    rot = head_rotation_matrix(0.3, -0.2, 0.1)
+    cam = 2000.0 * rest @ rot.T + (5.0, -3.0, 40.0)
+    moved = cam.copy()
+    mouth = 0.5 * (rest[61] + rest[291])
+    lower = np.linalg.norm(rest - mouth, axis=1) < 0.03  # the mouth's points shoved by a centimetre
+    assert 0.1 < lower.mean() < 0.4
+    moved[lower] += 2000.0 * 0.01 * rng.normal(size=(int(lower.sum()), 3))
+    fit = fit_similarity(rest, moved, np.ones(N_MESH))
+    assert np.degrees(np.abs(np.subtract(head_angles(fit.rotation), (0.3, -0.2, 0.1)))).max() < 0.5
+    assert fit.scale == pytest.approx(2000.0, rel=0.01)
+    np.testing.assert_allclose(camera_points(camera_points(cam)), cam)
+
+
+def test_basis_round_trips_through_json(basis):
+    d = json.loads(json.dumps(basis.to_dict()))
+    back = SolverBasis.from_dict(d)
+    assert back.controls == basis.controls and back.gaze_controls == basis.gaze_controls
+    np.testing.assert_allclose(back.displacements, basis.displacements, atol=1e-9)
+    np.testing.assert_allclose(back.open_displacements, basis.open_displacements, atol=1e-9)
+    np.testing.assert_allclose(back.neutral, basis.neutral, atol=1e-9)
+    assert back.face_size == basis.face_size and back.key == "test"
+
+
+def test_basis_cache_round_trip_and_key_mismatch(basis, tmp_path):
+    path = tmp_path / "basis.npz"
+    _save_cached(path, basis)
+    back = _load_cached(path, "test")
+    assert back is not None
+    np.testing.assert_array_equal(back.displacements, basis.displacements)
+    assert _load_cached(path, "another-source") is None
+    assert _load_cached(tmp_path / "absent.npz", "test") is None
+
+
+def test_every_control_the_basis_solves_moves_the_points(basis):
+    moves = np.linalg.norm(basis.displacements, axis=2).max(axis=1) / basis.face_size
+    still = [n for n, m in zip(basis.controls, moves) if m < 0.01]
+    assert still == []
+    assert math.isclose(basis.face_size, np.linalg.norm(basis.neutral[263] - basis.neutral[33]))
+
+
+# -- errors ----------------------------------------------------------------------------------
+def test_errors(basis):
+    with pytest.raises(ShiwaError, match="smoothness"):
+        ExpressionSolver(basis, smoothness=-1.0)
+    with pytest.raises(ShiwaError, match="sparsity"):
+        ExpressionSolver(basis, sparsity=float("nan"))
+    with pytest.raises(ShiwaError, match="SolverBasis"):
+        ExpressionSolver({"format": "x"})
+    solver = ExpressionSolver(basis)
+    with pytest.raises(ShiwaError, match="FaceLandmarks"):
+        solver.solve(np.zeros((468, 3)))
+    with pytest.raises(ShiwaError, match="at least one"):
+        solver.calibrate([])
+    with pytest.raises(ShiwaError, match="format"):
+        SolverBasis.from_dict({"format": "something else"})
+    d = basis.to_dict()
+    d["neutral"] = d["neutral"][:-3]
+    with pytest.raises(ShiwaError, match="neutral"):
+        SolverBasis.from_dict(d)
+    del d["face_size"]
+    with pytest.raises(ShiwaError, match="missing"):
+        SolverBasis.from_dict(d)
+    with pytest.raises(ShiwaError, match="weights"):
+        fit_similarity(basis.neutral, basis.neutral, np.zeros(N_MESH))
