@@ -103,3 +103,13 @@ def test_missing_everywhere_answers_404_saying_what_to_install(no_wheel, tmp_pat
 
 def test_other_names_under_track_are_plain_files(tmp_path):
     assert _fetch(tmp_path, "other.tflite")[0] == 404
+
+
+def test_the_solver_basis_is_served_as_its_dict(tmp_path):
+    import json
+
+    from shiwa.track.solver import default_basis
+
+    status, ctype, body = _fetch(tmp_path, "basis.json")
+    assert (status, ctype) == (200, "application/json")
+    assert json.loads(body) == json.loads(json.dumps(default_basis().to_dict()))

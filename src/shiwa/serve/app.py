@@ -9,6 +9,8 @@ Routes::
     /api/info.json        what is served
     /track/NAME.tflite    the "send my face" page's face models (the built viewer's copies,
                           else the installed track extra's; 404 saying what to install)
+    /track/basis.json     the expression solver's basis (``SolverBasis.to_dict``: what each
+                          control does to the tracked points), built at first request
     /live/ROOM            WebSocket, ``?token=T``: a sender token sends, a viewer token watches
                           (docs/live.md, docs/live-protocol.md)
     /live/stats           JSON, ``?room=ROOM&token=T`` (either of the room's tokens): the room's
@@ -191,6 +193,22 @@ def make_app(content, relay, *, allowed_hosts=LOOPBACK_HOSTS):
             body = f"the face model {name} is not installed: {exc}; then rebuild the viewer (make web) or restart shiwa serve\n"
             return respond(body.encode(), "text/plain; charset=utf-8", 404)
 
+    basis_json: list[bytes] = []
+
+    async def basis(request):
+        import asyncio
+
+        if not basis_json:
+            def build() -> bytes:
+                from ..track.solver import default_basis
+
+                return json.dumps(default_basis().to_dict(), separators=(",", ":")).encode()
+
+            data = await asyncio.to_thread(build)  # rigging the canonical face: seconds, once
+            if not basis_json:
+                basis_json.append(data)
+        return respond(basis_json[0], HTTP_MIME[".json"])
+
     async def files(request):
         path = request.url.path
         if path in ("/", "/index.html"):
@@ -228,6 +246,7 @@ def make_app(content, relay, *, allowed_hosts=LOOPBACK_HOSTS):
         Route("/timeline/demo.json", timeline, methods=["GET"]),
         Route("/api/info.json", info, methods=["GET"]),
         *(Route(f"/track/{name}", face_model, methods=["GET"]) for name in WEB_MODELS),
+        Route("/track/basis.json", basis, methods=["GET"]),
     ]
     if relay is not None:
         routes += [Route("/live/stats", stats, methods=["GET"]), WebSocketRoute("/live/{room}", Live())]
