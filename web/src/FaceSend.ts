@@ -22,6 +22,8 @@ export interface TrackSolver {
    * writes `out` (no allocation) */
   solveInto(points: Float64Array, width: number, height: number, out: TrackSolution): void;
   reset(): void;
+  /** take the person's rest shape from frames of their resting face (each as `points`) */
+  calibrate(samples: readonly Float64Array[]): void;
 }
 
 export interface TrackSolution {
@@ -41,12 +43,13 @@ export interface FaceSendOptions {
   /** One-Euro settings for the controls and the head */
   face?: { minCutoff: number; beta: number };
   head?: { minCutoff: number; beta: number };
-  /** solutions below this confidence leave the face as it was */
+  /** solutions below this confidence leave the face as it was (an uncalibrated face other
+   * than the canonical one reads about 0.15: its rest shape counts as misfit) */
   minConfidence?: number;
 }
 
 export const FACE_SEND_DEFAULTS: Required<FaceSendOptions> = {
-  width: 640, height: 480, face: { minCutoff: 3.0, beta: 1.0 }, head: { minCutoff: 1.5, beta: 0.5 }, minConfidence: 0.2,
+  width: 640, height: 480, face: { minCutoff: 3.0, beta: 1.0 }, head: { minCutoff: 1.5, beta: 0.5 }, minConfidence: 0.05,
 };
 
 export type FaceSendState = "loading" | "camera" | "tracking" | "no face" | "failed";
@@ -62,6 +65,10 @@ export interface FaceSendHook {
   controls(): Record<string, number>;
   head(): number[];
   sending(on: boolean): void;
+  /** one tracked frame's points and reading together: {frame, points, controls} or null */
+  sample(): { frame: number; points: number[]; controls: Record<string, number> } | null;
+  /** take the next `seconds` of tracked frames as the person's resting face */
+  calibrate(seconds?: number): Promise<number>;
 }
 
 const FPS_WINDOW = 1000;
@@ -75,6 +82,8 @@ export class FaceSend {
   readonly video: HTMLVideoElement;
   private readonly overlay: HTMLCanvasElement | null;
   private solution: TrackSolution | null = null;
+  /** the solution's controls after the One-Euro filter: what is shown and sent */
+  private smoothed = new Float64Array(0);
   private faceFilter = new OneEuro(0);
   private readonly headFilter: OneEuro;
   private readonly head = new Float64Array(3);
@@ -85,6 +94,10 @@ export class FaceSend {
   private readonly stats = { frames: 0, found: 0, solved: 0, fps: 0, detectMs: 0, solveMs: 0, sent: 0, width: 0, height: 0 };
   private fpsCount = 0;
   private fpsStart = -1;
+  /** frames being gathered for `calibrate` (only while it runs), and when it ends */
+  private resting: Float64Array[] | null = null;
+  private restingUntil = 0;
+  private restingDone: ((n: number) => void) | null = null;
 
   constructor(private readonly viewer: Viewer, private solver: TrackSolver | null, options: FaceSendOptions = {}, showPreview = true) {
     this.options = { ...FACE_SEND_DEFAULTS, ...options };
@@ -112,6 +125,7 @@ export class FaceSend {
     this.solver = solver;
     const n = solver.names.length;
     this.solution = { controls: new Float64Array(n), head: new Float64Array(3), confidence: 0, residual: 0 };
+    this.smoothed = new Float64Array(n);
     this.faceFilter = new OneEuro(n, this.options.face);
     const map = this.viewer.driver?.controlMap;
     this.controlIndex = Int32Array.from(solver.names, (name) => map?.indexOf(name) ?? -1);
@@ -164,10 +178,35 @@ export class FaceSend {
     this.state = found ? "tracking" : "no face";
     if (found) {
       this.stats.found++;
+      if (this.resting !== null) this.rest(tracker.points, now);
       this.solve(tracker.points, v.videoWidth, v.videoHeight, now);
-    }
+    } else this.solver?.reset();
     this.drawPoints(found ? tracker.points : null);
     this.schedule();
+  }
+
+  /** Gather the resting face's frames; at the end, calibrate the solver on them. */
+  calibrate(seconds = 1): Promise<number> {
+    return new Promise((resolve, reject) => {
+      if (this.solver === null) {
+        reject(new Error("calibrate: expected a solver, got none (the basis did not load)"));
+        return;
+      }
+      this.resting = [];
+      this.restingUntil = performance.now() + 1000 * seconds;
+      this.restingDone = resolve;
+    });
+  }
+
+  private rest(points: Float64Array, now: number): void {
+    const frames = this.resting;
+    if (frames === null) return;
+    frames.push(points.slice());
+    if (now < this.restingUntil) return;
+    this.resting = null;
+    this.solver?.calibrate(frames);
+    this.restingDone?.(frames.length);
+    this.restingDone = null;
   }
 
   private solve(points: Float64Array, width: number, height: number, now: number): void {
@@ -181,7 +220,9 @@ export class FaceSend {
     this.stats.solved++;
     const dt = this.lastTime < 0 ? 0 : (now - this.lastTime) / 1000;
     this.lastTime = now;
-    this.faceFilter.filter(s.controls, dt);
+    const shown = this.smoothed;
+    shown.set(s.controls);
+    this.faceFilter.filter(shown, dt);
     for (let k = 0; k < 3; k++) this.head[k] = s.head[k] as number;
     this.headFilter.filter(this.head, dt);
     // onto the viewer's face
@@ -189,12 +230,12 @@ export class FaceSend {
     if (viewer.performance !== null) viewer.stop();
     for (let k = 0; k < this.controlIndex.length; k++) {
       const i = this.controlIndex[k] as number;
-      if (i >= 0) viewer.controls[i] = s.controls[k] as number;
+      if (i >= 0) viewer.controls[i] = shown[k] as number;
     }
     for (let k = 0; k < 3; k++) this.viewerHead[k] = this.head[k] as number;
     viewer.frame.head = this.viewerHead;
     viewer.invalidate();
-    if (this.sender?.send(s.controls, this.head, Date.now())) this.stats.sent = this.sender.sent;
+    if (this.sender?.send(shown, this.head, Date.now())) this.stats.sent = this.sender.sent;
   }
 
   private countFps(now: number): void {
@@ -246,11 +287,17 @@ export class FaceSend {
       landmarks: () => (this.hasPoints && this.tracker !== null ? Array.from(this.tracker.points) : null),
       controls: () => {
         const out: Record<string, number> = {};
-        const s = this.solution;
-        this.solver?.names.forEach((n, i) => (out[n] = (s?.controls[i] as number | undefined) ?? 0));
+        this.solver?.names.forEach((n, i) => (out[n] = (this.smoothed[i] as number | undefined) ?? 0));
         return out;
       },
       head: () => Array.from(this.head),
+      sample: () => {
+        if (!this.hasPoints || this.tracker === null) return null;
+        const controls: Record<string, number> = {};
+        this.solver?.names.forEach((n, i) => (controls[n] = (this.smoothed[i] as number | undefined) ?? 0));
+        return { frame: this.stats.frames, points: Array.from(this.tracker.points), controls };
+      },
+      calibrate: (seconds) => this.calibrate(seconds),
       sending: (on) => {
         if (this.sender === null) return;
         if (on) this.sender.start();
@@ -274,8 +321,17 @@ export class FaceSend {
     const status = document.createElement("div");
     status.id = "track";
     status.style.cssText = "position:absolute;right:8px;bottom:8px;padding:4px 8px;background:rgba(0,0,0,.55);border-radius:4px;font-variant-numeric:tabular-nums;";
+    const line = document.createElement("span");
+    const rest = document.createElement("button");
+    rest.textContent = "calibrate: my resting face (1 s)";
+    rest.style.marginLeft = "8px";
+    rest.addEventListener("click", () => {
+      rest.disabled = true;
+      send.calibrate(1).then((n) => say(`send my face: calibrated on ${n} frames of the resting face`), (e: unknown) => say(e instanceof Error ? e.message : String(e))).finally(() => (rest.disabled = false));
+    });
+    status.append(line, rest);
     if (show) document.body.appendChild(status);
-    setInterval(() => (status.textContent = send.describe()), 250);
+    setInterval(() => (line.textContent = send.describe()), 250);
     send.start().catch((e: unknown) => say(e instanceof Error ? e.message : String(e)));
     return send.hook();
   }

@@ -120,8 +120,16 @@ const rigUrl = params.get("rig") ?? "rig.glb";
 say("loading the rig…");
 /** ?track=1: "send my face", the webcam tracked in the page (loaded only in this mode) */
 async function startTracking(): Promise<void> {
-  const { FaceSend } = await import("./FaceSend");
-  Object.assign(hook, { track: FaceSend.run(viewer, params, say, null) });
+  const [{ FaceSend }, { ExpressionSolver }, { SolverBasis }] = await Promise.all([import("./FaceSend"), import("./ExpressionSolver"), import("./SolverBasis")]);
+  let solver = null;
+  try {
+    const r = await fetch("track/basis.json");
+    if (!r.ok) throw new Error(`expected the solver's basis at track/basis.json, got HTTP ${r.status}: ${(await r.text()).trim()}`);
+    solver = new ExpressionSolver(SolverBasis.fromJson(await r.json()));
+  } catch (e) {
+    say(`send my face: no solver, the points are tracked but not read (${e instanceof Error ? e.message : String(e)})`);
+  }
+  Object.assign(hook, { track: FaceSend.run(viewer, params, say, solver) });
 }
 
 loadRig(rigUrl)

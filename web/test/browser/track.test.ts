@@ -1,9 +1,11 @@
 /**
  * "Send my face" in a real browser: headless chromium's fake camera plays a video of shiwa's
  * built-in head, rendered by shiwa itself (face_video.py: neutral, the jaw opening, open,
- * closing, looped); the page (`?track=1`) tracks it with MediaPipe's face landmarker from the
- * bundled model, and its points agree with Python's tracker (`shiwa.track.tracker`) on the same
- * pictures. The tracking rate under SwiftShader is logged (not asserted).
+ * closing, looped); the page (`?track=1`) tracks it with MediaPipe's face models from the
+ * wheel, and its points agree with Python's tracker (`shiwa.track.tracker`) on the same
+ * pictures; its solver reads jawOpen higher on the open face than on the closed one; a viewer in
+ * the room the page sends to plays the stream. The rates under SwiftShader are logged (not
+ * asserted).
  */
 import { execFile } from "node:child_process";
 import { promisify } from "node:util";
@@ -17,7 +19,10 @@ import { cannotRun, Harness, REPO } from "./Harness";
 interface TrackHookView {
   ready: boolean;
   error: string | null;
+  stats(): { fps: number };
+  live: { state(): string; stats(): Record<string, number> } | null;
   track: {
+    sample(): { frame: number; points: number[]; controls: Record<string, number> } | null;
     state(): string;
     text(): string;
     error(): string | null;
@@ -29,6 +34,8 @@ interface TrackHookView {
 const call = <T>(page: Page, fn: (s: TrackHookView) => T) => page.evaluate(`(${fn.toString()})(window.shiwa)`) as Promise<T>;
 
 const PYTHON = `${REPO}.venv/bin/python`;
+const SHIWA = `${REPO}.venv/bin/shiwa`;
+process.env["SHIWA_SECRET"] ??= "browser-test-secret-0123456789";
 const MODEL = `${REPO}src/shiwa/serve/static/track/face_landmarks_detector.tflite`;
 
 function trackReason(): string | null {
@@ -64,6 +71,7 @@ describe.skipIf(reason !== null)("send my face in chromium (fake camera)", () =>
   let video: Video;
   let page: Page;
   let errors: string[];
+  let room: { room: string; sender_token: string; viewer_token: string };
 
   beforeAll(async () => {
     const dir = mkdtempSync(join(tmpdir(), "shiwa-track-"));
@@ -74,7 +82,9 @@ describe.skipIf(reason !== null)("send my face in chromium (fake camera)", () =>
     video = JSON.parse(out[out.length - 1] as string) as Video;
     if (video.closed === null || video.open === null) throw new Error("expected Python's tracker to find the rendered face in the test video, got none");
     await h.start(["--use-fake-device-for-media-stream", "--use-fake-ui-for-media-stream", `--use-file-for-fake-video-capture=${file}`]);
-    ({ page, errors } = await h.open("panel=0&track=1"));
+    const made = await promisify(execFile)(SHIWA, ["room", "create", "--json", "--url", h.url], { cwd: REPO, env: process.env });
+    room = JSON.parse(made.stdout) as typeof room;
+    ({ page, errors } = await h.open(`panel=0&track=1&room=${room.room}&token=${room.sender_token}`));
   });
   afterAll(async () => {
     await h.stop();
@@ -121,4 +131,46 @@ describe.skipIf(reason !== null)("send my face in chromium (fake camera)", () =>
     const real = errors.filter((e) => !e.startsWith("INFO: "));
     expect(real, real.join("\n")).toEqual([]);
   });
+
+  it("reads jawOpen higher on the open face than on the closed one", async () => {
+    const closed = video.closed as number[][];
+    const open = video.open as number[][];
+    const jaw: { closed: number[]; open: number[] } = { closed: [], open: [] };
+    let last = -1;
+    const until = Date.now() + 1000 * video.period * 3;
+    while (Date.now() < until) {
+      const s = await call(page, (x) => x.track?.sample() ?? null);
+      if (s !== null && s.frame !== last) {
+        last = s.frame;
+        const dc = meanDistance(s.points, closed);
+        const dopen = meanDistance(s.points, open);
+        const value = s.controls["jawOpen"];
+        if (value === undefined) throw new Error(`expected the solver to read jawOpen, got ${Object.keys(s.controls).join(", ")}`);
+        // frames held closed or open (not the ramps), by which of Python's points they match
+        if (Math.min(dc, dopen) < 3) (dc < dopen ? jaw.closed : jaw.open).push(value);
+      }
+      await page.waitForTimeout(40);
+    }
+    const mean = (a: number[]) => a.reduce((x, y) => x + y, 0) / Math.max(1, a.length);
+    const stats = await call(page, (s) => s.track?.stats() ?? {});
+    const drawn = await call(page, (s) => s.stats().fps);
+    const line = `jawOpen: closed ${mean(jaw.closed).toFixed(3)} (${jaw.closed.length} frames), open ${mean(jaw.open).toFixed(3)} (${jaw.open.length} frames); ` +
+      `${stats["fps"]?.toFixed(1)} frames/s tracked and solved (landmarks ${stats["detectMs"]?.toFixed(1)} ms, solve ${stats["solveMs"]?.toFixed(2)} ms), face drawn at ${drawn.toFixed(1)} frames/s (SwiftShader)`;
+    console.log(line);
+    const log = process.env["SHIWA_TRACK_LOG"];
+    if (log !== undefined) writeFileSync(log, `${JSON.stringify({ jaw: { closed: mean(jaw.closed), open: mean(jaw.open), n: [jaw.closed.length, jaw.open.length] }, stats, drawn })}\n`, { flag: "a" });
+    expect(jaw.closed.length, line).toBeGreaterThan(2);
+    expect(jaw.open.length, line).toBeGreaterThan(2);
+    expect(mean(jaw.open) - mean(jaw.closed), line).toBeGreaterThan(0.25);
+    expect(stats["sent"] ?? 0, "frames sent to the room").toBeGreaterThan(0);
+  }, 120_000);
+
+  it("a viewer in the room plays the face the page sends", async () => {
+    const { page: watcher } = await h.open(`panel=0&overlay=0&room=${room.room}&token=${room.viewer_token}`);
+    await watcher.waitForFunction(() => (window as unknown as { shiwa: TrackHookView }).shiwa.live?.state() === "live", null, { timeout: 60_000 });
+    await watcher.waitForFunction(() => ((window as unknown as { shiwa: TrackHookView }).shiwa.live?.stats()["frames"] ?? 0) > 5, null, { timeout: 60_000 });
+    const got = await call(watcher, (s) => s.live?.stats() ?? {});
+    expect(got["frames"]).toBeGreaterThan(5);
+    await watcher.close();
+  }, 180_000);
 });
