@@ -43,13 +43,16 @@ export interface FaceSendOptions {
   /** One-Euro settings for the controls and the head */
   face?: { minCutoff: number; beta: number };
   head?: { minCutoff: number; beta: number };
+  /** show the reading on the page's own face (false: track and send only, for a computer
+   * whose drawing is slow: software WebGL) */
+  showFace?: boolean;
   /** solutions below this confidence leave the face as it was (an uncalibrated face other
    * than the canonical one reads about 0.15: its rest shape counts as misfit) */
   minConfidence?: number;
 }
 
 export const FACE_SEND_DEFAULTS: Required<FaceSendOptions> = {
-  width: 640, height: 480, face: { minCutoff: 3.0, beta: 1.0 }, head: { minCutoff: 1.5, beta: 0.5 }, minConfidence: 0.05,
+  width: 640, height: 480, showFace: true, face: { minCutoff: 3.0, beta: 1.0 }, head: { minCutoff: 1.5, beta: 0.5 }, minConfidence: 0.05,
 };
 
 export type FaceSendState = "loading" | "camera" | "tracking" | "no face" | "failed";
@@ -225,17 +228,21 @@ export class FaceSend {
     this.faceFilter.filter(shown, dt);
     for (let k = 0; k < 3; k++) this.head[k] = s.head[k] as number;
     this.headFilter.filter(this.head, dt);
-    // onto the viewer's face
+    if (this.options.showFace) this.show(shown);
+    if (this.sender?.send(shown, this.head, Date.now())) this.stats.sent = this.sender.sent;
+  }
+
+  /** The reading onto the viewer's face (drawn at its next animation frame). */
+  private show(values: Float64Array): void {
     const viewer = this.viewer;
     if (viewer.performance !== null) viewer.stop();
     for (let k = 0; k < this.controlIndex.length; k++) {
       const i = this.controlIndex[k] as number;
-      if (i >= 0) viewer.controls[i] = shown[k] as number;
+      if (i >= 0) viewer.controls[i] = values[k] as number;
     }
     for (let k = 0; k < 3; k++) this.viewerHead[k] = this.head[k] as number;
     viewer.frame.head = this.viewerHead;
     viewer.invalidate();
-    if (this.sender?.send(shown, this.head, Date.now())) this.stats.sent = this.sender.sent;
   }
 
   private countFps(now: number): void {
@@ -283,7 +290,7 @@ export class FaceSend {
       state: () => this.state,
       text: () => this.describe(),
       error: () => this.error,
-      stats: () => ({ ...this.stats, trackerFrames: this.tracker?.frames ?? 0, trackerFound: this.tracker?.found ?? 0 }),
+      stats: () => ({ ...this.stats, detections: this.tracker?.detections ?? 0 }),
       landmarks: () => (this.hasPoints && this.tracker !== null ? Array.from(this.tracker.points) : null),
       controls: () => {
         const out: Record<string, number> = {};
@@ -309,8 +316,9 @@ export class FaceSend {
   /** The page's `?track=1` mode: start, and send into `?room=R&token=T` when T is its
    * sender token. Returns the hook for `window.shiwa.track`. */
   static run(viewer: Viewer, params: URLSearchParams, say: (text: string) => void, solver: TrackSolver | null): FaceSendHook {
+    // ?face=0: track and send without redrawing the page's own face
     const show = params.get("overlay") !== "0";
-    const send = new FaceSend(viewer, solver, {}, show);
+    const send = new FaceSend(viewer, solver, { showFace: params.get("face") !== "0" }, show);
     const room = params.get("room");
     const token = params.get("token");
     if (room !== null && token !== null) {
