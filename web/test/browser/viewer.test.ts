@@ -194,7 +194,7 @@ describe.skipIf(reason !== null)("the viewer in chromium (SwiftShader)", () => {
     const { page: p2, errors: e2 } = await h.open("overlay=0");
     try {
       const text = await p2.locator("#panel").innerText();
-      for (const word of ["happiness", "sadness", "surprise", "fear", "anger", "disgust", "Forehead and brows", "Eyes", "Mouth and jaw", "Wrinkles", "Timeline"]) {
+      for (const word of ["happiness", "sadness", "surprise", "fear", "anger", "disgust", "Forehead and brows", "Eyes", "Mouth and jaw", "Wrinkles", "Timeline", "send my face (webcam)"]) {
         expect(text, word).toContain(word);
       }
       const input = p2.getByRole("textbox", { name: "happiness", exact: true });
