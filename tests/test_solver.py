@@ -43,16 +43,32 @@ def basis(rig):
     return basis_from_rig(rig, key="test")
 
 
-def to_pixels(rig_points, *, head=(0.0, 0.0, 0.0), scale=PIXELS_PER_METRE, shift=(0.0, 0.0, 0.0)):
-    """Rig-frame points seen by the tracker: turned by ``head`` about the origin, scaled, in
-    pixels (y down, z away)."""
-    p = rig_points @ head_rotation_matrix(*head).T * scale
-    p[:, 1:] *= -1.0
-    return p + CENTRE + np.asarray(shift)
+def to_pixels(rig_points, *, head=(0.0, 0.0, 0.0), scale=PIXELS_PER_METRE, shift=(0.0, 0.0, 0.0), fov_y=20.0):
+    """Rig-frame points seen by the tracker: turned by ``head`` about the origin and seen by a
+    pinhole camera of ``fov_y`` degrees (None: orthographic) on a 640 x 480 image, placed so
+    the face's origin has ``scale`` pixels per metre, after moving it by ``shift`` metres;
+    pixels (y down, z away, z at that scale)."""
+    p = rig_points @ head_rotation_matrix(*head).T + np.asarray(shift)
+    if fov_y is None:
+        xy = p[:, :2] * scale
+        z_scale = scale
+    else:
+        f = 240.0 / math.tan(math.radians(fov_y / 2))
+        z0 = f / scale
+        xy = f * p[:, :2] / (z0 - p[:, 2:3])
+        z_scale = f / (z0 - p[:, 2].mean())  # the tracker's depth: the face's mean magnification
+    return np.column_stack([xy[:, 0], -xy[:, 1], -p[:, 2] * z_scale]) + CENTRE
 
 
 def rig_points(rig, controls):
     return rig.evaluate(controls)[np.asarray(rig.mesh_order[:N_MESH])]
+
+
+def settled(solver, landmarks):
+    """The solution of a still face's second frame (the first tells the solver the points'
+    depths under the expression, which undoing the perspective needs)."""
+    solver.solve(landmarks)
+    return solver.solve(landmarks)
 
 
 def random_expression(rng, names, n=4):
@@ -65,7 +81,9 @@ def random_expression(rng, names, n=4):
 # -- known answers ---------------------------------------------------------------------------
 @pytest.mark.parametrize("noise", [0.0, 0.2])
 def test_recovers_known_controls_and_pose(rig, basis, noise):
-    """Random mixes of four controls under random similarities; with 0.2 px of tracker noise
+    """Random mixes of four controls, the head turned up to 20 degrees, seen by a 20-degree
+    pinhole camera (the perspective undone by the solver; a remnant of it and the rig's own
+    nonlinearity leave up to ~0.1 on single controls); with 0.2 px of tracker noise
     (a face 180-310 px wide) single controls may stray where their neighbours look alike
     (smile, stretch and dimple share the risorius), so the noisy case bounds the mean."""
     rng = np.random.default_rng(7)
@@ -76,28 +94,29 @@ def test_recovers_known_controls_and_pose(rig, basis, noise):
         truth = random_expression(rng, names)
         head = tuple(rng.uniform(-0.35, 0.35, 3))
         pix = to_pixels(rig_points(rig, truth), head=head, scale=rng.uniform(2000, 3500),
-                        shift=rng.uniform(-50, 50, 3))
+                        shift=rng.uniform(-0.02, 0.02, 3))
         pix += rng.normal(0.0, noise, pix.shape) if noise else 0.0
+        solver.solve(FaceLandmarks(pix, (640, 480)))  # a still face: the second frame knows its depths
         sol = solver.solve(FaceLandmarks(pix, (640, 480)))
         err = np.array([abs(sol.controls[n] - truth[n]) for n in names])
         errors.append(err)
         if not noise:
-            assert err.max() < 0.08, (names[int(err.argmax())], err.max(), {n: v for n, v in truth.items() if v})
-            assert sol.residual < 0.002
+            assert err.max() < 0.15, (names[int(err.argmax())], err.max(), {n: v for n, v in truth.items() if v})
+            assert sol.residual < 0.004
         assert np.degrees(np.abs(np.subtract(sol.head, head))).max() < 0.5
         assert sol.confidence > 0.8
         solver.reset()
     errors = np.array(errors)
-    assert errors.mean() < (0.005 if not noise else 0.02)
-    assert np.percentile(errors, 99) < (0.05 if not noise else 0.15)
+    assert errors.mean() < (0.01 if not noise else 0.025)
+    assert np.percentile(errors, 99) < (0.1 if not noise else 0.2)
 
 
-def test_exact_points_give_exact_controls(rig, basis):
+def test_noise_free_frontal_face_gives_its_controls(rig, basis):
     solver = ExpressionSolver(basis, smoothness=0.0, sparsity=0.0)
     truth = {"mouthSmileLeft": 0.6, "browInnerUp": 0.5, "eyeBlinkRight": 0.7}
-    sol = solver.solve(FaceLandmarks(to_pixels(rig_points(rig, truth)), (640, 480)))
+    sol = settled(solver, FaceLandmarks(to_pixels(rig_points(rig, truth)), (640, 480)))
     for n in SOLVED_CONTROLS:
-        assert sol.controls[n] == pytest.approx(truth.get(n, 0.0), abs=0.03), n
+        assert sol.controls[n] == pytest.approx(truth.get(n, 0.0), abs=0.05), n
     assert np.abs(sol.head).max() < 1e-3
 
 
@@ -108,7 +127,7 @@ def test_jaw_open_with_other_controls_uses_the_open_basis(rig, basis):
     for relinearise in (False, True):
         solver = ExpressionSolver(basis, smoothness=0.0, sparsity=0.0)
         solver.relinearise = relinearise
-        sol = solver.solve(FaceLandmarks(pix, (640, 480)))
+        sol = settled(solver, FaceLandmarks(pix, (640, 480)))
         errors[relinearise] = max(abs(sol.controls[n] - truth.get(n, 0.0)) for n in SOLVED_CONTROLS)
         solver.reset()
     assert errors[True] < 0.1
@@ -142,7 +161,7 @@ def test_calibration_removes_another_identitys_rest_offset(rig, basis):
     solver.calibrate(noisy)
     at_rest = solver.solve(FaceLandmarks(person_rest, (640, 480)))
     assert sum(at_rest.controls.values()) < 0.1 * spurious
-    sol = solver.solve(FaceLandmarks(person_expr, (640, 480)))
+    sol = settled(solver, FaceLandmarks(person_expr, (640, 480)))
     for n in SOLVED_CONTROLS:
         assert sol.controls[n] == pytest.approx(truth.get(n, 0.0), abs=0.08), n
     assert np.degrees(np.abs(np.subtract(sol.head, (0.2, -0.1, 0.05)))).max() < 0.5
@@ -179,7 +198,7 @@ def test_gaze_from_the_iris_points(basis):
 
 def test_solution_names_every_arkit_control_and_leaves_the_unseen_at_zero(rig, basis):
     solver = ExpressionSolver(basis)
-    sol = solver.solve(FaceLandmarks(to_pixels(rig_points(rig, {"jawOpen": 0.5})), (640, 480)))
+    sol = settled(solver, FaceLandmarks(to_pixels(rig_points(rig, {"jawOpen": 0.5})), (640, 480)))
     assert isinstance(sol, Solution)
     assert list(sol.controls) == list(ARKIT_BLENDSHAPES)
     assert all(0.0 <= v <= 1.0 for v in sol.controls.values())

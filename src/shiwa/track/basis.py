@@ -9,9 +9,12 @@ weight 1), and, because the jaw is a joint applied after the muscle fields, the 
 displacement with the jaw wide open (``open_displacements``): the solver blends the two by
 the jaw opening it reads (``solver``).
 
-The basis is built at first use and cached on disk keyed on the hash of shiwa's own source and
-the shipped mesh (``cache_key``), so a change to the rig gives a new basis, never a stale one.
-A build takes a few seconds (rigging the canonical face); a cached load takes milliseconds.
+That geometric basis is built at first use and cached on disk keyed on the hash of shiwa's own
+source and the shipped mesh (``cache_key``), so a change to the rig gives a new basis, never a
+stale one. A build takes about 6 s (rigging the canonical face); a cached load about 30 ms.
+The tracker does not see every vertex motion the geometry holds, so the default basis is the
+observed one (``shiwa.track.observed``: the tracker's readings of shiwa's renders), shipped
+as package data and rebuilt with ``make solver-basis``; without it the geometric basis serves.
 The cache folder is ``$SHIWA_CACHE_DIR``, else ``$XDG_CACHE_HOME/shiwa``, else
 ``~/.cache/shiwa``; where none is writable the basis is built in memory for the process.
 """
@@ -40,6 +43,10 @@ __all__ = [
     "cache_key",
     "canonical_face_paths",
     "default_basis",
+    "geometric_basis",
+    "load_basis",
+    "observed_basis_path",
+    "save_basis",
 ]
 
 BASIS_FORMAT = "shiwa-solver-basis"
@@ -313,14 +320,15 @@ def build_default_basis(*, progress: bool = False, key: str | None = None) -> So
     return basis_from_rig(rig, key=cache_key() if key is None else key)
 
 
-def _load_cached(path: Path, key: str) -> SolverBasis | None:
+def load_basis(path) -> SolverBasis:
+    """The basis ``save_basis`` wrote (``ShiwaError`` when the file is unreadable)."""
     try:
         with np.load(path, allow_pickle=False) as z:
             d = {k: z[k] for k in z.files}
-    except (OSError, ValueError):
-        return None
+    except (OSError, ValueError) as exc:
+        raise ShiwaError(f"expected a solver basis .npz at {str(path)!r}, got an unreadable file ({exc})") from None
     try:
-        b = SolverBasis(
+        return SolverBasis(
             controls=tuple(str(c) for c in d["controls"]),
             neutral=d["neutral"], displacements=d["displacements"], open_displacements=d["open_displacements"],
             gaze_controls=tuple(str(c) for c in d["gaze_controls"]), gaze_displacements=d["gaze_displacements"],
@@ -328,31 +336,47 @@ def _load_cached(path: Path, key: str) -> SolverBasis | None:
             eye_radius=float(d["eye_radius"]), gaze_angles=tuple(d["gaze_angles"]),
             face_size=float(d["face_size"]), key=str(d["key"]),
         )
-    except (KeyError, ShiwaError):
+    except KeyError as exc:
+        raise ShiwaError(f"expected a solver basis .npz at {str(path)!r}, missing {exc}") from None
+
+
+def save_basis(path, b: SolverBasis, *, dtype=np.float64) -> None:
+    """Write ``b`` to ``path`` (.npz, atomically); ``dtype`` of the displacement arrays."""
+    from ..atomic import atomic_path
+
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez_compressed(
+                f, controls=np.array(b.controls), neutral=b.neutral,
+                displacements=b.displacements.astype(dtype), open_displacements=b.open_displacements.astype(dtype),
+                gaze_controls=np.array(b.gaze_controls), gaze_displacements=b.gaze_displacements.astype(dtype),
+                point_weights=b.point_weights, pose_weights=b.pose_weights, eye_centers=b.eye_centers,
+                eye_radius=b.eye_radius, gaze_angles=np.array(b.gaze_angles), face_size=b.face_size,
+                key=np.array(b.key))
+
+
+def _load_cached(path: Path, key: str) -> SolverBasis | None:
+    try:
+        b = load_basis(path)
+    except ShiwaError:
         return None
     return b if b.key == key else None
 
 
 def _save_cached(path: Path, b: SolverBasis) -> None:
-    from ..atomic import atomic_path
     from ..errors import OutputError
 
     try:
-        with atomic_path(path) as tmp:
-            with open(tmp, "wb") as f:
-                np.savez(f, controls=np.array(b.controls), neutral=b.neutral, displacements=b.displacements,
-                         open_displacements=b.open_displacements, gaze_controls=np.array(b.gaze_controls),
-                         gaze_displacements=b.gaze_displacements, point_weights=b.point_weights,
-                         pose_weights=b.pose_weights, eye_centers=b.eye_centers, eye_radius=b.eye_radius,
-                         gaze_angles=np.array(b.gaze_angles), face_size=b.face_size, key=np.array(b.key))
+        save_basis(path, b)
     except OutputError:
         pass  # no writable cache: the basis lives for this process only
 
 
 @functools.lru_cache(maxsize=1)
-def default_basis() -> SolverBasis:
-    """The canonical face's basis, from the disk cache when it matches the source, else built
-    (rigging the shipped canonical face, a few seconds) and cached."""
+def geometric_basis() -> SolverBasis:
+    """The canonical face's geometric basis (the rig's own vertex motion), from the disk cache
+    when it matches the source, else built (rigging the shipped canonical face, a few
+    seconds) and cached."""
     key = cache_key()
     path = _cache_dir() / f"solver-basis-{key}.npz"
     cached = _load_cached(path, key)
@@ -361,3 +385,19 @@ def default_basis() -> SolverBasis:
     b = build_default_basis(progress=True, key=key)
     _save_cached(path, b)
     return b
+
+
+def observed_basis_path() -> Path:
+    """The shipped observed basis (``shiwa.track.observed``)."""
+    return _DATA / "observed_basis.npz"
+
+
+@functools.lru_cache(maxsize=1)
+def default_basis() -> SolverBasis:
+    """The basis the solver uses by default: the shipped observed basis (the tracker's own
+    readings of shiwa's renders, ``shiwa.track.observed``) where it is present, else the
+    geometric one (``geometric_basis``)."""
+    path = observed_basis_path()
+    if path.is_file():
+        return load_basis(path)
+    return geometric_basis()

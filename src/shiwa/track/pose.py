@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import ShiwaError
 
-__all__ = ["PoseFit", "camera_points", "fit_similarity", "head_angles"]
+__all__ = ["PoseFit", "camera_points", "fit_similarity", "head_angles", "focal_pixels", "undo_perspective"]
 
 TUKEY_C = 4.685
 """Tukey's biweight constant (95 % efficiency for Gaussian residuals), in robust scale units."""
@@ -63,6 +63,32 @@ def camera_points(pixels: np.ndarray) -> np.ndarray:
     return out
 
 
+def focal_pixels(image_size: tuple[int, int], fov_y: float) -> float:
+    """A pinhole camera's focal length in pixels from its vertical field of view (degrees)."""
+    if not 0.0 < fov_y < 179.0:
+        raise ShiwaError(f"expected a vertical field of view in (0, 179) degrees, got {fov_y!r}")
+    return 0.5 * image_size[1] / math.tan(math.radians(0.5 * fov_y))
+
+
+def undo_perspective(camera: np.ndarray, depth: np.ndarray, *, scale: float, focal: float,
+                     image_size: tuple[int, int]) -> np.ndarray:
+    """The camera-frame points (``camera_points``) as a weak-perspective camera would see them.
+
+    A pinhole camera magnifies a point nearer than the face's reference depth ``Z0`` by
+    ``Z0 / (Z0 - d)``; the similarity fit assumes one magnification for all. With the face's
+    fitted ``scale`` (pixels per metre at the reference depth), ``Z0 = focal / scale`` metres,
+    and each point's image offset from the principal point (the image centre) is scaled back
+    by ``(Z0 - d) / Z0``, ``d`` (N,) its depth toward the camera relative to the reference,
+    metres (from the fitted model). Depth (z) is left as it is.
+    """
+    z0 = focal / scale
+    factor = np.clip(1.0 - np.asarray(depth, dtype=np.float64) / z0, 0.2, 5.0)
+    centre = np.array([0.5 * image_size[0], -0.5 * image_size[1]])
+    out = np.array(camera, dtype=np.float64)
+    out[:, :2] = centre + (out[:, :2] - centre) * factor[:, None]
+    return out
+
+
 def _weighted_similarity(src: np.ndarray, dst: np.ndarray, w: np.ndarray):
     """Weighted Umeyama: ``dst ≈ s R src + t`` minimising ``sum w |.|^2``."""
     wsum = w.sum()
@@ -81,7 +107,7 @@ def _weighted_similarity(src: np.ndarray, dst: np.ndarray, w: np.ndarray):
     return scale, rot, md - scale * rot @ ms
 
 
-def fit_similarity(rig: np.ndarray, camera: np.ndarray, prior: np.ndarray, *, iterations: int = 4,
+def fit_similarity(rig: np.ndarray, camera: np.ndarray, prior: np.ndarray, *, iterations: int = 3,
                    noise_floor: float = 1e-4) -> PoseFit:
     """Robust similarity taking ``rig`` (N, 3) onto ``camera`` (N, 3).
 
@@ -97,12 +123,18 @@ def fit_similarity(rig: np.ndarray, camera: np.ndarray, prior: np.ndarray, *, it
                          f"{camera.shape} and {prior.shape}")
     if not (prior >= 0).all() or prior.sum() <= 0:
         raise ShiwaError("expected non-negative pose weights with a positive sum, got none positive")
+    used = prior > 0
+    if not used.all():  # points without a say cost nothing: fit on the others only
+        full_prior = prior
+        fit = fit_similarity(rig[used], camera[used], prior[used], iterations=iterations, noise_floor=noise_floor)
+        w = np.zeros_like(full_prior)
+        w[used] = fit.weights
+        return PoseFit(fit.scale, fit.rotation, fit.translation, w, fit.inlier_fraction)
     w = prior.copy()
     s, rot, t = _weighted_similarity(rig, camera, w)
     for _ in range(iterations):
         res = np.linalg.norm(camera - (s * rig @ rot.T + t), axis=1)
-        used = prior > 0
-        sigma = 1.4826 * float(np.median(res[used]))
+        sigma = 1.4826 * float(np.median(res))
         floor = noise_floor * s  # exact data must neither divide by zero nor drop good points
         u = res / (TUKEY_C * max(sigma, floor))
         robust = np.where(u < 1.0, (1.0 - u * u) ** 2, 0.0)

@@ -47,14 +47,19 @@ import numpy as np
 from ..errors import ShiwaError
 from ..runtime.controls import ARKIT_BLENDSHAPES
 from .basis import GAZE_CONTROLS, UNSEEN_CONTROLS, SolverBasis, default_basis
-from .pose import camera_points, fit_similarity, head_angles
-from .tracker import IRIS_LEFT, IRIS_RIGHT, FaceLandmarks
+from .pose import camera_points, fit_similarity, focal_pixels, head_angles, undo_perspective
+from .tracker import IRIS_LEFT, IRIS_RIGHT, N_MESH, FaceLandmarks
 
 __all__ = ["Solution", "ExpressionSolver", "SolverBasis", "default_basis", "box_least_squares",
            "UNSEEN_CONTROLS", "GAZE_CONTROLS"]
 
 BLINK_HOLDS_GAZE = 0.5
 """Above this eyeBlink the iris is hidden by the lid: that eye's gaze keeps its last value."""
+DEFAULT_FOV_Y = 20.0
+"""The camera's vertical field of view the solver assumes unless told (``fov_y``), degrees:
+shiwa's render camera's (``shiwa.render.camera.DEFAULT_FOV_Y``)."""
+PERSPECTIVE_ROUNDS = 2
+"""Rounds of undoing the perspective and fitting the pose again."""
 POSE_NOISE = 0.004
 """The tracker's point noise the pose fit expects at least, in face sizes (about 0.4 mm)."""
 RESIDUAL_SCALE = 0.02
@@ -90,17 +95,19 @@ def box_least_squares(h: np.ndarray, g: np.ndarray, x0: np.ndarray | None = None
     x[lo] = 0.0
     x[hi] = 1.0
     tol = 1e-10 * max(1.0, float(np.abs(g).max(initial=0.0)))
+    released = False
     for _ in range(max_iter or 4 * k + 8):
         free = ~(lo | hi)
         if free.any():
             f = np.flatnonzero(free)
-            rhs = g[f] - h[np.ix_(f, np.flatnonzero(hi))].sum(axis=1)
-            xf = np.linalg.solve(h[np.ix_(f, f)], rhs)
-            d = xf - x[f]
+            hf = h[f]
+            rhs = g[f] - hf[:, hi].sum(axis=1)
+            xf = np.linalg.solve(hf[:, f], rhs)
             below = xf < 0.0
             above = xf > 1.0
             if below.any() or above.any():
                 # step toward the free optimum up to the first bound it crosses; fix that one
+                d = xf - x[f]
                 with np.errstate(divide="ignore", invalid="ignore"):
                     alpha = np.where(below, -x[f] / d, np.where(above, (1.0 - x[f]) / d, np.inf))
                 i = int(np.argmin(alpha))
@@ -116,10 +123,16 @@ def box_least_squares(h: np.ndarray, g: np.ndarray, x0: np.ndarray | None = None
             x[f] = xf
         grad = h @ x - g
         viol = np.where(lo, -grad, 0.0) + np.where(hi, grad, 0.0)
-        i = int(np.argmax(viol))
-        if viol[i] <= tol:
+        worst = float(viol.max(initial=0.0))
+        if worst <= tol:
             return x
-        lo[i] = hi[i] = False  # release the bound the gradient most wants to leave
+        # release the bounds the gradient wants to leave: all of them on the first round (a
+        # warm start's active set is mostly right, so this saves rounds), then one at a time
+        # (the most violated), which is what guarantees the method ends
+        out = viol > tol if not released else viol >= worst
+        released = True
+        lo[out] = False
+        hi[out] = False
     return x
 
 
@@ -144,6 +157,9 @@ class ExpressionSolver:
         self.smoothness = float(smoothness)
         self.sparsity = float(sparsity)
         self.relinearise = True
+        self.fov_y: float | None = DEFAULT_FOV_Y
+        """The camera's vertical field of view, degrees, for undoing the perspective (a nearer
+        point looks bigger; a turned head is otherwise misread); None: weak perspective."""
         size = basis.face_size
         k = len(basis.controls)
         self._w = basis.point_weights.ravel()
@@ -160,22 +176,27 @@ class ExpressionSolver:
         self._jaw = basis.controls.index("jawOpen") if "jawOpen" in basis.controls else None
         self._gaze = basis.gaze_displacements.reshape(len(basis.gaze_controls), -1) / size
         self._gaze_index = {c: i for i, c in enumerate(basis.gaze_controls)}
+        self._index = {c: i for i, c in enumerate(basis.controls)}
         self._pose_w = basis.pose_weights
         self._floor = POSE_NOISE * size
         self._neutral = basis.neutral.copy()
         self._iris_rest = np.zeros((2, 2))  # (right, left) x (x, y) offset from the eye centre, m
+        self._rest_rotation = np.eye(3)
         self.reset()
 
     # -- state ----------------------------------------------------------------------------
     def reset(self) -> None:
         """Forget the previous frame (after a lost face): no smoothness toward it, gaze anew."""
         self._prev = None
+        self._prev_model = None  # (468, 3) m: the last frame's expression, for its depths
         self._prev_gaze = np.zeros(len(self.basis.gaze_controls))
 
     def calibrate(self, samples: Sequence[FaceLandmarks]) -> None:
         """Take the person's rest shape (and rest gaze) from ``samples``: frames of the resting
         face looking ahead (a second of video). Each is posed onto the current rest shape and
-        brought into the rig frame; the rest shape becomes their per-coordinate median."""
+        brought into the rig frame; the rest shape becomes their per-coordinate median, and
+        their mean head rotation becomes the head's zero (later head angles are relative to
+        it)."""
         samples = list(samples)
         if not samples:
             raise ShiwaError("calibrate: expected at least one FaceLandmarks sample, got none")
@@ -184,30 +205,49 @@ class ExpressionSolver:
                 raise ShiwaError(f"calibrate: expected FaceLandmarks samples, got {type(s).__name__}")
         template = self.basis.neutral
         for _ in range(2):  # pose onto the canonical face, then onto the first estimate
-            rig_pts = []
-            for s in samples:
-                cam = camera_points(s.mesh)
-                fit = fit_similarity(template, cam, self._pose_w, noise_floor=self._floor)
-                rig_pts.append((fit, fit.to_rig(cam), s))
-            template = np.median(np.stack([p for _, p, _ in rig_pts]), axis=0)
+            rig_pts = [(*self._posed(s, template), s) for s in samples]
+            template = np.median(np.stack([p[:N_MESH] for _, p, _ in rig_pts]), axis=0)
         self._neutral = template
-        irises = [self._iris_offsets(fit, s) for fit, _, s in rig_pts if s.has_iris]
+        # the rest pose is the person's "looking ahead": head angles are read relative to it
+        mean = np.mean([fit.rotation for fit, _, _ in rig_pts], axis=0)
+        u, _, vt = np.linalg.svd(mean)
+        self._rest_rotation = u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt
+        irises = [self._iris_offsets(p) for _, p, s in rig_pts if s.has_iris]
         self._iris_rest = np.median(np.stack(irises), axis=0) if irises else np.zeros((2, 2))
         self.reset()
 
     # -- the solve ------------------------------------------------------------------------
-    def _iris_offsets(self, fit, landmarks: FaceLandmarks) -> np.ndarray:
-        """(2, 2) each iris centre's (x, y) offset from its eye centre, rig frame, metres."""
-        pts = landmarks.points
-        centres = np.stack([pts[IRIS_RIGHT][0], pts[IRIS_LEFT][0]])
-        q = fit.to_rig(camera_points(centres))
-        return q[:, :2] - self.basis.eye_centers[:, :2]
+    def _posed(self, landmarks: FaceLandmarks, template: np.ndarray):
+        """(fit, (478 or 468, 3) points in the rig frame): the pose fitted on the mesh points,
+        the perspective undone (``fov_y``; each point's depth from the template plus the last
+        frame's expression) and the pose fitted again."""
+        cam = camera_points(landmarks.points)
+        n = len(template)
+        fit = fit_similarity(template, cam[:n], self._pose_w, noise_floor=self._floor)
+        if self.fov_y is not None:
+            focal = focal_pixels(landmarks.image_size, self.fov_y)
+            model = template if self._prev_model is None else template + self._prev_model
+            if landmarks.has_iris:  # the irises' depth: their eye centres', one radius forward
+                front = self.basis.eye_centers + (0.0, 0.0, self.basis.eye_radius)
+                model = np.concatenate([template, np.repeat(front, 5, axis=0)])
+            centroid = self._pose_w @ template / self._pose_w.sum()
+            seen = cam
+            for _ in range(PERSPECTIVE_ROUNDS):  # the scale and turn improve as the perspective goes
+                depth = ((model - centroid) @ fit.rotation.T)[:, 2]
+                cam = undo_perspective(seen, depth, scale=fit.scale, focal=focal, image_size=landmarks.image_size)
+                fit = fit_similarity(template, cam[:n], self._pose_w, noise_floor=self._floor)
+        return fit, fit.to_rig(cam)
 
-    def _gaze_values(self, fit, landmarks: FaceLandmarks, blink: tuple[float, float]) -> np.ndarray:
+    def _iris_offsets(self, rig_points: np.ndarray) -> np.ndarray:
+        """(2, 2) each iris centre's (x, y) offset from its eye centre, rig frame, metres."""
+        centres = np.stack([rig_points[IRIS_RIGHT][0], rig_points[IRIS_LEFT][0]])
+        return centres[:, :2] - self.basis.eye_centers[:, :2]
+
+    def _gaze_values(self, rig_points: np.ndarray, blink: tuple[float, float]) -> np.ndarray:
         out = self._prev_gaze.copy()
-        if not landmarks.has_iris:
+        if len(rig_points) <= N_MESH:
             return np.zeros_like(out)
-        off = (self._iris_offsets(fit, landmarks) - self._iris_rest) / self.basis.eye_radius
+        off = (self._iris_offsets(rig_points) - self._iris_rest) / self.basis.eye_radius
         ang = np.arcsin(np.clip(off, -1.0, 1.0))  # (eye, (horizontal toward +X, vertical up))
         gh, gv = self.basis.gaze_angles
         for e, side in enumerate(("Right", "Left")):
@@ -229,13 +269,14 @@ class ExpressionSolver:
         g = (1 - j) * (self._dw0 @ r) + j * (self._dw1 @ r)
         return h, g
 
-    def _controls(self, r: np.ndarray, prev: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        """(c, the model's displacement) for the displacement ``r`` (flat, face sizes)."""
+    def _controls(self, r: np.ndarray, prev: np.ndarray | None, start: np.ndarray | None = None):
+        """(c, the model's displacement) for the displacement ``r`` (flat, face sizes);
+        ``prev`` the last frame's values (the smoothness prior), ``start`` a warm start."""
         s = self._scale
         reg = self.smoothness * s if prev is not None else np.zeros_like(s)
         ridge = 1e-6 * s
-        x0 = prev
-        j = 0.0 if prev is None or self._jaw is None else float(prev[self._jaw])
+        x0 = start if start is not None else prev
+        j = 0.0 if x0 is None or self._jaw is None else float(x0[self._jaw])
         for _ in range(2 if self.relinearise and self._jaw is not None else 1):
             h, g = self._system(j, r)
             h = h + np.diag(reg + ridge)
@@ -258,29 +299,33 @@ class ExpressionSolver:
         """The controls, head pose, confidence and residual of one tracked face."""
         if not isinstance(landmarks, FaceLandmarks):
             raise ShiwaError(f"expected FaceLandmarks, got {type(landmarks).__name__}")
-        cam = camera_points(landmarks.mesh)
-        fit = fit_similarity(self._neutral, cam, self._pose_w, noise_floor=self._floor)
-        q = fit.to_rig(cam)
-        r = ((q - self._neutral) / self.basis.face_size).ravel()
+        fit, q = self._posed(landmarks, self._neutral)
+        r = ((q[:N_MESH] - self._neutral) / self.basis.face_size).ravel()
 
-        names = self.basis.controls
+        # the lids' share of the gaze is taken off before the solve; the gaze itself waits on
+        # this frame's blink (a closing lid drags the tracked iris down), so solve with the last
+        # gaze first, read the gaze, and solve again only where it moved
         prev = self._prev
-        blink = (0.0, 0.0)
-        if prev is not None:
-            blink = tuple(float(prev[names.index(n)]) if n in names else 0.0 for n in ("eyeBlinkRight", "eyeBlinkLeft"))
-        gaze = self._gaze_values(fit, landmarks, blink)
+        gaze = self._prev_gaze
         r_expr = r - gaze @ self._gaze
         c, model = self._controls(r_expr, prev)
+        blink = tuple(float(c[self._index[n]]) if n in self._index else 0.0 for n in ("eyeBlinkRight", "eyeBlinkLeft"))
+        new_gaze = self._gaze_values(q, blink)
+        if np.abs(new_gaze - gaze).max(initial=0.0) > 0.01:
+            gaze = new_gaze
+            r_expr = r - gaze @ self._gaze
+            c, model = self._controls(r_expr, prev, start=c)
         misfit = r_expr - model
         w = self._w
         residual = math.sqrt(float(w @ (misfit * misfit)) / (float(w.sum()) / 3.0))
         confidence = fit.inlier_fraction / (1.0 + (residual / RESIDUAL_SCALE) ** 2)
         self._prev = c
+        self._prev_model = (model + gaze @ self._gaze).reshape(-1, 3) * self.basis.face_size
         self._prev_gaze = gaze
 
         controls = dict.fromkeys(ARKIT_BLENDSHAPES, 0.0)
-        for n, v in zip(names, c.tolist()):
+        for n, v in zip(self.basis.controls, c.tolist()):
             controls[n] = min(1.0, max(0.0, v))
         for n, v in zip(self.basis.gaze_controls, gaze.tolist()):
             controls[n] = v
-        return Solution(controls, head_angles(fit.rotation), float(min(1.0, max(0.0, confidence))), residual)
+        return Solution(controls, head_angles(fit.rotation @ self._rest_rotation.T), float(min(1.0, max(0.0, confidence))), residual)

@@ -1,0 +1,115 @@
+"""Expression detection: speed of track + solve at 640 x 480, and the solver's accuracy.
+
+Speed: frames of a rendered performance (the built-in head, 640 x 480) are tracked by
+``FaceTracker`` (video mode, irises on) and solved by ``ExpressionSolver``; the figures are
+frames per second of track + solve, and the solver's own milliseconds per frame, against the
+targets (>= 30 fps, solver <= 2 ms). As this suite asks, the speed is also given as a ratio to
+a baseline run in the same process: one 1404 x 43 float64 matrix-vector product repeated 1000
+times (the size of the solver's data term), so a slower machine shows as a slower baseline.
+
+Accuracy (``shiwa.track.accuracy``): random smooth known performances rendered on the built-in
+head and the canonical face (a random key light each, the head turning up to ~12 degrees),
+tracked, solved, compared per control (mean absolute error, correlation) and for the head
+pose (mean and largest angle error). ``quick`` renders 4 s per face; the full run 20 s at 30 fps
+per face (rendering on the CPU is most of its time: about 1 s a frame with llvmpipe).
+Targets: MAE <= 0.1 and r >= 0.9 for the controls the landmarks see, head within 3 degrees.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+FPS = 30.0
+TARGET_FPS, TARGET_SOLVER_MS, TARGET_MAE, TARGET_CORR, TARGET_HEAD_DEG = 30.0, 2.0, 0.1, 0.9, 3.0
+
+
+def _baseline_ms() -> float:
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(43, 1404))
+    x = rng.normal(size=1404)
+    t = time.perf_counter()
+    for _ in range(1000):
+        a @ x
+    return (time.perf_counter() - t)
+
+
+def speed(n_frames: int = 60) -> dict:
+    from shiwa.frame import Frame
+    from shiwa.render.cli import load_rig, render_frames
+    from shiwa.track.accuracy import random_sequence
+    from shiwa.track.solver import ExpressionSolver
+    from shiwa.track.tracker import FaceTracker
+
+    rig = load_rig()
+    controls, heads, names = random_sequence(n_frames, fps=FPS, rest_seconds=0.0, seed=11)
+    frames = [Frame(dict(zip(names, c.tolist())), head=tuple(h)) for c, h in zip(controls, heads)]
+    images = list(render_frames(rig, frames, size=(640, 480), samples=1))
+    solver = ExpressionSolver()
+    with FaceTracker(video=True) as tracker:
+        tracker.track(images[0])  # the first call loads the models
+        marks = []
+        t = time.perf_counter()
+        for im in images:
+            marks.append(tracker.track(im))
+        t_track = time.perf_counter() - t
+    found = [m for m in marks if m is not None]
+    for m in found[:5]:
+        solver.solve(m)
+    solver.reset()
+    t = time.perf_counter()
+    for _ in range(3):
+        for m in found:
+            solver.solve(m)
+    t_solve = (time.perf_counter() - t) / 3
+    per_frame = (t_track + t_solve) / len(images)
+    base = _baseline_ms()
+    out = {
+        "frames": len(images), "found": len(found),
+        "track_ms": 1e3 * t_track / len(images),
+        "solver_ms": 1e3 * t_solve / max(1, len(found)),
+        "fps": 1.0 / per_frame,
+        "baseline_matvec_1000_ms": 1e3 * base,
+        "solver_vs_baseline": t_solve / max(1, len(found)) / base,
+        "targets": {"fps": f">= {TARGET_FPS}", "solver_ms": f"<= {TARGET_SOLVER_MS}"},
+    }
+    print(f"track {out['track_ms']:.1f} ms/frame, solve {out['solver_ms']:.2f} ms/frame -> {out['fps']:.1f} fps "
+          f"(target >= {TARGET_FPS:.0f}); solver = {out['solver_vs_baseline']:.2f} x the baseline "
+          f"({out['baseline_matvec_1000_ms']:.2f} ms for 1000 matvecs)", flush=True)
+    return out
+
+
+def accuracy(seconds: float) -> dict:
+    from shiwa.render.cli import load_rig
+    from shiwa.track.accuracy import format_table, measure, random_lighting, random_sequence
+    from shiwa.track.basis import canonical_face_paths
+
+    faces = {"builtin": load_rig, "canonical": lambda: load_rig(*canonical_face_paths())}
+    reports = {}
+    for i, (label, make) in enumerate(faces.items()):
+        n = int(round((seconds + 1.0) * FPS))
+        controls, heads, names = random_sequence(n, fps=FPS, seed=100 + i)
+        reports[label] = measure(make(), controls, heads, names, fps=FPS, lighting=random_lighting(200 + i))
+    table = format_table(reports)
+    print(table, flush=True)
+    out = {label: r.as_dict() for label, r in reports.items()}
+    for label, r in reports.items():
+        ok = [n for n, m, c, mv in zip(r.names, r.mae, r.corr, r.moved)
+              if mv and m <= TARGET_MAE and np.isfinite(c) and c >= TARGET_CORR]
+        out[label]["meets_targets"] = ok
+        out[label]["head_within_target"] = bool(r.head_max.max() <= TARGET_HEAD_DEG)
+        print(f"{label}: {len(ok)} of {int(r.moved.sum())} moved controls meet MAE <= {TARGET_MAE} and r >= "
+              f"{TARGET_CORR}; head max error {r.head_max.max():.2f} deg (target {TARGET_HEAD_DEG})", flush=True)
+    out["table"] = table
+    return out
+
+
+def main(quick: bool = False) -> dict:
+    return {"speed": speed(30 if quick else 90), "accuracy": accuracy(4.0 if quick else 20.0)}
+
+
+if __name__ == "__main__":
+    import sys
+
+    main(quick="--quick" in sys.argv)

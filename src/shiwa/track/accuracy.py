@@ -1,0 +1,199 @@
+"""How well the solver reads shiwa's own faces: render known controls, track, solve, compare.
+
+``random_sequence`` makes a smooth random performance: a second at rest (the calibration),
+then raised-cosine pulses of random controls (each 0.4-2 s long, peaks 0.3-1.0, about
+``active`` controls moving at any instant; left/right opposites such as jawLeft and jawRight
+never overlap) and a slow head motion (sums of low sinusoids, up to about 12 degrees of yaw).
+``measure`` renders it on a rig (front camera, 640 x 480, a lighting drawn per sequence),
+tracks it with ``FaceTracker`` (video mode), calibrates the solver on the first second and
+solves the rest; ``AccuracyReport`` holds per-control mean absolute error and correlation and
+the head's angle errors (degrees) over the frames after the first second.
+
+The figures are in docs/benchmarks.md; ``bench/bench_track.py`` runs this.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ShiwaError
+from ..runtime.controls import ARKIT_BLENDSHAPES
+from .basis import UNSEEN_CONTROLS
+
+__all__ = ["EXCLUSIVE_PAIRS", "AccuracyReport", "random_sequence", "random_lighting", "measure", "format_table"]
+
+EXCLUSIVE_PAIRS = (("jawLeft", "jawRight"), ("mouthLeft", "mouthRight"))
+"""Opposite controls whose sum cancels on the face: a sequence moves one of each pair at a time."""
+
+
+def random_sequence(n_frames: int, *, fps: float = 30.0, names: Sequence[str] | None = None, active: float = 3.0,
+                    head_amplitude: float = 0.2, rest_seconds: float = 1.0, seed: int = 0):
+    """(controls (T, K) in [0, 1], heads (T, 3) radians, names): a smooth random performance.
+
+    names : the controls that may move (default: ARKit-52 less ``UNSEEN_CONTROLS``)
+    active : about how many controls move at any instant
+    head_amplitude : the yaw's largest excursion, radians (pitch 0.6 and roll 0.4 of it)
+    rest_seconds : the first frames at rest, head still (what ``calibrate`` takes)
+    """
+    if n_frames < 2 or fps <= 0:
+        raise ShiwaError(f"expected at least 2 frames at a positive fps, got {n_frames} at {fps}")
+    names = [n for n in ARKIT_BLENDSHAPES if n not in UNSEEN_CONTROLS] if names is None else list(names)
+    rng = np.random.default_rng(seed)
+    t = np.arange(n_frames) / fps
+    start = rest_seconds
+    span = max(t[-1] - start, 1e-9)
+    c = np.zeros((n_frames, len(names)))
+    mean_len = 1.2
+    n_pulses = max(1, int(round(active * span / mean_len)))
+    busy = {n: [] for n in names}
+    partner = {a: b for a, b in EXCLUSIVE_PAIRS} | {b: a for a, b in EXCLUSIVE_PAIRS}
+    for _ in range(n_pulses):
+        for _try in range(20):
+            k = int(rng.integers(len(names)))
+            name = names[k]
+            length = float(rng.uniform(0.4, 2.0))
+            t0 = float(rng.uniform(start, max(start, t[-1] - length)))
+            clash = any(a < t0 + length and t0 < b for a, b in busy.get(partner.get(name, ""), []))
+            if not clash:
+                break
+        else:
+            continue
+        busy[name].append((t0, t0 + length))
+        peak = float(rng.uniform(0.3, 1.0))
+        u = (t - t0) / length
+        inside = (u > 0) & (u < 1)
+        c[inside, k] += peak * 0.5 * (1 - np.cos(2 * math.pi * u[inside]))
+    np.clip(c, 0.0, 1.0, out=c)
+    heads = np.zeros((n_frames, 3))
+    ramp = np.clip((t - start) / 1.0, 0.0, 1.0)
+    for axis, amp in enumerate((head_amplitude, 0.6 * head_amplitude, 0.4 * head_amplitude)):
+        for _ in range(3):
+            f = float(rng.uniform(0.05, 0.35))
+            ph = float(rng.uniform(0, 2 * math.pi))
+            heads[:, axis] += amp / 3 * np.sin(2 * math.pi * f * (t - start) + ph) - amp / 3 * math.sin(ph)
+    heads *= ramp[:, None]
+    return c, heads, names
+
+
+def random_lighting(seed: int):
+    """A ``Lighting`` with the key light drawn around the default's place and a random
+    brightness (0.7-1.3 of the default); the fill and rim as the default's."""
+    from ..render.offscreen import DEFAULT_LIGHTING, Light, Lighting
+
+    rng = np.random.default_rng(seed)
+    d = np.array(DEFAULT_LIGHTING.key.direction) + rng.normal(0, 0.35, 3)
+    d[2] = abs(d[2]) + 0.2  # from the camera's side
+    d /= np.linalg.norm(d)
+    gain = float(rng.uniform(0.7, 1.3))
+    key = Light(tuple(d), tuple(gain * np.array(DEFAULT_LIGHTING.key.color)))
+    return Lighting(key=key, fill=DEFAULT_LIGHTING.fill, rim=DEFAULT_LIGHTING.rim)
+
+
+@dataclass(frozen=True)
+class AccuracyReport:
+    """Per-control errors over the frames after the rest second.
+
+    names : the controls compared; mae : (K,) mean absolute error; corr : (K,) Pearson
+    correlation of solved and true values (NaN where either is constant); moved : (K,) whether
+    the control moved in the truth; head_error : (3,) mean absolute (yaw, pitch, roll) error,
+    degrees; head_max : (3,) the largest, degrees; lost : frames the tracker found no face in;
+    frames : frames compared; seconds : their span
+    """
+
+    names: tuple[str, ...]
+    mae: np.ndarray
+    corr: np.ndarray
+    moved: np.ndarray
+    head_error: np.ndarray
+    head_max: np.ndarray
+    lost: int
+    frames: int
+    seconds: float
+
+    def as_dict(self) -> dict:
+        return {
+            "frames": self.frames, "seconds": self.seconds, "lost": self.lost,
+            "head_mae_deg": [round(float(x), 3) for x in self.head_error],
+            "head_max_deg": [round(float(x), 3) for x in self.head_max],
+            "controls": {n: {"mae": round(float(m), 4), "corr": None if not np.isfinite(r) else round(float(r), 4)}
+                         for n, m, r in zip(self.names, self.mae, self.corr)},
+        }
+
+
+def _compare(names, truth, solved, heads_true, heads_solved, lost, fps):
+    mae = np.abs(solved - truth).mean(axis=0)
+    corr = np.full(len(names), np.nan)
+    for k in range(len(names)):
+        a, b = truth[:, k], solved[:, k]
+        if a.std() > 1e-9 and b.std() > 1e-9:
+            corr[k] = float(np.corrcoef(a, b)[0, 1])
+    herr = np.degrees(np.abs(heads_solved - heads_true))
+    return AccuracyReport(tuple(names), mae, corr, truth.max(axis=0) > 0.05, herr.mean(axis=0), herr.max(axis=0),
+                          lost, len(truth), len(truth) / fps)
+
+
+def measure(rig, controls: np.ndarray, heads: np.ndarray, names: Sequence[str], *, fps: float = 30.0,
+            size=(640, 480), lighting=None, solver=None, rest_seconds: float = 1.0, progress: bool = True) -> AccuracyReport:
+    """Render ``controls`` (T, K) and ``heads`` (T, 3) on ``rig``, track, solve, compare."""
+    from tqdm import tqdm
+
+    from ..frame import Frame
+    from ..render.cli import render_frames
+    from .solver import ExpressionSolver
+    from .tracker import FaceTracker
+
+    solver = ExpressionSolver() if solver is None else solver
+    n_rest = max(1, int(round(rest_seconds * fps)))
+    frames = (Frame(dict(zip(names, row.tolist())), head=tuple(h)) for row, h in zip(controls, heads))
+    options = {} if lighting is None else {"light": lighting}
+    images = render_frames(rig, frames, size=size, samples=1, **options)
+    rest, truth, solved, h_true, h_solved = [], [], [], [], []
+    lost = 0
+    with FaceTracker(video=True) as tracker:
+        for i, image in enumerate(tqdm(images, total=len(controls), desc="render, track, solve", disable=not progress)):
+            lm = tracker.track(image)
+            if i < n_rest:
+                if lm is not None:
+                    rest.append(lm)
+                if i == n_rest - 1:
+                    if not rest:
+                        raise ShiwaError("accuracy: expected the tracker to find the rest face, got none")
+                    solver.calibrate(rest)
+                continue
+            if lm is None:
+                lost += 1
+                solver.reset()  # a gap, not a jump
+                continue
+            sol = solver.solve(lm)
+            truth.append(controls[i])
+            solved.append([sol.controls[n] for n in names])
+            h_true.append(heads[i])
+            h_solved.append(sol.head)
+    if not truth:
+        raise ShiwaError("accuracy: expected tracked frames after the rest second, got none")
+    return _compare(names, np.array(truth), np.array(solved), np.array(h_true), np.array(h_solved), lost, fps)
+
+
+def format_table(reports: dict[str, AccuracyReport]) -> str:
+    """A markdown table: one row per control, MAE and correlation per face."""
+    faces = list(reports)
+    names = reports[faces[0]].names
+    head = "| control | " + " | ".join(f"{f} MAE | {f} r" for f in faces) + " |"
+    rule = "|---|" + "---:|---:|" * len(faces)
+    rows = [head, rule]
+    for k, n in enumerate(names):
+        cells = []
+        for f in faces:
+            r = reports[f]
+            cells += [f"{r.mae[k]:.3f}", "-" if not np.isfinite(r.corr[k]) else f"{r.corr[k]:.2f}"]
+        rows.append(f"| {n} | " + " | ".join(cells) + " |")
+    for f in faces:
+        r = reports[f]
+        rows.append(f"\n{f}: {r.frames} frames ({r.seconds:.1f} s) compared, {r.lost} lost; head error mean "
+                    f"yaw/pitch/roll {r.head_error[0]:.2f}/{r.head_error[1]:.2f}/{r.head_error[2]:.2f} deg, "
+                    f"max {r.head_max[0]:.2f}/{r.head_max[1]:.2f}/{r.head_max[2]:.2f} deg")
+    return "\n".join(rows)

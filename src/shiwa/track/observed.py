@@ -1,0 +1,120 @@
+"""The basis as the tracker sees it: shiwa faces rendered under each control, then tracked.
+
+The geometric basis (``basis.basis_from_rig``) says where each control moves the rig's
+vertices; the tracker, reading an image, does not report those vertices but its own guess of
+the 468 points, and it sees some motions much less than the geometry holds (on the canonical
+face, whose eyes are skin, a blink moves its lid points a fifth as far; brows, drawn only by
+shading, barely move at all; motions toward the camera are weak). Analysis by synthesis
+therefore takes the basis from the tracker's own readings of shiwa's renders: for each face
+(the built-in head and the canonical face), the rest face and each control at 0.5 and 1 are
+rendered (front camera, default lighting, 640 x 480), tracked, posed onto the canonical rest
+points (``pose.fit_similarity``), and each control's displacement is the least-squares slope
+through the origin of the tracked displacement over the two weights, averaged over the faces.
+``open_displacements`` add the geometric basis's change under the open jaw to the observed
+rows (the jaw-open variants are not rendered: they would double the cost).
+
+``python -m shiwa.track.observed`` (``make solver-basis``) writes the shipped
+``track/data/observed_basis.npz``; it needs the ``render`` and ``track`` extras and takes a
+few minutes on a CPU. Rebuild it when the rig's muscles change: its ``key`` records the
+source it was built from.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..errors import ShiwaError
+from .basis import SolverBasis, canonical_face_paths, geometric_basis, observed_basis_path, save_basis
+from .pose import camera_points, fit_similarity
+
+__all__ = ["OBSERVED_WEIGHTS", "observe_basis", "main"]
+
+OBSERVED_WEIGHTS = (0.5, 1.0)
+"""The control values rendered for each control."""
+SIZE = (640, 480)
+
+
+def _tracked_rig_points(tracker, image, template, pose_w, floor):
+    lm = tracker.track(image)
+    if lm is None:
+        return None
+    cam = camera_points(lm.mesh)
+    return fit_similarity(template, cam, pose_w, noise_floor=floor).to_rig(cam)
+
+
+def observe_basis(rigs: Sequence, *, geometric: SolverBasis | None = None, progress: bool = True) -> SolverBasis:
+    """The basis from tracked renders of each rig in ``rigs`` (see the module)."""
+    from tqdm import tqdm
+
+    from ..frame import Frame
+    from ..render.cli import render_frames
+    from .tracker import FaceTracker
+
+    geo = geometric if geometric is not None else geometric_basis()
+    names = list(geo.controls) + list(geo.gaze_controls)
+    frames = [Frame({})] + [Frame({n: w}) for n in names for w in OBSERVED_WEIGHTS]
+    floor = 0.004 * geo.face_size
+    total = np.zeros((len(names), *geo.neutral.shape))
+    count = np.zeros(len(names))
+    bar = tqdm(total=len(rigs) * len(frames), desc="observed basis", unit="render", disable=not progress)
+    for rig in rigs:
+        with FaceTracker(video=False) as tracker:
+            images = render_frames(rig, frames, size=SIZE, samples=1)
+            rest = _tracked_rig_points(tracker, next(images), geo.neutral, geo.pose_weights, floor)
+            bar.update()
+            if rest is None:
+                raise ShiwaError("observed basis: expected the tracker to find the rest face in its render, got none")
+            for i, _ in enumerate(names):
+                num = np.zeros_like(rest)
+                den = 0.0
+                for w in OBSERVED_WEIGHTS:
+                    pts = _tracked_rig_points(tracker, next(images), rest, geo.pose_weights, floor)
+                    bar.update()
+                    if pts is not None:
+                        num += w * (pts - rest)
+                        den += w * w
+                if den:
+                    total[i] += num / den
+                    count[i] += 1
+    bar.close()
+    if (count == 0).any():
+        lost = [n for n, c in zip(names, count) if c == 0]
+        raise ShiwaError(f"observed basis: expected every control's renders tracked, lost {lost}")
+    obs = total / count[:, None, None]
+    k = len(geo.controls)
+    disp, gaze = obs[:k], obs[k:]
+    return SolverBasis(
+        controls=geo.controls,
+        neutral=geo.neutral,
+        displacements=disp,
+        open_displacements=disp + (geo.open_displacements - geo.displacements),
+        gaze_controls=geo.gaze_controls,
+        gaze_displacements=gaze,
+        point_weights=geo.point_weights,
+        pose_weights=geo.pose_weights,
+        eye_centers=geo.eye_centers,
+        eye_radius=geo.eye_radius,
+        gaze_angles=geo.gaze_angles,
+        face_size=geo.face_size,
+        key=geo.key,
+    )
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description="Build the solver's observed basis from tracked renders of shiwa faces.")
+    p.add_argument("--out", default=str(observed_basis_path()), help="the .npz to write (default: the shipped one)")
+    args = p.parse_args(argv)
+    from ..render.cli import load_rig
+
+    rigs = [load_rig(), load_rig(*canonical_face_paths())]
+    b = observe_basis(rigs)
+    save_basis(args.out, b, dtype=np.float32)
+    print(f"wrote {args.out} ({len(b.controls)} controls, key {b.key})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
