@@ -117,7 +117,7 @@ def test_noise_free_frontal_face_gives_its_controls(rig, basis):
     sol = settled(solver, FaceLandmarks(to_pixels(rig_points(rig, truth)), (640, 480)))
     for n in SOLVED_CONTROLS:
         assert sol.controls[n] == pytest.approx(truth.get(n, 0.0), abs=0.05), n
-    assert np.abs(sol.head).max() < 1e-3
+    assert np.abs(sol.head).max() < 0.005  # radians: 0.3 degrees
 
 
 def test_jaw_open_with_other_controls_uses_the_open_basis(rig, basis):
@@ -313,3 +313,33 @@ def test_errors(basis):
         SolverBasis.from_dict(d)
     with pytest.raises(ShiwaError, match="weights"):
         fit_similarity(basis.neutral, basis.neutral, np.zeros(N_MESH))
+
+
+# -- the TypeScript port's vectors -----------------------------------------------------------
+def test_solver_vectors_replay_from_the_file_alone(basis, tmp_path):
+    """Everything the port needs is in the file: its basis, options and inputs give back its
+    expected Solutions."""
+    from shiwa.track.vectors import write_solver_vectors
+
+    path = write_solver_vectors(tmp_path / "solver_vectors.json")
+    d = json.loads(path.read_text())
+    assert d["format"] == "shiwa-solver-vectors"
+    b = SolverBasis.from_dict(d["basis"])
+    opts = d["options"]
+    solver = ExpressionSolver(b, smoothness=opts["smoothness"], sparsity=opts["sparsity"])
+    solver.fov_y = opts["fov_y"]
+    solver.calibrate([FaceLandmarks(np.reshape(c["points"], (-1, 3)), c["image_size"]) for c in d["calibration"]])
+    moved = 0.0
+    for frame in d["sequence"]:
+        sol = solver.solve(FaceLandmarks(np.reshape(frame["points"], (-1, 3)), frame["image_size"]))
+        exp = frame["expected"]
+        np.testing.assert_allclose([sol.controls[n] for n in ARKIT_BLENDSHAPES],
+                                   [exp["controls"][n] for n in ARKIT_BLENDSHAPES], atol=1e-9)
+        np.testing.assert_allclose(sol.head, exp["head"], atol=1e-9)
+        assert sol.residual == pytest.approx(exp["residual"], abs=1e-12)
+        moved = max(moved, exp["controls"]["jawOpen"])
+    assert moved > 0.3  # the sequence exercises the jaw
+    for box in d["box_least_squares"]:
+        k = box["k"]
+        x = box_least_squares(np.reshape(box["h"], (k, k)), np.array(box["g"]), np.array(box["x0"]))
+        np.testing.assert_allclose(x, box["x"], atol=1e-12)

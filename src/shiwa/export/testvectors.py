@@ -411,4 +411,9 @@ def write_test_vectors(path, *, seed: int = 0) -> Path:
 def cli_testvectors(args) -> int:
     path = write_test_vectors(args.out)
     print(f"wrote {path}")
+    # the expression solver's vectors for its TypeScript port, beside them
+    from ..track.vectors import write_solver_vectors
+
+    solver_path = write_solver_vectors(Path(path).with_name("solver_vectors.json"))
+    print(f"wrote {solver_path}")
     return 0

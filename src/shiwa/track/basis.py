@@ -103,6 +103,9 @@ class SolverBasis:
     gaze_angles : (horizontal, vertical) eye turn at a gaze control of 1, radians
     face_size : metres, the distance between the outer eye corners (points 33 and 263): the
         unit of ``Solution.residual``
+    gaze_gains : (horizontal, vertical) how far the tracked iris centre moves for an eye turn,
+        as a share of ``eye_radius * sin(turn)`` (1 for the geometric basis; measured on
+        renders for the observed one)
     key : the ``cache_key`` of the shiwa source the basis was built from ("" when unknown)
     """
 
@@ -118,6 +121,7 @@ class SolverBasis:
     eye_radius: float
     gaze_angles: tuple[float, float]
     face_size: float
+    gaze_gains: tuple[float, float] = (1.0, 1.0)
     key: str = field(default="")
 
     def __post_init__(self):
@@ -154,6 +158,10 @@ class SolverBasis:
         if len(ga) != 2 or not all(np.isfinite(a) and a > 0 for a in ga):
             raise ShiwaError(f"solver basis gaze_angles: expected two positive angles, got {self.gaze_angles!r}")
         object.__setattr__(self, "gaze_angles", ga)
+        gg = tuple(float(a) for a in self.gaze_gains)
+        if len(gg) != 2 or not all(np.isfinite(a) and a > 0 for a in gg):
+            raise ShiwaError(f"solver basis gaze_gains: expected two positive numbers, got {self.gaze_gains!r}")
+        object.__setattr__(self, "gaze_gains", gg)
         object.__setattr__(self, "controls", tuple(self.controls))
         object.__setattr__(self, "gaze_controls", tuple(self.gaze_controls))
 
@@ -172,7 +180,8 @@ class SolverBasis:
              "gaze_displacements": [8 * 468*3 numbers],
              "point_weights": [468*3 numbers], "pose_weights": [468 numbers],
              "eye_centers": [[x, y, z] right, [x, y, z] left], "eye_radius": m,
-             "gaze_angles": [horizontal, vertical] radians, "face_size": m}
+             "gaze_angles": [horizontal, vertical] radians, "face_size": m,
+             "gaze_gains": [horizontal, vertical]}
 
         Every array is flattened in C order (the numpy shapes of the attributes).
         """
@@ -199,6 +208,7 @@ class SolverBasis:
             "eye_radius": float(self.eye_radius),
             "gaze_angles": [float(a) for a in self.gaze_angles],
             "face_size": float(self.face_size),
+            "gaze_gains": [float(a) for a in self.gaze_gains],
         }
 
     @classmethod
@@ -236,6 +246,7 @@ class SolverBasis:
             eye_radius=float(d["eye_radius"]),
             gaze_angles=tuple(d["gaze_angles"]),
             face_size=float(d["face_size"]),
+            gaze_gains=tuple(d.get("gaze_gains", (1.0, 1.0))),
             key=str(d.get("key", "")),
         )
 
@@ -335,6 +346,7 @@ def load_basis(path) -> SolverBasis:
             point_weights=d["point_weights"], pose_weights=d["pose_weights"], eye_centers=d["eye_centers"],
             eye_radius=float(d["eye_radius"]), gaze_angles=tuple(d["gaze_angles"]),
             face_size=float(d["face_size"]), key=str(d["key"]),
+            gaze_gains=tuple(d["gaze_gains"]) if "gaze_gains" in d else (1.0, 1.0),
         )
     except KeyError as exc:
         raise ShiwaError(f"expected a solver basis .npz at {str(path)!r}, missing {exc}") from None
@@ -352,6 +364,7 @@ def save_basis(path, b: SolverBasis, *, dtype=np.float64) -> None:
                 gaze_controls=np.array(b.gaze_controls), gaze_displacements=b.gaze_displacements.astype(dtype),
                 point_weights=b.point_weights, pose_weights=b.pose_weights, eye_centers=b.eye_centers,
                 eye_radius=b.eye_radius, gaze_angles=np.array(b.gaze_angles), face_size=b.face_size,
+                gaze_gains=np.array(b.gaze_gains),
                 key=np.array(b.key))
 
 

@@ -11,7 +11,10 @@ rendered (front camera, default lighting, 640 x 480), tracked, posed onto the ca
 points (``pose.fit_similarity``), and each control's displacement is the least-squares slope
 through the origin of the tracked displacement over the two weights, averaged over the faces.
 ``open_displacements`` add the geometric basis's change under the open jaw to the observed
-rows (the jaw-open variants are not rendered: they would double the cost).
+rows (the jaw-open variants are not rendered: they would double the cost). The gaze gains
+(``SolverBasis.gaze_gains``) compare the tracked iris centres' moves under the gaze controls
+with the eye turn's, on the faces that have eyeballs (the built-in head; the canonical face's
+eyes are skin, and the iris points the tracker gives there are guesses).
 
 ``python -m shiwa.track.observed`` (``make solver-basis``) writes the shipped
 ``track/data/observed_basis.npz``; it needs the ``render`` and ``track`` extras and takes a
@@ -28,7 +31,8 @@ import numpy as np
 
 from ..errors import ShiwaError
 from .basis import SolverBasis, canonical_face_paths, geometric_basis, observed_basis_path, save_basis
-from .pose import camera_points, fit_similarity
+from .pose import pose_face
+from .tracker import IRIS_LEFT, IRIS_RIGHT
 
 __all__ = ["OBSERVED_WEIGHTS", "observe_basis", "main"]
 
@@ -37,21 +41,37 @@ OBSERVED_WEIGHTS = (0.5, 1.0)
 SIZE = (640, 480)
 
 
-def _tracked_rig_points(tracker, image, template, pose_w, floor):
+def _tracked(tracker, image, template, geo: SolverBasis, floor: float):
+    """The tracked points in the rig frame (478, 3), posed as the solver poses them, or None."""
     lm = tracker.track(image)
     if lm is None:
         return None
-    cam = camera_points(lm.mesh)
-    return fit_similarity(template, cam, pose_w, noise_floor=floor).to_rig(cam)
+    _, pts = pose_face(lm.points, lm.image_size, template, geo.pose_weights, noise_floor=floor,
+                       eye_centers=geo.eye_centers, eye_radius=geo.eye_radius)
+    return pts if lm.has_iris else None
+
+
+def _gaze_turn(name: str, w: float, geo: SolverBasis) -> tuple[int, int, float]:
+    """(eye 0 right / 1 left, axis 0 horizontal toward +X / 1 vertical up, iris offset the
+    turn gives at gain 1, metres) of gaze control ``name`` at ``w``."""
+    eye = 1 if name.endswith("Left") else 0
+    gh, gv = geo.gaze_angles
+    if "Up" in name or "Down" in name:
+        turn = w * gv * (1.0 if "Up" in name else -1.0)
+        return eye, 1, geo.eye_radius * float(np.sin(turn))
+    outward = 1.0 if eye == 1 else -1.0  # out is toward +X for the left eye
+    turn = w * gh * (outward if "Out" in name else -outward)
+    return eye, 0, geo.eye_radius * float(np.sin(turn))
 
 
 def observe_basis(rigs: Sequence, *, geometric: SolverBasis | None = None, progress: bool = True) -> SolverBasis:
-    """The basis from tracked renders of each rig in ``rigs`` (see the module)."""
+    """The basis from tracked renders of each rig in ``rigs`` (see the module). The gaze
+    gains come from the rigs with eyeballs (``parts["eyeball_left"]``) only."""
     from tqdm import tqdm
 
     from ..frame import Frame
     from ..render.cli import render_frames
-    from .tracker import FaceTracker
+    from .tracker import N_MESH, FaceTracker
 
     geo = geometric if geometric is not None else geometric_basis()
     names = list(geo.controls) + list(geo.gaze_controls)
@@ -59,23 +79,32 @@ def observe_basis(rigs: Sequence, *, geometric: SolverBasis | None = None, progr
     floor = 0.004 * geo.face_size
     total = np.zeros((len(names), *geo.neutral.shape))
     count = np.zeros(len(names))
+    gain_num, gain_den = np.zeros(2), np.zeros(2)
     bar = tqdm(total=len(rigs) * len(frames), desc="observed basis", unit="render", disable=not progress)
     for rig in rigs:
+        has_eyes = "eyeball_left" in rig.parts
         with FaceTracker(video=False) as tracker:
             images = render_frames(rig, frames, size=SIZE, samples=1)
-            rest = _tracked_rig_points(tracker, next(images), geo.neutral, geo.pose_weights, floor)
+            rest = _tracked(tracker, next(images), geo.neutral, geo, floor)
             bar.update()
             if rest is None:
                 raise ShiwaError("observed basis: expected the tracker to find the rest face in its render, got none")
-            for i, _ in enumerate(names):
-                num = np.zeros_like(rest)
+            iris_rest = np.stack([rest[IRIS_RIGHT][0], rest[IRIS_LEFT][0]])
+            for i, name in enumerate(names):
+                num = np.zeros_like(rest[:N_MESH])
                 den = 0.0
                 for w in OBSERVED_WEIGHTS:
-                    pts = _tracked_rig_points(tracker, next(images), rest, geo.pose_weights, floor)
+                    pts = _tracked(tracker, next(images), rest[:N_MESH], geo, floor)
                     bar.update()
-                    if pts is not None:
-                        num += w * (pts - rest)
-                        den += w * w
+                    if pts is None:
+                        continue
+                    num += w * (pts[:N_MESH] - rest[:N_MESH])
+                    den += w * w
+                    if has_eyes and name in geo.gaze_controls:
+                        eye, axis, expected = _gaze_turn(name, w, geo)
+                        seen = pts[IRIS_LEFT if eye else IRIS_RIGHT][0][axis] - iris_rest[eye, axis]
+                        gain_num[axis] += seen * expected
+                        gain_den[axis] += expected * expected
                 if den:
                     total[i] += num / den
                     count[i] += 1
@@ -86,6 +115,7 @@ def observe_basis(rigs: Sequence, *, geometric: SolverBasis | None = None, progr
     obs = total / count[:, None, None]
     k = len(geo.controls)
     disp, gaze = obs[:k], obs[k:]
+    gains = tuple(float(n / d) if d > 0 and n > 0 else 1.0 for n, d in zip(gain_num, gain_den))
     return SolverBasis(
         controls=geo.controls,
         neutral=geo.neutral,
@@ -99,6 +129,7 @@ def observe_basis(rigs: Sequence, *, geometric: SolverBasis | None = None, progr
         eye_radius=geo.eye_radius,
         gaze_angles=geo.gaze_angles,
         face_size=geo.face_size,
+        gaze_gains=gains,
         key=geo.key,
     )
 
@@ -112,7 +143,7 @@ def main(argv=None) -> int:
     rigs = [load_rig(), load_rig(*canonical_face_paths())]
     b = observe_basis(rigs)
     save_basis(args.out, b, dtype=np.float32)
-    print(f"wrote {args.out} ({len(b.controls)} controls, key {b.key})")
+    print(f"wrote {args.out} ({len(b.controls)} controls, gaze gains {b.gaze_gains}, key {b.key})")
     return 0
 
 

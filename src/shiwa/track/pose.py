@@ -27,8 +27,14 @@ import numpy as np
 
 from ..errors import ShiwaError
 
-__all__ = ["PoseFit", "camera_points", "fit_similarity", "head_angles", "focal_pixels", "undo_perspective"]
+__all__ = ["DEFAULT_FOV_Y", "PoseFit", "camera_points", "fit_similarity", "head_angles", "focal_pixels",
+           "undo_perspective", "pose_face"]
 
+DEFAULT_FOV_Y = 20.0
+"""The camera's vertical field of view assumed unless told, degrees: shiwa's render camera's
+(``shiwa.render.camera.DEFAULT_FOV_Y``). A webcam's is wider (40-60 degrees)."""
+PERSPECTIVE_ROUNDS = 2
+"""Rounds of undoing the perspective and fitting the pose again."""
 TUKEY_C = 4.685
 """Tukey's biweight constant (95 % efficiency for Gaussian residuals), in robust scale units."""
 
@@ -89,6 +95,11 @@ def undo_perspective(camera: np.ndarray, depth: np.ndarray, *, scale: float, foc
     return out
 
 
+def _det3(m: np.ndarray) -> float:
+    (a, b, c), (d, e, f), (g, h, i) = m.tolist()
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+
+
 def _weighted_similarity(src: np.ndarray, dst: np.ndarray, w: np.ndarray):
     """Weighted Umeyama: ``dst ≈ s R src + t`` minimising ``sum w |.|^2``."""
     wsum = w.sum()
@@ -99,7 +110,7 @@ def _weighted_similarity(src: np.ndarray, dst: np.ndarray, w: np.ndarray):
     cov = (b * w[:, None]).T @ a / wsum
     u, sig, vt = np.linalg.svd(cov)
     d = np.ones(3)
-    if np.linalg.det(u) * np.linalg.det(vt) < 0.0:
+    if _det3(u) * _det3(vt) < 0.0:
         d[2] = -1.0
     rot = (u * d) @ vt
     var = float((w * (a * a).sum(axis=1)).sum() / wsum)
@@ -108,7 +119,7 @@ def _weighted_similarity(src: np.ndarray, dst: np.ndarray, w: np.ndarray):
 
 
 def fit_similarity(rig: np.ndarray, camera: np.ndarray, prior: np.ndarray, *, iterations: int = 3,
-                   noise_floor: float = 1e-4) -> PoseFit:
+                   noise_floor: float = 1e-4, start: PoseFit | None = None) -> PoseFit:
     """Robust similarity taking ``rig`` (N, 3) onto ``camera`` (N, 3).
 
     prior : (N,) non-negative weights (how far each point is trusted to be rigid)
@@ -126,11 +137,14 @@ def fit_similarity(rig: np.ndarray, camera: np.ndarray, prior: np.ndarray, *, it
     used = prior > 0
     if not used.all():  # points without a say cost nothing: fit on the others only
         full_prior = prior
-        fit = fit_similarity(rig[used], camera[used], prior[used], iterations=iterations, noise_floor=noise_floor)
+        sub = None if start is None else PoseFit(start.scale, start.rotation, start.translation,
+                                                 start.weights[used], start.inlier_fraction)
+        fit = fit_similarity(rig[used], camera[used], prior[used], iterations=iterations, noise_floor=noise_floor,
+                             start=sub)
         w = np.zeros_like(full_prior)
         w[used] = fit.weights
         return PoseFit(fit.scale, fit.rotation, fit.translation, w, fit.inlier_fraction)
-    w = prior.copy()
+    w = prior.copy() if start is None or start.weights.sum() <= 0 else np.asarray(start.weights, dtype=np.float64)
     s, rot, t = _weighted_similarity(rig, camera, w)
     for _ in range(iterations):
         res = np.linalg.norm(camera - (s * rig @ rot.T + t), axis=1)
@@ -157,3 +171,56 @@ def head_angles(rotation: np.ndarray) -> tuple[float, float, float]:
     yaw = math.atan2(float(r[0, 2]), float(r[2, 2]))
     roll = math.atan2(float(r[1, 0]), float(r[1, 1]))
     return (yaw, pitch, roll)
+
+
+def pose_face(points: np.ndarray, image_size: tuple[int, int], template: np.ndarray, prior: np.ndarray, *,
+              fov_y: float | None = DEFAULT_FOV_Y, noise_floor: float = 1e-4, eye_centers: np.ndarray | None = None,
+              eye_radius: float = 0.0, expression: np.ndarray | None = None):
+    """(PoseFit, (N, 3) the points in the rig frame) of tracked pixel ``points`` (468, or 478
+    with irises) against the rest ``template`` (468, 3) metres.
+
+    The pose is fitted on the mesh points; then, with ``fov_y`` (degrees; None: weak
+    perspective), the perspective is undone (``undo_perspective``: each point's depth from the
+    posed template plus ``expression`` (468, 3) m, the irises' from ``eye_centers`` (2, 3)
+    right then left, one ``eye_radius`` forward) and the pose fitted again, ``PERSPECTIVE_ROUNDS``
+    times.
+    """
+    cam = camera_points(points)
+    n = len(template)
+    used = np.flatnonzero(prior > 0)
+    tpl, pr = template[used], prior[used]
+    fit = fit_similarity(tpl, cam[used], pr, noise_floor=noise_floor, iterations=3 if fov_y is None else 2)
+    if fov_y is not None:
+        focal = focal_pixels(image_size, fov_y)
+        model = template if expression is None else template + expression
+        if len(cam) > n:
+            if eye_centers is None:
+                raise ShiwaError("expected eye centres to undo the perspective of iris points, got none")
+            front = np.asarray(eye_centers) + (0.0, 0.0, eye_radius)
+            model = np.concatenate([model, np.repeat(front, (len(cam) - n) // 2, axis=0)])
+        centroid = pr @ tpl / pr.sum()
+        seen = cam
+        s, rot = fit.scale, fit.rotation
+        for _ in range(PERSPECTIVE_ROUNDS):  # the scale and turn improve as the perspective goes
+            depth = ((model - centroid) @ rot.T)[:, 2]
+            cam = undo_perspective(seen, depth, scale=s, focal=focal, image_size=image_size)
+            s, rot, t = _weighted_similarity(tpl, cam[used], fit.weights)  # the robust weights kept
+        fit = PoseFit(s, rot, t, fit.weights, fit.inlier_fraction)
+    w = np.zeros(n)
+    w[used] = fit.weights
+    fit = PoseFit(fit.scale, fit.rotation, fit.translation, w, fit.inlier_fraction)
+    return fit, fit.to_rig(cam)
+    focal = focal_pixels(image_size, fov_y)
+    model = template if expression is None else template + expression
+    if len(cam) > n:
+        if eye_centers is None:
+            raise ShiwaError("expected eye centres to undo the perspective of iris points, got none")
+        front = np.asarray(eye_centers) + (0.0, 0.0, eye_radius)
+        model = np.concatenate([model, np.repeat(front, (len(cam) - n) // 2, axis=0)])
+    centroid = prior @ template / prior.sum()
+    seen = cam
+    for _ in range(PERSPECTIVE_ROUNDS):  # the scale and turn improve as the perspective goes
+        depth = ((model - centroid) @ fit.rotation.T)[:, 2]
+        cam = undo_perspective(seen, depth, scale=fit.scale, focal=focal, image_size=image_size)
+        fit = fit_similarity(template, cam[:n], prior, noise_floor=noise_floor, start=fit, iterations=1)
+    return fit, fit.to_rig(cam)

@@ -47,7 +47,7 @@ import numpy as np
 from ..errors import ShiwaError
 from ..runtime.controls import ARKIT_BLENDSHAPES
 from .basis import GAZE_CONTROLS, UNSEEN_CONTROLS, SolverBasis, default_basis
-from .pose import camera_points, fit_similarity, focal_pixels, head_angles, undo_perspective
+from .pose import DEFAULT_FOV_Y, head_angles, pose_face
 from .tracker import IRIS_LEFT, IRIS_RIGHT, N_MESH, FaceLandmarks
 
 __all__ = ["Solution", "ExpressionSolver", "SolverBasis", "default_basis", "box_least_squares",
@@ -55,11 +55,6 @@ __all__ = ["Solution", "ExpressionSolver", "SolverBasis", "default_basis", "box_
 
 BLINK_HOLDS_GAZE = 0.5
 """Above this eyeBlink the iris is hidden by the lid: that eye's gaze keeps its last value."""
-DEFAULT_FOV_Y = 20.0
-"""The camera's vertical field of view the solver assumes unless told (``fov_y``), degrees:
-shiwa's render camera's (``shiwa.render.camera.DEFAULT_FOV_Y``)."""
-PERSPECTIVE_ROUNDS = 2
-"""Rounds of undoing the perspective and fitting the pose again."""
 POSE_NOISE = 0.004
 """The tracker's point noise the pose fit expects at least, in face sizes (about 0.4 mm)."""
 RESIDUAL_SCALE = 0.02
@@ -218,25 +213,11 @@ class ExpressionSolver:
 
     # -- the solve ------------------------------------------------------------------------
     def _posed(self, landmarks: FaceLandmarks, template: np.ndarray):
-        """(fit, (478 or 468, 3) points in the rig frame): the pose fitted on the mesh points,
-        the perspective undone (``fov_y``; each point's depth from the template plus the last
-        frame's expression) and the pose fitted again."""
-        cam = camera_points(landmarks.points)
-        n = len(template)
-        fit = fit_similarity(template, cam[:n], self._pose_w, noise_floor=self._floor)
-        if self.fov_y is not None:
-            focal = focal_pixels(landmarks.image_size, self.fov_y)
-            model = template if self._prev_model is None else template + self._prev_model
-            if landmarks.has_iris:  # the irises' depth: their eye centres', one radius forward
-                front = self.basis.eye_centers + (0.0, 0.0, self.basis.eye_radius)
-                model = np.concatenate([template, np.repeat(front, 5, axis=0)])
-            centroid = self._pose_w @ template / self._pose_w.sum()
-            seen = cam
-            for _ in range(PERSPECTIVE_ROUNDS):  # the scale and turn improve as the perspective goes
-                depth = ((model - centroid) @ fit.rotation.T)[:, 2]
-                cam = undo_perspective(seen, depth, scale=fit.scale, focal=focal, image_size=landmarks.image_size)
-                fit = fit_similarity(template, cam[:n], self._pose_w, noise_floor=self._floor)
-        return fit, fit.to_rig(cam)
+        """(fit, (478 or 468, 3) points in the rig frame): ``pose.pose_face`` with the last
+        frame's expression for the points' depths."""
+        return pose_face(landmarks.points, landmarks.image_size, template, self._pose_w, fov_y=self.fov_y,
+                         noise_floor=self._floor, eye_centers=self.basis.eye_centers,
+                         eye_radius=self.basis.eye_radius, expression=self._prev_model)
 
     def _iris_offsets(self, rig_points: np.ndarray) -> np.ndarray:
         """(2, 2) each iris centre's (x, y) offset from its eye centre, rig frame, metres."""
@@ -247,7 +228,7 @@ class ExpressionSolver:
         out = self._prev_gaze.copy()
         if len(rig_points) <= N_MESH:
             return np.zeros_like(out)
-        off = (self._iris_offsets(rig_points) - self._iris_rest) / self.basis.eye_radius
+        off = (self._iris_offsets(rig_points) - self._iris_rest) / (self.basis.eye_radius * np.array(self.basis.gaze_gains))
         ang = np.arcsin(np.clip(off, -1.0, 1.0))  # (eye, (horizontal toward +X, vertical up))
         gh, gv = self.basis.gaze_angles
         for e, side in enumerate(("Right", "Left")):
