@@ -8,7 +8,7 @@ RUN     := $(UV) run --frozen
 APT_PKGS := libegl1 libgl1 libgl1-mesa-dri chromium redis-server
 WEB_STATIC := src/shiwa/serve/static/index.html
 
-.PHONY: demo test test-python bench serve setup system web testvectors clean
+.PHONY: demo test test-python bench serve setup system web testvectors solver-basis clean
 
 demo: setup web
 	$(RUN) shiwa demo --out out
@@ -54,6 +54,11 @@ $(WEB_STATIC): web/node_modules/.installed $(shell find web/src web/index.html w
 # Test vectors shared by the Python reference and the viewer's TypeScript (checked by vitest).
 testvectors: setup
 	@if [ -d web ]; then mkdir -p web/test/fixtures && $(RUN) shiwa testvectors --out web/test/fixtures/vectors.json; fi
+
+# the expression solver's observed basis (renders of shiwa faces, tracked): rebuild after the
+# rig's muscles change; a few minutes on a CPU, needs the render and track extras
+solver-basis: setup
+	$(RUN) python -m shiwa.track.observed --out src/shiwa/track/data/observed_basis.npz
 
 clean:
 	rm -rf out .venv web/node_modules web/dist src/shiwa/serve/static

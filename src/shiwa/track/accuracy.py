@@ -24,7 +24,8 @@ from ..errors import ShiwaError
 from ..runtime.controls import ARKIT_BLENDSHAPES
 from .basis import UNSEEN_CONTROLS
 
-__all__ = ["EXCLUSIVE_PAIRS", "AccuracyReport", "random_sequence", "random_lighting", "measure", "format_table"]
+__all__ = ["EXCLUSIVE_PAIRS", "AccuracyReport", "random_sequence", "random_lighting", "track_sequence",
+           "solve_sequence", "measure", "format_table"]
 
 EXCLUSIVE_PAIRS = (("jawLeft", "jawRight"), ("mouthLeft", "mouthRight"))
 """Opposite controls whose sum cancels on the face: a sequence moves one of each pair at a time."""
@@ -136,46 +137,60 @@ def _compare(names, truth, solved, heads_true, heads_solved, lost, fps):
                           lost, len(truth), len(truth) / fps)
 
 
-def measure(rig, controls: np.ndarray, heads: np.ndarray, names: Sequence[str], *, fps: float = 30.0,
-            size=(640, 480), lighting=None, solver=None, rest_seconds: float = 1.0, progress: bool = True) -> AccuracyReport:
-    """Render ``controls`` (T, K) and ``heads`` (T, 3) on ``rig``, track, solve, compare."""
+def track_sequence(rig, controls: np.ndarray, heads: np.ndarray, names: Sequence[str], *, size=(640, 480),
+                   lighting=None, progress: bool = True) -> list:
+    """Render ``controls`` (T, K) and ``heads`` (T, 3) on ``rig`` and track each frame
+    (``FaceTracker``, video mode): T ``FaceLandmarks`` or None (lost)."""
     from tqdm import tqdm
 
     from ..frame import Frame
     from ..render.cli import render_frames
-    from .solver import ExpressionSolver
     from .tracker import FaceTracker
 
-    solver = ExpressionSolver() if solver is None else solver
-    n_rest = max(1, int(round(rest_seconds * fps)))
     frames = (Frame(dict(zip(names, row.tolist())), head=tuple(h)) for row, h in zip(controls, heads))
     options = {} if lighting is None else {"light": lighting}
     images = render_frames(rig, frames, size=size, samples=1, **options)
-    rest, truth, solved, h_true, h_solved = [], [], [], [], []
-    lost = 0
     with FaceTracker(video=True) as tracker:
-        for i, image in enumerate(tqdm(images, total=len(controls), desc="render, track, solve", disable=not progress)):
-            lm = tracker.track(image)
-            if i < n_rest:
-                if lm is not None:
-                    rest.append(lm)
-                if i == n_rest - 1:
-                    if not rest:
-                        raise ShiwaError("accuracy: expected the tracker to find the rest face, got none")
-                    solver.calibrate(rest)
-                continue
-            if lm is None:
-                lost += 1
-                solver.reset()  # a gap, not a jump
-                continue
-            sol = solver.solve(lm)
-            truth.append(controls[i])
-            solved.append([sol.controls[n] for n in names])
-            h_true.append(heads[i])
-            h_solved.append(sol.head)
+        return [tracker.track(im) for im in tqdm(images, total=len(controls), desc="render and track",
+                                                 unit="frame", disable=not progress)]
+
+
+def solve_sequence(landmarks: Sequence, controls: np.ndarray, heads: np.ndarray, names: Sequence[str], *,
+                   fps: float = 30.0, solver=None, rest_seconds: float = 1.0) -> AccuracyReport:
+    """Calibrate ``solver`` (default: a new ``ExpressionSolver``) on the tracked frames of the
+    first ``rest_seconds``, solve the rest (a lost frame resets the solver: a gap, not a
+    jump) and compare with the truth."""
+    from .solver import ExpressionSolver
+
+    solver = ExpressionSolver() if solver is None else solver
+    n_rest = max(1, int(round(rest_seconds * fps)))
+    rest = [lm for lm in landmarks[:n_rest] if lm is not None]
+    if not rest:
+        raise ShiwaError("accuracy: expected the tracker to find the rest face, got none")
+    solver.calibrate(rest)
+    truth, solved, h_true, h_solved = [], [], [], []
+    lost = 0
+    for i in range(n_rest, len(landmarks)):
+        lm = landmarks[i]
+        if lm is None:
+            lost += 1
+            solver.reset()
+            continue
+        sol = solver.solve(lm)
+        truth.append(controls[i])
+        solved.append([sol.controls[n] for n in names])
+        h_true.append(heads[i])
+        h_solved.append(sol.head)
     if not truth:
         raise ShiwaError("accuracy: expected tracked frames after the rest second, got none")
     return _compare(names, np.array(truth), np.array(solved), np.array(h_true), np.array(h_solved), lost, fps)
+
+
+def measure(rig, controls: np.ndarray, heads: np.ndarray, names: Sequence[str], *, fps: float = 30.0,
+            size=(640, 480), lighting=None, solver=None, rest_seconds: float = 1.0, progress: bool = True) -> AccuracyReport:
+    """``track_sequence`` then ``solve_sequence``."""
+    marks = track_sequence(rig, controls, heads, names, size=size, lighting=lighting, progress=progress)
+    return solve_sequence(marks, controls, heads, names, fps=fps, solver=solver, rest_seconds=rest_seconds)
 
 
 def format_table(reports: dict[str, AccuracyReport]) -> str:

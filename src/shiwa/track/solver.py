@@ -2,14 +2,17 @@
 
 Per frame (``ExpressionSolver.solve``):
 
-1. the head pose: a robust similarity from the rest points (the person's, after ``calibrate``;
-   else the canonical face's) onto the tracked ones (``pose.fit_similarity``), weighted toward
-   the points expressions move least, Tukey-reweighted so a moving mouth or brow loses its say;
+1. the head pose (``pose.pose_face``): a robust similarity from the rest points (the person's,
+   after ``calibrate``; else the canonical face's) onto the tracked ones, weighted toward the
+   points expressions move least and Tukey-reweighted so a moving mouth or brow loses its say;
+   then the camera's perspective undone (a pinhole of ``fov_y`` degrees magnifies the near
+   points, which a turned head would otherwise show as an expression) and the pose refitted;
 2. the tracked points brought back into the rig frame, minus the rest points: the expression's
    displacement ``r`` (468 x 3, in units of the face size ``SolverBasis.face_size``);
-3. gaze from the iris points where present: each iris centre's offset from its rest place, over
-   the eye radius, read as the eyeball's turn (``asin``), gives the ``eyeLook*`` controls; the
-   lids' follow of that gaze (``gaze_displacements``) is taken off ``r``;
+3. gaze from the iris points where present: each iris centre's offset from its rest place,
+   over ``eye_radius * gaze_gains``, read as the eyeball's turn (``asin``), gives the
+   ``eyeLook*`` controls (an eye shut in the last frame keeps its gaze: the lid drags the
+   tracked iris down); the lids' follow of that gaze (``gaze_displacements``) is taken off ``r``;
 4. the other controls ``c`` (``SOLVED_CONTROLS``) by bounded least squares::
 
        minimise  1/2 |B(j) c - r|^2_W + sum_k h_k (smoothness/2 (c_k - c_prev_k)^2 + sparsity c_k)
@@ -21,19 +24,21 @@ Per frame (``ExpressionSolver.solve``):
    priors are dimensionless: ``sparsity`` is about how far a lone control's value is pulled
    toward 0, ``smoothness`` the previous frame's weight against this frame's data. The normal
    equations of ``D`` and ``D_open`` are precomputed (``H(j)`` is a quadratic in ``j`` of three
-   K x K matrices), the box is handled by a primal active-set method (``box_least_squares``)
-   warm-started from the previous frame's active set, and ``j`` is re-read and the system
-   re-solved once (``relinearise``).
+   K x K matrices; the data enter only through ``D W r`` and ``D_open W r``), the box is
+   handled by a primal active-set method (``box_least_squares``) warm-started from the previous
+   frame's solution, and where the solve moves ``j`` by more than ``RELINEARISE_STEP`` the
+   system is blended at the new ``j`` and solved again (``relinearise``).
 
 ``Solution.residual`` is the rms misfit of the points after the solve, in face sizes (the outer
 eye corners' distance, points 33 and 263): each point's misfit is a distance with depth weighted
-as in the solve. ``Solution.confidence`` falls with the residual and with the share of the
-pose points the robust fit had to set aside.
+as in the solve (``basis.Z_WEIGHT``). ``Solution.confidence`` falls with the residual and with
+the share of the pose points the robust fit had to set aside.
 
-A session should start with ``calibrate`` on a second of the person's resting face (the rest
-shape of one face differs from the canonical one; without calibration that difference reads
-as an expression). After a lost face call ``reset``: the next frame is solved without the
-smoothness prior, so a face that comes back is not pulled toward where it left.
+A session should start with ``calibrate`` on a second of the person's resting face looking at
+the camera (the rest shape of one face differs from the canonical one; without calibration that
+difference reads as an expression; the rest head pose becomes the zero of ``Solution.head``).
+After a lost face call ``reset``: the next frame is solved without the smoothness prior, so a
+face that comes back is not pulled toward where it left (a gap, not a jump).
 """
 
 from __future__ import annotations
@@ -57,6 +62,9 @@ BLINK_HOLDS_GAZE = 0.5
 """Above this eyeBlink the iris is hidden by the lid: that eye's gaze keeps its last value."""
 POSE_NOISE = 0.004
 """The tracker's point noise the pose fit expects at least, in face sizes (about 0.4 mm)."""
+RELINEARISE_STEP = 0.02
+"""The jaw opening a solve may move before the system is re-blended at the new opening and
+solved again (the blend's error grows with the square of the move)."""
 RESIDUAL_SCALE = 0.02
 """Residual (face sizes) at which the confidence has halved on account of the misfit."""
 
@@ -170,6 +178,10 @@ class ExpressionSolver:
         self._scale = np.maximum(np.diag(self._h00), 1e-12)  # h_k
         self._jaw = basis.controls.index("jawOpen") if "jawOpen" in basis.controls else None
         self._gaze = basis.gaze_displacements.reshape(len(basis.gaze_controls), -1) / size
+        self._gw = self._gaze * self._w
+        self._gwg = self._gw @ self._gaze.T
+        self._dg0 = dw0 @ self._gaze.T  # (K, 8): the gaze's lid motion seen through the data term
+        self._dg1 = dw1 @ self._gaze.T
         self._gaze_index = {c: i for i, c in enumerate(basis.gaze_controls)}
         self._index = {c: i for i, c in enumerate(basis.controls)}
         self._pose_w = basis.pose_weights
@@ -185,6 +197,7 @@ class ExpressionSolver:
         self._prev = None
         self._prev_model = None  # (468, 3) m: the last frame's expression, for its depths
         self._prev_gaze = np.zeros(len(self.basis.gaze_controls))
+        self._prev_blink = (0.0, 0.0)
 
     def calibrate(self, samples: Sequence[FaceLandmarks]) -> None:
         """Take the person's rest shape (and rest gaze) from ``samples``: frames of the resting
@@ -243,38 +256,38 @@ class ExpressionSolver:
                     out[self._gaze_index[name]] = min(1.0, max(0.0, float(val)))
         return out
 
-    def _system(self, j: float, r: np.ndarray):
+    def _hessian(self, j: float) -> np.ndarray:
+        """The data term's normal matrix ``B(j)^T W B(j)`` (K, K) at jaw opening ``j``."""
         if self._jaw is None or not self.relinearise:
-            return self._h00, self._dw0 @ r
-        h = (1 - j) ** 2 * self._h00 + j * (1 - j) * self._h01 + j * j * self._h11
-        g = (1 - j) * (self._dw0 @ r) + j * (self._dw1 @ r)
-        return h, g
+            return self._h00
+        return (1 - j) ** 2 * self._h00 + j * (1 - j) * self._h01 + j * j * self._h11
 
-    def _controls(self, r: np.ndarray, prev: np.ndarray | None, start: np.ndarray | None = None):
-        """(c, the model's displacement) for the displacement ``r`` (flat, face sizes);
-        ``prev`` the last frame's values (the smoothness prior), ``start`` a warm start."""
+    def _controls(self, g0: np.ndarray, g1: np.ndarray, prev: np.ndarray | None, start: np.ndarray | None = None):
+        """(c, j, the data term's h and g at j) for the projections ``g0 = D W r`` and
+        ``g1 = D_open W r`` of the displacement ``r``; ``prev`` the last frame's values (the
+        smoothness prior), ``start`` a warm start."""
         s = self._scale
         reg = self.smoothness * s if prev is not None else np.zeros_like(s)
-        ridge = 1e-6 * s
+        diag = reg + 1e-6 * s
+        lin = -self.sparsity * s + (reg * prev if prev is not None else 0.0)
         x0 = start if start is not None else prev
-        j = 0.0 if x0 is None or self._jaw is None else float(x0[self._jaw])
-        for _ in range(2 if self.relinearise and self._jaw is not None else 1):
-            h, g = self._system(j, r)
-            h = h + np.diag(reg + ridge)
-            g = g - self.sparsity * s
-            if prev is not None:
-                g = g + reg * prev
-            c = box_least_squares(h, g, x0)
+        relin = self.relinearise and self._jaw is not None
+        j = 0.0 if x0 is None or not relin else float(x0[self._jaw])
+        for _ in range(2 if relin else 1):
+            h = self._hessian(j)
+            g = (1 - j) * g0 + j * g1 if relin else g0
+            hp = h.copy()
+            hp[np.diag_indices_from(hp)] += diag
+            c = box_least_squares(hp, g + lin, x0)
             x0 = c
-            if self._jaw is None or abs(float(c[self._jaw]) - j) < 1e-3:
+            if not relin or abs(float(c[self._jaw]) - j) < RELINEARISE_STEP:
                 break
             j = float(c[self._jaw])
-        if self._jaw is not None and self.relinearise:
+        if relin and float(c[self._jaw]) != j:
             j = float(c[self._jaw])
-            model = ((1 - j) * c) @ self._d0 + (j * c) @ self._d1  # the jaw's own rows are equal
-        else:
-            model = c @ self._d0
-        return c, model
+            h = self._hessian(j)
+            g = (1 - j) * g0 + j * g1
+        return c, j, h, g
 
     def solve(self, landmarks: FaceLandmarks) -> Solution:
         """The controls, head pose, confidence and residual of one tracked face."""
@@ -283,24 +296,33 @@ class ExpressionSolver:
         fit, q = self._posed(landmarks, self._neutral)
         r = ((q[:N_MESH] - self._neutral) / self.basis.face_size).ravel()
 
-        # the lids' share of the gaze is taken off before the solve; the gaze itself waits on
-        # this frame's blink (a closing lid drags the tracked iris down), so solve with the last
-        # gaze first, read the gaze, and solve again only where it moved
+        # the lids' share of the gaze (gaze_displacements) is taken off the data before the solve
         prev = self._prev
-        gaze = self._prev_gaze
-        r_expr = r - gaze @ self._gaze
-        c, model = self._controls(r_expr, prev)
-        blink = tuple(float(c[self._index[n]]) if n in self._index else 0.0 for n in ("eyeBlinkRight", "eyeBlinkLeft"))
-        new_gaze = self._gaze_values(q, blink)
-        if np.abs(new_gaze - gaze).max(initial=0.0) > 0.01:
-            gaze = new_gaze
-            r_expr = r - gaze @ self._gaze
-            c, model = self._controls(r_expr, prev, start=c)
-        misfit = r_expr - model
-        w = self._w
-        residual = math.sqrt(float(w @ (misfit * misfit)) / (float(w.sum()) / 3.0))
+        g0r, g1r = self._dw0 @ r, self._dw1 @ r  # the data term's projections: all the solve needs of r
+        # the gaze is read with the last frame's blink (a closing lid drags the tracked iris
+        # down, so a shut eye keeps its gaze) and read again only if this frame's blink
+        # crosses the threshold the other way
+        blink = self._prev_blink
+        gaze = self._gaze_values(q, blink)
+        c, j, h, g = self._controls(g0r - self._dg0 @ gaze, g1r - self._dg1 @ gaze, prev)
+        now = tuple(float(c[self._index[n]]) if n in self._index else 0.0 for n in ("eyeBlinkRight", "eyeBlinkLeft"))
+        if any((a > BLINK_HOLDS_GAZE) != (b > BLINK_HOLDS_GAZE) for a, b in zip(now, blink)):
+            regaze = self._gaze_values(q, now)
+            if np.abs(regaze - gaze).max(initial=0.0) > 0.01:
+                gaze = regaze
+                c, j, h, g = self._controls(g0r - self._dg0 @ gaze, g1r - self._dg1 @ gaze, prev, start=c)
+        self._prev_blink = now
+        # |r - G^T gaze - B(j) c|^2_W without forming the misfit
+        gwr = self._gw @ r
+        rr = float((r * self._w) @ r) - 2.0 * float(gaze @ gwr) + float(gaze @ self._gwg @ gaze)
+        sq = max(0.0, rr - 2.0 * float(c @ g) + float(c @ h @ c))
+        residual = math.sqrt(sq / (float(self._w.sum()) / 3.0))
         confidence = fit.inlier_fraction / (1.0 + (residual / RESIDUAL_SCALE) ** 2)
         self._prev = c
+        if self._jaw is not None and self.relinearise:
+            model = ((1 - j) * c) @ self._d0 + (j * c) @ self._d1  # the jaw's own rows are equal
+        else:
+            model = c @ self._d0
         self._prev_model = (model + gaze @ self._gaze).reshape(-1, 3) * self.basis.face_size
         self._prev_gaze = gaze
 
