@@ -183,19 +183,19 @@ def pose_face(points: np.ndarray, image_size: tuple[int, int], template: np.ndar
     perspective), the perspective is undone (``undo_perspective``: each point's depth from the
     posed template plus ``expression`` (468, 3) m, the irises' from ``eye_centers`` (2, 3)
     right then left, one ``eye_radius`` forward) and the pose fitted again, ``PERSPECTIVE_ROUNDS``
-    times.
+    times. The iris points' own depth is replaced by their eye front's under the fitted pose.
     """
     cam = camera_points(points)
     n = len(template)
     used = np.flatnonzero(prior > 0)
     tpl, pr = template[used], prior[used]
     fit = fit_similarity(tpl, cam[used], pr, noise_floor=noise_floor, iterations=3 if fov_y is None else 2)
+    if len(cam) > n and eye_centers is None:
+        raise ShiwaError("expected eye centres with iris points, got none")
     if fov_y is not None:
         focal = focal_pixels(image_size, fov_y)
         model = template if expression is None else template + expression
         if len(cam) > n:
-            if eye_centers is None:
-                raise ShiwaError("expected eye centres to undo the perspective of iris points, got none")
             front = np.asarray(eye_centers) + (0.0, 0.0, eye_radius)
             model = np.concatenate([model, np.repeat(front, (len(cam) - n) // 2, axis=0)])
         centroid = pr @ tpl / pr.sum()
@@ -209,6 +209,13 @@ def pose_face(points: np.ndarray, image_size: tuple[int, int], template: np.ndar
     w = np.zeros(n)
     w[used] = fit.weights
     fit = PoseFit(fit.scale, fit.rotation, fit.translation, w, fit.inlier_fraction)
+    if len(cam) > n and eye_centers is not None:
+        # the tracker's iris depth is a guess that, through a turned head, would leak into the
+        # iris's place across the face: take the depth of the eye's front from the pose instead
+        front = np.asarray(eye_centers) + (0.0, 0.0, eye_radius)
+        z = (fit.scale * front @ fit.rotation.T + fit.translation)[:, 2]
+        cam = cam.copy()
+        cam[n:, 2] = np.repeat(z, (len(cam) - n) // 2)
     return fit, fit.to_rig(cam)
     focal = focal_pixels(image_size, fov_y)
     model = template if expression is None else template + expression

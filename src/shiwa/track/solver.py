@@ -62,6 +62,9 @@ BLINK_HOLDS_GAZE = 0.5
 """Above this eyeBlink the iris is hidden by the lid: that eye's gaze keeps its last value."""
 POSE_NOISE = 0.004
 """The tracker's point noise the pose fit expects at least, in face sizes (about 0.4 mm)."""
+GAZE_DEADBAND = 0.06
+"""Gaze control values below this read as 0, those above twice this as they are, a ramp
+between: the tracked iris wanders by up to a millimetre with the head's turn."""
 RELINEARISE_STEP = 0.02
 """The jaw opening a solve may move before the system is re-blended at the new opening and
 solved again (the blend's error grows with the square of the move)."""
@@ -137,6 +140,11 @@ def box_least_squares(h: np.ndarray, g: np.ndarray, x0: np.ndarray | None = None
         lo[out] = False
         hi[out] = False
     return x
+
+
+def _deadband(v: float) -> float:
+    d = GAZE_DEADBAND
+    return 0.0 if v <= d else (2.0 * (v - d) if v < 2.0 * d else v)
 
 
 class ExpressionSolver:
@@ -253,7 +261,7 @@ class ExpressionSolver:
             for name, val in ((f"eyeLookOut{side}", out_v / gh), (f"eyeLookIn{side}", in_v / gh),
                               (f"eyeLookUp{side}", v / gv), (f"eyeLookDown{side}", -v / gv)):
                 if name in self._gaze_index:
-                    out[self._gaze_index[name]] = min(1.0, max(0.0, float(val)))
+                    out[self._gaze_index[name]] = _deadband(min(1.0, max(0.0, float(val))))
         return out
 
     def _hessian(self, j: float) -> np.ndarray:
