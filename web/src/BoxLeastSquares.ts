@@ -13,6 +13,7 @@ export class BoxLeastSquares {
   private readonly a: Float64Array;
   private readonly rhs: Float64Array;
   private readonly xf: Float64Array;
+  private readonly viol: Float64Array;
 
   constructor(readonly k: number) {
     this.lo = new Uint8Array(k);
@@ -21,6 +22,7 @@ export class BoxLeastSquares {
     this.a = new Float64Array(k * k);
     this.rhs = new Float64Array(k);
     this.xf = new Float64Array(k);
+    this.viol = new Float64Array(k);
   }
 
   /** Solves into `x`, starting from `x0` (clipped; its values at 0 or 1 start on the bounds;
@@ -37,6 +39,7 @@ export class BoxLeastSquares {
       gmax = Math.max(gmax, Math.abs(g[i] as number));
     }
     const tol = 1e-10 * Math.max(1, gmax);
+    let released = false;
     for (let iter = 0; iter < maxIter; iter++) {
       let nf = 0;
       for (let i = 0; i < k; i++) if (lo[i] === 0 && hi[i] === 0) free[nf++] = i;
@@ -77,21 +80,25 @@ export class BoxLeastSquares {
         }
         for (let m = 0; m < nf; m++) x[free[m] as number] = xf[m] as number;
       }
-      // the bound whose gradient most wants to leave it
+      // the bounds the gradient wants to leave: all of them on the first release (a warm
+      // start's active set is mostly right), then the most violated ones only
+      const viol = this.viol;
       let worst = 0;
-      let viol = -Infinity;
       for (let i = 0; i < k; i++) {
         let grad = -(g[i] as number);
         for (let j = 0; j < k; j++) grad += (h[i * k + j] as number) * (x[j] as number);
         const v = lo[i] === 1 ? -grad : hi[i] === 1 ? grad : 0;
-        if (v > viol) {
-          viol = v;
-          worst = i;
+        viol[i] = v;
+        if (v > worst) worst = v;
+      }
+      if (worst <= tol) return x;
+      for (let i = 0; i < k; i++) {
+        if (released ? (viol[i] as number) >= worst : (viol[i] as number) > tol) {
+          lo[i] = 0;
+          hi[i] = 0;
         }
       }
-      if (viol <= tol) return x;
-      lo[worst] = 0;
-      hi[worst] = 0;
+      released = true;
     }
     return x;
   }

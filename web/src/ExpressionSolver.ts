@@ -7,14 +7,17 @@ import { N_MESH, type SolverBasis } from "./SolverBasis";
  * Tracked points -> ARKit controls and head pose: the twin of `shiwa.track.solver.
  * ExpressionSolver` (the same steps, held to Python's answers by the unit tests):
  *
- * 1. the head pose, a robust similarity from the rest points onto the tracked ones
- *    (`SimilarityFit`, weighted by the basis's `pose_weights`);
+ * 1. the head pose (as `shiwa.track.pose.pose_face`): a robust similarity from the rest points
+ *    onto the tracked ones (`SimilarityFit`, weighted by the basis's `pose_weights`), then the
+ *    camera's perspective undone (a pinhole of `fovY` degrees magnifies the nearer points; each
+ *    point's depth from the posed rest shape plus the last frame's expression) and the pose
+ *    refitted, twice;
  * 2. the points brought back into the rig frame, minus the rest points: the expression's
  *    displacement `r`, in face sizes;
  * 3. the controls by bounded least squares (`BoxLeastSquares`):
  *    `min 1/2 |B(j) c - r|²_W + Σ h_k (smoothness/2 (c_k - c_prev_k)² + sparsity c_k)`,
- *    `0 ≤ c ≤ 1`, with `B(j) = (1 - j) D + j D_open` for the jaw opening `j`, re-read and
- *    solved again once.
+ *    `0 ≤ c ≤ 1`, with `B(j) = (1 - j) D + j D_open` for the jaw opening `j`, blended again at
+ *    the new opening and solved once more where the solve moved it by more than 0.02.
  *
  * The page's tracker gives the 468 mesh points without irises, so the gaze controls stay 0
  * here (as Python's solver leaves them for points without irises).
@@ -25,14 +28,22 @@ export interface ExpressionSolverOptions {
   smoothness?: number;
   /** pull of each control toward 0 (>= 0) */
   sparsity?: number;
+  /** the camera's vertical field of view, degrees, for undoing the perspective (0: weak
+   * perspective, no undoing) */
+  fovY?: number;
 }
 
-export const EXPRESSION_SOLVER_DEFAULTS: Required<ExpressionSolverOptions> = { smoothness: 0.1, sparsity: 0.002 };
+/** `fovY` as Python's `shiwa.track.pose.DEFAULT_FOV_Y` (shiwa's render camera) */
+export const EXPRESSION_SOLVER_DEFAULTS: Required<ExpressionSolverOptions> = { smoothness: 0.1, sparsity: 0.002, fovY: 20 };
 
 /** the tracker's point noise the pose fit expects at least, in face sizes */
 export const POSE_NOISE = 0.004;
 /** residual (face sizes) at which the confidence has halved on account of the misfit */
 export const RESIDUAL_SCALE = 0.02;
+/** the jaw opening a solve may move before the system is blended again and re-solved */
+export const RELINEARISE_STEP = 0.02;
+/** rounds of undoing the perspective and refitting the pose */
+export const PERSPECTIVE_ROUNDS = 2;
 
 const P = N_MESH * 3;
 
@@ -53,16 +64,31 @@ export class ExpressionSolver implements TrackSolver {
   private neutral: Float64Array;
   private readonly fit = new SimilarityFit(N_MESH);
   private readonly box: BoxLeastSquares;
+  private readonly seen = new Float64Array(P);
   private readonly cam = new Float64Array(P);
   private readonly q = new Float64Array(P);
   private readonly r = new Float64Array(P);
   private readonly g0: Float64Array;
   private readonly g1: Float64Array;
+  /** the data term at the solved jaw opening (h, g) and the system solved (with the priors) */
   private readonly h: Float64Array;
   private readonly g: Float64Array;
+  private readonly hp: Float64Array;
+  private readonly gp: Float64Array;
   private readonly c: Float64Array;
   private readonly prev: Float64Array;
   private hasPrev = false;
+  /** the last frame's expression (468, 3) metres, for the points' depths */
+  private readonly prevModel = new Float64Array(P);
+  private hasPrevModel = false;
+  private readonly model = new Float64Array(P);
+  private readonly centroid = new Float64Array(3);
+  /** the rest head rotation (calibrate), row-major; head angles are read relative to it */
+  private readonly restRotation = Float64Array.from([1, 0, 0, 0, 1, 0, 0, 0, 1]);
+  private readonly relative = new Float64Array(9);
+  private readonly turned = new SimilarityFit(N_MESH);
+  private wsum = 0;
+  private jawNow = 0;
 
   constructor(readonly basis: SolverBasis, options: ExpressionSolverOptions = {}) {
     this.options = { ...EXPRESSION_SOLVER_DEFAULTS, ...options };
@@ -102,6 +128,10 @@ export class ExpressionSolver implements TrackSolver {
     this.g1 = new Float64Array(k);
     this.h = new Float64Array(k * k);
     this.g = new Float64Array(k);
+    this.hp = new Float64Array(k * k);
+    this.gp = new Float64Array(k);
+    for (let p = 0; p < P; p++) this.wsum += this.w[p] as number;
+
     this.c = new Float64Array(k);
     this.prev = new Float64Array(k);
   }
@@ -109,22 +139,24 @@ export class ExpressionSolver implements TrackSolver {
   /** Forget the previous frame (after a lost face): no smoothness toward it. */
   reset(): void {
     this.hasPrev = false;
+    this.hasPrevModel = false;
   }
 
-  /** The person's rest shape from frames of their resting face looking ahead (each (468, 3)
-   * pixels): each posed onto the current rest shape, brought into the rig frame, twice; the
-   * rest shape becomes their per-coordinate median. */
-  calibrate(samples: readonly Float64Array[]): void {
+  /** The person's rest shape from frames of their resting face looking at the camera (each
+   * (468, 3) pixels of a `width` x `height` image): each posed onto the current rest shape and
+   * brought into the rig frame, twice; the rest shape becomes their per-coordinate median, and
+   * their mean head rotation the zero of the head angles. */
+  calibrate(samples: readonly Float64Array[], width: number, height: number): void {
     if (samples.length === 0) throw new RangeError("calibrate: expected at least one sample of 468 points, got none");
     for (const s of samples) if (s.length < P) throw new RangeError(`calibrate: expected samples of ${P} numbers (468 points), got ${s.length}`);
     const rigPoints = samples.map(() => new Float64Array(P));
+    const rotations = samples.map(() => new Float64Array(9));
     const column = new Float64Array(samples.length);
     let template = this.basis.neutral;
     for (let pass = 0; pass < 2; pass++) {
       samples.forEach((s, i) => {
-        this.cameraPoints(s);
-        this.fit.fit(template, this.cam, this.basis.poseWeights, this.floor);
-        this.fit.toRig(this.cam, rigPoints[i] as Float64Array);
+        this.posed(s, width, height, template, rigPoints[i] as Float64Array);
+        (rotations[i] as Float64Array).set(this.fit.rotation);
       });
       const next = new Float64Array(P);
       for (let p = 0; p < P; p++) {
@@ -136,99 +168,184 @@ export class ExpressionSolver implements TrackSolver {
       template = next;
     }
     this.neutral = template;
+    const mean = new Float64Array(9);
+    for (const r of rotations) for (let a = 0; a < 9; a++) mean[a] = (mean[a] as number) + (r[a] as number) / rotations.length;
+    this.turned.nearestRotation(mean, this.restRotation);
     this.reset();
   }
 
-  /** tracker pixels (x right, y down, z away) -> (x, -y, -z) */
-  private cameraPoints(points: Float64Array): void {
+  /** The pose of tracked `points` against `template` (`this.fit`) and the points in the rig
+   * frame (into `out`), as `shiwa.track.pose.pose_face` with the last frame's expression. */
+  private posed(points: Float64Array, width: number, height: number, template: Float64Array, out: Float64Array): void {
+    const seen = this.seen;
     for (let i = 0; i < N_MESH; i++) {
-      this.cam[3 * i] = points[3 * i] as number;
-      this.cam[3 * i + 1] = -(points[3 * i + 1] as number);
-      this.cam[3 * i + 2] = -(points[3 * i + 2] as number);
+      seen[3 * i] = points[3 * i] as number;
+      seen[3 * i + 1] = -(points[3 * i + 1] as number);
+      seen[3 * i + 2] = -(points[3 * i + 2] as number);
     }
-  }
-
-  /** One frame's reading into `out` (no allocation): controls aligned with `names`. */
-  solveInto(points: Float64Array, _width: number, _height: number, out: TrackSolution): void {
-    if (points.length < P) throw new RangeError(`expected ${P} numbers (468 points), got ${points.length}`);
-    const basis = this.basis;
-    this.cameraPoints(points);
-    const fit = this.fit.fit(this.neutral, this.cam, basis.poseWeights, this.floor);
-    fit.toRig(this.cam, this.q);
-    const size = basis.faceSize;
-    for (let p = 0; p < P; p++) this.r[p] = ((this.q[p] as number) - (this.neutral[p] as number)) / size;
-    this.controls();
-    // the misfit and the confidence
-    const k = this.k;
-    const c = this.c;
-    const j = this.jaw >= 0 ? (c[this.jaw] as number) : 0;
-    let num = 0;
-    let wsum = 0;
-    for (let p = 0; p < P; p++) {
-      let model = 0;
-      for (let i = 0; i < k; i++) {
-        const ci = c[i] as number;
-        if (ci === 0) continue;
-        model += this.jaw >= 0 ? (1 - j) * ci * (this.d0[i * P + p] as number) + j * ci * (this.d1[i * P + p] as number) : ci * (this.d0[i * P + p] as number);
+    const prior = this.basis.poseWeights;
+    const fovY = this.options.fovY;
+    const fit = this.fit.fit(template, seen, prior, this.floor, fovY > 0 ? 2 : 3);
+    if (!(fovY > 0)) {
+      fit.toRig(seen, out);
+      return;
+    }
+    const focal = (0.5 * height) / Math.tan((fovY * Math.PI) / 360);
+    const model = this.model;
+    for (let p = 0; p < P; p++) model[p] = (template[p] as number) + (this.hasPrevModel ? (this.prevModel[p] as number) : 0);
+    const c = this.centroid;
+    c.fill(0);
+    let pw = 0;
+    for (let i = 0; i < N_MESH; i++) {
+      const wi = prior[i] as number;
+      pw += wi;
+      for (let a = 0; a < 3; a++) c[a] = (c[a] as number) + wi * (template[3 * i + a] as number);
+    }
+    for (let a = 0; a < 3; a++) c[a] = (c[a] as number) / pw;
+    const cam = this.cam;
+    const cx = 0.5 * width;
+    const cy = -0.5 * height;
+    for (let round = 0; round < PERSPECTIVE_ROUNDS; round++) {
+      const R = fit.rotation;
+      const z0 = focal / fit.scale;
+      for (let i = 0; i < N_MESH; i++) {
+        const d = (R[6] as number) * ((model[3 * i] as number) - (c[0] as number)) + (R[7] as number) * ((model[3 * i + 1] as number) - (c[1] as number)) + (R[8] as number) * ((model[3 * i + 2] as number) - (c[2] as number));
+        const f = Math.min(5, Math.max(0.2, 1 - d / z0));
+        cam[3 * i] = cx + ((seen[3 * i] as number) - cx) * f;
+        cam[3 * i + 1] = cy + ((seen[3 * i + 1] as number) - cy) * f;
+        cam[3 * i + 2] = seen[3 * i + 2] as number;
       }
-      const m = (this.r[p] as number) - model;
-      const wp = this.w[p] as number;
-      num += wp * m * m;
-      wsum += wp;
+      fit.refit(template, cam, fit.weights); // the robust weights kept
     }
-    const residual = Math.sqrt(num / (wsum / 3));
-    const confidence = fit.inlierFraction / (1 + (residual / RESIDUAL_SCALE) ** 2);
-    this.prev.set(c);
-    this.hasPrev = true;
-    for (let i = 0; i < k; i++) out.controls[i] = Math.min(1, Math.max(0, c[i] as number));
-    for (let i = k; i < this.names.length; i++) out.controls[i] = 0; // gaze: no irises
-    fit.headAngles(out.head);
-    out.confidence = Math.min(1, Math.max(0, confidence));
-    out.residual = residual;
+    fit.toRig(cam, out);
   }
 
-  /** A plain-object reading (for scripts and tests; allocates). */
-  solve(points: Float64Array): { controls: Record<string, number>; head: [number, number, number]; confidence: number; residual: number } {
-    const out: TrackSolution = { controls: new Float64Array(this.names.length), head: new Float64Array(3), confidence: 0, residual: 0 };
-    this.solveInto(points, 0, 0, out);
-    const controls: Record<string, number> = {};
-    this.names.forEach((n, i) => (controls[n] = out.controls[i] as number));
-    return { controls, head: [out.head[0] as number, out.head[1] as number, out.head[2] as number], confidence: out.confidence, residual: out.residual };
-  }
-
-  /** The bounded least squares for `r` into `c` (warm-started from the previous frame). */
-  private controls(): void {
+  /** One frame's reading of `points` (468 x 3 pixels of a `width` x `height` image) into
+   * `out` (no allocation): controls aligned with `names`. */
+  solveInto(points: Float64Array, width: number, height: number, out: TrackSolution): void {
+    if (points.length < P) throw new RangeError(`expected ${P} numbers (468 points), got ${points.length}`);
+    if (!(width > 0 && height > 0)) throw new RangeError(`expected the image's size in pixels, got ${width} x ${height}`);
+    const basis = this.basis;
+    this.posed(points, width, height, this.neutral, this.q);
+    const size = basis.faceSize;
     const k = this.k;
-    const { r, g0, g1, h, g, c, prev, hScale } = this;
-    const { smoothness, sparsity } = this.options;
+    const { r, w, g0, g1 } = this;
+    let rr = 0;
+    for (let p = 0; p < P; p++) {
+      const x = ((this.q[p] as number) - (this.neutral[p] as number)) / size;
+      r[p] = x;
+      rr += x * (w[p] as number) * x;
+    }
+    // the data term's projections: all the solve needs of r
     for (let i = 0; i < k; i++) {
       let s0 = 0;
       let s1 = 0;
       for (let p = 0; p < P; p++) {
-        const wr = (this.w[p] as number) * (r[p] as number);
+        const wr = (w[p] as number) * (r[p] as number);
         s0 += (this.d0[i * P + p] as number) * wr;
         s1 += (this.d1[i * P + p] as number) * wr;
       }
       g0[i] = s0;
       g1[i] = s1;
     }
-    const hasJaw = this.jaw >= 0;
-    let j = !this.hasPrev || !hasJaw ? 0 : (prev[this.jaw] as number);
-    let x0: Float64Array | null = this.hasPrev ? prev : null;
-    for (let round = 0; round < (hasJaw ? 2 : 1); round++) {
-      for (let a = 0; a < k; a++) {
-        for (let b = 0; b < k; b++) {
-          const ab = a * k + b;
-          h[ab] = hasJaw ? (1 - j) ** 2 * (this.h00[ab] as number) + j * (1 - j) * (this.h01[ab] as number) + j * j * (this.h11[ab] as number) : (this.h00[ab] as number);
-        }
-        const reg = this.hasPrev ? smoothness * (hScale[a] as number) : 0;
-        h[a * k + a] = (h[a * k + a] as number) + reg + 1e-6 * (hScale[a] as number);
-        g[a] = (hasJaw ? (1 - j) * (g0[a] as number) + j * (g1[a] as number) : (g0[a] as number)) - sparsity * (hScale[a] as number) + (this.hasPrev ? reg * (prev[a] as number) : 0);
+    this.controls();
+    // |r - B(j) c|^2_W without forming the misfit
+    const { c, h, g } = this;
+    let cg = 0;
+    let chc = 0;
+    for (let a = 0; a < k; a++) {
+      cg += (c[a] as number) * (g[a] as number);
+      let row = 0;
+      for (let b = 0; b < k; b++) row += (h[a * k + b] as number) * (c[b] as number);
+      chc += (c[a] as number) * row;
+    }
+    const residual = Math.sqrt(Math.max(0, rr - 2 * cg + chc) / (this.wsum / 3));
+    const confidence = this.fit.inlierFraction / (1 + (residual / RESIDUAL_SCALE) ** 2);
+    this.prev.set(c);
+    this.hasPrev = true;
+    // the expression's points, for the next frame's depths
+    const j = this.jawNow;
+    const model = this.prevModel;
+    model.fill(0);
+    for (let i = 0; i < k; i++) {
+      const ci = c[i] as number;
+      if (ci === 0) continue;
+      const a0 = this.jaw >= 0 ? (1 - j) * ci : ci;
+      const a1 = this.jaw >= 0 ? j * ci : 0;
+      for (let p = 0; p < P; p++) model[p] = (model[p] as number) + a0 * (this.d0[i * P + p] as number) + a1 * (this.d1[i * P + p] as number);
+    }
+    for (let p = 0; p < P; p++) model[p] = (model[p] as number) * size;
+    this.hasPrevModel = true;
+    for (let i = 0; i < k; i++) out.controls[i] = Math.min(1, Math.max(0, c[i] as number));
+    for (let i = k; i < this.names.length; i++) out.controls[i] = 0; // gaze: no irises
+    // head angles relative to the rest rotation: R Rrestᵀ
+    const R = this.fit.rotation;
+    const Q = this.restRotation;
+    const rel = this.relative;
+    for (let a = 0; a < 3; a++) {
+      for (let b = 0; b < 3; b++) {
+        let x = 0;
+        for (let m = 0; m < 3; m++) x += (R[3 * a + m] as number) * (Q[3 * b + m] as number);
+        rel[3 * a + b] = x;
       }
-      this.box.solve(h, g, x0, c);
+    }
+    out.head[1] = Math.asin(Math.max(-1, Math.min(1, -(rel[5] as number))));
+    out.head[0] = Math.atan2(rel[2] as number, rel[8] as number);
+    out.head[2] = Math.atan2(rel[3] as number, rel[4] as number);
+    out.confidence = Math.min(1, Math.max(0, confidence));
+    out.residual = residual;
+  }
+
+  /** A plain-object reading (for scripts and tests; allocates). */
+  solve(points: Float64Array, width = 640, height = 480): { controls: Record<string, number>; head: [number, number, number]; confidence: number; residual: number } {
+    const out: TrackSolution = { controls: new Float64Array(this.names.length), head: new Float64Array(3), confidence: 0, residual: 0 };
+    this.solveInto(points, width, height, out);
+    const controls: Record<string, number> = {};
+    this.names.forEach((n, i) => (controls[n] = out.controls[i] as number));
+    return { controls, head: [out.head[0] as number, out.head[1] as number, out.head[2] as number], confidence: out.confidence, residual: out.residual };
+  }
+
+  /** The data term's normal matrix at jaw opening `j` into `h`. */
+  private hessian(j: number, h: Float64Array): void {
+    const n = this.k * this.k;
+    if (this.jaw < 0) {
+      h.set(this.h00);
+      return;
+    }
+    const a = (1 - j) * (1 - j);
+    const b = j * (1 - j);
+    const c = j * j;
+    for (let i = 0; i < n; i++) h[i] = a * (this.h00[i] as number) + b * (this.h01[i] as number) + c * (this.h11[i] as number);
+  }
+
+  /** The bounded least squares on the projections `g0`, `g1` into `c`, warm-started from the
+   * previous frame; leaves the data term at the solved opening in `h`, `g` and it in `jawNow`. */
+  private controls(): void {
+    const k = this.k;
+    const { g0, g1, h, g, hp, gp, c, prev, hScale } = this;
+    const { smoothness, sparsity } = this.options;
+    const relin = this.jaw >= 0;
+    let j = !this.hasPrev || !relin ? 0 : (prev[this.jaw] as number);
+    let x0: Float64Array | null = this.hasPrev ? prev : null;
+    for (let round = 0; round < (relin ? 2 : 1); round++) {
+      this.hessian(j, h);
+      hp.set(h);
+      for (let a = 0; a < k; a++) {
+        const reg = this.hasPrev ? smoothness * (hScale[a] as number) : 0;
+        hp[a * k + a] = (hp[a * k + a] as number) + reg + 1e-6 * (hScale[a] as number);
+        g[a] = relin ? (1 - j) * (g0[a] as number) + j * (g1[a] as number) : (g0[a] as number);
+        gp[a] = (g[a] as number) - sparsity * (hScale[a] as number) + (this.hasPrev ? reg * (prev[a] as number) : 0);
+      }
+      this.box.solve(hp, gp, x0, c);
       x0 = c;
-      if (!hasJaw || Math.abs((c[this.jaw] as number) - j) < 1e-3) break;
+      if (!relin || Math.abs((c[this.jaw] as number) - j) < RELINEARISE_STEP) break;
       j = c[this.jaw] as number;
     }
+    if (relin && (c[this.jaw] as number) !== j) {
+      j = c[this.jaw] as number;
+      this.hessian(j, h);
+      for (let a = 0; a < k; a++) g[a] = (1 - j) * (g0[a] as number) + j * (g1[a] as number);
+    }
+    this.jawNow = j;
   }
 }

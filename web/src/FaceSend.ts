@@ -23,7 +23,7 @@ export interface TrackSolver {
   solveInto(points: Float64Array, width: number, height: number, out: TrackSolution): void;
   reset(): void;
   /** take the person's rest shape from frames of their resting face (each as `points`) */
-  calibrate(samples: readonly Float64Array[]): void;
+  calibrate(samples: readonly Float64Array[], width: number, height: number): void;
 }
 
 export interface TrackSolution {
@@ -207,7 +207,7 @@ export class FaceSend {
     frames.push(points.slice());
     if (now < this.restingUntil) return;
     this.resting = null;
-    this.solver?.calibrate(frames);
+    this.solver?.calibrate(frames, this.video.videoWidth, this.video.videoHeight);
     this.restingDone?.(frames.length);
     this.restingDone = null;
   }

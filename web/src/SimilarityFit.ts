@@ -19,7 +19,7 @@ export interface SimilarityFitOptions {
   noiseFloor?: number;
 }
 
-export const SIMILARITY_FIT_DEFAULTS: Required<SimilarityFitOptions> = { iterations: 4, noiseFloor: 1e-4 };
+export const SIMILARITY_FIT_DEFAULTS: Required<SimilarityFitOptions> = { iterations: 3, noiseFloor: 1e-4 };
 
 /** Pose input that cannot be fitted; the message says what came. */
 export class SimilarityFitError extends Error {
@@ -88,7 +88,7 @@ export class SimilarityFit {
   }
 
   /** Fit `camera ≈ scale R rig + t` ((N, 3) flat arrays) with `prior` (N,) weights. */
-  fit(rig: Float64Array, camera: Float64Array, prior: Float64Array, noiseFloor = this.options.noiseFloor): this {
+  fit(rig: Float64Array, camera: Float64Array, prior: Float64Array, noiseFloor = this.options.noiseFloor, iterations = this.options.iterations): this {
     const n = this.n;
     let priorSum = 0;
     for (let i = 0; i < n; i++) {
@@ -100,7 +100,7 @@ export class SimilarityFit {
     const w = this.weights;
     w.set(prior);
     this.weighted(rig, camera, w);
-    for (let it = 0; it < this.options.iterations; it++) {
+    for (let it = 0; it < iterations; it++) {
       const res = this.residuals;
       let used = 0;
       for (let i = 0; i < n; i++) {
@@ -145,6 +145,42 @@ export class SimilarityFit {
     return Math.sqrt(sum);
   }
 
+  /** The weighted least-squares similarity with weights `w` (N,), no reweighting (Horn's
+   * quaternion form); `weights` and `inlierFraction` are left as they are. */
+  refit(src: Float64Array, dst: Float64Array, w: Float64Array): this {
+    this.weighted(src, dst, w);
+    return this;
+  }
+
+  /** The proper rotation nearest to `m` (3, 3) row-major (maximising tr(Rᵀ m): the polar
+   * factor, as `u diag(1, 1, det(u vᵀ)) vᵀ` of m's SVD), into `out`. */
+  nearestRotation(m: ArrayLike<number>, out: Float64Array): Float64Array {
+    // C = m: S_ab = C_ba
+    this.horn(m[0] as number, m[3] as number, m[6] as number, m[1] as number, m[4] as number, m[7] as number, m[2] as number, m[5] as number, m[8] as number, out);
+    return out;
+  }
+
+  /** Horn's step: from S_ab (source axis a, destination axis b) the rotation maximising
+   * tr(Rᵀ C) with C_ba = S_ab, into `R`; returns the maximum. */
+  private horn(sxx: number, sxy: number, sxz: number, syx: number, syy: number, syz: number, szx: number, szy: number, szz: number, R: Float64Array): number {
+    const N = this.n4;
+    N[0] = sxx + syy + szz; N[1] = syz - szy; N[2] = szx - sxz; N[3] = sxy - syx;
+    N[5] = sxx - syy - szz; N[6] = sxy + syx; N[7] = szx + sxz;
+    N[10] = -sxx + syy - szz; N[11] = syz + szy;
+    N[15] = -sxx - syy + szz;
+    N[4] = N[1] as number; N[8] = N[2] as number; N[12] = N[3] as number;
+    N[9] = N[6] as number; N[13] = N[7] as number; N[14] = N[11] as number;
+    jacobi4(N, this.v4);
+    let best = 0;
+    for (let k = 1; k < 4; k++) if ((N[5 * k] as number) > (N[5 * best] as number)) best = k;
+    const V = this.v4;
+    const q0 = V[best] as number, q1 = V[4 + best] as number, q2 = V[8 + best] as number, q3 = V[12 + best] as number;
+    R[0] = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3; R[1] = 2 * (q1 * q2 - q0 * q3); R[2] = 2 * (q1 * q3 + q0 * q2);
+    R[3] = 2 * (q2 * q1 + q0 * q3); R[4] = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3; R[5] = 2 * (q2 * q3 - q0 * q1);
+    R[6] = 2 * (q3 * q1 - q0 * q2); R[7] = 2 * (q3 * q2 + q0 * q1); R[8] = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3;
+    return N[5 * best] as number;
+  }
+
   /** The weighted least-squares similarity (Horn's quaternion form). */
   private weighted(src: Float64Array, dst: Float64Array, w: Float64Array): void {
     const n = this.n;
@@ -169,24 +205,8 @@ export class SimilarityFit {
       szx += wi * az * bx; szy += wi * az * by; szz += wi * az * bz;
       vr += wi * (ax * ax + ay * ay + az * az);
     }
-    const N = this.n4;
-    N[0] = sxx + syy + szz; N[1] = syz - szy; N[2] = szx - sxz; N[3] = sxy - syx;
-    N[5] = sxx - syy - szz; N[6] = sxy + syx; N[7] = szx + sxz;
-    N[10] = -sxx + syy - szz; N[11] = syz + szy;
-    N[15] = -sxx - syy + szz;
-    N[4] = N[1] as number; N[8] = N[2] as number; N[12] = N[3] as number;
-    N[9] = N[6] as number; N[13] = N[7] as number; N[14] = N[11] as number;
-    for (let i = 0; i < 16; i++) N[i] = (N[i] as number) / wsum;
-    jacobi4(N, this.v4);
-    let best = 0;
-    for (let k = 1; k < 4; k++) if ((N[5 * k] as number) > (N[5 * best] as number)) best = k;
-    const lambda = N[5 * best] as number;
-    const V = this.v4;
-    const q0 = V[best] as number, q1 = V[4 + best] as number, q2 = V[8 + best] as number, q3 = V[12 + best] as number;
     const R = this.rotation;
-    R[0] = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3; R[1] = 2 * (q1 * q2 - q0 * q3); R[2] = 2 * (q1 * q3 + q0 * q2);
-    R[3] = 2 * (q2 * q1 + q0 * q3); R[4] = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3; R[5] = 2 * (q2 * q3 - q0 * q1);
-    R[6] = 2 * (q3 * q1 - q0 * q2); R[7] = 2 * (q3 * q2 + q0 * q1); R[8] = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3;
+    const lambda = this.horn(sxx / wsum, sxy / wsum, sxz / wsum, syx / wsum, syy / wsum, syz / wsum, szx / wsum, szy / wsum, szz / wsum, R);
     this.scale = lambda / (vr / wsum);
     const s = this.scale;
     this.translation[0] = mdx - s * ((R[0] as number) * msx + (R[1] as number) * msy + (R[2] as number) * msz);

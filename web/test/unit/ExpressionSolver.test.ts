@@ -69,9 +69,9 @@ describe.skipIf(reason !== null)("the expression solver against Python's", () =>
 
   it("calibrates on a person's resting face as Python does", () => {
     const solver = new ExpressionSolver(basis);
-    solver.calibrate(data.calibration.rest.map((p) => Float64Array.from(p)));
+    solver.calibrate(data.calibration.rest.map((p) => Float64Array.from(p)), 640, 480);
     expectReading(solver.solve(Float64Array.from(data.calibration.points)), data.calibration, "calibrated");
-    expect(() => solver.calibrate([])).toThrow(/at least one sample/);
+    expect(() => solver.calibrate([], 640, 480)).toThrow(/at least one sample/);
   });
 
   it("allocates nothing per frame (a reading into the same buffers)", () => {
