@@ -19,8 +19,11 @@ import { N_MESH, type SolverBasis } from "./SolverBasis";
  *    `0 ≤ c ≤ 1`, with `B(j) = (1 - j) D + j D_open` for the jaw opening `j`, blended again at
  *    the new opening and solved once more where the solve moved it by more than 0.02.
  *
- * The page's tracker gives the 468 mesh points without irises, so the gaze controls stay 0
- * here (as Python's solver leaves them for points without irises).
+ * With the 10 iris points (478 points), the gaze as Python reads it: each iris centre's offset
+ * from its rest place over the eye's radius (times `gaze_gains`), read as the eye's turn, gives
+ * the `eyeLook*` controls (an eye shut in the last frame keeps its gaze), and the lids' follow
+ * of that gaze is taken off the data. The page's tracker gives the 468 mesh points without
+ * irises, so there the gaze controls stay 0 (as Python's solver leaves them).
  */
 
 export interface ExpressionSolverOptions {
@@ -44,6 +47,18 @@ export const RESIDUAL_SCALE = 0.02;
 export const RELINEARISE_STEP = 0.02;
 /** rounds of undoing the perspective and refitting the pose */
 export const PERSPECTIVE_ROUNDS = 2;
+/** above this eyeBlink the iris is hidden by the lid: that eye's gaze keeps its last value */
+export const BLINK_HOLDS_GAZE = 0.5;
+/** gaze values below this read as 0, above twice this as they are, a ramp between */
+export const GAZE_DEADBAND = 0.06;
+/** points with the irises: the mesh's 468, then 5 per iris (the subject's right first) */
+export const N_WITH_IRIS = 478;
+const PI = N_WITH_IRIS * 3;
+
+function deadband(v: number): number {
+  const d = GAZE_DEADBAND;
+  return v <= d ? 0 : v < 2 * d ? 2 * (v - d) : v;
+}
 
 const P = N_MESH * 3;
 
@@ -64,9 +79,9 @@ export class ExpressionSolver implements TrackSolver {
   private neutral: Float64Array;
   private readonly fit = new SimilarityFit(N_MESH);
   private readonly box: BoxLeastSquares;
-  private readonly seen = new Float64Array(P);
-  private readonly cam = new Float64Array(P);
-  private readonly q = new Float64Array(P);
+  private readonly seen = new Float64Array(PI);
+  private readonly cam = new Float64Array(PI);
+  private readonly q = new Float64Array(PI);
   private readonly r = new Float64Array(P);
   private readonly g0: Float64Array;
   private readonly g1: Float64Array;
@@ -81,7 +96,24 @@ export class ExpressionSolver implements TrackSolver {
   /** the last frame's expression (468, 3) metres, for the points' depths */
   private readonly prevModel = new Float64Array(P);
   private hasPrevModel = false;
-  private readonly model = new Float64Array(P);
+  private readonly model = new Float64Array(PI);
+  /** gaze: the lids' follow per gaze control (8, 468*3) in face sizes, and its products */
+  private readonly gz: Float64Array;
+  private readonly gwg: Float64Array;
+  private readonly dg0: Float64Array;
+  private readonly dg1: Float64Array;
+  private readonly gaze: Float64Array;
+  private readonly regaze: Float64Array;
+  private readonly prevGaze: Float64Array;
+  private readonly g0r: Float64Array;
+  private readonly g1r: Float64Array;
+  private readonly prevBlink = new Float64Array(2);
+  private readonly blinkNow = new Float64Array(2);
+  private readonly blinkIndex: readonly [number, number];
+  private readonly gazeIndex: Int32Array;
+  /** the irises' rest offsets from the eye centres (right x, y, left x, y), metres */
+  private readonly irisRest = new Float64Array(4);
+  private readonly offsets = new Float64Array(4);
   private readonly centroid = new Float64Array(3);
   /** the rest head rotation (calibrate), row-major; head angles are read relative to it */
   private readonly restRotation = Float64Array.from([1, 0, 0, 0, 1, 0, 0, 0, 1]);
@@ -130,6 +162,33 @@ export class ExpressionSolver implements TrackSolver {
     this.g = new Float64Array(k);
     this.hp = new Float64Array(k * k);
     this.gp = new Float64Array(k);
+    const ng = basis.gazeControls.length;
+    this.gz = basis.gazeDisplacements.map((x) => x / size);
+    this.gwg = new Float64Array(ng * ng);
+    for (let a = 0; a < ng; a++) for (let b = 0; b < ng; b++) {
+      let sum = 0;
+      for (let p = 0; p < P; p++) sum += (this.gz[a * P + p] as number) * (this.w[p] as number) * (this.gz[b * P + p] as number);
+      this.gwg[a * ng + b] = sum;
+    }
+    const cross = (d: Float64Array) => {
+      const out = new Float64Array(k * ng);
+      for (let i = 0; i < k; i++) for (let m = 0; m < ng; m++) {
+        let sum = 0;
+        for (let p = 0; p < P; p++) sum += (d[i * P + p] as number) * (this.w[p] as number) * (this.gz[m * P + p] as number);
+        out[i * ng + m] = sum;
+      }
+      return out;
+    };
+    this.dg0 = cross(this.d0);
+    this.dg1 = cross(this.d1);
+    this.gaze = new Float64Array(ng);
+    this.regaze = new Float64Array(ng);
+    this.prevGaze = new Float64Array(ng);
+    this.g0r = new Float64Array(k);
+    this.g1r = new Float64Array(k);
+    this.blinkIndex = [basis.controls.indexOf("eyeBlinkRight"), basis.controls.indexOf("eyeBlinkLeft")];
+    const dirs = ["Out", "In", "Up", "Down"];
+    this.gazeIndex = Int32Array.from(["Right", "Left"].flatMap((side) => dirs.map((d) => basis.gazeControls.indexOf(`eyeLook${d}${side}`))));
     for (let p = 0; p < P; p++) this.wsum += this.w[p] as number;
 
     this.c = new Float64Array(k);
@@ -140,6 +199,8 @@ export class ExpressionSolver implements TrackSolver {
   reset(): void {
     this.hasPrev = false;
     this.hasPrevModel = false;
+    this.prevGaze.fill(0);
+    this.prevBlink.fill(0);
   }
 
   /** The person's rest shape from frames of their resting face looking at the camera (each
@@ -148,8 +209,8 @@ export class ExpressionSolver implements TrackSolver {
    * their mean head rotation the zero of the head angles. */
   calibrate(samples: readonly Float64Array[], width: number, height: number): void {
     if (samples.length === 0) throw new RangeError("calibrate: expected at least one sample of 468 points, got none");
-    for (const s of samples) if (s.length < P) throw new RangeError(`calibrate: expected samples of ${P} numbers (468 points), got ${s.length}`);
-    const rigPoints = samples.map(() => new Float64Array(P));
+    for (const s of samples) if (s.length !== P && s.length !== PI) throw new RangeError(`calibrate: expected samples of ${P} or ${PI} numbers (468 or 478 points), got ${s.length}`);
+    const rigPoints = samples.map((s) => new Float64Array(s.length));
     const rotations = samples.map(() => new Float64Array(9));
     const column = new Float64Array(samples.length);
     let template = this.basis.neutral;
@@ -168,6 +229,21 @@ export class ExpressionSolver implements TrackSolver {
       template = next;
     }
     this.neutral = template;
+    // the irises' rest offsets: the median over the samples that have irises
+    const withIris = rigPoints.filter((q) => q.length === PI);
+    this.irisRest.fill(0);
+    if (withIris.length > 0) {
+      const col = new Float64Array(withIris.length);
+      for (let a = 0; a < 4; a++) {
+        withIris.forEach((q, i) => {
+          this.irisOffsets(q, this.offsets);
+          col[i] = this.offsets[a] as number;
+        });
+        const sorted = col.slice().sort();
+        const m = sorted.length >> 1;
+        this.irisRest[a] = sorted.length % 2 === 1 ? (sorted[m] as number) : ((sorted[m - 1] as number) + (sorted[m] as number)) / 2;
+      }
+    }
     const mean = new Float64Array(9);
     for (const r of rotations) for (let a = 0; a < 9; a++) mean[a] = (mean[a] as number) + (r[a] as number) / rotations.length;
     this.turned.nearestRotation(mean, this.restRotation);
@@ -177,8 +253,10 @@ export class ExpressionSolver implements TrackSolver {
   /** The pose of tracked `points` against `template` (`this.fit`) and the points in the rig
    * frame (into `out`), as `shiwa.track.pose.pose_face` with the last frame's expression. */
   private posed(points: Float64Array, width: number, height: number, template: Float64Array, out: Float64Array): void {
-    const seen = this.seen;
-    for (let i = 0; i < N_MESH; i++) {
+    const n = points.length / 3;
+    const seen = this.seen.subarray(0, 3 * n);
+    const cam = this.cam.subarray(0, 3 * n);
+    for (let i = 0; i < n; i++) {
       seen[3 * i] = points[3 * i] as number;
       seen[3 * i + 1] = -(points[3 * i + 1] as number);
       seen[3 * i + 2] = -(points[3 * i + 2] as number);
@@ -186,13 +264,21 @@ export class ExpressionSolver implements TrackSolver {
     const prior = this.basis.poseWeights;
     const fovY = this.options.fovY;
     const fit = this.fit.fit(template, seen, prior, this.floor, fovY > 0 ? 2 : 3);
+    const basis = this.basis;
+    const front = (e: number, a: number) => (basis.eyeCenters[3 * e + a] as number) + (a === 2 ? basis.eyeRadius : 0);
     if (!(fovY > 0)) {
-      fit.toRig(seen, out);
+      cam.set(seen);
+      this.irisDepth(cam, n);
+      fit.toRig(cam, out);
       return;
     }
     const focal = (0.5 * height) / Math.tan((fovY * Math.PI) / 360);
     const model = this.model;
     for (let p = 0; p < P; p++) model[p] = (template[p] as number) + (this.hasPrevModel ? (this.prevModel[p] as number) : 0);
+    for (let i = N_MESH; i < n; i++) {
+      const e = i < N_MESH + (n - N_MESH) / 2 ? 0 : 1; // each eye's front, once per iris point
+      for (let a = 0; a < 3; a++) model[3 * i + a] = front(e, a);
+    }
     const c = this.centroid;
     c.fill(0);
     let pw = 0;
@@ -202,13 +288,12 @@ export class ExpressionSolver implements TrackSolver {
       for (let a = 0; a < 3; a++) c[a] = (c[a] as number) + wi * (template[3 * i + a] as number);
     }
     for (let a = 0; a < 3; a++) c[a] = (c[a] as number) / pw;
-    const cam = this.cam;
     const cx = 0.5 * width;
     const cy = -0.5 * height;
     for (let round = 0; round < PERSPECTIVE_ROUNDS; round++) {
       const R = fit.rotation;
       const z0 = focal / fit.scale;
-      for (let i = 0; i < N_MESH; i++) {
+      for (let i = 0; i < n; i++) {
         const d = (R[6] as number) * ((model[3 * i] as number) - (c[0] as number)) + (R[7] as number) * ((model[3 * i + 1] as number) - (c[1] as number)) + (R[8] as number) * ((model[3 * i + 2] as number) - (c[2] as number));
         const f = Math.min(5, Math.max(0.2, 1 - d / z0));
         cam[3 * i] = cx + ((seen[3 * i] as number) - cx) * f;
@@ -217,22 +302,79 @@ export class ExpressionSolver implements TrackSolver {
       }
       fit.refit(template, cam, fit.weights); // the robust weights kept
     }
+    this.irisDepth(cam, n);
     fit.toRig(cam, out);
   }
 
-  /** One frame's reading of `points` (468 x 3 pixels of a `width` x `height` image) into
-   * `out` (no allocation): controls aligned with `names`. */
+  /** The iris points' depth: their eye front's under the fitted pose (the tracker's own iris
+   * depth is a guess that, through a turned head, would leak into the iris's place). */
+  private irisDepth(cam: Float64Array, n: number): void {
+    if (n <= N_MESH) return;
+    const b = this.basis;
+    const R = this.fit.rotation;
+    const half = (n - N_MESH) / 2;
+    for (let e = 0; e < 2; e++) {
+      const fx = b.eyeCenters[3 * e] as number;
+      const fy = b.eyeCenters[3 * e + 1] as number;
+      const fz = (b.eyeCenters[3 * e + 2] as number) + b.eyeRadius;
+      const z = this.fit.scale * ((R[6] as number) * fx + (R[7] as number) * fy + (R[8] as number) * fz) + (this.fit.translation[2] as number);
+      for (let m = 0; m < half; m++) cam[3 * (N_MESH + e * half + m) + 2] = z;
+    }
+  }
+
+  /** Each iris centre's (x, y) offset from its eye centre in rig points `q` (478 x 3), into
+   * `out` (right x, y, left x, y), metres. */
+  private irisOffsets(q: Float64Array, out: Float64Array): void {
+    const c = this.basis.eyeCenters;
+    for (let e = 0; e < 2; e++) {
+      const at = 3 * (N_MESH + 5 * e);
+      out[2 * e] = (q[at] as number) - (c[3 * e] as number);
+      out[2 * e + 1] = (q[at + 1] as number) - (c[3 * e + 1] as number);
+    }
+  }
+
+  /** The gaze controls from the irises of `q` (none: all 0), an eye whose `blink` is over
+   * `BLINK_HOLDS_GAZE` keeping its last value, into `out`. */
+  private gazeValues(q: Float64Array, n: number, blink: Float64Array, out: Float64Array): void {
+    if (n <= N_MESH) {
+      out.fill(0);
+      return;
+    }
+    out.set(this.prevGaze);
+    const b = this.basis;
+    this.irisOffsets(q, this.offsets);
+    const [gh, gv] = b.gazeAngles;
+    for (let e = 0; e < 2; e++) {
+      if ((blink[e] as number) > BLINK_HOLDS_GAZE) continue;
+      const ang = (a: number) => Math.asin(Math.min(1, Math.max(-1, ((this.offsets[2 * e + a] as number) - (this.irisRest[2 * e + a] as number)) / (b.eyeRadius * (b.gazeGains[a] as number)))));
+      const h = ang(0);
+      const v = ang(1);
+      // toward +X is the subject's left: out for the left eye, in for the right
+      const outV = e === 1 ? h : -h;
+      const values = [outV / gh, -outV / gh, v / gv, -v / gv];
+      for (let d = 0; d < 4; d++) {
+        const idx = this.gazeIndex[4 * e + d] as number;
+        if (idx >= 0) out[idx] = deadband(Math.min(1, Math.max(0, values[d] as number)));
+      }
+    }
+  }
+
+  /** One frame's reading of `points` (468 x 3 pixels of a `width` x `height` image, or 478
+   * with the irises) into `out` (no allocation): controls aligned with `names`. */
   solveInto(points: Float64Array, width: number, height: number, out: TrackSolution): void {
-    if (points.length < P) throw new RangeError(`expected ${P} numbers (468 points), got ${points.length}`);
+    if (points.length !== P && points.length !== PI) throw new RangeError(`expected ${P} or ${PI} numbers (468 or 478 points), got ${points.length}`);
     if (!(width > 0 && height > 0)) throw new RangeError(`expected the image's size in pixels, got ${width} x ${height}`);
+    const n = points.length / 3;
     const basis = this.basis;
-    this.posed(points, width, height, this.neutral, this.q);
+    const q = this.q.subarray(0, 3 * n);
+    this.posed(points, width, height, this.neutral, q);
     const size = basis.faceSize;
     const k = this.k;
-    const { r, w, g0, g1 } = this;
+    const ng = this.gaze.length;
+    const { r, w, g0r, g1r, gaze } = this;
     let rr = 0;
     for (let p = 0; p < P; p++) {
-      const x = ((this.q[p] as number) - (this.neutral[p] as number)) / size;
+      const x = ((q[p] as number) - (this.neutral[p] as number)) / size;
       r[p] = x;
       rr += x * (w[p] as number) * x;
     }
@@ -245,11 +387,35 @@ export class ExpressionSolver implements TrackSolver {
         s0 += (this.d0[i * P + p] as number) * wr;
         s1 += (this.d1[i * P + p] as number) * wr;
       }
-      g0[i] = s0;
-      g1[i] = s1;
+      g0r[i] = s0;
+      g1r[i] = s1;
     }
-    this.controls();
-    // |r - B(j) c|^2_W without forming the misfit
+    // the gaze with the last frame's blink; the lids' share of it off the data
+    this.gazeValues(q, n, this.prevBlink, gaze);
+    this.project(gaze);
+    this.controls(false);
+    const now = this.blinkNow;
+    for (let e = 0; e < 2; e++) now[e] = (this.blinkIndex[e] as number) >= 0 ? (this.c[this.blinkIndex[e] as number] as number) : 0;
+    if ((now[0] as number > BLINK_HOLDS_GAZE) !== ((this.prevBlink[0] as number) > BLINK_HOLDS_GAZE) || ((now[1] as number) > BLINK_HOLDS_GAZE) !== ((this.prevBlink[1] as number) > BLINK_HOLDS_GAZE)) {
+      this.gazeValues(q, n, now, this.regaze);
+      let diff = 0;
+      for (let m = 0; m < ng; m++) diff = Math.max(diff, Math.abs((this.regaze[m] as number) - (gaze[m] as number)));
+      if (diff > 0.01) {
+        gaze.set(this.regaze);
+        this.project(gaze);
+        this.controls(true);
+      }
+    }
+    this.prevBlink.set(now);
+    // |r - Gᵀ gaze - B(j) c|²_W without forming the misfit
+    for (let m = 0; m < ng; m++) {
+      const gm = gaze[m] as number;
+      if (gm === 0) continue;
+      let gwr = 0;
+      for (let p = 0; p < P; p++) gwr += (this.gz[m * P + p] as number) * (w[p] as number) * (r[p] as number);
+      rr -= 2 * gm * gwr;
+      for (let m2 = 0; m2 < ng; m2++) rr += gm * (this.gwg[m * ng + m2] as number) * (gaze[m2] as number);
+    }
     const { c, h, g } = this;
     let cg = 0;
     let chc = 0;
@@ -263,7 +429,7 @@ export class ExpressionSolver implements TrackSolver {
     const confidence = this.fit.inlierFraction / (1 + (residual / RESIDUAL_SCALE) ** 2);
     this.prev.set(c);
     this.hasPrev = true;
-    // the expression's points, for the next frame's depths
+    // the expression's points (with the lids' gaze), for the next frame's depths
     const j = this.jawNow;
     const model = this.prevModel;
     model.fill(0);
@@ -274,10 +440,15 @@ export class ExpressionSolver implements TrackSolver {
       const a1 = this.jaw >= 0 ? j * ci : 0;
       for (let p = 0; p < P; p++) model[p] = (model[p] as number) + a0 * (this.d0[i * P + p] as number) + a1 * (this.d1[i * P + p] as number);
     }
+    for (let m = 0; m < ng; m++) {
+      const gm = gaze[m] as number;
+      if (gm !== 0) for (let p = 0; p < P; p++) model[p] = (model[p] as number) + gm * (this.gz[m * P + p] as number);
+    }
     for (let p = 0; p < P; p++) model[p] = (model[p] as number) * size;
     this.hasPrevModel = true;
+    this.prevGaze.set(gaze);
     for (let i = 0; i < k; i++) out.controls[i] = Math.min(1, Math.max(0, c[i] as number));
-    for (let i = k; i < this.names.length; i++) out.controls[i] = 0; // gaze: no irises
+    for (let m = 0; m < ng; m++) out.controls[k + m] = gaze[m] as number;
     // head angles relative to the rest rotation: R Rrestᵀ
     const R = this.fit.rotation;
     const Q = this.restRotation;
@@ -294,6 +465,22 @@ export class ExpressionSolver implements TrackSolver {
     out.head[2] = Math.atan2(rel[3] as number, rel[4] as number);
     out.confidence = Math.min(1, Math.max(0, confidence));
     out.residual = residual;
+  }
+
+  /** g0 = D W r − (D W Gᵀ) gaze, g1 likewise with D_open. */
+  private project(gaze: Float64Array): void {
+    const k = this.k;
+    const ng = gaze.length;
+    for (let i = 0; i < k; i++) {
+      let a = this.g0r[i] as number;
+      let b = this.g1r[i] as number;
+      for (let m = 0; m < ng; m++) {
+        a -= (this.dg0[i * ng + m] as number) * (gaze[m] as number);
+        b -= (this.dg1[i * ng + m] as number) * (gaze[m] as number);
+      }
+      this.g0[i] = a;
+      this.g1[i] = b;
+    }
   }
 
   /** A plain-object reading (for scripts and tests; allocates). */
@@ -318,15 +505,17 @@ export class ExpressionSolver implements TrackSolver {
     for (let i = 0; i < n; i++) h[i] = a * (this.h00[i] as number) + b * (this.h01[i] as number) + c * (this.h11[i] as number);
   }
 
-  /** The bounded least squares on the projections `g0`, `g1` into `c`, warm-started from the
-   * previous frame; leaves the data term at the solved opening in `h`, `g` and it in `jawNow`. */
-  private controls(): void {
+  /** The bounded least squares on the projections `g0`, `g1` into `c`, started from this
+   * frame's first solution (`warm`) or the previous frame's; leaves the data term at the solved
+   * opening in `h`, `g` and the opening in `jawNow`. */
+  private controls(warm: boolean): void {
     const k = this.k;
     const { g0, g1, h, g, hp, gp, c, prev, hScale } = this;
     const { smoothness, sparsity } = this.options;
     const relin = this.jaw >= 0;
-    let j = !this.hasPrev || !relin ? 0 : (prev[this.jaw] as number);
-    let x0: Float64Array | null = this.hasPrev ? prev : null;
+    // the start: this frame's first solution (warm), else the previous frame's
+    let x0: Float64Array | null = warm ? c : this.hasPrev ? prev : null;
+    let j = x0 === null || !relin ? 0 : (x0[this.jaw] as number);
     for (let round = 0; round < (relin ? 2 : 1); round++) {
       this.hessian(j, h);
       hp.set(h);

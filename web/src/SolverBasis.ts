@@ -34,6 +34,9 @@ export class SolverBasis {
     readonly gazeAngles: readonly [number, number],
     readonly faceSize: number,
     readonly key: string,
+    /** (horizontal, vertical) how far the tracked iris centre moves for an eye turn, over the
+     * eye's radius (1, 1 when the file has none) */
+    readonly gazeGains: readonly [number, number],
   ) {}
 
   static fromJson(d: unknown): SolverBasis {
@@ -67,6 +70,9 @@ export class SolverBasis {
       return x;
     };
     const angles = numbers("gaze_angles", 2);
+    const g = o["gaze_gains"] === undefined ? Float64Array.from([1, 1]) : numbers("gaze_gains", 2);
+    if (!((g[0] as number) > 0 && (g[1] as number) > 0)) throw new SolverBasisError(`gaze_gains: expected two positive numbers, got ${Array.from(g).join(", ")}`);
+    const gains: [number, number] = [g[0] as number, g[1] as number];
     const p = N_MESH * 3;
     return new SolverBasis(
       controls, gaze,
@@ -74,6 +80,7 @@ export class SolverBasis {
       numbers("gaze_displacements", gaze.length * p), numbers("point_weights", p), numbers("pose_weights", N_MESH),
       numbers("eye_centers", 6), scalar("eye_radius"), [angles[0] as number, angles[1] as number], scalar("face_size"),
       typeof o["key"] === "string" ? o["key"] : "",
+      gains,
     );
   }
 }

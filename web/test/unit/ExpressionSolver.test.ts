@@ -74,7 +74,7 @@ describe.skipIf(reason !== null)("the expression solver against Python's", () =>
     expect(() => solver.calibrate([], 640, 480)).toThrow(/at least one sample/);
   });
 
-  it("allocates nothing per frame (a reading into the same buffers)", () => {
+  it("reads into the caller's buffers; after reset a frame reads as a first frame", () => {
     const solver = new ExpressionSolver(basis);
     const out = { controls: new Float64Array(solver.names.length), head: new Float64Array(3), confidence: 0, residual: 0 };
     const pts = Float64Array.from((data.frames[1] as { points: number[] }).points);
@@ -83,7 +83,7 @@ describe.skipIf(reason !== null)("the expression solver against Python's", () =>
     solver.reset();
     solver.solveInto(pts, 640, 480, out);
     expect(Array.from(out.controls)).toEqual(first); // reset: the same as the first frame
-    expect(() => solver.solveInto(new Float64Array(10), 640, 480, out)).toThrow(/1404 numbers/);
+    expect(() => solver.solveInto(new Float64Array(10), 640, 480, out)).toThrow(/expected 1404 or 1434 numbers \(468 or 478 points\), got 10/);
   });
 });
 
