@@ -120,12 +120,15 @@ const rigUrl = params.get("rig") ?? "rig.glb";
 say("loading the rig…");
 /** ?track=1: "send my face", the webcam tracked in the page (loaded only in this mode) */
 async function startTracking(): Promise<void> {
-  const [{ FaceSend }, { ExpressionSolver }, { SolverBasis }] = await Promise.all([import("./FaceSend"), import("./ExpressionSolver"), import("./SolverBasis")]);
+  const [{ FaceSend }, { ExpressionSolver, EXPRESSION_SOLVER_DEFAULTS }, { SolverBasis }] = await Promise.all([import("./FaceSend"), import("./ExpressionSolver"), import("./SolverBasis")]);
   let solver = null;
   try {
     const r = await fetch("track/basis.json");
     if (!r.ok) throw new Error(`expected the solver's basis at track/basis.json, got HTTP ${r.status}: ${(await r.text()).trim()}`);
-    solver = new ExpressionSolver(SolverBasis.fromJson(await r.json()));
+    // ?fov=DEG: the camera's vertical field of view (a webcam's is 40-60; 0: no perspective)
+    const fov = Number(params.get("fov") ?? EXPRESSION_SOLVER_DEFAULTS.fovY);
+    if (!(fov >= 0 && fov < 179)) throw new Error(`?fov: expected a vertical field of view in [0, 179) degrees, got ${params.get("fov")}`);
+    solver = new ExpressionSolver(SolverBasis.fromJson(await r.json()), { fovY: fov });
   } catch (e) {
     say(`send my face: no solver, the points are tracked but not read (${e instanceof Error ? e.message : String(e)})`);
   }
