@@ -148,7 +148,10 @@ export class FaceSend {
       this.tracker = await FaceTracker.create();
       this.state = "camera";
       if (navigator.mediaDevices?.getUserMedia === undefined) throw new Error("expected a browser with camera access (navigator.mediaDevices.getUserMedia), got none: open the page over http://localhost or https");
-      const stream = await navigator.mediaDevices.getUserMedia({ video: { width: this.options.width, height: this.options.height }, audio: false });
+      const stream = await navigator.mediaDevices.getUserMedia({ video: { width: this.options.width, height: this.options.height }, audio: false }).catch((e: unknown) => {
+        const why = e instanceof Error ? `${e.name}: ${e.message}` : String(e);
+        throw new Error(`expected the camera, got ${why} (allow the camera for this page, or plug one in)`);
+      });
       this.video.srcObject = stream;
       await this.video.play();
       this.state = "no face";
