@@ -186,7 +186,13 @@ export class FaceSend {
       this.stats.found++;
       if (this.resting !== null) this.rest(tracker.points, now);
       this.solve(tracker.points, v.videoWidth, v.videoHeight, now);
-    } else this.solver?.reset();
+    } else {
+      // a lost face: the next reading starts afresh (no smoothing toward where it left)
+      this.solver?.reset();
+      this.faceFilter.reset();
+      this.headFilter.reset();
+      this.lastTime = -1;
+    }
     this.drawPoints(found ? tracker.points : null);
     this.schedule();
   }
