@@ -10,8 +10,10 @@ times (the size of the solver's data term), so a slower machine shows as a slowe
 Accuracy (``shiwa.track.accuracy``): random smooth known performances rendered on the built-in
 head and the canonical face (a random key light each, the head turning up to ~12 degrees),
 tracked, solved, compared per control (mean absolute error, correlation) and for the head
-pose (mean and largest angle error). ``quick`` renders 4 s per face; the full run 20 s at 30 fps
-per face (rendering on the CPU is most of its time: about 1 s a frame with llvmpipe).
+pose (mean and largest angle error). ``quick`` renders 4 s per face; the full run 20 s per face
+at 10 frames a second (rendering on the CPU is nearly all its time, 1-2.5 s a frame with
+llvmpipe on a shared two-core machine: 20 s at 30 fps on both faces would take over 40
+minutes; the solver's smoothness prior is the only part that sees the frame rate).
 Targets: MAE <= 0.1 and r >= 0.9 for the controls the landmarks see, head within 3 degrees.
 """
 
@@ -22,6 +24,7 @@ import time
 import numpy as np
 
 FPS = 30.0
+ACCURACY_FPS = 10.0
 TARGET_FPS, TARGET_SOLVER_MS, TARGET_MAE, TARGET_CORR, TARGET_HEAD_DEG = 30.0, 2.0, 0.1, 0.9, 3.0
 
 
@@ -88,9 +91,9 @@ def accuracy(seconds: float) -> dict:
     faces = {"builtin": load_rig, "canonical": lambda: load_rig(*canonical_face_paths())}
     reports = {}
     for i, (label, make) in enumerate(faces.items()):
-        n = int(round((seconds + 1.0) * FPS))
-        controls, heads, names = random_sequence(n, fps=FPS, seed=100 + i)
-        reports[label] = measure(make(), controls, heads, names, fps=FPS, lighting=random_lighting(200 + i))
+        n = int(round((seconds + 1.0) * ACCURACY_FPS))
+        controls, heads, names = random_sequence(n, fps=ACCURACY_FPS, seed=100 + i)
+        reports[label] = measure(make(), controls, heads, names, fps=ACCURACY_FPS, lighting=random_lighting(200 + i))
     table = format_table(reports)
     print(table, flush=True)
     out = {label: r.as_dict() for label, r in reports.items()}
@@ -106,7 +109,7 @@ def accuracy(seconds: float) -> dict:
 
 
 def main(quick: bool = False) -> dict:
-    return {"speed": speed(30 if quick else 90), "accuracy": accuracy(4.0 if quick else 20.0)}
+    return {"speed": speed(30 if quick else 60), "accuracy": accuracy(4.0 if quick else 20.0)}
 
 
 if __name__ == "__main__":

@@ -194,7 +194,9 @@ def measure(rig, controls: np.ndarray, heads: np.ndarray, names: Sequence[str], 
 
 
 def format_table(reports: dict[str, AccuracyReport]) -> str:
-    """A markdown table: one row per control, MAE and correlation per face."""
+    """A markdown table: one row per control, MAE and correlation per face (``r`` is "-"
+    where the truth or the reading stayed constant; a control that never moved in the truth
+    has its MAE in parentheses: it measures only false readings)."""
     faces = list(reports)
     names = reports[faces[0]].names
     head = "| control | " + " | ".join(f"{f} MAE | {f} r" for f in faces) + " |"
@@ -204,7 +206,8 @@ def format_table(reports: dict[str, AccuracyReport]) -> str:
         cells = []
         for f in faces:
             r = reports[f]
-            cells += [f"{r.mae[k]:.3f}", "-" if not np.isfinite(r.corr[k]) else f"{r.corr[k]:.2f}"]
+            mae = f"{r.mae[k]:.3f}" if r.moved[k] else f"({r.mae[k]:.3f})"
+            cells += [mae, "-" if not np.isfinite(r.corr[k]) else f"{r.corr[k]:.2f}"]
         rows.append(f"| {n} | " + " | ".join(cells) + " |")
     for f in faces:
         r = reports[f]

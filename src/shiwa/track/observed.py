@@ -137,10 +137,17 @@ def observe_basis(rigs: Sequence, *, geometric: SolverBasis | None = None, progr
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description="Build the solver's observed basis from tracked renders of shiwa faces.")
     p.add_argument("--out", default=str(observed_basis_path()), help="the .npz to write (default: the shipped one)")
+    p.add_argument("--faces", default="builtin,canonical",
+                   help="the faces to render, comma-separated among builtin, canonical (default both)")
     args = p.parse_args(argv)
     from ..render.cli import load_rig
 
-    rigs = [load_rig(), load_rig(*canonical_face_paths())]
+    makers = {"builtin": load_rig, "canonical": lambda: load_rig(*canonical_face_paths())}
+    faces = [f.strip() for f in args.faces.split(",") if f.strip()]
+    unknown = [f for f in faces if f not in makers]
+    if unknown or not faces:
+        raise ShiwaError(f"--faces: expected names among {sorted(makers)}, got {args.faces!r}")
+    rigs = [makers[f]() for f in faces]
     b = observe_basis(rigs)
     save_basis(args.out, b, dtype=np.float32)
     print(f"wrote {args.out} ({len(b.controls)} controls, gaze gains {b.gaze_gains}, key {b.key})")
