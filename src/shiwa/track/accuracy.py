@@ -3,7 +3,8 @@
 ``random_sequence`` makes a smooth random performance: a second at rest (the calibration),
 then raised-cosine pulses of random controls (each 0.4-2 s long, peaks 0.3-1.0, about
 ``active`` controls moving at any instant; left/right opposites such as jawLeft and jawRight
-never overlap) and a slow head motion (sums of low sinusoids, up to about 12 degrees of yaw).
+never overlap; mouthClose, the lips met over an open jaw, never exceeds jawOpen) and a slow
+head motion (sums of low sinusoids, up to about 12 degrees of yaw).
 ``measure`` renders it on a rig (front camera, 640 x 480, a lighting drawn per sequence),
 tracks it with ``FaceTracker`` (video mode), calibrates the solver on the first second and
 solves the rest; ``AccuracyReport`` holds per-control mean absolute error and correlation and
@@ -69,6 +70,9 @@ def random_sequence(n_frames: int, *, fps: float = 30.0, names: Sequence[str] | 
         inside = (u > 0) & (u < 1)
         c[inside, k] += peak * 0.5 * (1 - np.cos(2 * math.pi * u[inside]))
     np.clip(c, 0.0, 1.0, out=c)
+    if "mouthClose" in names and "jawOpen" in names:  # ARKit's mouthClose: lips met over an open jaw
+        k, j = names.index("mouthClose"), names.index("jawOpen")
+        np.minimum(c[:, k], c[:, j], out=c[:, k])
     heads = np.zeros((n_frames, 3))
     ramp = np.clip((t - start) / 1.0, 0.0, 1.0)
     for axis, amp in enumerate((head_amplitude, 0.6 * head_amplitude, 0.4 * head_amplitude)):
