@@ -370,3 +370,29 @@ def test_render_track_solve_reads_the_jaw_and_the_head():
     assert r.mae[jaw] < 0.1
     assert r.corr[jaw] > 0.9
     assert r.head_max.max() < 3.0
+
+
+def test_without_iris_points_the_gaze_reads_zero_and_the_rest_still_solves(rig, basis):
+    truth = {"jawOpen": 0.6, "mouthSmileLeft": 0.5}
+    pix = to_pixels(rig_points(rig, truth))
+    assert pix.shape == (N_MESH, 3)
+    solver = ExpressionSolver(basis)
+    solver.calibrate([FaceLandmarks(to_pixels(basis.neutral), (640, 480))])
+    sol = settled(solver, FaceLandmarks(pix, (640, 480)))
+    assert all(sol.controls[n] == 0.0 for n in GAZE_CONTROLS)
+    assert sol.controls["jawOpen"] == pytest.approx(0.6, abs=0.06)
+    assert sol.controls["mouthSmileLeft"] == pytest.approx(0.5, abs=0.08)
+
+
+def test_confidence_falls_for_points_that_are_no_face(rig, basis):
+    rng = np.random.default_rng(5)
+    solver = ExpressionSolver(basis)
+    face = solver.solve(FaceLandmarks(to_pixels(rig_points(rig, {"mouthSmileLeft": 0.4})), (640, 480)))
+    solver.reset()
+    pix = to_pixels(basis.neutral)
+    scrambled = pix + rng.normal(0.0, 25.0, pix.shape)  # points strewn over a face's width
+    junk = solver.solve(FaceLandmarks(scrambled, (640, 480)))
+    assert face.confidence > 0.8
+    assert junk.confidence < 0.3
+    assert junk.residual > 5 * face.residual
+    assert all(0.0 <= v <= 1.0 for v in junk.controls.values())
