@@ -14,7 +14,7 @@ from pathlib import Path
 
 from .errors import ShiwaError
 
-ORDER = ("homotopy", "face", "animation", "viewer", "arkit", "live", "glb")
+ORDER = ("homotopy", "face", "animation", "viewer", "arkit", "live", "glb", "track")
 
 
 def bench_dir() -> Path:

@@ -83,7 +83,14 @@ picker.addEventListener("change", () => {
   picker.value = "";
 });
 
-const panel = new ControlPanel(viewer, { playDemo: () => void playDemo().catch(report), openFile: () => picker.click() });
+/** the same page in "send my face" mode, in the same room */
+function sendFace(): void {
+  const q = new URLSearchParams(params);
+  q.set("track", "1");
+  location.search = q.toString();
+}
+
+const panel = new ControlPanel(viewer, { playDemo: () => void playDemo().catch(report), openFile: () => picker.click(), sendFace });
 
 window.addEventListener("dragover", (e) => {
   e.preventDefault();
@@ -111,10 +118,28 @@ viewer.onFrame = (v) => {
 const hook = Object.assign(TestHook.install(viewer, panel, loadRig, playDemo), { dropped: 0 });
 const rigUrl = params.get("rig") ?? "rig.glb";
 say("loading the rig…");
+/** ?track=1: "send my face", the webcam tracked in the page (loaded only in this mode) */
+async function startTracking(): Promise<void> {
+  const [{ FaceSend }, { ExpressionSolver, EXPRESSION_SOLVER_DEFAULTS }, { SolverBasis }] = await Promise.all([import("./FaceSend"), import("./ExpressionSolver"), import("./SolverBasis")]);
+  let solver = null;
+  try {
+    const r = await fetch("track/basis.json");
+    if (!r.ok) throw new Error(`expected the solver's basis at track/basis.json, got HTTP ${r.status}: ${(await r.text()).trim()}`);
+    // ?fov=DEG: the camera's vertical field of view (a webcam's is 40-60; 0: no perspective)
+    const fov = Number(params.get("fov") ?? EXPRESSION_SOLVER_DEFAULTS.fovY);
+    if (!(fov >= 0 && fov < 179)) throw new Error(`?fov: expected a vertical field of view in [0, 179) degrees, got ${params.get("fov")}`);
+    solver = new ExpressionSolver(SolverBasis.fromJson(await r.json()), { fovY: fov });
+  } catch (e) {
+    say(`send my face: no solver, the points are tracked but not read (${e instanceof Error ? e.message : String(e)})`);
+  }
+  Object.assign(hook, { track: FaceSend.run(viewer, params, say, solver) });
+}
+
 loadRig(rigUrl)
-  .then(() => {
+  .then(async () => {
+    if (params.get("track") === "1") await startTracking();
     // ?room=R&token=T: play a live room, or broadcast the sliders into it (docs/live.md)
-    Object.assign(hook, { live: LiveSession.start(viewer, params, say) });
+    else Object.assign(hook, { live: LiveSession.start(viewer, params, say) });
     hook.ready = true;
   })
   .catch(report);

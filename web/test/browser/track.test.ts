@@ -1,0 +1,176 @@
+/**
+ * "Send my face" in a real browser: headless chromium's fake camera plays a video of shiwa's
+ * built-in head, rendered by shiwa itself (face_video.py: neutral, the jaw opening, open,
+ * closing, looped); the page (`?track=1`) tracks it with MediaPipe's face models from the
+ * wheel, and its points agree with Python's tracker (`shiwa.track.tracker`) on the same
+ * pictures; its solver reads jawOpen higher on the open face than on the closed one; a viewer in
+ * the room the page sends to plays the stream. The rates under SwiftShader are logged (not
+ * asserted).
+ */
+import { execFile } from "node:child_process";
+import { promisify } from "node:util";
+import { existsSync, mkdtempSync, writeFileSync } from "node:fs";
+import { tmpdir } from "node:os";
+import { join } from "node:path";
+import type { Page } from "playwright-core";
+import { afterAll, beforeAll, describe, expect, it } from "vitest";
+import { cannotRun, Harness, REPO } from "./Harness";
+
+interface TrackHookView {
+  ready: boolean;
+  error: string | null;
+  stats(): { fps: number };
+  live: { state(): string; stats(): Record<string, number> } | null;
+  track: {
+    sample(): { frame: number; points: number[]; controls: Record<string, number> } | null;
+    state(): string;
+    text(): string;
+    error(): string | null;
+    stats(): Record<string, number>;
+    landmarks(): number[] | null;
+    controls(): Record<string, number>;
+  } | null;
+}
+const call = <T>(page: Page, fn: (s: TrackHookView) => T) => page.evaluate(`(${fn.toString()})(window.shiwa)`) as Promise<T>;
+
+const PYTHON = `${REPO}.venv/bin/python`;
+const SHIWA = `${REPO}.venv/bin/shiwa`;
+process.env["SHIWA_SECRET"] ??= "browser-test-secret-0123456789";
+const MODEL = `${REPO}src/shiwa/serve/static/track/face_landmarks_detector.tflite`;
+
+function trackReason(): string | null {
+  const base = cannotRun();
+  if (base !== null) return base;
+  if (!existsSync(PYTHON)) return `no Python environment at ${PYTHON} (run: python3 -m uv sync --frozen --all-extras)`;
+  if (!existsSync(MODEL)) return `the face model is not built (${MODEL} missing): install the track extra and run \`make web\``;
+  return null;
+}
+const reason = trackReason();
+
+interface Video {
+  fps: number;
+  period: number;
+  frames: number;
+  jawOpen: number[];
+  closed: number[][] | null;
+  open: number[][] | null;
+}
+
+/** mean distance (pixels) between the browser's flat points and Python's rows */
+function meanDistance(flat: number[], rows: number[][]): number {
+  let sum = 0;
+  for (let i = 0; i < rows.length; i++) {
+    const r = rows[i] as number[];
+    sum += Math.hypot((flat[3 * i] as number) - (r[0] as number), (flat[3 * i + 1] as number) - (r[1] as number));
+  }
+  return sum / rows.length;
+}
+
+describe.skipIf(reason !== null)("send my face in chromium (fake camera)", () => {
+  const h = new Harness();
+  let video: Video;
+  let page: Page;
+  let errors: string[];
+  let room: { room: string; sender_token: string; viewer_token: string };
+
+  beforeAll(async () => {
+    const dir = mkdtempSync(join(tmpdir(), "shiwa-track-"));
+    const file = join(dir, "face.y4m");
+    // rendered asynchronously: a blocked event loop would starve vitest's worker
+    const { stdout } = await promisify(execFile)(PYTHON, [`${REPO}web/test/browser/face_video.py`, file, "--fps", "10", "--landmarks"], { cwd: REPO, maxBuffer: 64 << 20 });
+    const out = stdout.trim().split("\n");
+    video = JSON.parse(out[out.length - 1] as string) as Video;
+    if (video.closed === null || video.open === null) throw new Error("expected Python's tracker to find the rendered face in the test video, got none");
+    await h.start(["--use-fake-device-for-media-stream", "--use-fake-ui-for-media-stream", `--use-file-for-fake-video-capture=${file}`]);
+    const made = await promisify(execFile)(SHIWA, ["room", "create", "--json", "--url", h.url], { cwd: REPO, env: process.env });
+    room = JSON.parse(made.stdout) as typeof room;
+    ({ page, errors } = await h.open(`panel=0&track=1&room=${room.room}&token=${room.sender_token}`));
+  });
+  afterAll(async () => {
+    await h.stop();
+  });
+
+  it("finds the face's 468 points in the camera, where Python's tracker finds them", async () => {
+    await page.waitForFunction(() => {
+      const t = (window as unknown as { shiwa: TrackHookView }).shiwa.track;
+      return t !== null && (t.state() === "tracking" || t.state() === "failed");
+    }, null, { timeout: 120_000 });
+    expect(await call(page, (s) => s.track?.error() ?? null)).toBeNull();
+    // sample the points over more than one loop of the video
+    const closed = video.closed as number[][];
+    const open = video.open as number[][];
+    let bestClosed = Infinity;
+    let bestOpen = Infinity;
+    let samples = 0;
+    const until = Date.now() + 1000 * video.period * 2.5;
+    while (Date.now() < until) {
+      const p = await call(page, (s) => s.track?.landmarks() ?? null);
+      if (p !== null) {
+        expect(p.length).toBe(468 * 3);
+        samples++;
+        bestClosed = Math.min(bestClosed, meanDistance(p, closed));
+        bestOpen = Math.min(bestOpen, meanDistance(p, open));
+      }
+      await page.waitForTimeout(50);
+    }
+    const stats = await call(page, (s) => s.track?.stats() ?? {});
+    const line = `track: ${samples} samples; closest to Python's points: closed ${bestClosed.toFixed(2)} px, open ${bestOpen.toFixed(2)} px; ` +
+      `${stats["fps"]?.toFixed(1)} frames/s tracked, landmarks ${stats["detectMs"]?.toFixed(1)} ms (SwiftShader, ${stats["width"]}x${stats["height"]}), found ${stats["found"]} of ${stats["frames"]}`;
+    console.log(line);
+    const log = process.env["SHIWA_TRACK_LOG"];
+    if (log !== undefined) writeFileSync(log, `${JSON.stringify({ samples, bestClosed, bestOpen, stats })}\n`);
+    expect(samples).toBeGreaterThan(10);
+    // the jaw moves the mouth's points by tens of pixels: agreeing within 3 px with each state
+    // means the page saw both the closed and the open face, and tracked them as Python does
+    expect(bestClosed, line).toBeLessThan(3);
+    expect(bestOpen, line).toBeLessThan(3);
+    expect(meanDistance(Array.from(closed.flat()), open), "the open face's points differ from the closed one's").toBeGreaterThan(2);
+    expect((stats["found"] ?? 0) / Math.max(1, stats["frames"] ?? 0)).toBeGreaterThan(0.9);
+    // the wasm runtime prints its TensorFlow Lite start-up notes ("INFO: ...") to stderr, which
+    // reaches the console as errors; anything else is a real error
+    const real = errors.filter((e) => !e.startsWith("INFO: "));
+    expect(real, real.join("\n")).toEqual([]);
+  });
+
+  it("reads jawOpen higher on the open face than on the closed one", async () => {
+    const closed = video.closed as number[][];
+    const open = video.open as number[][];
+    const jaw: { closed: number[]; open: number[] } = { closed: [], open: [] };
+    let last = -1;
+    const until = Date.now() + 1000 * video.period * 3;
+    while (Date.now() < until) {
+      const s = await call(page, (x) => x.track?.sample() ?? null);
+      if (s !== null && s.frame !== last) {
+        last = s.frame;
+        const dc = meanDistance(s.points, closed);
+        const dopen = meanDistance(s.points, open);
+        const value = s.controls["jawOpen"];
+        if (value === undefined) throw new Error(`expected the solver to read jawOpen, got ${Object.keys(s.controls).join(", ")}`);
+        // frames held closed or open (not the ramps), by which of Python's points they match
+        if (Math.min(dc, dopen) < 3) (dc < dopen ? jaw.closed : jaw.open).push(value);
+      }
+      await page.waitForTimeout(40);
+    }
+    const mean = (a: number[]) => a.reduce((x, y) => x + y, 0) / Math.max(1, a.length);
+    const stats = await call(page, (s) => s.track?.stats() ?? {});
+    const drawn = await call(page, (s) => s.stats().fps);
+    const line = `jawOpen: closed ${mean(jaw.closed).toFixed(3)} (${jaw.closed.length} frames), open ${mean(jaw.open).toFixed(3)} (${jaw.open.length} frames); ` +
+      `${stats["fps"]?.toFixed(1)} frames/s tracked and solved (landmarks ${stats["detectMs"]?.toFixed(1)} ms, solve ${stats["solveMs"]?.toFixed(2)} ms), face drawn at ${drawn.toFixed(1)} frames/s (SwiftShader)`;
+    console.log(line);
+    const log = process.env["SHIWA_TRACK_LOG"];
+    if (log !== undefined) writeFileSync(log, `${JSON.stringify({ jaw: { closed: mean(jaw.closed), open: mean(jaw.open), n: [jaw.closed.length, jaw.open.length] }, stats, drawn })}\n`, { flag: "a" });
+    expect(jaw.closed.length, line).toBeGreaterThan(2);
+    expect(jaw.open.length, line).toBeGreaterThan(2);
+    expect(mean(jaw.open) - mean(jaw.closed), line).toBeGreaterThan(0.25);
+    expect(stats["sent"] ?? 0, "frames sent to the room").toBeGreaterThan(0);
+  }, 120_000);
+
+  it("a viewer in the room plays the face the page sends", async () => {
+    const { page: watcher } = await h.open(`panel=0&overlay=0&room=${room.room}&token=${room.viewer_token}`);
+    await watcher.waitForFunction(() => (window as unknown as { shiwa: TrackHookView }).shiwa.live?.state() === "live", null, { timeout: 60_000 });
+    await watcher.waitForFunction(() => ((window as unknown as { shiwa: TrackHookView }).shiwa.live?.stats()["frames"] ?? 0) > 5, null, { timeout: 60_000 });
+    const got = await call(watcher, (s) => s.live?.stats() ?? {});
+    expect(got["frames"]).toBeGreaterThan(5);
+    await watcher.close();
+  }, 180_000);
+});
