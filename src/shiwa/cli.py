@@ -78,7 +78,9 @@ def parser() -> argparse.ArgumentParser:
     _rig_args(p)
 
     from .live.cli import add_live_commands
+    from .track.cli import add_track_command
 
+    add_track_command(sub, _rig_args)
     add_live_commands(sub)
 
     p = sub.add_parser("bench", help="run the benchmarks (speed as ratios to same-process baselines)")
@@ -107,6 +109,8 @@ def main(argv: list[str] | None = None) -> int:
             from .export.cli import cli_export as run
         elif args.command == "serve":
             from .serve.server import cli_serve as run
+        elif args.command == "track":
+            from .track.cli import cli_track as run
         elif args.command in ("room", "send", "relay-vmc"):
             from .live.cli import run_live_command as run
         elif args.command == "bench":

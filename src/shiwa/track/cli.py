@@ -1,0 +1,130 @@
+"""``shiwa track VIDEO --out capture.json``: a face in a video becomes shiwa controls, offline,
+on the CPU.
+
+The video's first ``--calibrate`` seconds with a face are read first, for the person's neutral
+(``neutral_samples``); then every frame is tracked from the start (``TrackingSession``:
+MediaPipe's face mesh, the expression solver, the One-Euro filter per channel group) and written
+as a capture (``TakeWriter``: plain JSON with the head pose; frames without a face are gaps).
+``--preview out.mp4`` also writes the video side by side with the re-created face.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from pathlib import Path
+
+from ..atomic import check_writable
+from ..errors import ShiwaError
+
+__all__ = ["add_track_command", "cli_track", "load_solver", "track_video"]
+
+
+def add_track_command(sub, rig_args) -> None:
+    p = sub.add_parser("track", help="track the face in a video into a capture file (ARKit controls and head pose)")
+    p.add_argument("video", help="a video file ffmpeg reads (.mp4, .mov, .mkv, .webm, ...)")
+    p.add_argument("--out", required=True, help="the capture to write (.json: the plain JSON capture of docs/formats.md)")
+    p.add_argument("--preview", metavar="MP4", help="also write the video side by side with the re-created face")
+    p.add_argument("--calibrate", type=float, default=1.0, metavar="SECONDS",
+                   help="seconds from the first face that set the person's neutral (default 1; 0: none)")
+    p.add_argument("--no-filter", action="store_true", help="write the solver's values unfiltered (no One-Euro)")
+    p.add_argument("--min-confidence", type=float, default=0.0,
+                   help="solutions less confident than this count as no face (default 0: keep all)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    rig_args(p)
+
+
+def load_solver():
+    """The expression solver on its default canonical-face basis."""
+    from .solver import ExpressionSolver
+
+    return ExpressionSolver()
+
+
+def _tracker():
+    from .tracker import FaceTracker
+
+    return FaceTracker(video=True, iris=True)
+
+
+def track_video(video, out, *, solver=None, calibrate: float = 1.0, filtered: bool = True, min_confidence: float = 0.0,
+                preview=None, rig=None, progress: bool = True) -> dict:
+    """Track ``video`` (a ``VideoFile``) into the capture ``out``; with ``preview`` (a path)
+    also the side-by-side video of ``rig``. Returns a summary: frames, tracked, gaps,
+    calibration samples, paths."""
+    from tqdm import tqdm
+
+    from .session import TrackingSession, check_seconds, neutral_samples
+    from .take import TakeWriter
+
+    calibrate = check_seconds(calibrate)
+    solver = load_solver() if solver is None else solver
+    samples = []
+    if calibrate > 0:
+        with _tracker() as tracker, contextlib.closing(video.frames()) as frames:
+            samples = neutral_samples(frames, tracker, calibrate)
+    with _tracker() as tracker:
+        session = TrackingSession(tracker, solver, filtered=filtered, min_confidence=min_confidence)
+        session.calibrate(samples)
+        take = TakeWriter(out, names=session.names, fps=video.fps, video=video.label)
+        shower = None
+        if preview is not None:
+            from .preview import PreviewRenderer
+
+            shower = PreviewRenderer(rig, video.size)
+        bar = tqdm(total=video.expected_frames, desc=f"tracking {video.label}", unit="frame", disable=not progress)
+
+        def tracked_frames():
+            with contextlib.closing(video.frames()) as frames:
+                for f in frames:
+                    t = session.step(f)
+                    take.add(t.time, t.controls, t.head)
+                    bar.update(1)
+                    if shower is not None:
+                        yield shower.frame(f.image, t)
+
+        try:
+            with bar:
+                if shower is None:
+                    for _ in tracked_frames():
+                        pass
+                else:
+                    from ..render.video import write_video
+
+                    write_video(tracked_frames(), preview, fps=video.fps, n_frames=video.expected_frames, progress=False)
+        except BaseException:
+            take.abort()
+            raise
+        take.close()
+    return {"frames": take.total, "tracked": take.tracked, "gaps": len(take.gaps), "calibration": len(samples),
+            "out": Path(out), "preview": None if preview is None else Path(preview)}
+
+
+def cli_track(args) -> int:
+    from .video import VideoFile
+
+    out = check_writable(args.out, what="capture")
+    if out.suffix.lower() != ".json":
+        raise ShiwaError(f"--out: expected a capture path ending in .json, got {str(out)!r}")
+    preview = None
+    if args.preview is not None:
+        preview = check_writable(args.preview, what="preview")
+        if preview.suffix.lower() != ".mp4":
+            raise ShiwaError(f"--preview: expected a video path ending in .mp4, got {str(preview)!r}")
+        if preview.resolve() == out.resolve():
+            raise ShiwaError("--preview: expected a path other than --out's")
+    video = VideoFile(args.video)
+    _tracker().close()  # a missing track extra fails here, before any work
+    rig = None
+    if preview is not None:
+        from ..render.cli import load_rig
+
+        rig = load_rig(args.mesh, args.landmarks)
+    elif args.mesh is not None or args.landmarks is not None:
+        raise ShiwaError("--mesh/--landmarks: expected with --preview (the rig the preview drives), got no --preview")
+    s = track_video(video, out, calibrate=args.calibrate, filtered=not args.no_filter,
+                    min_confidence=args.min_confidence, preview=preview, rig=rig, progress=not args.quiet)
+    cal = f"neutral from {s['calibration']} frames" if s["calibration"] else "no calibration"
+    print(f"shiwa track: {video.label}: {s['frames']} frames at {video.fps:g} fps, a face in {s['tracked']} "
+          f"({s['gaps']} gaps), {cal} -> {s['out']}" + (f", {s['preview']}" if preview else ""), file=sys.stderr)
+    return 0
