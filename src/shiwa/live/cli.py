@@ -26,6 +26,9 @@ def add_live_commands(sub) -> None:
     g.add_argument("source", nargs="?", help="a capture (.csv, .json) or a shiwa timeline (.json) to replay")
     g.add_argument("--live-link", action="store_true", help="receive Live Link Face (UDP) and forward it")
     g.add_argument("--vmc", action="store_true", help="receive VMC (OSC over UDP) and forward it")
+    g.add_argument("--video", metavar="FILE", help="track the face in a video (played at its own rate) and send it")
+    g.add_argument("--camera", nargs="?", const="/dev/video0", metavar="DEVICE",
+                   help="track the face a camera sees and send it (default /dev/video0)")
     p.add_argument("--url", required=True, help="the room's WebSocket URL, ws://HOST:PORT/live/ROOM")
     p.add_argument("--token", required=True, help="the room's sender token")
     p.add_argument("--port", type=int, help="UDP port to listen on (Live Link Face 11111, VMC 39539)")
@@ -33,6 +36,9 @@ def add_live_commands(sub) -> None:
     p.add_argument("--loop", action="store_true", help="replay the file again and again")
     p.add_argument("--fps", type=float, default=60.0, help="sampling rate of a timeline (default 60)")
     p.add_argument("--speed", type=float, default=1.0, help="replay speed factor (default 1)")
+    p.add_argument("--calibrate", type=float, default=1.0, metavar="SECONDS",
+                   help="--video/--camera: seconds of a resting face that set the neutral, before sending (default 1; 0: none)")
+    p.add_argument("--no-filter", action="store_true", help="--video/--camera: send the solver's values unfiltered")
 
     p = sub.add_parser("relay-vmc", help="drive a VMC-speaking avatar app from a live room")
     p.add_argument("room", help="the room id")
@@ -91,6 +97,8 @@ async def _send(args) -> int:
             await sender.close()
         print(f"shiwa send: sent {sender.sent} of {n} frames ({sender.dropped} dropped while disconnected)", file=sys.stderr)
         return 0
+    if args.video is not None or args.camera is not None:
+        return await _send_tracked(args)
     loop = asyncio.get_running_loop()
     if args.live_link:
         from .livelink import FORWARDED_NAMES, LiveLinkForwarder
@@ -117,6 +125,41 @@ async def _send(args) -> int:
     finally:
         transport.close()
         await sender.close()
+
+
+async def _send_tracked(args) -> int:
+    from ..runtime.controls import ARKIT_BLENDSHAPES
+    from ..track.cli import load_solver
+    from ..track.session import check_seconds
+    from ..track.tracker import FaceTracker
+    from ..track.video import Camera, LatestFrames, VideoFile
+    from .client import LiveSender, with_token
+
+    with_token(args.url, args.token)  # a malformed URL fails before the camera opens
+    calibrate = check_seconds(args.calibrate)
+    if args.video is not None:
+        source = VideoFile(args.video)
+        stream = source.frames(realtime=True)
+    else:
+        source = Camera(args.camera)
+        stream = source.frames()
+    with FaceTracker(video=True, iris=True) as tracker:
+        solver = load_solver()
+        sender = LiveSender(args.url, args.token, ARKIT_BLENDSHAPES, head=True)
+        await sender.start()
+        print(f"shiwa send: tracking {source.label} ({source.size[0]}x{source.size[1]}, {source.fps:g} fps) -> {args.url}",
+              file=sys.stderr, flush=True)
+        from ..track.send import send_tracked
+
+        try:
+            with LatestFrames(stream) as frames:
+                counts = await send_tracked(frames, sender, tracker, solver, calibrate=calibrate,
+                                            filtered=not args.no_filter, label=source.label)
+        finally:
+            await sender.close()
+    print(f"shiwa send: sent {sender.sent} faces of {counts['read']} frames ({counts['skipped']} skipped while tracking, "
+          f"{counts['face_lost']} without a face, {sender.dropped} dropped while disconnected)", file=sys.stderr)
+    return 0
 
 
 async def _relay_vmc(args) -> int:

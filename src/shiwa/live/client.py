@@ -37,6 +37,11 @@ class LatestOnly:
         self._pending = None
         self._busy = False
 
+    @property
+    def busy(self) -> bool:
+        """Whether an item is still being sent (or waits to be)."""
+        return self._busy
+
     def put(self, item) -> None:
         """Queue ``item`` (from the event loop's thread), replacing an unsent one."""
         self._pending = item
