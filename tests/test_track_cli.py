@@ -131,3 +131,49 @@ def test_no_face_anywhere_writes_nothing(tmp_path, lip_solver, capsys):
     assert main(["track", str(blank), "--out", str(out), "--quiet"]) == 2
     assert "a face in at least one frame" in capsys.readouterr().err
     assert out.read_text() == "an older capture"  # left as it was
+
+
+# -- shiwa send --video: tracked live into a room ----------------------------------------------
+def test_send_video_tracks_into_a_room(head_video, lip_solver, capsys):
+    import asyncio
+
+    from live_support import Recorder, relay_thread, room, until
+    from shiwa.live.client import watch
+    from shiwa.runtime.controls import ARKIT_BLENDSHAPES
+
+    video, values = head_video
+    with relay_thread() as (base, relay):
+        r = room(base)
+
+        async def run():
+            log = Recorder()
+            stop = asyncio.Event()
+            arrivals = []
+
+            def on_message(data):
+                log(data)
+                if log.last is not None and len(arrivals) < len(log.frames):
+                    arrivals.append(log.last)
+
+            task = asyncio.ensure_future(watch(r["sender_url"], r["viewer_token"], on_message, stop=stop))
+            await until(lambda: r["room"] in relay.rooms, 5)
+            rc = await asyncio.to_thread(main, ["send", "--video", str(video), "--url", r["sender_url"],
+                                                "--token", r["sender_token"]])
+            await until(lambda: len(log.frames) >= 1, 3)
+            stop.set()
+            await task
+            return rc, log, arrivals
+
+        rc, log, frames = asyncio.run(run())
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert "neutral from" in err and "sent" in err
+    assert log.schemas[0].names == ARKIT_BLENDSHAPES and log.schemas[0].head
+    assert log.in_order() and len(frames) >= 10
+    # nothing is sent before the calibration second ends, nor while the face is lost
+    t0 = frames[0].time_us
+    times = np.array([f.time_us - t0 for f in frames]) / 1e6
+    assert np.diff(times).max() >= (len(BLANK) + 1) / FPS - 0.02
+    jaw = np.array([f.values[ARKIT_BLENDSHAPES.index("jawOpen")] for f in frames])
+    assert jaw.max() > 0.3 and jaw[0] < 0.1 and jaw[-1] < 0.1
+    assert frames[0].head == pytest.approx((0.01, -0.02, 0.03), abs=1e-4)
