@@ -56,6 +56,23 @@ def test_capture_with_gaps_head_and_the_jaw(head_video, lip_solver, tmp_path, ca
     assert abs(cap.times[int(np.argmax(jaw))] - 1.5) <= 0.2  # the peak where the timeline opens the jaw most
 
 
+def test_the_expression_solver_reads_the_jaw_of_the_timeline(head_video, tmp_path):
+    """The whole chain with shiwa's own solver: jawOpen rises where the timeline opens the jaw."""
+    video, values = head_video
+    out = tmp_path / "take.json"
+    assert main(["track", str(video), "--out", str(out), "--quiet"]) == 0
+    cap = load_capture(out)
+    kept = [i for i in range(N_FRAMES) if i not in BLANK]
+    assert len(cap) == len(kept) and cap.head is not None and np.isfinite(cap.head).all()
+    jaw = cap.values[:, cap.names.index("jawOpen")]
+    opened = [k for k, i in enumerate(kept) if values[i] >= 0.6]
+    rest = [k for k, i in enumerate(kept) if values[i] == 0.0]
+    assert jaw[opened].min() > jaw[rest].max() + 0.05
+    assert abs(cap.times[int(np.argmax(jaw))] - 1.5) <= 0.2
+    # the head is still in the video: the pose barely moves over the take
+    assert np.ptp(cap.head, axis=0).max() < 0.1
+
+
 def test_filter_smooths_and_no_filter_passes_the_solver(head_video, lip_solver, tmp_path):
     video, _ = head_video
     a, b = tmp_path / "filtered.json", tmp_path / "raw.json"
