@@ -21,7 +21,7 @@ def add_live_commands(sub) -> None:
     c.add_argument("--url", default=DEFAULT_URL, help=f"the server's base URL, for the printed URLs (default {DEFAULT_URL})")
     c.add_argument("--json", action="store_true", help="print {room, sender_token, viewer_token, sender_url, viewer_url} as JSON")
 
-    p = sub.add_parser("send", help="send a stream into a live room: a capture/timeline file, Live Link Face or VMC")
+    p = sub.add_parser("send", help="send a stream into a live room: a capture/timeline file, Live Link Face, VMC, or a face tracked in a video or camera")
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("source", nargs="?", help="a capture (.csv, .json) or a shiwa timeline (.json) to replay")
     g.add_argument("--live-link", action="store_true", help="receive Live Link Face (UDP) and forward it")
