@@ -147,3 +147,21 @@ def test_take_errors_leave_the_target_alone(tmp_path):
     with pytest.raises(ShiwaError, match="at least one frame"):
         empty.close()
     assert out.read_text() == "older" and [p.name for p in tmp_path.iterdir()] == ["take.json"]
+
+
+def test_animate_export_and_send_read_a_take_as_a_capture(tmp_path):
+    """The loaders of `shiwa animate` / `export --capture` and of `shiwa send FILE` take it."""
+    from shiwa.live.replay import load_replay
+    from shiwa.render.cli import load_performance
+
+    out = tmp_path / "take.json"
+    with TakeWriter(out, names=("jawOpen", "mouthSmileLeft"), fps=10) as take:
+        for i in range(6):
+            take.add(i / 10, None if i in (2, 3) else {"jawOpen": i / 10, "mouthSmileLeft": 0.5}, (0.0, 0.05 * i, 0.0))
+    frames = load_performance(out)  # a .json is tried as a timeline first: this one is not
+    assert len(frames) == 6 and frames[1].controls["jawOpen"] == pytest.approx(0.1)
+    # the gap's two output frames show the nearest tracked frames (1 and 4)
+    assert [frames[i].controls["jawOpen"] for i in (2, 3)] == pytest.approx([0.1, 0.4])
+    perf = load_replay(out)
+    assert set(perf.names) == {"jawOpen", "mouthSmileLeft"} and perf.head is not None
+    assert perf.times.tolist() == pytest.approx([0.0, 0.1, 0.4, 0.5])  # nothing sent in the gap

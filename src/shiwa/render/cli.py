@@ -148,7 +148,10 @@ def _capture_frames(capture, fps: float) -> Sequence:
     if not len(times):
         raise TimelineError("the capture has no frames")
     rate = float(getattr(capture, "fps", 0.0) or 0.0)
-    if rate > 0 and abs(rate - fps) < 1e-9:
+    # frame for frame only where the frames are evenly 1 / fps apart: a capture with frames left
+    # out (a tracked take's gaps, skipped rows) is sampled by time, so what follows stays in time
+    even = len(times) < 2 or bool(np.allclose(np.diff(times), 1.0 / fps, rtol=0.0, atol=0.25 / fps))
+    if rate > 0 and abs(rate - fps) < 1e-9 and even:
         return _Picked(capture, np.arange(len(times)), fps)
     t0, t1 = float(times[0]), float(times[-1])
     out_times = t0 + np.arange(int(math.floor((t1 - t0) * fps + 1e-9)) + 1) / fps
