@@ -34,7 +34,7 @@ def test_capture_with_gaps_head_and_the_jaw(head_video, lip_solver, tmp_path, ca
     out = tmp_path / "take.json"
     assert main(["track", str(video), "--out", str(out), "--quiet"]) == 0
     err = capsys.readouterr().err
-    assert f"{N_FRAMES} frames at {FPS} fps" in err and "1 gaps" in err
+    assert f"{N_FRAMES} frames at {FPS} fps" in err and "(1 gap)" in err
     raw = json.loads(out.read_text())
     assert raw["frames_total"] == N_FRAMES and raw["frames_tracked"] == N_FRAMES - len(BLANK)
     assert raw["gaps"] == [[pytest.approx(BLANK[0] / FPS, abs=1e-5), pytest.approx(BLANK[-1] / FPS, abs=1e-5)]]

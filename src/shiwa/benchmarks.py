@@ -14,7 +14,7 @@ from pathlib import Path
 
 from .errors import ShiwaError
 
-ORDER = ("homotopy", "face", "animation", "viewer", "arkit", "live")
+ORDER = ("homotopy", "face", "animation", "viewer", "arkit", "live", "tracking")
 
 
 def bench_dir() -> Path:

@@ -126,5 +126,5 @@ def cli_track(args) -> int:
                     min_confidence=args.min_confidence, preview=preview, rig=rig, progress=not args.quiet)
     cal = f"neutral from {s['calibration']} frames" if s["calibration"] else "no calibration"
     print(f"shiwa track: {video.label}: {s['frames']} frames at {video.fps:g} fps, a face in {s['tracked']} "
-          f"({s['gaps']} gaps), {cal} -> {s['out']}" + (f", {s['preview']}" if preview else ""), file=sys.stderr)
+          f"({s['gaps']} gap{'' if s['gaps'] == 1 else 's'}), {cal} -> {s['out']}" + (f", {s['preview']}" if preview else ""), file=sys.stderr)
     return 0
