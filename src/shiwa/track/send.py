@@ -51,28 +51,28 @@ async def send_tracked(frames, sender, tracker, solver, *, calibrate: float = 1.
     latest = LatestOnly(send, counts)
     names = session.names
 
+    pending = []
+
     def calibrate_now() -> bool:
-        """Read frames until ``calibrate`` seconds of face (False: the frames ended first)."""
+        """Read frames until ``calibrate`` seconds of face (False: the frames ended first);
+        the frame that ends the window is tracked next, as the first one sent."""
         samples, start = [], None
         while True:
             f = frames.get()
-            if f is None:
+            if f is not None and start is not None and f.time - start >= calibrate:
+                pending.append(f)
+            if f is None or pending:
                 session.calibrate(samples)
                 counts["calibration"] = len(samples)
-                return False
+                return f is not None
             capture_us(f)
             lm = tracker.track(f.image)
-            if lm is None:
-                continue
-            start = f.time if start is None else start
-            samples.append(lm)
-            if f.time - start >= calibrate:
-                session.calibrate(samples)
-                counts["calibration"] = len(samples)
-                return True
+            if lm is not None:
+                start = f.time if start is None else start
+                samples.append(lm)
 
     def track_next():
-        f = frames.get()
+        f = pending.pop() if pending else frames.get()
         if f is None:
             return None
         t = session.step(f)
