@@ -118,6 +118,7 @@ def test_errors(tmp_path, capsys, lip_solver, monkeypatch):
     assert "not a file" in fails(["track", str(tmp_path), "--out", out])
     assert "ending in .json" in fails(["track", str(text), "--out", str(tmp_path / "o.csv")])
     assert "ending in .mp4" in fails(["track", str(text), "--out", out, "--preview", str(tmp_path / "p.gif")])
+    assert "expected with --preview" in fails(["track", str(text), "--out", out, "--mesh", "m.obj", "--landmarks", "l.json"])
 
 
 def test_calibrate_must_be_seconds(head_video, lip_solver, tmp_path, capsys):

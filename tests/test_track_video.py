@@ -165,3 +165,28 @@ def test_animate_export_and_send_read_a_take_as_a_capture(tmp_path):
     perf = load_replay(out)
     assert set(perf.names) == {"jawOpen", "mouthSmileLeft"} and perf.head is not None
     assert perf.times.tolist() == pytest.approx([0.0, 0.1, 0.4, 0.5])  # nothing sent in the gap
+
+
+def test_camera_frames_are_timed_by_their_arrival(monkeypatch):
+    """A camera's frames through the same ffmpeg path, with ffmpeg's test source paced at 20 fps
+    standing in for a v4l2 device (none is present on test machines)."""
+    from shiwa.track import video as V
+
+    real_open = V._open
+    asked = []
+
+    def lavfi(source, input_params, output_params, what):
+        asked.append((source, input_params))
+        return real_open("testsrc=size=64x48:rate=20,realtime", ["-f", "lavfi"], ["-frames:v", "10"], what)
+
+    monkeypatch.setattr(V, "_open", lavfi)
+    cam = Camera("/dev/null", size=(64, 48), fps=20)  # a character device, as a camera is
+    assert asked[0] == ("/dev/null", ["-f", "v4l2", "-framerate", "20", "-video_size", "64x48"])
+    assert cam.size == (64, 48) and cam.fps == pytest.approx(20) and cam.label == "/dev/null"
+    got = list(cam.frames())
+    assert len(got) == 10 and got[0].time == 0.0 and got[0].image.shape == (48, 64, 3)
+    times = np.array([f.time for f in got])
+    assert np.all(np.diff(times) >= 0) and times[-1] >= 0.3  # paced: about 9 intervals of 50 ms
+    cam.close()
+    with pytest.raises(VideoError, match="frame rate"):
+        Camera("/dev/null", fps=0)

@@ -113,6 +113,8 @@ def cli_track(args) -> int:
             raise ShiwaError(f"--preview: expected a video path ending in .mp4, got {str(preview)!r}")
         if preview.resolve() == out.resolve():
             raise ShiwaError("--preview: expected a path other than --out's")
+    if preview is None and (args.mesh is not None or args.landmarks is not None):
+        raise ShiwaError("--mesh/--landmarks: expected with --preview (the rig the preview drives), got no --preview")
     video = VideoFile(args.video)
     _tracker().close()  # a missing track extra fails here, before any work
     rig = None
@@ -120,8 +122,6 @@ def cli_track(args) -> int:
         from ..render.cli import load_rig
 
         rig = load_rig(args.mesh, args.landmarks)
-    elif args.mesh is not None or args.landmarks is not None:
-        raise ShiwaError("--mesh/--landmarks: expected with --preview (the rig the preview drives), got no --preview")
     s = track_video(video, out, calibrate=args.calibrate, filtered=not args.no_filter,
                     min_confidence=args.min_confidence, preview=preview, rig=rig, progress=not args.quiet)
     cal = f"neutral from {s['calibration']} frames" if s["calibration"] else "no calibration"
