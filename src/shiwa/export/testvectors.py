@@ -5,7 +5,8 @@ run-time math (``shiwa.blend`` and ``shiwa.runtime.fields``): the blending funct
 (eq. 7-9) on a grid of ``(v, n, order)``, a wrinkle region's displacement ``D(n_s)``
 (eq. 4-5) for several ``n_s``, time weights ``R(t; n_t)`` (eq. 6), and whole frames
 (muscle and wrinkle morphs, then linear blend skinning) of a small synthetic rig for several
-activations. The viewer's unit tests (``web/test/unit``) recompute every value from the
+activations; and the One-Euro filter of tracked faces (``shiwa.track.filter``) on noisy
+steps. The viewer's unit tests (``web/test/unit``) recompute every value from the
 same inputs and compare to 1e-6 relative.
 
 The synthetic rig is built here from a seeded generator, so the file is deterministic.
@@ -345,6 +346,30 @@ def _json_capture_section() -> dict | None:
     return {"data": _JSON_CAPTURE, "fps": float(cap.fps), "times": [float(t) for t in cap.times], "samples": samples}
 
 
+def _one_euro_section(seed: int = 5) -> dict | None:
+    """Noisy steps through ``shiwa.track.filter.OneEuro`` (no gap restarts: the viewer's filter
+    has none), with uneven ``dt`` and a ``dt`` of 0 that primes the filter again, for the
+    viewer's ``OneEuro``."""
+    try:
+        from ..track.filter import OneEuro, OneEuroSettings
+    except ImportError:
+        return None
+    rng = np.random.default_rng(seed)
+    cases = []
+    for (min_cutoff, beta, d_cutoff), channels, step in (((1.5, 0.3, 1.0), 2, 1 / 60), ((2.0, 0.5, 1.0), 3, 1 / 30),
+                                                         ((0.8, 0.2, 1.0), 3, 1 / 30), ((4.0, 5.0, 2.0), 1, 1 / 120)):
+        n = 40
+        dt = step * rng.uniform(0.5, 1.5, n)
+        dt[n // 2] = 0.0
+        level = np.where(np.arange(n) < n // 3, 0.1, 0.8)[:, None] * rng.uniform(0.5, 1.0, channels)
+        x = level + rng.normal(0.0, 0.03, (n, channels))
+        f = OneEuro(channels, OneEuroSettings(min_cutoff, beta, d_cutoff), max_gap=None)
+        y = np.array([f.filter(x[i], float(dt[i])) for i in range(n)])
+        cases.append({"minCutoff": min_cutoff, "beta": beta, "dCutoff": d_cutoff, "channels": channels,
+                      "dt": _flat(dt), "x": _flat(x), "y": _flat(y)})
+    return {"cases": cases}
+
+
 def _param(value):
     if value is None or isinstance(value, (int, float)):
         return value
@@ -396,6 +421,9 @@ def reference_vectors(seed: int = 0) -> dict:
     timeline_section = _timeline_section()
     if timeline_section is not None:
         out["timeline"] = timeline_section
+    one_euro = _one_euro_section()
+    if one_euro is not None:
+        out["oneEuro"] = one_euro
     return out
 
 

@@ -4,6 +4,7 @@ import { JitterBuffer } from "../../src/JitterBuffer";
 import { LiveLink } from "../../src/LiveLink";
 import { OneEuro } from "../../src/OneEuro";
 import { encodeFrame, encodeSchema } from "../../src/Protocol";
+import { loadVectors } from "./vectors";
 
 describe("JitterBuffer", () => {
   it("plays the sender's frames a delay behind, interpolated, and adapts the delay to the jitter", () => {
@@ -47,6 +48,20 @@ describe("JitterBuffer", () => {
 });
 
 describe("OneEuro", () => {
+  it("filters as shiwa.track.filter does (the shared test vectors)", () => {
+    const cases = loadVectors().oneEuro?.cases ?? [];
+    expect(cases.length).toBeGreaterThan(0);
+    for (const c of cases) {
+      const f = new OneEuro(c.channels, { minCutoff: c.minCutoff, beta: c.beta, dCutoff: c.dCutoff });
+      const x = new Float64Array(c.channels);
+      for (let i = 0; i < c.dt.length; i++) {
+        for (let k = 0; k < c.channels; k++) x[k] = c.x[i * c.channels + k] as number;
+        f.filter(x, c.dt[i] as number);
+        for (let k = 0; k < c.channels; k++) expect(x[k]).toBeCloseTo(c.y[i * c.channels + k] as number, 12);
+      }
+    }
+  });
+
   it("smooths a still noisy signal strongly and follows a fast one closely", () => {
     const f = new OneEuro(1, { minCutoff: 0.5, beta: 0.5 });
     const x = new Float64Array(1);

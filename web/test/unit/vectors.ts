@@ -41,6 +41,10 @@ export interface Vectors {
     times: number[];
     samples: Array<{ time: number; controls: Record<string, number>; head: [number, number, number] | null }>;
   };
+  /** the One-Euro filter of tracked faces (shiwa.track.filter) on noisy steps, flat (n, channels) */
+  oneEuro?: {
+    cases: Array<{ minCutoff: number; beta: number; dCutoff: number; channels: number; dt: number[]; x: number[]; y: number[] }>;
+  };
   captureJson?: {
     data: unknown;
     fps: number;
