@@ -105,14 +105,19 @@ def test_a_constant_passes_unchanged(s, x, dt, n):
 
 
 @settings(max_examples=60, deadline=None)
-@given(cutoffs, st.floats(-5.0, 5.0), st.floats(-5.0, 5.0), st.floats(1e-3, 0.1))
+@given(st.builds(OneEuroSettings, st.floats(0.5, 10.0), st.floats(0.0, 5.0), st.floats(0.1, 10.0)),
+       st.floats(-5.0, 5.0), st.floats(-5.0, 5.0), st.floats(0.005, 0.1))
 def test_a_step_converges_monotonically_without_overshoot(s, a, b, dt):
     f = OneEuro(1, s, max_gap=None)
     f.filter([a], dt)
+    # each step closes at least alpha(min_cutoff, dt) of the distance left (beta only raises the
+    # cutoff): enough steps to be within 1e-9 of the step
+    alpha = 1.0 / (1.0 + 1.0 / (2.0 * math.pi * s.min_cutoff * dt))
+    n = math.ceil(math.log(1e-9) / math.log1p(-alpha))
     prev = a
-    for _ in range(int(20.0 / dt)):  # 20 s: many time constants of the slowest cutoff
+    for _ in range(n):
         y = f.filter([b], dt)[0]
-        assert min(a, b) - 1e-9 <= y <= max(a, b) + 1e-9
-        assert abs(b - y) <= abs(b - prev) + 1e-12
+        assert min(a, b) - 1e-12 <= y <= max(a, b) + 1e-12
+        assert abs(b - y) <= (1.0 - alpha) * abs(b - prev) + 1e-12
         prev = y
-    assert prev == pytest.approx(b, abs=1e-6 * max(1.0, abs(b - a)))
+    assert abs(prev - b) <= 1e-9 * abs(b - a) + 1e-12
