@@ -195,3 +195,66 @@ def test_send_video_tracks_into_a_room(head_video, lip_solver, capsys):
     jaw = np.array([f.values[ARKIT_BLENDSHAPES.index("jawOpen")] for f in frames])
     assert jaw.max() > 0.3 and jaw[0] < 0.1 and jaw[-1] < 0.1
     assert frames[0].head == pytest.approx((0.01, -0.02, 0.03), abs=1e-4)
+
+
+# -- shiwa track --camera: a camera's face recorded -------------------------------------------
+@pytest.fixture
+def head_camera(head_video, monkeypatch):
+    """``Camera("/dev/null")`` gives the head video's frames paced at its rate, as a v4l2 camera
+    would: no camera is present on test machines."""
+    import time
+
+    from shiwa.track import video as V
+
+    real_open = V._open
+
+    def paced(source, input_params, output_params, what):
+        gen, meta = real_open(str(head_video[0]), [], output_params, what)
+
+        def frames():
+            start = time.monotonic()
+            try:
+                for k, raw in enumerate(gen):
+                    time.sleep(max(0.0, start + k / FPS - time.monotonic()))
+                    yield raw
+            finally:
+                gen.close()
+
+        return frames(), meta
+
+    monkeypatch.setattr(V, "_open", paced)
+    return "/dev/null"
+
+
+def test_camera_take_starts_after_calibration(head_camera, lip_solver, tmp_path, capsys):
+    out = tmp_path / "cam.json"
+    assert main(["track", "--camera", head_camera, "--out", str(out), "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert "shiwa track: /dev/null:" in err and "(1 gap" in err
+    raw = json.loads(out.read_text())
+    assert raw["frames"][0]["time"] == 0.0 and raw["video"] == "/dev/null"
+    calibrated = lip_solver.calls[0]
+    # frames arrive in real time: a busy CPU skips some, or reads a few late ones at once
+    assert calibrated[0] == "calibrate" and 5 <= calibrated[1] <= 2 * FPS
+    cap = load_capture(out)
+    # the take is the 1.6 s after the calibration second, the blank frames a gap in it
+    assert 1.0 <= cap.duration <= 1.8 and len(raw["gaps"]) == 1
+    gap = raw["gaps"][0]
+    assert 0.7 <= gap[0] <= 1.4 and gap[1] - gap[0] <= 0.5
+    jaw = cap.values[:, cap.names.index("jawOpen")]
+    assert jaw.max() > 0.2 and abs(cap.times[int(np.argmax(jaw))] - 0.5) <= 0.35
+
+
+def test_camera_take_for_some_seconds_and_its_errors(head_camera, lip_solver, tmp_path, capsys):
+    out = tmp_path / "cam.json"
+    assert main(["track", "--camera", head_camera, "--out", str(out), "--quiet", "--seconds", "0.4"]) == 0
+    assert load_capture(out).duration <= 0.4 + 1e-6
+    capsys.readouterr()
+    assert main(["track", "--camera", head_camera, "--out", str(out), "--preview", str(tmp_path / "p.mp4")]) == 2
+    assert "--preview: expected with a video file" in capsys.readouterr().err
+    assert main(["track", "--out", str(out)]) == 2
+    assert "a video file or --camera, got neither" in capsys.readouterr().err
+    assert main(["track", "v.mp4", "--out", str(out), "--seconds", "2"]) == 2
+    assert "--seconds: expected with --camera" in capsys.readouterr().err
+    assert main(["track", "--camera", "/dev/video987", "--out", str(out)]) == 2
+    assert "no such device" in capsys.readouterr().err

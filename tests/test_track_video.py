@@ -187,6 +187,6 @@ def test_camera_frames_are_timed_by_their_arrival(monkeypatch):
     assert len(got) == 10 and got[0].time == 0.0 and got[0].image.shape == (48, 64, 3)
     times = np.array([f.time for f in got])
     assert np.all(np.diff(times) >= 0) and times[-1] >= 0.3  # paced: about 9 intervals of 50 ms
-    cam.close()
+    assert len(asked) == 2  # checked when made, opened afresh for the frames
     with pytest.raises(VideoError, match="frame rate"):
         Camera("/dev/null", fps=0)

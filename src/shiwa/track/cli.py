@@ -6,6 +6,8 @@ The video's first ``--calibrate`` seconds with a face are read first, for the pe
 MediaPipe's face mesh, the expression solver, the One-Euro filter per channel group) and written
 as a capture (``TakeWriter``: plain JSON with the head pose; frames without a face are gaps).
 ``--preview out.mp4`` also writes the video side by side with the re-created face.
+``--camera [/dev/videoN]`` records a camera's face instead (``track_camera``), until
+``--seconds`` or Ctrl-C.
 """
 
 from __future__ import annotations
@@ -17,12 +19,15 @@ from pathlib import Path
 from ..atomic import check_writable
 from ..errors import ShiwaError
 
-__all__ = ["add_track_command", "cli_track", "load_solver", "track_video"]
+__all__ = ["add_track_command", "cli_track", "load_solver", "track_video", "track_camera"]
 
 
 def add_track_command(sub, rig_args) -> None:
     p = sub.add_parser("track", help="track the face in a video into a capture file (ARKit controls and head pose)")
-    p.add_argument("video", help="a video file ffmpeg reads (.mp4, .mov, .mkv, .webm, ...)")
+    p.add_argument("video", nargs="?", help="a video file ffmpeg reads (.mp4, .mov, .mkv, .webm, ...)")
+    p.add_argument("--camera", nargs="?", const="/dev/video0", metavar="DEVICE",
+                   help="record from a camera instead (default /dev/video0) until --seconds or Ctrl-C")
+    p.add_argument("--seconds", type=float, metavar="S", help="with --camera: how long to record (after calibration)")
     p.add_argument("--out", required=True, help="the capture to write (.json: the plain JSON capture of docs/formats.md)")
     p.add_argument("--preview", metavar="MP4", help="also write the video side by side with the re-created face")
     p.add_argument("--calibrate", type=float, default=1.0, metavar="SECONDS",
@@ -100,6 +105,57 @@ def track_video(video, out, *, solver=None, calibrate: float = 1.0, filtered: bo
             "out": Path(out), "preview": None if preview is None else Path(preview)}
 
 
+def track_camera(camera, out, *, solver=None, calibrate: float = 1.0, filtered: bool = True,
+                 min_confidence: float = 0.0, seconds: float | None = None, progress: bool = True) -> dict:
+    """Track ``camera`` (a ``Camera``) into the capture ``out`` until ``seconds`` have been
+    recorded or Ctrl-C. The first ``calibrate`` seconds with a face set the neutral and are not
+    part of the take, whose time 0 is the first frame after them. The newest frame is tracked
+    whenever the last one is done (``LatestFrames``): a slow CPU gives fewer frames, never late
+    ones."""
+    from tqdm import tqdm
+
+    from .session import TrackingSession, check_seconds
+    from .take import TakeWriter
+    from .video import LatestFrames
+
+    calibrate = check_seconds(calibrate)
+    limit = None if seconds is None else check_seconds(seconds, "--seconds")
+    solver = load_solver() if solver is None else solver
+    samples, start, t0 = [], None, None
+    with _tracker() as tracker, LatestFrames(camera.frames()) as frames:
+        session = TrackingSession(tracker, solver, filtered=filtered, min_confidence=min_confidence)
+        take = TakeWriter(out, names=session.names, fps=camera.fps, video=camera.label)
+        bar = tqdm(desc=f"tracking {camera.label}", unit="frame", disable=not progress)
+        try:
+            with bar:
+                while (f := frames.get()) is not None:
+                    if calibrate > 0 and (start is None or f.time - start < calibrate):
+                        lm = tracker.track(f.image)
+                        if lm is not None:
+                            start = f.time if start is None else start
+                            samples.append(lm)
+                        bar.set_postfix_str(f"calibrating: {len(samples)} faces")
+                        continue
+                    if t0 is None:
+                        session.calibrate(samples)
+                        t0 = f.time
+                        bar.set_postfix_str("")
+                    if limit is not None and f.time - t0 > limit:
+                        break
+                    t = session.step(f)
+                    take.add(t.time - t0, t.controls, t.head)
+                    bar.update(1)
+        except KeyboardInterrupt:
+            pass  # Ctrl-C ends the take; what was recorded is kept
+        except BaseException:
+            take.abort()
+            raise
+        skipped = frames.dropped
+        take.close()
+    return {"frames": take.total, "tracked": take.tracked, "gaps": len(take.gaps), "calibration": len(samples),
+            "skipped": skipped, "out": Path(out), "preview": None}
+
+
 def cli_track(args) -> int:
     from .video import VideoFile
 
@@ -115,6 +171,24 @@ def cli_track(args) -> int:
             raise ShiwaError("--preview: expected a path other than --out's")
     if preview is None and (args.mesh is not None or args.landmarks is not None):
         raise ShiwaError("--mesh/--landmarks: expected with --preview (the rig the preview drives), got no --preview")
+    if (args.video is None) == (args.camera is None):
+        raise ShiwaError(f"expected a video file or --camera, got {'both' if args.video else 'neither'}")
+    if args.seconds is not None and args.camera is None:
+        raise ShiwaError("--seconds: expected with --camera (a video file is tracked whole)")
+    if args.camera is not None:
+        from .video import Camera
+
+        if preview is not None:
+            raise ShiwaError("--preview: expected with a video file; a camera's take is tracked live (render it "
+                             "afterwards with shiwa animate)")
+        camera = Camera(args.camera)
+        _tracker().close()
+        s = track_camera(camera, out, calibrate=args.calibrate, filtered=not args.no_filter,
+                         min_confidence=args.min_confidence, seconds=args.seconds, progress=not args.quiet)
+        print(f"shiwa track: {camera.label}: {s['frames']} frames, a face in {s['tracked']} ({s['gaps']} "
+              f"gap{'' if s['gaps'] == 1 else 's'}, {s['skipped']} skipped while tracking), neutral from "
+              f"{s['calibration']} frames -> {s['out']}", file=sys.stderr)
+        return 0
     video = VideoFile(args.video)
     _tracker().close()  # a missing track extra fails here, before any work
     rig = None

@@ -163,8 +163,11 @@ class Camera:
         if size is not None:
             params += ["-video_size", f"{int(size[0])}x{int(size[1])}"]
         self._params = params
+        # opened once to check it and read its size, then closed: frames() opens it afresh, so
+        # no picture waits in a buffer from before the take
         gen, meta = _open(device, params, [], f"a camera ({device} as a v4l2 video device)")
-        self._gen, self.size = gen, tuple(int(v) for v in meta["size"])
+        gen.close()
+        self.size = tuple(int(v) for v in meta["size"])
         rate = float(meta.get("fps") or 0.0)
         self.fps = rate if math.isfinite(rate) and rate > 0 else 30.0
         self.expected_frames = None
@@ -175,21 +178,13 @@ class Camera:
 
     def frames(self) -> Iterator[VideoFrame]:
         """The camera's frames as they come, timed by their arrival (seconds from the first)."""
-        gen, self._gen = self._gen, None
-        if gen is None:
-            gen, _ = _open(self.device, self._params, [], f"a camera ({self.device})")
+        gen, _ = _open(self.device, self._params, [], f"a camera ({self.device})")
         w, h = self.size
         start = None
         for i, image in enumerate(_frames_of(gen, w, h)):
             now = time.monotonic()
             start = now if start is None else start
             yield VideoFrame(image, i, now - start)
-
-    def close(self) -> None:
-        if self._gen is not None:
-            self._gen.close()
-            self._gen = None
-
 
 class LatestFrames:
     """Reads ``frames`` (an iterator of ``VideoFrame``) in a thread; ``get()`` gives the newest
