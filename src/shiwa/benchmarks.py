@@ -14,7 +14,7 @@ from pathlib import Path
 
 from .errors import ShiwaError
 
-ORDER = ("homotopy", "face", "animation", "viewer", "arkit", "live", "tracking")
+ORDER = ("homotopy", "face", "animation", "viewer", "arkit", "live", "track", "capture")
 
 
 def bench_dir() -> Path:

@@ -9,9 +9,12 @@ weight 1), and, because the jaw is a joint applied after the muscle fields, the 
 displacement with the jaw wide open (``open_displacements``): the solver blends the two by
 the jaw opening it reads (``solver``).
 
-The basis is built at first use and cached on disk keyed on the hash of shiwa's own source and
-the shipped mesh (``cache_key``), so a change to the rig gives a new basis, never a stale one.
-A build takes a few seconds (rigging the canonical face); a cached load takes milliseconds.
+That geometric basis is built at first use and cached on disk keyed on the hash of shiwa's own
+source and the shipped mesh (``cache_key``), so a change to the rig gives a new basis, never a
+stale one. A build takes about 6 s (rigging the canonical face); a cached load about 30 ms.
+The tracker does not see every vertex motion the geometry holds, so the default basis is the
+observed one (``shiwa.track.observed``: the tracker's readings of shiwa's renders), shipped
+as package data and rebuilt with ``make solver-basis``; without it the geometric basis serves.
 The cache folder is ``$SHIWA_CACHE_DIR``, else ``$XDG_CACHE_HOME/shiwa``, else
 ``~/.cache/shiwa``; where none is writable the basis is built in memory for the process.
 """
@@ -40,6 +43,10 @@ __all__ = [
     "cache_key",
     "canonical_face_paths",
     "default_basis",
+    "geometric_basis",
+    "load_basis",
+    "observed_basis_path",
+    "save_basis",
 ]
 
 BASIS_FORMAT = "shiwa-solver-basis"
@@ -96,6 +103,9 @@ class SolverBasis:
     gaze_angles : (horizontal, vertical) eye turn at a gaze control of 1, radians
     face_size : metres, the distance between the outer eye corners (points 33 and 263): the
         unit of ``Solution.residual``
+    gaze_gains : (horizontal, vertical) how far the tracked iris centre moves for an eye turn,
+        as a share of ``eye_radius * sin(turn)`` (1 for the geometric basis; measured on
+        renders for the observed one)
     key : the ``cache_key`` of the shiwa source the basis was built from ("" when unknown)
     """
 
@@ -111,6 +121,7 @@ class SolverBasis:
     eye_radius: float
     gaze_angles: tuple[float, float]
     face_size: float
+    gaze_gains: tuple[float, float] = (1.0, 1.0)
     key: str = field(default="")
 
     def __post_init__(self):
@@ -147,6 +158,10 @@ class SolverBasis:
         if len(ga) != 2 or not all(np.isfinite(a) and a > 0 for a in ga):
             raise ShiwaError(f"solver basis gaze_angles: expected two positive angles, got {self.gaze_angles!r}")
         object.__setattr__(self, "gaze_angles", ga)
+        gg = tuple(float(a) for a in self.gaze_gains)
+        if len(gg) != 2 or not all(np.isfinite(a) and a > 0 for a in gg):
+            raise ShiwaError(f"solver basis gaze_gains: expected two positive numbers, got {self.gaze_gains!r}")
+        object.__setattr__(self, "gaze_gains", gg)
         object.__setattr__(self, "controls", tuple(self.controls))
         object.__setattr__(self, "gaze_controls", tuple(self.gaze_controls))
 
@@ -165,7 +180,8 @@ class SolverBasis:
              "gaze_displacements": [8 * 468*3 numbers],
              "point_weights": [468*3 numbers], "pose_weights": [468 numbers],
              "eye_centers": [[x, y, z] right, [x, y, z] left], "eye_radius": m,
-             "gaze_angles": [horizontal, vertical] radians, "face_size": m}
+             "gaze_angles": [horizontal, vertical] radians, "face_size": m,
+             "gaze_gains": [horizontal, vertical]}
 
         Every array is flattened in C order (the numpy shapes of the attributes).
         """
@@ -192,6 +208,7 @@ class SolverBasis:
             "eye_radius": float(self.eye_radius),
             "gaze_angles": [float(a) for a in self.gaze_angles],
             "face_size": float(self.face_size),
+            "gaze_gains": [float(a) for a in self.gaze_gains],
         }
 
     @classmethod
@@ -229,6 +246,7 @@ class SolverBasis:
             eye_radius=float(d["eye_radius"]),
             gaze_angles=tuple(d["gaze_angles"]),
             face_size=float(d["face_size"]),
+            gaze_gains=tuple(d.get("gaze_gains", (1.0, 1.0))),
             key=str(d.get("key", "")),
         )
 
@@ -313,46 +331,65 @@ def build_default_basis(*, progress: bool = False, key: str | None = None) -> So
     return basis_from_rig(rig, key=cache_key() if key is None else key)
 
 
-def _load_cached(path: Path, key: str) -> SolverBasis | None:
+def load_basis(path) -> SolverBasis:
+    """The basis ``save_basis`` wrote (``ShiwaError`` when the file is unreadable)."""
     try:
         with np.load(path, allow_pickle=False) as z:
             d = {k: z[k] for k in z.files}
-    except (OSError, ValueError):
-        return None
+    except (OSError, ValueError) as exc:
+        raise ShiwaError(f"expected a solver basis .npz at {str(path)!r}, got an unreadable file ({exc})") from None
     try:
-        b = SolverBasis(
+        return SolverBasis(
             controls=tuple(str(c) for c in d["controls"]),
             neutral=d["neutral"], displacements=d["displacements"], open_displacements=d["open_displacements"],
             gaze_controls=tuple(str(c) for c in d["gaze_controls"]), gaze_displacements=d["gaze_displacements"],
             point_weights=d["point_weights"], pose_weights=d["pose_weights"], eye_centers=d["eye_centers"],
             eye_radius=float(d["eye_radius"]), gaze_angles=tuple(d["gaze_angles"]),
             face_size=float(d["face_size"]), key=str(d["key"]),
+            gaze_gains=tuple(d["gaze_gains"]) if "gaze_gains" in d else (1.0, 1.0),
         )
-    except (KeyError, ShiwaError):
+    except KeyError as exc:
+        raise ShiwaError(f"expected a solver basis .npz at {str(path)!r}, missing {exc}") from None
+
+
+def save_basis(path, b: SolverBasis, *, dtype=np.float64) -> None:
+    """Write ``b`` to ``path`` (.npz, atomically); ``dtype`` of the displacement arrays."""
+    from ..atomic import atomic_path
+
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez_compressed(
+                f, controls=np.array(b.controls), neutral=b.neutral,
+                displacements=b.displacements.astype(dtype), open_displacements=b.open_displacements.astype(dtype),
+                gaze_controls=np.array(b.gaze_controls), gaze_displacements=b.gaze_displacements.astype(dtype),
+                point_weights=b.point_weights, pose_weights=b.pose_weights, eye_centers=b.eye_centers,
+                eye_radius=b.eye_radius, gaze_angles=np.array(b.gaze_angles), face_size=b.face_size,
+                gaze_gains=np.array(b.gaze_gains),
+                key=np.array(b.key))
+
+
+def _load_cached(path: Path, key: str) -> SolverBasis | None:
+    try:
+        b = load_basis(path)
+    except ShiwaError:
         return None
     return b if b.key == key else None
 
 
 def _save_cached(path: Path, b: SolverBasis) -> None:
-    from ..atomic import atomic_path
     from ..errors import OutputError
 
     try:
-        with atomic_path(path) as tmp:
-            with open(tmp, "wb") as f:
-                np.savez(f, controls=np.array(b.controls), neutral=b.neutral, displacements=b.displacements,
-                         open_displacements=b.open_displacements, gaze_controls=np.array(b.gaze_controls),
-                         gaze_displacements=b.gaze_displacements, point_weights=b.point_weights,
-                         pose_weights=b.pose_weights, eye_centers=b.eye_centers, eye_radius=b.eye_radius,
-                         gaze_angles=np.array(b.gaze_angles), face_size=b.face_size, key=np.array(b.key))
+        save_basis(path, b)
     except OutputError:
         pass  # no writable cache: the basis lives for this process only
 
 
 @functools.lru_cache(maxsize=1)
-def default_basis() -> SolverBasis:
-    """The canonical face's basis, from the disk cache when it matches the source, else built
-    (rigging the shipped canonical face, a few seconds) and cached."""
+def geometric_basis() -> SolverBasis:
+    """The canonical face's geometric basis (the rig's own vertex motion), from the disk cache
+    when it matches the source, else built (rigging the shipped canonical face, a few
+    seconds) and cached."""
     key = cache_key()
     path = _cache_dir() / f"solver-basis-{key}.npz"
     cached = _load_cached(path, key)
@@ -361,3 +398,19 @@ def default_basis() -> SolverBasis:
     b = build_default_basis(progress=True, key=key)
     _save_cached(path, b)
     return b
+
+
+def observed_basis_path() -> Path:
+    """The shipped observed basis (``shiwa.track.observed``)."""
+    return _DATA / "observed_basis.npz"
+
+
+@functools.lru_cache(maxsize=1)
+def default_basis() -> SolverBasis:
+    """The basis the solver uses by default: the shipped observed basis (the tracker's own
+    readings of shiwa's renders, ``shiwa.track.observed``) where it is present, else the
+    geometric one (``geometric_basis``)."""
+    path = observed_basis_path()
+    if path.is_file():
+        return load_basis(path)
+    return geometric_basis()

@@ -1,5 +1,6 @@
-"""Expression detection on the CPU: frames per second of ``shiwa track``'s chain, against the
-face tracker alone in the same process.
+"""``shiwa track``'s whole chain on the CPU, video file to capture file: frames per second,
+against the face tracker alone in the same process (``bench_track`` times the tracker and the
+solver themselves, and the solver's accuracy).
 
 A video of the built-in head (640x480, 30 fps, the jaw opening and a smile; ``--quick``: 320x240)
 is rendered once, then timed:
@@ -36,7 +37,7 @@ def _video(folder: Path, size, fps: int, seconds: float) -> Path:
     pictures = list(render_frames(load_rig(), poses, size=size))
     n = int(seconds * fps)
     order = [(i * len(poses)) // n for i in range(n)]  # each pose held in turn
-    path = folder / "bench_tracking.mp4"
+    path = folder / "bench_capture.mp4"
     write_video([pictures[k] for k in order], path, fps=fps, progress=False)
     return path
 
