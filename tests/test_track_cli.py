@@ -25,7 +25,11 @@ def head_video(tmp_path_factory):
 @pytest.fixture
 def lip_solver(monkeypatch):
     solver = LipGapSolver()
-    monkeypatch.setattr("shiwa.track.cli.load_solver", lambda: solver)
+    def load(fov=None):
+        solver.fov = fov
+        return solver
+
+    monkeypatch.setattr("shiwa.track.cli.load_solver", load)
     return solver
 
 
@@ -42,6 +46,7 @@ def test_capture_with_gaps_head_and_the_jaw(head_video, lip_solver, tmp_path, ca
     assert lip_solver.calls[0] == ("calibrate", FPS)
     assert lip_solver.calls.count("solve") == N_FRAMES - len(BLANK) and lip_solver.calls.count("reset") == 1
 
+    assert lip_solver.fov is None  # a video file: the solver's own camera (shiwa's renders)
     cap = load_capture(out)
     assert cap.fps == FPS and len(cap) == N_FRAMES - len(BLANK)
     kept = [i for i in range(N_FRAMES) if i not in BLANK]
@@ -118,7 +123,16 @@ def test_errors(tmp_path, capsys, lip_solver, monkeypatch):
     assert "not a file" in fails(["track", str(tmp_path), "--out", out])
     assert "ending in .json" in fails(["track", str(text), "--out", str(tmp_path / "o.csv")])
     assert "ending in .mp4" in fails(["track", str(text), "--out", out, "--preview", str(tmp_path / "p.gif")])
+    assert "--fov: expected degrees in [0, 180)" in fails(["track", str(text), "--out", out, "--fov", "200"])
     assert "expected with --preview" in fails(["track", str(text), "--out", out, "--mesh", "m.obj", "--landmarks", "l.json"])
+
+
+def test_fov_reaches_the_solver():
+    from shiwa.track.cli import load_solver
+    from shiwa.track.solver import ExpressionSolver
+
+    assert load_solver().fov_y == ExpressionSolver().fov_y
+    assert load_solver(45).fov_y == 45.0 and load_solver(0).fov_y is None
 
 
 def test_calibrate_must_be_seconds(head_video, lip_solver, tmp_path, capsys):
@@ -233,6 +247,7 @@ def test_camera_take_starts_after_calibration(head_camera, lip_solver, tmp_path,
     assert "shiwa track: /dev/null:" in err and "(1 gap" in err
     raw = json.loads(out.read_text())
     assert raw["frames"][0]["time"] == 0.0 and raw["video"] == "/dev/null"
+    assert lip_solver.fov == 50.0  # a webcam's field of view unless --fov says otherwise
     calibrated = lip_solver.calls[0]
     # frames arrive in real time: a busy CPU skips some, or reads a few late ones at once
     assert calibrated[0] == "calibrate" and 5 <= calibrated[1] <= 2 * FPS

@@ -39,6 +39,9 @@ def add_live_commands(sub) -> None:
     p.add_argument("--calibrate", type=float, default=1.0, metavar="SECONDS",
                    help="--video/--camera: seconds of a resting face that set the neutral, before sending (default 1; 0: none)")
     p.add_argument("--no-filter", action="store_true", help="--video/--camera: send the solver's values unfiltered")
+    from ..track.cli import add_fov_argument
+
+    add_fov_argument(p)
 
     p = sub.add_parser("relay-vmc", help="drive a VMC-speaking avatar app from a live room")
     p.add_argument("room", help="the room id")
@@ -129,7 +132,7 @@ async def _send(args) -> int:
 
 async def _send_tracked(args) -> int:
     from ..runtime.controls import ARKIT_BLENDSHAPES
-    from ..track.cli import load_solver
+    from ..track.cli import CAMERA_FOV_Y, check_fov, load_solver
     from ..track.session import check_seconds
     from ..track.tracker import FaceTracker
     from ..track.video import Camera, LatestFrames, VideoFile
@@ -137,6 +140,9 @@ async def _send_tracked(args) -> int:
 
     with_token(args.url, args.token)  # a malformed URL fails before the camera opens
     calibrate = check_seconds(args.calibrate)
+    fov = args.fov if args.fov is not None or args.video is not None else CAMERA_FOV_Y
+    if fov is not None:
+        check_fov(fov)
     if args.video is not None:
         source = VideoFile(args.video)
         stream = source.frames(realtime=True)
@@ -144,7 +150,7 @@ async def _send_tracked(args) -> int:
         source = Camera(args.camera)
         stream = source.frames()
     with FaceTracker(video=True, iris=True) as tracker:
-        solver = load_solver()
+        solver = load_solver(fov)
         sender = LiveSender(args.url, args.token, ARKIT_BLENDSHAPES, head=True)
         await sender.start()
         print(f"shiwa send: tracking {source.label} ({source.size[0]}x{source.size[1]}, {source.fps:g} fps) -> {args.url}",

@@ -35,15 +35,42 @@ def add_track_command(sub, rig_args) -> None:
     p.add_argument("--no-filter", action="store_true", help="write the solver's values unfiltered (no One-Euro)")
     p.add_argument("--min-confidence", type=float, default=0.0,
                    help="solutions less confident than this count as no face (default 0: keep all)")
+    add_fov_argument(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     rig_args(p)
 
 
-def load_solver():
-    """The expression solver on its default canonical-face basis."""
+CAMERA_FOV_Y = 50.0
+"""Degrees: the vertical field of view assumed for a camera (``--camera``) unless ``--fov``
+says otherwise; a typical webcam's (40-60)."""
+
+
+def add_fov_argument(p) -> None:
+    p.add_argument("--fov", type=float, metavar="DEGREES",
+                   help="the camera's vertical field of view, for undoing its perspective (default: 20, shiwa's "
+                        f"render camera, for a video file; {CAMERA_FOV_Y:g} for --camera; 0: weak perspective)")
+
+
+def check_fov(fov) -> float:
+    """``--fov``: degrees in [0, 180) (0: weak perspective)."""
+    import math
+
+    if isinstance(fov, bool) or not (isinstance(fov, (int, float)) and math.isfinite(fov) and 0.0 <= fov < 180.0):
+        raise ShiwaError(f"--fov: expected degrees in [0, 180), got {fov!r}")
+    return float(fov)
+
+
+def load_solver(fov: float | None = None):
+    """The expression solver on its default canonical-face basis. ``fov``: the camera's
+    vertical field of view, degrees (0: weak perspective; None: the solver's default, shiwa's
+    render camera)."""
     from .solver import ExpressionSolver
 
-    return ExpressionSolver()
+    solver = ExpressionSolver()
+    if fov is not None:
+        fov = check_fov(fov)
+        solver.fov_y = None if fov == 0 else fov
+    return solver
 
 
 def _tracker():
@@ -175,6 +202,8 @@ def cli_track(args) -> int:
         raise ShiwaError(f"expected a video file or --camera, got {'both' if args.video else 'neither'}")
     if args.seconds is not None and args.camera is None:
         raise ShiwaError("--seconds: expected with --camera (a video file is tracked whole)")
+    if args.fov is not None:
+        check_fov(args.fov)
     if args.camera is not None:
         from .video import Camera
 
@@ -183,7 +212,7 @@ def cli_track(args) -> int:
                              "afterwards with shiwa animate)")
         camera = Camera(args.camera)
         _tracker().close()
-        s = track_camera(camera, out, calibrate=args.calibrate, filtered=not args.no_filter,
+        s = track_camera(camera, out, solver=load_solver(CAMERA_FOV_Y if args.fov is None else args.fov), calibrate=args.calibrate, filtered=not args.no_filter,
                          min_confidence=args.min_confidence, seconds=args.seconds, progress=not args.quiet)
         print(f"shiwa track: {camera.label}: {s['frames']} frames, a face in {s['tracked']} ({s['gaps']} "
               f"gap{'' if s['gaps'] == 1 else 's'}, {s['skipped']} skipped while tracking), neutral from "
@@ -196,7 +225,8 @@ def cli_track(args) -> int:
         from ..render.cli import load_rig
 
         rig = load_rig(args.mesh, args.landmarks)
-    s = track_video(video, out, calibrate=args.calibrate, filtered=not args.no_filter,
+    solver = load_solver(args.fov)
+    s = track_video(video, out, solver=solver, calibrate=args.calibrate, filtered=not args.no_filter,
                     min_confidence=args.min_confidence, preview=preview, rig=rig, progress=not args.quiet)
     cal = f"neutral from {s['calibration']} frames" if s["calibration"] else "no calibration"
     print(f"shiwa track: {video.label}: {s['frames']} frames at {video.fps:g} fps, a face in {s['tracked']} "
