@@ -273,3 +273,19 @@ def test_camera_take_for_some_seconds_and_its_errors(head_camera, lip_solver, tm
     assert "--seconds: expected with --camera" in capsys.readouterr().err
     assert main(["track", "--camera", "/dev/video987", "--out", str(out)]) == 2
     assert "no such device" in capsys.readouterr().err
+
+
+def test_send_tracked_errors(head_video, lip_solver, capsys):
+    from live_support import relay_thread, room
+
+    url = "ws://127.0.0.1:9/live/room"
+    assert main(["send", "--camera", "/dev/video987", "--url", url, "--token", "t"]) == 2
+    assert "no such device" in capsys.readouterr().err
+    assert main(["send", "--video", str(head_video[0]), "--url", "http://nowhere", "--token", "t"]) == 2
+    assert "ws://HOST:PORT/live/ROOM" in capsys.readouterr().err
+    assert main(["send", "--video", str(head_video[0]), "--url", url, "--token", "t", "--fov", "-5"]) == 2
+    assert "--fov" in capsys.readouterr().err
+    with relay_thread() as (base, _):
+        r = room(base)
+        assert main(["send", "--video", str(head_video[0]), "--url", r["sender_url"], "--token", "v1.s.forged"]) == 2
+    assert "refused" in capsys.readouterr().err
