@@ -41,7 +41,7 @@ async def send_tracked(frames, sender, tracker, solver, *, calibrate: float = 1.
 
     def capture_us(frame) -> int:
         if "t0" not in clock:
-            clock["t0"], clock["f0"] = now_us() - frame.time * 1e6, frame.time
+            clock["t0"] = now_us() - frame.time * 1e6
         return int(clock["t0"] + frame.time * 1e6)
 
     async def send(item) -> bool:
