@@ -169,8 +169,8 @@ def test_builtin_head(builtin, builtin_placement):
 
 
 def test_written_file_reads_back_and_preview_is_drawn(builtin_placement, tmp_path):
-    from shiwa.track.cli import write_landmarks
-    from shiwa.track.preview import preview_image
+    from shiwa.track.landmarks_cli import write_landmarks
+    from shiwa.track.landmarks_preview import preview_image
 
     path = write_landmarks(builtin_placement, tmp_path / "head.landmarks.json", mesh_name="head.obj")
     back = load_landmarks(path)
@@ -306,7 +306,7 @@ def test_cli_writes_the_file_and_the_preview(tmp_path, capsys):
 
 
 def test_distances_are_in_mm_at_head_scale():
-    from shiwa.track.cli import distances_mm
+    from shiwa.track.landmarks_cli import distances_mm
 
     ref = {n: np.zeros(3) for n in REQUIRED_LANDMARKS}
     ref.update(eye_inner_left=np.array([1.0, 0, 0]), eye_outer_left=np.array([5.0, 0, 0]),

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from .errors import ShiwaError
 
-ORDER = ("homotopy", "face", "animation", "viewer", "arkit", "live", "glb", "track")
+ORDER = ("homotopy", "face", "animation", "viewer", "arkit", "live", "glb", "track", "capture")
 
 
 def bench_dir() -> Path:

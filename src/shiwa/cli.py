@@ -47,7 +47,7 @@ def parser() -> argparse.ArgumentParser:
     _rig_args(p)
     _view_args(p)
 
-    from .track.cli import HELP as LANDMARKS_HELP
+    from .track.landmarks_cli import HELP as LANDMARKS_HELP
 
     p = sub.add_parser("landmarks", help="find a head mesh's 18 landmarks by face tracking (no clicks)",
                        description=LANDMARKS_HELP)
@@ -94,11 +94,13 @@ def parser() -> argparse.ArgumentParser:
     _rig_args(p)
 
     from .live.cli import add_live_commands
+    from .track.cli import add_track_command
 
+    add_track_command(sub, _rig_args)
     add_live_commands(sub)
 
     p = sub.add_parser("bench", help="run the benchmarks (speed as ratios to same-process baselines)")
-    p.add_argument("which", nargs="*", help="homotopy, face, animation, viewer, arkit, live, glb, track (default: all)")
+    p.add_argument("which", nargs="*", help="homotopy, face, animation, viewer, arkit, live, glb, track, capture (default: all)")
     p.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
     p.add_argument("--json", metavar="PATH", help="also write the results as JSON to PATH")
 
@@ -120,11 +122,13 @@ def main(argv: list[str] | None = None) -> int:
         elif args.command == "animate":
             from .render.cli import cli_animate as run
         elif args.command == "landmarks":
-            from .track.cli import cli_landmarks as run
+            from .track.landmarks_cli import cli_landmarks as run
         elif args.command == "export":
             from .export.cli import cli_export as run
         elif args.command == "serve":
             from .serve.server import cli_serve as run
+        elif args.command == "track":
+            from .track.cli import cli_track as run
         elif args.command in ("room", "send", "relay-vmc"):
             from .live.cli import run_live_command as run
         elif args.command == "bench":

@@ -1,86 +1,234 @@
-"""``shiwa landmarks``: the 18 named landmarks of a head mesh, found by face tracking, written as
-a landmarks file (``docs/formats.md``), with a picture of them to check.
+"""``shiwa track VIDEO --out capture.json``: a face in a video becomes shiwa controls, offline,
+on the CPU.
 
-    shiwa landmarks head.obj --out head.landmarks.json --preview head.landmarks.png
+The video's first ``--calibrate`` seconds with a face are read first, for the person's neutral
+(``neutral_samples``); then every frame is tracked from the start (``TrackingSession``:
+MediaPipe's face mesh, the expression solver, the One-Euro filter per channel group) and written
+as a capture (``TakeWriter``: plain JSON with the head pose; frames without a face are gaps).
+``--preview out.mp4`` also writes the video side by side with the re-created face.
+``--camera [/dev/videoN]`` records a camera's face instead (``track_camera``), until
+``--seconds`` or Ctrl-C.
 """
 
 from __future__ import annotations
 
-import json
-import statistics
+import contextlib
+import sys
 from pathlib import Path
 
-from ..atomic import check_writable, write_atomic
+from ..atomic import check_writable
 from ..errors import ShiwaError
 
-__all__ = ["cli_landmarks", "write_landmarks"]
-
-HELP = """Find the 18 landmarks build_rig needs (nose_tip, forehead_top, glabella, chin, the eyes'
-corners, the mouth's corners, the lips, three points along each brow) without clicks: the mesh
-is rendered from its six axis directions (+Z first, glTF's forward) and the view where the
-face tracker finds the most symmetric face is taken as the front; then the face is rendered
-straight on and from four views a few degrees off, tracked in each, and the tracked points are
-cast back onto the mesh's skin (a ray landing on an eyeball, a lash or an eye's shell gives the
-skin nearest it). Each landmark is the median of its casts. Any units (m, cm, mm) and any
-orientation. Needs the track extra (pip install 'shiwa[track]')."""
+__all__ = ["add_track_command", "cli_track", "load_solver", "track_video", "track_camera"]
 
 
-def write_landmarks(placement, path, *, mesh_name: str | None = None) -> Path:
-    """Write a ``Placement``'s landmarks as a landmarks JSON file, atomically."""
-    text = json.dumps(placement.as_json(mesh_name=mesh_name), indent=1) + "\n"
-    return write_atomic(Path(path), text.encode("utf-8"))
+def add_track_command(sub, rig_args) -> None:
+    p = sub.add_parser("track", help="track the face in a video into a capture file (ARKit controls and head pose)")
+    p.add_argument("video", nargs="?", help="a video file ffmpeg reads (.mp4, .mov, .mkv, .webm, ...)")
+    p.add_argument("--camera", nargs="?", const="/dev/video0", metavar="DEVICE",
+                   help="record from a camera instead (default /dev/video0) until --seconds or Ctrl-C")
+    p.add_argument("--seconds", type=float, metavar="S", help="with --camera: how long to record (after calibration)")
+    p.add_argument("--out", required=True, help="the capture to write (.json: the plain JSON capture of docs/formats.md)")
+    p.add_argument("--preview", metavar="MP4", help="also write the video side by side with the re-created face")
+    p.add_argument("--calibrate", type=float, default=1.0, metavar="SECONDS",
+                   help="seconds from the first face that set the person's neutral (default 1; 0: none)")
+    p.add_argument("--no-filter", action="store_true", help="write the solver's values unfiltered (no One-Euro)")
+    p.add_argument("--min-confidence", type=float, default=0.0,
+                   help="solutions less confident than this count as no face (default 0: keep all)")
+    add_fov_argument(p)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    rig_args(p)
 
 
-def distances_mm(found, reference) -> dict[str, float]:
-    """Each landmark's distance from the ``reference`` one (both name -> (3,) points in one
-    mesh's frame), in millimetres at head scale: scaled so the reference's eye distance (between
-    the means of each eye's corners) is the adult 63 mm."""
-    import numpy as np
-
-    from ..rig.landmarks import REQUIRED_LANDMARKS, TYPICAL_EYE_DISTANCE
-
-    eyes = float(np.linalg.norm(0.5 * (reference["eye_inner_left"] + reference["eye_outer_left"])
-                                - 0.5 * (reference["eye_inner_right"] + reference["eye_outer_right"])))
-    if not eyes > 0:
-        raise ShiwaError("--compare: expected reference landmarks with the eyes apart, got both eyes at one point")
-    scale = 1000.0 * TYPICAL_EYE_DISTANCE / eyes
-    return {n: float(np.linalg.norm(np.asarray(found[n]) - np.asarray(reference[n]))) * scale for n in REQUIRED_LANDMARKS}
+CAMERA_FOV_Y = 50.0
+"""Degrees: the vertical field of view assumed for a camera (``--camera``) unless ``--fov``
+says otherwise; a typical webcam's (40-60)."""
 
 
-def cli_landmarks(args) -> int:
-    from ..render.offscreen import save_png
-    from .placement import place_landmarks
-    from .preview import preview_image
+def add_fov_argument(p) -> None:
+    p.add_argument("--fov", type=float, metavar="DEGREES",
+                   help="the camera's vertical field of view, for undoing its perspective (default: 20, shiwa's "
+                        f"render camera, for a video file; {CAMERA_FOV_Y:g} for --camera; 0: weak perspective)")
 
-    out = Path(args.out)
+
+def check_fov(fov) -> float:
+    """``--fov``: degrees in [0, 180) (0: weak perspective)."""
+    import math
+
+    if isinstance(fov, bool) or not (isinstance(fov, (int, float)) and math.isfinite(fov) and 0.0 <= fov < 180.0):
+        raise ShiwaError(f"--fov: expected degrees in [0, 180), got {fov!r}")
+    return float(fov)
+
+
+def load_solver(fov: float | None = None):
+    """The expression solver on its default canonical-face basis. ``fov``: the camera's
+    vertical field of view, degrees (0: weak perspective; None: the solver's default, shiwa's
+    render camera)."""
+    from .solver import ExpressionSolver
+
+    solver = ExpressionSolver()
+    if fov is not None:
+        fov = check_fov(fov)
+        solver.fov_y = None if fov == 0 else fov
+    return solver
+
+
+def _tracker():
+    from .tracker import FaceTracker
+
+    return FaceTracker(video=True, iris=True)
+
+
+def track_video(video, out, *, solver=None, calibrate: float = 1.0, filtered: bool = True, min_confidence: float = 0.0,
+                preview=None, rig=None, progress: bool = True) -> dict:
+    """Track ``video`` (a ``VideoFile``) into the capture ``out``; with ``preview`` (a path)
+    also the side-by-side video of ``rig``. Returns a summary: frames, tracked, gaps,
+    calibration samples, paths."""
+    from tqdm import tqdm
+
+    from .session import TrackingSession, check_seconds, neutral_samples
+    from .take import TakeWriter
+
+    calibrate = check_seconds(calibrate)
+    solver = load_solver() if solver is None else solver
+    samples = []
+    if calibrate > 0:
+        with _tracker() as tracker, contextlib.closing(video.frames()) as frames:
+            samples = neutral_samples(frames, tracker, calibrate)
+    with _tracker() as tracker:
+        session = TrackingSession(tracker, solver, filtered=filtered, min_confidence=min_confidence)
+        session.calibrate(samples)
+        take = TakeWriter(out, names=session.names, fps=video.fps, video=video.label)
+        shower = None
+        if preview is not None:
+            from .preview import PreviewRenderer
+
+            shower = PreviewRenderer(rig, video.size)
+        bar = tqdm(total=video.expected_frames, desc=f"tracking {video.label}", unit="frame", disable=not progress)
+
+        def tracked_frames():
+            with contextlib.closing(video.frames()) as frames:
+                for f in frames:
+                    t = session.step(f)
+                    take.add(t.time, t.controls, t.head)
+                    bar.update(1)
+                    if shower is not None:
+                        yield shower.frame(f.image, t)
+
+        try:
+            with bar:
+                if shower is None:
+                    for _ in tracked_frames():
+                        pass
+                else:
+                    from ..render.video import write_video
+
+                    write_video(tracked_frames(), preview, fps=video.fps, n_frames=video.expected_frames, progress=False)
+        except BaseException:
+            take.abort()
+            raise
+        take.close()
+    return {"frames": take.total, "tracked": take.tracked, "gaps": len(take.gaps), "calibration": len(samples),
+            "out": Path(out), "preview": None if preview is None else Path(preview)}
+
+
+def track_camera(camera, out, *, solver=None, calibrate: float = 1.0, filtered: bool = True,
+                 min_confidence: float = 0.0, seconds: float | None = None, progress: bool = True) -> dict:
+    """Track ``camera`` (a ``Camera``) into the capture ``out`` until ``seconds`` have been
+    recorded or Ctrl-C. The first ``calibrate`` seconds with a face set the neutral and are not
+    part of the take, whose time 0 is the first frame after them. The newest frame is tracked
+    whenever the last one is done (``LatestFrames``): a slow CPU gives fewer frames, never late
+    ones."""
+    from tqdm import tqdm
+
+    from .session import TrackingSession, check_seconds
+    from .take import TakeWriter
+    from .video import LatestFrames
+
+    calibrate = check_seconds(calibrate)
+    limit = None if seconds is None else check_seconds(seconds, "--seconds")
+    solver = load_solver() if solver is None else solver
+    samples, start, t0 = [], None, None
+    with _tracker() as tracker, LatestFrames(camera.frames()) as frames:
+        session = TrackingSession(tracker, solver, filtered=filtered, min_confidence=min_confidence)
+        take = TakeWriter(out, names=session.names, fps=camera.fps, video=camera.label)
+        bar = tqdm(desc=f"tracking {camera.label}", unit="frame", disable=not progress)
+        try:
+            with bar:
+                while (f := frames.get()) is not None:
+                    if calibrate > 0 and (start is None or f.time - start < calibrate):
+                        lm = tracker.track(f.image)
+                        if lm is not None:
+                            start = f.time if start is None else start
+                            samples.append(lm)
+                        bar.set_postfix_str(f"calibrating: {len(samples)} faces")
+                        continue
+                    if t0 is None:
+                        session.calibrate(samples)
+                        t0 = f.time
+                        bar.set_postfix_str("")
+                    if limit is not None and f.time - t0 > limit:
+                        break
+                    t = session.step(f)
+                    take.add(t.time - t0, t.controls, t.head)
+                    bar.update(1)
+        except KeyboardInterrupt:
+            pass  # Ctrl-C ends the take; what was recorded is kept
+        except BaseException:
+            take.abort()
+            raise
+        skipped = frames.dropped
+        take.close()
+    return {"frames": take.total, "tracked": take.tracked, "gaps": len(take.gaps), "calibration": len(samples),
+            "skipped": skipped, "out": Path(out), "preview": None}
+
+
+def cli_track(args) -> int:
+    from .video import VideoFile
+
+    out = check_writable(args.out, what="capture")
     if out.suffix.lower() != ".json":
-        raise ShiwaError(f"--out: expected a .json path, got {str(out)!r}")
-    check_writable(out, what="--out landmarks file")
-    preview = None if getattr(args, "preview", None) is None else Path(args.preview)
-    if preview is not None:
-        if preview.suffix.lower() != ".png":
-            raise ShiwaError(f"--preview: expected a .png path, got {str(preview)!r}")
-        check_writable(preview, what="--preview PNG")
-    mesh = Path(args.mesh)
-    placement = place_landmarks(mesh, size=int(args.size), jitter=not args.no_jitter, progress=True)
-    write_landmarks(placement, out, mesh_name=mesh.name)
-    spread = max(placement.spread.values()) / placement.eye_distance
-    print(f"{mesh.name}: 18 landmarks from {placement.renders} renders (front: the mesh's {placement.view} axis; "
-          f"the views agree within {spread:.1%} of the eye distance) -> {out}")
-    reference = None
-    if getattr(args, "compare", None) is not None:
-        from ..mesh import load_mesh
-        from ..rig.landmarks import load_landmarks
+        raise ShiwaError(f"--out: expected a capture path ending in .json, got {str(out)!r}")
+    preview = None
+    if args.preview is not None:
+        preview = check_writable(args.preview, what="preview")
+        if preview.suffix.lower() != ".mp4":
+            raise ShiwaError(f"--preview: expected a video path ending in .mp4, got {str(preview)!r}")
+        if preview.resolve() == out.resolve():
+            raise ShiwaError("--preview: expected a path other than --out's")
+    if preview is None and (args.mesh is not None or args.landmarks is not None):
+        raise ShiwaError("--mesh/--landmarks: expected with --preview (the rig the preview drives), got no --preview")
+    if (args.video is None) == (args.camera is None):
+        raise ShiwaError(f"expected a video file or --camera, got {'both' if args.video else 'neither'}")
+    if args.seconds is not None and args.camera is None:
+        raise ShiwaError("--seconds: expected with --camera (a video file is tracked whole)")
+    if args.fov is not None:
+        check_fov(args.fov)
+    if args.camera is not None:
+        from .video import Camera
 
-        reference = load_landmarks(args.compare, load_mesh(mesh).vertices)
-        err = distances_mm(placement.landmarks, reference)
-        print(f"distance from {args.compare}, mm at head scale (its eye distance = 63 mm):")
-        for name, e in err.items():
-            print(f"  {name:18s} {e:5.1f}")
-        values = list(err.values())
-        print(f"  median {statistics.median(values):.1f}, mean {statistics.fmean(values):.1f}, largest "
-              f"{max(values):.1f}; {sum(v <= 3.0 for v in values)} of {len(values)} within 3 mm")
+        if preview is not None:
+            raise ShiwaError("--preview: expected with a video file; a camera's take is tracked live (render it "
+                             "afterwards with shiwa animate)")
+        camera = Camera(args.camera)
+        _tracker().close()
+        s = track_camera(camera, out, solver=load_solver(CAMERA_FOV_Y if args.fov is None else args.fov), calibrate=args.calibrate, filtered=not args.no_filter,
+                         min_confidence=args.min_confidence, seconds=args.seconds, progress=not args.quiet)
+        print(f"shiwa track: {camera.label}: {s['frames']} frames, a face in {s['tracked']} ({s['gaps']} "
+              f"gap{'' if s['gaps'] == 1 else 's'}, {s['skipped']} skipped while tracking), neutral from "
+              f"{s['calibration']} frames -> {s['out']}", file=sys.stderr)
+        return 0
+    video = VideoFile(args.video)
+    _tracker().close()  # a missing track extra fails here, before any work
+    rig = None
     if preview is not None:
-        save_png(preview_image(placement, reference=reference), preview)
-        print(preview)
+        from ..render.cli import load_rig
+
+        rig = load_rig(args.mesh, args.landmarks)
+    solver = load_solver(args.fov)
+    s = track_video(video, out, solver=solver, calibrate=args.calibrate, filtered=not args.no_filter,
+                    min_confidence=args.min_confidence, preview=preview, rig=rig, progress=not args.quiet)
+    cal = f"neutral from {s['calibration']} frames" if s["calibration"] else "no calibration"
+    print(f"shiwa track: {video.label}: {s['frames']} frames at {video.fps:g} fps, a face in {s['tracked']} "
+          f"({s['gaps']} gap{'' if s['gaps'] == 1 else 's'}), {cal} -> {s['out']}" + (f", {s['preview']}" if preview else ""), file=sys.stderr)
     return 0

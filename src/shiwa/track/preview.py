@@ -1,64 +1,63 @@
-"""A picture of placed landmarks for the user to check: the straight-on render the face was
-tracked in, each of the 18 landmarks drawn where it lies on the mesh (projected back into the
-picture) as a numbered dot, and a legend of the numbers' names beside the render."""
+"""``shiwa track --preview``: the input video side by side with the face it re-creates.
+
+Each preview frame is the video frame (scaled to at most ``MAX_HEIGHT`` rows) on the left and
+shiwa's render of the rig (the built-in head, or ``--mesh/--landmarks``) with the tracked
+controls and head pose on the right, at the same size. A frame with no face (a gap) shows a
+blank panel on the right: nothing was tracked there.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["preview_image"]
+__all__ = ["MAX_HEIGHT", "PreviewRenderer", "preview_size"]
 
-#: Colours of the markers: midline, subject's left, subject's right (sRGB).
-MIDLINE, LEFT, RIGHT = (255, 236, 90), (90, 220, 255), (255, 120, 200)
-LEGEND_BACKGROUND = (24, 25, 28)
-
-
-def _colour(name: str):
-    return LEFT if name.endswith("_left") else RIGHT if name.endswith("_right") else MIDLINE
+MAX_HEIGHT = 480
+GAP_GREY = 40
 
 
-def preview_image(placement, *, reference=None) -> np.ndarray:
-    """(H, W + legend, 3) uint8: ``placement.image`` with its landmarks numbered, and a legend.
+def preview_size(size: tuple[int, int], max_height: int = MAX_HEIGHT) -> tuple[int, int]:
+    """(width, height) of one panel: the video's size scaled to at most ``max_height`` rows,
+    both even (H.264 wants even sizes)."""
+    w, h = size
+    scale = min(1.0, max_height / h)
+    pw, ph = max(2, int(round(w * scale / 2)) * 2), max(2, int(round(h * scale / 2)) * 2)
+    return pw, ph
 
-    reference : optional name -> (3,) points in the mesh's frame (hand-made landmarks), drawn as
-        white crosses, so the two can be compared.
+
+class PreviewRenderer:
+    """``frame(image, tracked)`` -> one (H, 2 W, 3) uint8 preview frame.
+
+    rig : the rig to drive (``shiwa.render.cli.load_rig``)
+    size : the video's (width, height)
     """
-    from PIL import Image, ImageDraw, ImageFont
 
-    render = Image.fromarray(np.ascontiguousarray(placement.image))
-    w, h = render.size
-    size = max(10, round(h / 40))
-    try:
-        font = ImageFont.load_default(size=size)
-        small = ImageFont.load_default(size=max(8, round(size * 0.8)))
-    except TypeError:  # Pillow < 10.1 has one size only
-        font = small = ImageFont.load_default()
-    legend_w = 12 * size
-    image = Image.new("RGB", (w + legend_w, h), LEGEND_BACKGROUND)
-    image.paste(render, (0, 0))
-    draw = ImageDraw.Draw(image)
-    r = max(2, round(w / 200))
-    names = list(placement.landmarks)
-    xy, _ = placement.camera.project(np.stack([placement.landmarks[n] for n in names]), (w, h))
-    if reference is not None:
-        ref = [n for n in names if n in reference]
-        rxy, _ = placement.camera.project(np.stack([np.asarray(reference[n], dtype=np.float64) for n in ref]), (w, h))
-        for x, y in rxy:
-            draw.line([(x - 2 * r, y - 2 * r), (x + 2 * r, y + 2 * r)], fill=(255, 255, 255), width=1)
-            draw.line([(x - 2 * r, y + 2 * r), (x + 2 * r, y - 2 * r)], fill=(255, 255, 255), width=1)
-    for k, (name, (x, y)) in enumerate(zip(names, xy), start=1):
-        colour = _colour(name)
-        draw.ellipse([x - r, y - r, x + r, y + r], fill=colour, outline=(0, 0, 0))
-        # numbers outward from the midline, above for the brows, below for the rest
-        side = 1 if name.endswith("_left") else -1 if name.endswith("_right") else 0
-        dy = -2.2 * r if name.startswith(("brow", "forehead", "glabella")) else 2.2 * r
-        anchor = ("l" if side > 0 else "r" if side < 0 else "m") + ("b" if dy < 0 else "t")
-        draw.text((x + side * r, y + dy), str(k), fill=colour, font=small, anchor=anchor, stroke_width=2,
-                  stroke_fill=(0, 0, 0))
-    line = (h - 2 * size) / (len(names) + 2)
-    draw.text((w + size, size), "landmarks", fill=(230, 230, 230), font=font)
-    for k, name in enumerate(names, start=1):
-        draw.text((w + size, size + line * (k + 1)), f"{k:2d} {name}", fill=_colour(name), font=small)
-    if reference is not None:
-        draw.text((w + size, size + line * (len(names) + 1.6)), " x  reference", fill=(255, 255, 255), font=small)
-    return np.asarray(image)
+    def __init__(self, rig, size: tuple[int, int], *, max_height: int = MAX_HEIGHT):
+        from ..render.cli import rig_camera
+
+        self.rig = rig
+        self.size = preview_size(size, max_height)
+        self.camera = rig_camera(rig, size=self.size)
+        w, h = self.size
+        self._gap = np.full((h, w, 3), GAP_GREY, dtype=np.uint8)
+
+    def _scaled(self, image: np.ndarray) -> np.ndarray:
+        w, h = self.size
+        if image.shape[1] == w and image.shape[0] == h:
+            return image
+        from PIL import Image
+
+        return np.asarray(Image.fromarray(image).resize((w, h), Image.Resampling.BILINEAR))
+
+    def render(self, tracked) -> np.ndarray:
+        """The rig with ``tracked``'s controls and head ((H, W, 3) uint8), or the gap panel."""
+        if tracked.controls is None:
+            return self._gap
+        from ..frame import Frame
+        from ..render.cli import render_frames
+
+        frame = Frame({n: v for n, v in tracked.controls.items() if v > 0.0}, head=tracked.head)
+        return next(render_frames(self.rig, [frame], size=self.size, camera=self.camera))
+
+    def frame(self, image: np.ndarray, tracked) -> np.ndarray:
+        return np.concatenate([self._scaled(image), self.render(tracked)], axis=1)
