@@ -20,6 +20,7 @@ import numpy as np
 
 from ..errors import ShiwaError
 from . import shape as hs
+from .uv import head_corner_uv
 from .topology import closest_points, grid_faces, mouth_pocket, sphere_mesh, sphere_mirror, tooth_row
 
 __all__ = ["QUALITIES", "BuiltinHead", "builtin_head"]
@@ -51,6 +52,9 @@ class BuiltinHead:
         0 above the mouth line.
     mirror_index : (V,) int64, the vertex's mirror twin under x -> -x.
     quality : the quality level it was built at.
+    uv : (F, 3, 2) float64 corner texture coordinates (OBJ convention), the layout of
+        ``head.uv``: the skin's (u, s) parameters, warped toward the face, the eyeballs and
+        the single-colour parts in a band below.
     """
 
     vertices: np.ndarray
@@ -61,6 +65,7 @@ class BuiltinHead:
     jaw_weight: np.ndarray
     mirror_index: np.ndarray
     quality: str
+    uv: np.ndarray
 
     @property
     def vertex_normals(self) -> np.ndarray:
@@ -297,12 +302,19 @@ def _build(quality: str) -> BuiltinHead:
     parts["jaw"] = np.flatnonzero(jaw_weight > 0.5)
     landmarks = _landmarks(vertices, faces[:n_skin_faces], idx, idx_up,
                            row_e, row_m, eye_cols, mouth_cols, u, i_pole, i_neck)
+    # Each lattice vertex's (u, s): the grid's, the fissure's upper copies', the mouth line's.
+    params = np.zeros((n_grid + int(eye_cols.sum()) + int(mouth_cols.sum()) + 2, 2))
+    params[:n_grid] = np.stack([np.broadcast_to(u, s_grid.shape), s_grid], axis=-1).reshape(-1, 2)
+    params[idx_up[row_e, eye_cols]] = np.stack([u[eye_cols], hs.EYE_LINE_Y + h_up[eye_cols]], axis=-1)
+    params[idx_up[row_m, mouth_cols]] = np.stack([u[mouth_cols], s_grid[row_m, mouth_cols]], axis=-1)
+    eyes_cm = {"eyeball_left": hs.EYE_CENTER, "eyeball_right": hs.EYE_CENTER * np.array([-1.0, 1.0, 1.0])}
+    uv = head_corner_uv(faces, params, i_neck + 1, i_pole, i_neck, parts, cm_v, eyes_cm)
     for v in list(parts.values()) + list(landmarks.values()):
         v.setflags(write=False)
-    for a in (vertices, faces, jaw_weight, mirror_index):
+    for a in (vertices, faces, jaw_weight, mirror_index, uv):
         a.setflags(write=False)
     return BuiltinHead(vertices=vertices, faces=faces, landmarks=landmarks, eye_radius=hs.EYE_RADIUS * CM,
-                       parts=parts, jaw_weight=jaw_weight, mirror_index=mirror_index, quality=quality)
+                       parts=parts, jaw_weight=jaw_weight, mirror_index=mirror_index, quality=quality, uv=uv)
 
 
 # upper and lower teeth of the +x half, midline outward: width along the row, depth, height (cm)

@@ -330,7 +330,7 @@ def _permute_wrinkle(w: WrinkleField, inverse: np.ndarray) -> WrinkleField:
 def default_rig(quality: str = "high") -> FaceRig:
     """The rig of the built-in head (``shiwa.head.builtin.builtin_head``), cached per quality.
     The head is already in the rig frame: its landmarks, parts and eye radius are used as
-    they are, without refinement."""
+    they are, without refinement; its UV layout (``shiwa.head.uv``) is the rig's surface."""
     if quality not in QUALITY_SPACING:
         raise ShiwaError(f"expected quality among {sorted(QUALITY_SPACING)}, got {quality!r}")
     from ..head.builtin import builtin_head
@@ -342,4 +342,4 @@ def default_rig(quality: str = "high") -> FaceRig:
     parts = _check_parts(getattr(head, "parts", None), len(mesh.vertices))
     return _assemble(mesh.vertices, mesh.faces, lm, transform=Similarity.identity(), parts=parts,
                      eye_radius=getattr(head, "eye_radius", None), spacing=None,
-                     jaw_weight=getattr(head, "jaw_weight", None))
+                     jaw_weight=getattr(head, "jaw_weight", None), surface=Surface(mesh.faces, uv=head.uv))

@@ -49,6 +49,7 @@ __all__ = [
     "fit_wrinkle_regions",
     "wrinkle_support",
     "check_landmarks",
+    "chart_field",
 ]
 
 REQUIRED_LANDMARKS: tuple[str, ...] = (
@@ -253,6 +254,14 @@ def _field(chart: Chart, idx: np.ndarray, vertices, normals, p: RegionParams) ->
         order_t=int(p.order_t),
         n_t=float(p.n_t),
     )
+
+
+def chart_field(chart: Chart, points, normals, params: RegionParams) -> WrinkleField:
+    """The region's homotopy (eq. 4-5) evaluated at any surface points ``points (k, 3)``
+    with unit normals ``normals (k, 3)``, as a field over them (indices ``0 .. k - 1``): the
+    same transfer as the mesh's vertices get, for the texels of a wrinkle map."""
+    points = np.asarray(points, dtype=np.float64)
+    return _field(chart, np.arange(len(points)), points, np.asarray(normals, dtype=np.float64), params)
 
 
 def _restrict(f: WrinkleField, keep: np.ndarray) -> WrinkleField:
