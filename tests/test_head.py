@@ -322,3 +322,13 @@ def test_read_only(head):
         head.parts["skin"][0] = 1
     with pytest.raises(AttributeError):
         head.eye_radius = 1.0
+
+
+def test_lips_and_jaw_stay_on_the_face(head):
+    """The lips are on the face: no vertex at the back of the head, at the mouth's height, is
+    taken for lip (it was coloured as lip and moved with the jaw)."""
+    v = head.vertices
+    for name in ("lips_upper", "lips_lower"):
+        assert (v[head.parts[name], 2] > 0.04).all(), name
+    back = np.asarray(head.parts["skin"])[v[head.parts["skin"], 2] < -0.02]  # 2 cm behind the ears
+    assert head.jaw_weight[back].max() == 0.0

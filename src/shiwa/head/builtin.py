@@ -394,7 +394,9 @@ def _lid_parts(parts, v, idx, idx_up, row_e, eye_cols, u):
 def _lip_parts(parts, v, idx, idx_up, row_m, mouth_cols):
     skin = np.setdiff1d(parts["skin"], parts["mouth_inner"])
     x, y = v[skin, 0], v[skin, 1]
-    in_x = np.abs(x) < hs.MOUTH_CORNER_X - 0.02  # the vermilion, up to the corners
+    # the vermilion, up to the corners; on the face only (the same heights at the back of the
+    # head are skin: taken for lips they were coloured as lips and moved with the jaw)
+    in_x = (np.abs(x) < hs.MOUTH_CORNER_X - 0.02) & (v[skin, 2] > 4.0)
     cupid = -6.03 - 0.25 * np.clip(np.abs(x) / hs.MOUTH_CORNER_X, 0, 1) ** 1.5
     above = set(skin[in_x & (y > hs.MOUTH_LINE_Y) & (y < cupid)].tolist())
     below = set(skin[in_x & (y < hs.MOUTH_LINE_Y) & (y > -8.05 + 0.5 * (np.abs(x) / hs.MOUTH_CORNER_X) ** 2)].tolist())
