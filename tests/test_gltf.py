@@ -17,6 +17,7 @@ from gltf_rig import tiny_runtime, tiny_samples
 
 from shiwa.errors import ExportError
 from shiwa.export.gltf import EXTENSION, export_gltf, rotation_quaternions
+from shiwa.export.layout import vertex_layout
 from shiwa.export.samples import Sample, evaluate_sample, samples_from
 from shiwa.runtime.fields import axis_angle_matrix
 from shiwa.runtime.controls import PRESETS
@@ -512,21 +513,27 @@ def test_real_rig_exports_valid_and_matches(real_rig, node_dir, tmp_path):
     from shiwa.rig.albedo import rig_albedo
 
     gltf = pygltflib.GLTF2().load(str(path))  # eyes and lips coloured, landmarks for the viewer
-    colors = _accessor(gltf, gltf.binary_blob(), gltf.meshes[0].primitives[0].attributes.COLOR_0)
-    np.testing.assert_allclose(colors, rig_albedo(real_rig)[real_rig.mesh_order], atol=0.5 / 255 + 1e-9)
+    # the built-in head has UVs: its colours are the baked albedo texture, not COLOR_0
+    prim = gltf.meshes[0].primitives[0]
+    assert prim.attributes.COLOR_0 is None and prim.attributes.TEXCOORD_0 is not None
+    skin = gltf.materials[prim.material]
+    assert skin.pbrMetallicRoughness.baseColorFactor == [1.0, 1.0, 1.0, 1.0]
+    assert gltf.images[gltf.textures[skin.pbrMetallicRoughness.baseColorTexture.index].source].name == "albedo"
+    assert rig_albedo(real_rig) is not None
     assert set(gltf.extensions[EXTENSION]["landmarks"]) == set(real_rig.landmarks)
     r = three_load(node_dir, path)
     rt = real_rig.runtime
     names = [m.name for m in rt.muscles] + [f"wrinkle_{w.name}" for w in rt.wrinkles]
     assert r["targetNames"] == names
     assert [c["name"] for c in r["clips"]] == ["performance", *PRESETS]
-    src = real_rig.mesh_order  # the file lists the head's vertices in the head's own order
+    src = vertex_layout(real_rig).source  # the head's vertices in its own order, then the UV seams' copies
     for pos, s, f in zip(r["positions"], samples_from(frames), frames):
         ref = evaluate_sample(rt, s)
         assert np.abs(pos - ref[src]).max() < TOLERANCE_M
         own = real_rig.evaluate(f.controls, n_s=f.n_s, n_t=f.n_t, head=f.head)
         assert np.abs(pos - own[src]).max() < TOLERANCE_M
-        assert np.abs(pos - real_rig.to_mesh_frame(own)).max() < TOLERANCE_M  # the rig frame is the head's
+        mesh = real_rig.to_mesh_frame(own)  # the rig frame is the head's
+        assert np.abs(pos[: len(mesh)] - mesh).max() < TOLERANCE_M
 
 
 def test_real_rig_demo_timeline(real_rig, node_dir, tmp_path):
@@ -542,7 +549,7 @@ def test_real_rig_demo_timeline(real_rig, node_dir, tmp_path):
     assert r["clips"][0]["duration"] == pytest.approx(timeline.duration, abs=1e-5)
     rt = real_rig.runtime
     for pos, i in zip(r["positions"], pick):
-        assert np.abs(pos - evaluate_sample(rt, samples[i])[real_rig.mesh_order]).max() < TOLERANCE_M
+        assert np.abs(pos - evaluate_sample(rt, samples[i])[vertex_layout(real_rig).source]).max() < TOLERANCE_M
 
 
 # -- the command ---------------------------------------------------------------------------------

@@ -142,9 +142,21 @@ def test_without_viewer_data_no_accessor_is_unused(builtin_low, node_dir, tmp_pa
     """The rig set without the viewer's per-vertex wrinkle data, and the ARKit set: the
     validator reports no unused object."""
     for path in (export_gltf(builtin_low, tmp_path / "lean.glb", animation=demo_timeline(), viewer_data=False),
-                 export_gltf(builtin_low, tmp_path / "arkit.glb", targets="arkit")):
+                 export_gltf(builtin_low, tmp_path / "arkit.glb", targets="arkit", viewer_data=False)):
         report = validate(node_dir, path)
         assert report["issues"]["numErrors"] == 0 and report["issues"]["numWarnings"] == 0
-        assert [m for m in report["issues"]["messages"] if m["code"] == "UNUSED_OBJECT"] == []
+        # only the wrinkle maps are unused objects: no material samples them (engines blend them)
+        unused = [m["pointer"] for m in report["issues"]["messages"] if m["code"] == "UNUSED_OBJECT"]
+        gltf = json.loads(_json_chunk(path))
+        assert all(p.startswith("/textures/") and gltf["textures"][int(p.split("/")[2])]["name"].startswith("wrinkle_")
+                   for p in unused), unused
+    report = validate(node_dir, export_gltf(builtin_low, tmp_path / "bare.glb", viewer_data=False, wrinkle_maps=False))
+    assert [m for m in report["issues"]["messages"] if m["code"] == "UNUSED_OBJECT"] == []
     full = validate(node_dir, export_gltf(builtin_low, tmp_path / "full.glb", animation=demo_timeline()))
     assert any(m["code"] == "UNUSED_OBJECT" for m in full["issues"]["messages"])  # the check can fail
+
+
+def _json_chunk(path) -> bytes:
+    data = Path(path).read_bytes()
+    n = int.from_bytes(data[12:16], "little")
+    return data[20:20 + n]

@@ -63,6 +63,15 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--compress", action="store_true", help="compress the .glb with EXT_meshopt_compression")
     p.add_argument("--no-viewer-data", action="store_true",
                    help="leave out the per-vertex wrinkle data only shiwa's viewer reads (live n_s)")
+    p.add_argument("--no-wrinkle-maps", action="store_true",
+                   help="leave out the wrinkle normal maps and masks (a rig with UVs has them by default)")
+    p.add_argument("--map-size", type=int, default=None,
+                   help="texels per side of the wrinkle maps and the albedo texture (a power of two, default 1024)")
+    p.add_argument("--wrinkle-shading", choices=("both", "maps"), default=None,
+                   help="'maps': the wrinkle targets carry no NORMAL deltas, for an engine whose material blends "
+                        "the maps (default 'both')")
+    p.add_argument("--maps-dir", metavar="DIR",
+                   help="also write the wrinkle maps, masks and albedo as PNG files with wrinkle_maps.json")
     _rig_args(p)
 
     p = sub.add_parser("serve", help="serve the real-time web viewer")

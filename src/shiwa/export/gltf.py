@@ -95,10 +95,11 @@ def _wrinkle_accessors(buf: _Buffer, w: WrinkleField, layout: VertexLayout) -> d
     return {k: buf.accessor(a, kind, name=f"{w.name}.{k}") for k, (a, kind) in arrays.items()}
 
 
-def _vertices_metadata(buf: _Buffer, layout: VertexLayout) -> dict:
-    """``SHIWA_rig.vertices``: how the file's vertex list relates to the user's mesh."""
+def _vertices_metadata(buf: _Buffer, layout: VertexLayout, *, seams: bool = True) -> dict:
+    """``SHIWA_rig.vertices``: how the file's vertex list relates to the user's mesh (with
+    ``seams``, the accessor of each seam copy's source vertex, which no player reads)."""
     out = {"mesh": int(layout.n_mesh), "refined": int(layout.n_refined), "total": int(len(layout.source))}
-    seams = layout.seam_sources
+    seams = layout.seam_sources if seams else np.zeros(0)
     if seams.size:
         out["seams"] = buf.accessor(seams.astype(np.uint32), "SCALAR", name="seams")
     return out
@@ -183,7 +184,8 @@ def _landmarks(rig_or_runtime) -> dict[str, list[float]] | None:
 
 def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name: str = MESH_NODE,
                 colors="auto", targets: str = "rig", presets: bool = True, compress: bool = False,
-                viewer_data: bool = True) -> Path:
+                viewer_data: bool = True, wrinkle_maps: bool = True, map_size: int = 1024,
+                wrinkle_shading: str = "both") -> Path:
     """Write the rig (a ``FaceRig`` or ``RigRuntime``) as a .glb at ``path``; return the path.
 
     animation : None, a Timeline (sampled at ``fps``), a Capture, or a list of Frames (or of
@@ -203,11 +205,24 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
         (live ``n_s``); without it no accessor is left that the validator reports unused,
         and the viewer plays the file with the baked targets.
 
+    wrinkle_maps : for a rig whose surface has UVs (the built-in head's, or a user's mesh's)
+        and wrinkle regions, embed each region's fold at weight 1 as a tangent-space normal
+        map with a mask (``gltf_maps``, ``SHIWA_rig.wrinkleMaps``). Whenever the surface has
+        UVs, ``colors="auto"`` and shiwa's part colours give the albedo as the skin's base
+        colour texture instead of COLOR_0. ``map_size``: their texels per side (a power of
+        two).
+    wrinkle_shading : "both" (the wrinkle targets keep their NORMAL deltas, so players that do
+        not blend the maps still shade the folds), or "maps" (with maps: the wrinkle targets
+        carry positions only, for an engine whose material blends the maps, which would
+        otherwise add the fold's slope twice where the mesh resolves it).
+
     A ``FaceRig``'s ``landmarks`` go into ``SHIWA_rig.landmarks`` (rig frame, metres).
 
     Units metres, glTF frame. Written atomically.
     """
     check_target_set(targets)
+    if wrinkle_shading not in ("both", "maps"):
+        raise ExportError(f"expected wrinkle_shading 'both' or 'maps', got {wrinkle_shading!r}")
     rt = as_runtime(rig_or_runtime)
     _check_runtime(rt)
     samples = None if animation is None else samples_from(animation, fps=fps, regions=[w.name for w in rt.wrinkles])
@@ -221,7 +236,14 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
     rest = rest_rig[src]
     n_v = rest.shape[0]
     normals = vertex_normals(rest_rig, np.asarray(rt.faces, dtype=np.int64))[src]
-    vertex_colors = _vertex_colors(rig_or_runtime, colors, len(rest_rig), layout.surface)
+    textured = layout.uv is not None and not isinstance(rig_or_runtime, RigRuntime)
+    if textured:
+        from .gltf_maps import check_map_size
+
+        map_size = check_map_size(map_size)
+    albedo_image = _albedo_image(rig_or_runtime, colors, layout.surface, map_size) if textured else None
+    vertex_colors = None if albedo_image is not None else _vertex_colors(rig_or_runtime, colors, len(rest_rig),
+                                                                         layout.surface)
     if vertex_colors is not None:
         vertex_colors = vertex_colors[src]
     landmarks = _landmarks(rig_or_runtime)
@@ -238,19 +260,24 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
         attributes["COLOR_0"] = buf.colors(vertex_colors)
     itype = np.uint16 if n_v <= 0xFFFF else np.uint32
     textures = TextureTable(buf)
+    albedo = None if albedo_image is None else textures.image(albedo_image, "albedo")
     primitives, materials = [], []
     for m, rows in primitive_groups(layout.surface, len(layout.faces)):
         material = None if m < 0 else layout.surface.materials[m]
         materials.append(gltf_material(material, vertex_colors=vertex_colors is not None,
-                                       textures=textures if layout.uv is not None else None))
+                                       textures=textures if layout.uv is not None else None, albedo=albedo))
         indices = buf.accessor(layout.faces[rows].astype(itype).ravel(), "SCALAR", target=_ELEMENT_ARRAY_BUFFER)
         primitives.append({"attributes": attributes, "indices": indices, "mode": 4, "material": len(materials) - 1})
 
+    maps_entry = None
+    if textured and wrinkle_maps and rt.wrinkles:
+        maps_entry = _wrinkle_maps(buf, textures, rig_or_runtime, rt, map_size)
     target_list = rig_targets(rt, n_s) if skinned else arkit_targets(rt)
     gltf_targets, target_names = [], []
+    fold_targets = {f"wrinkle_{w.name}" for w in rt.wrinkles} if maps_entry and wrinkle_shading == "maps" else set()
     for t in target_list:
         idx, d, dn = layout.sparse(t.indices, t.position, t.normal)
-        gltf_targets.append(buf.sparse_target(n_v, idx, d, dn, name=t.name))
+        gltf_targets.append(buf.sparse_target(n_v, idx, d, None if t.name in fold_targets else dn, name=t.name))
         target_names.append(t.name)
 
     mesh = {"name": name, "primitives": primitives}
@@ -319,10 +346,16 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
             "order_t": int(w.order_t), "n_t": float(w.n_t),
             **({"accessors": _wrinkle_accessors(buf, w, layout)} if viewer_data else {}),
         } for k, w in enumerate(rt.wrinkles)]
+    if maps_entry is not None:
+        names = {w.name: len(rt.muscles) + k for k, w in enumerate(rt.wrinkles)} if skinned else {}
+        for region in maps_entry["regions"]:
+            region["target"] = names.get(region["region"])
+        maps_entry["shading"] = wrinkle_shading
+        ext["wrinkleMaps"] = maps_entry
     doc["extensions"] = {EXTENSION: ext}
     if landmarks is not None:
         ext["landmarks"] = landmarks
-    ext["vertices"] = _vertices_metadata(buf, layout)
+    ext["vertices"] = _vertices_metadata(buf, layout, seams=viewer_data)
     if buf.quantized:
         doc["extensionsUsed"].append(QUANTIZATION)
         doc["extensionsRequired"] = [QUANTIZATION]
@@ -377,6 +410,34 @@ def _animations(buf: _Buffer, rt: RigRuntime, samples, fps: float, *, skinned: b
             times, w_t, quat = bake_animation(rt, preset_samples(preset, fps))
             out.append(clip(preset, times, w_t, quat))
     return [c for c in out if c["channels"]]
+
+
+def _albedo_image(rig, colors, surface, size: int) -> bytes | None:
+    """The baked albedo (``rig.albedo_texture``) as PNG bytes, for ``colors="auto"`` on a rig
+    drawn in shiwa's part colours (no materials of its own), else None."""
+    if not (isinstance(colors, str) and colors == "auto"):
+        return None
+    if surface is not None and any(m.defined for m in surface.materials):
+        return None
+    from ..rig.albedo import rig_albedo
+
+    if getattr(rig, "parts", None) is None or rig_albedo(rig) is None:
+        return None
+    from ..rig.albedo_texture import albedo_texture, srgb8
+    from .gltf_maps import png_bytes
+
+    return png_bytes(srgb8(albedo_texture(rig, size)))
+
+
+def _wrinkle_maps(buf: _Buffer, textures: TextureTable, rig, rt: RigRuntime, size: int) -> dict:
+    """Embed the packed wrinkle maps; the extension's ``wrinkleMaps`` entry (targets filled
+    in by the caller)."""
+    from .gltf_maps import maps_metadata, png_bytes, wrinkle_map_images
+
+    packed = wrinkle_map_images(rig, size)
+    normals = [textures.image(png_bytes(img), f"wrinkle_normal_{k}") for k, img in enumerate(packed.normals)]
+    masks = [textures.image(png_bytes(img), f"wrinkle_mask_{m}") for m, img in enumerate(packed.masks)]
+    return maps_metadata(packed, normals, masks, {}, {w.name: w.n_t for w in rt.wrinkles}, size)
 
 
 def _glb(doc: dict, blob: bytes) -> bytes:

@@ -71,6 +71,13 @@ class TextureTable:
             self.by_path[path] = len(self.textures) - 1
         return self.by_path[path]
 
+    def image(self, data: bytes, name: str, *, mime: str = "image/png") -> int:
+        """A texture of image bytes made here (a baked map), embedded once under ``name``."""
+        view = self.buf.view(np.frombuffer(data, dtype=np.uint8), mode=None)
+        self.images.append({"bufferView": view, "mimeType": mime, "name": name})
+        self.textures.append({"sampler": 0, "source": len(self.images) - 1, "name": name})
+        return len(self.textures) - 1
+
     def write_into(self, doc: dict) -> None:
         if self.textures:
             doc["images"] = self.images
@@ -79,12 +86,17 @@ class TextureTable:
             doc["samplers"] = [{"magFilter": 9729, "minFilter": 9987, "wrapS": 10497, "wrapT": 10497}]
 
 
-def gltf_material(material: Material | None, *, vertex_colors: bool, textures: TextureTable | None) -> dict:
+def gltf_material(material: Material | None, *, vertex_colors: bool, textures: TextureTable | None,
+                  albedo: int | None = None) -> dict:
     """The glTF material of one primitive. ``textures`` is None when the file has no
-    TEXCOORD_0 (a texture cannot be placed without UVs)."""
+    TEXCOORD_0 (a texture cannot be placed without UVs). ``albedo``: the texture of the
+    rig's baked albedo (``rig.albedo_texture``), the base colour of the default look."""
     if material is None:
-        factor = [1.0, 1.0, 1.0, 1.0] if vertex_colors else list(SKIN_FACTOR)
-        return {"name": "skin", "pbrMetallicRoughness": {"baseColorFactor": factor, **_PBR}}
+        factor = [1.0, 1.0, 1.0, 1.0] if vertex_colors or albedo is not None else list(SKIN_FACTOR)
+        pbr = {"baseColorFactor": factor, **_PBR}
+        if albedo is not None:
+            pbr["baseColorTexture"] = {"index": albedo}
+        return {"name": "skin", "pbrMetallicRoughness": pbr}
     if material.defined:
         factor = list(material.base_color)
     else:
