@@ -57,7 +57,7 @@ export class RigDriver {
   private readonly headBone: number;
   private readonly drives: Array<{ actuator: number; bone: number; axis: Vector3; angle: number }>;
 
-  constructor(asset: RigAsset, options: { gpuWrinkles?: boolean } = {}) {
+  constructor(asset: RigAsset, options: { gpuWrinkles?: boolean; wrinkleMaps?: boolean } = {}) {
     this.asset = asset;
     const ext = asset.extension;
     const actuators = ext.actuators;
@@ -75,7 +75,7 @@ export class RigDriver {
     this.regionT = new Float64Array(rig.wrinkles.length);
     this.regionWeight = new Float64Array(rig.wrinkles.length);
     const gpu = (options.gpuWrinkles ?? true) && asset.perVertexWrinkles;
-    this.wrinkles = gpu ? new WrinkleMaterial(asset.mesh.geometry, rig.wrinkles) : null;
+    this.wrinkles = gpu ? new WrinkleMaterial(asset.mesh.geometry, rig.wrinkles, (options.wrinkleMaps ?? true) ? asset.wrinkleMaps : null) : null;
     if (this.wrinkles !== null) {
       for (const mesh of asset.meshes) {
         if (mesh !== asset.mesh) WrinkleMaterial.shareAttributes(asset.mesh.geometry, mesh.geometry);
@@ -129,7 +129,10 @@ export class RigDriver {
       // The shader path replaces the baked wrinkle morph: never apply both.
       if (influences !== undefined && target >= 0) influences[target] = shaderOn ? 0 : w;
     }
-    if (gpu !== null) gpu.enabled = shaderOn;
+    if (gpu !== null) {
+      gpu.enabled = shaderOn;
+      gpu.syncMaps();
+    }
     // the other primitives of the face (one per material) take the same weights
     if (influences !== undefined) {
       for (let p = 1; p < this.asset.meshes.length; p++) {

@@ -1,4 +1,4 @@
-import type { BufferAttribute, Group, Object3D, SkinnedMesh, Mesh, AnimationClip } from "three";
+import type { BufferAttribute, Group, Object3D, SkinnedMesh, Mesh, AnimationClip, Texture } from "three";
 import { GLTFLoader, type GLTF } from "three/addons/loaders/GLTFLoader.js";
 import { MeshoptDecoder } from "three/addons/libs/meshopt_decoder.module.js";
 import type { DriveData, Floats, MuscleData, RigData, WrinkleData } from "./RigData";
@@ -24,6 +24,22 @@ export interface ShiwaRigExtension {
   joints: Array<{ name: string; parent: string | null; pivot: [number, number, number]; node?: number }>;
   /** optional: named landmarks of the rest mesh, metres (rig frame) */
   landmarks?: Record<string, [number, number, number]>;
+  /** optional: the wrinkle maps (docs/export.md, "Wrinkle maps"): texture indices of this file */
+  wrinkleMaps?: {
+    size: number;
+    texCoord: number;
+    normals: number[];
+    masks: number[];
+    regions: Array<{ region: string; target: number | null; normal: number; mask: [number, number]; drivers: Record<string, number>; n_s: number }>;
+  };
+}
+
+/** The wrinkle maps as textures: each region's normal map and its mask channel. */
+export interface WrinkleMapSet {
+  normals: Texture[];
+  masks: Texture[];
+  /** per region of the rig (its index in `rig.wrinkles`): which normal map, mask texture and channel */
+  slots: Array<{ region: number; normal: number; mask: number; channel: number; nS: number }>;
 }
 
 /** A loaded rig: the three.js scene plus the run-time data the viewer evaluates. */
@@ -40,6 +56,8 @@ export interface RigAsset {
   targets: Map<string, number>;
   /** whether every region carries its per-vertex data (live n_s on the GPU) */
   perVertexWrinkles: boolean;
+  /** the wrinkle maps, when the file has them */
+  wrinkleMaps: WrinkleMapSet | null;
   animations: AnimationClip[];
 }
 
@@ -127,7 +145,28 @@ export class RigLoader {
       },
       drives: ext.drives,
     };
-    return { gltf, scene: gltf.scene, mesh, meshes, extension: ext, rig, targets, perVertexWrinkles: perVertex && wrinkles.length > 0, animations: gltf.animations };
+    const wrinkleMaps = await RigLoader.wrinkleMaps(ext, wrinkles, parser);
+    return { gltf, scene: gltf.scene, mesh, meshes, extension: ext, rig, targets, perVertexWrinkles: perVertex && wrinkles.length > 0,
+      wrinkleMaps, animations: gltf.animations };
+  }
+
+  /** The extension's wrinkle maps as textures (linear data, no mipmap-breaking colour space). */
+  static async wrinkleMaps(ext: ShiwaRigExtension, wrinkles: WrinkleData[], parser: GLTF["parser"]): Promise<WrinkleMapSet | null> {
+    const maps = ext.wrinkleMaps;
+    if (maps === undefined || maps.regions.length === 0) return null;
+    const texture = async (index: number): Promise<Texture> => (await parser.getDependency("texture", index)) as Texture;
+    const [normals, masks] = await Promise.all([Promise.all(maps.normals.map(texture)), Promise.all(maps.masks.map(texture))]);
+    const slots: WrinkleMapSet["slots"] = [];
+    for (const r of maps.regions) {
+      const region = wrinkles.findIndex((w) => w.name === r.region);
+      const [mask, channel] = r.mask;
+      if (region < 0) throw new RigFormatError(`expected the wrinkle map's region '${r.region}' among the rig's regions, got none`);
+      if (r.normal < 0 || r.normal >= normals.length || mask < 0 || mask >= masks.length || channel < 0 || channel > 3) {
+        throw new RigFormatError(`expected the wrinkle map of '${r.region}' to name one of ${normals.length} normal maps and a channel of ${masks.length} masks, got normal ${r.normal}, mask [${mask}, ${channel}]`);
+      }
+      slots.push({ region, normal: r.normal, mask, channel, nS: r.n_s ?? (wrinkles[region] as WrinkleData).nS });
+    }
+    return { normals, masks, slots };
   }
 
   /** The rig's mesh: the one with morph targets, else the one named "face", else the first. */

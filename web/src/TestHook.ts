@@ -87,6 +87,8 @@ export class TestHook {
           mode: viewer.frame.mode,
           shader: d?.wrinkles !== null && d !== null,
           overfull: d?.wrinkles?.overfull ?? 0,
+          wrinkleMaps: d?.wrinkles?.maps?.normals.length ?? 0,
+          mapsOn: d?.wrinkles?.mapsOn ?? false,
           influences: a === null ? [] : [...(a.mesh.morphTargetInfluences ?? [])],
           timeWeights: d === null ? [] : [...d.regionWeight],
           playing: viewer.playing,

@@ -128,6 +128,8 @@ export class Viewer {
       material.color.setRGB(1, 1, 1);
     } else if (own) {
       material.color.copy(loaded.color);
+    } else if (loaded?.map) {
+      material.color.setRGB(1, 1, 1); // the skin's baked albedo texture is the colour
     }
     if (loaded !== undefined) {
       if (loaded.map) material.map = loaded.map;

@@ -1,5 +1,6 @@
-import { BufferAttribute, type BufferGeometry, type Material, type WebGLProgramParametersWithUniforms } from "three";
+import { BufferAttribute, type BufferGeometry, type Material, type Texture, type WebGLProgramParametersWithUniforms } from "three";
 import type { WrinkleData } from "./RigData";
+import type { WrinkleMapSet } from "./RigLoader";
 
 /** Where a region's displacement is computed. */
 export type WrinkleMode = "shader" | "morph" | "off";
@@ -17,6 +18,12 @@ export type WrinkleMode = "shader" | "morph" | "off";
  * displacement (from screen derivatives of the view position), so furrows shade although
  * NORMAL is the rest normal. (Only the wrinkles: applied to the broad muscle morphs the same
  * per-triangle term shows the mesh's facets.)
+ *
+ * With wrinkle maps (each region's fold at weight 1 baked per texel: docs/export.md) the
+ * fragment shader shades the folds from them instead, at the texture's resolution: each map's
+ * factor is the sum over its regions of `R(t; n_t) * mask`, the maps' slopes `n.xy / n.z` add
+ * by those factors (the normal of the weighted sum of the folds' heights) and tilt the normal
+ * in the tangent frame of the UVs (T along +U, B = N x T, as the maps were baked).
  */
 export class WrinkleMaterial {
   static readonly SLOTS = 2;
@@ -33,9 +40,13 @@ export class WrinkleMaterial {
     shiwaNs: { value: Float32Array };
     shiwaOrder: { value: Float32Array };
     shiwaWrinkles: { value: number };
-  };
+  } & Record<string, { value: unknown }>;
+  /** the wrinkle maps shading the folds, or null (the screen-derivative normals) */
+  readonly maps: WrinkleMapSet | null;
+  /** per region, the n_s its map was baked at */
+  private readonly mapNs: Float32Array;
 
-  constructor(geometry: BufferGeometry, regions: readonly WrinkleData[]) {
+  constructor(geometry: BufferGeometry, regions: readonly WrinkleData[], maps: WrinkleMapSet | null = null) {
     const n = regions.length;
     this.regionCount = n;
     this.timeWeight = new Float32Array(Math.max(n, 1));
@@ -51,6 +62,12 @@ export class WrinkleMaterial {
       shiwaOrder: { value: this.order },
       shiwaWrinkles: { value: 1 },
     };
+    this.maps = maps !== null && maps.slots.length > 0 && n > 0 ? maps : null;
+    this.mapNs = Float32Array.from(this.nS);
+    this.maps?.slots.forEach((s) => (this.mapNs[s.region] = s.nS));
+    this.uniforms["shiwaUseMaps"] = { value: this.maps === null ? 0 : 1 };
+    this.maps?.normals.forEach((t: Texture, k) => (this.uniforms[`shiwaNormalMap${k}`] = { value: t }));
+    this.maps?.masks.forEach((t: Texture, k) => (this.uniforms[`shiwaMaskMap${k}`] = { value: t }));
     this.overfull = WrinkleMaterial.packAttributes(geometry, regions);
   }
 
@@ -60,6 +77,19 @@ export class WrinkleMaterial {
 
   get enabled(): boolean {
     return this.uniforms.shiwaWrinkles.value === 1;
+  }
+
+  /** Whether the folds shade from the maps: they hold each region's fold at the n_s it was
+   * baked at, so once a region's n_s is moved live the screen-derivative normals take over. */
+  get mapsOn(): boolean {
+    return this.uniforms["shiwaUseMaps"]?.value === 1;
+  }
+
+  /** Call after changing `nS`: the maps stay on while every region keeps its baked n_s. */
+  syncMaps(): void {
+    let same = this.maps !== null;
+    for (let r = 0; same && r < this.regionCount; r++) same = Math.abs((this.nS[r] as number) - (this.mapNs[r] as number)) < 1e-6;
+    (this.uniforms["shiwaUseMaps"] as { value: number }).value = same ? 1 : 0;
   }
 
 
@@ -123,14 +153,63 @@ export class WrinkleMaterial {
         .replace("#include <morphtarget_vertex>", `#include <morphtarget_vertex>\n${VERTEX_DISPLACE}`)
         .replace("#include <skinning_vertex>", `#include <skinning_vertex>\n${VERTEX_SKIN_DELTA}`)
         .replace("#include <project_vertex>", `#include <project_vertex>\n\tvShiwaDelta = (modelViewMatrix * vec4(shiwaDelta, 0.0)).xyz;`);
+      const maps = this.maps;
+      if (maps !== null) {
+        shader.vertexShader = shader.vertexShader
+          .replace("#include <project_vertex>", "#include <project_vertex>\n\tvShiwaUv = uv;")
+          .replace("varying vec3 vShiwaDelta;", "varying vec3 vShiwaDelta;\nvarying vec2 vShiwaUv;");
+      }
       shader.fragmentShader = shader.fragmentShader
-        .replace("#include <common>", "#include <common>\nvarying vec3 vShiwaDelta;")
-        .replace("#include <normal_fragment_begin>", `#include <normal_fragment_begin>\n${FRAGMENT_NORMAL}`);
+        .replace("#include <common>", `#include <common>\nvarying vec3 vShiwaDelta;\n${maps === null ? "" : WrinkleMaterial.mapPars(n, maps)}`)
+        .replace("#include <normal_fragment_begin>", `#include <normal_fragment_begin>\n${maps === null ? FRAGMENT_NORMAL
+          : `if (shiwaUseMaps > 0.5) {\n${WrinkleMaterial.mapNormal(maps)}\n} else {\n${FRAGMENT_NORMAL}\n}`}`);
     };
-    material.customProgramCacheKey = () => `shiwa-wrinkles-${n}`;
+    const key = this.maps === null ? "" : `-maps-${this.maps.slots.map((s) => `${s.region}.${s.normal}.${s.mask}.${s.channel}`).join("_")}`;
+    material.customProgramCacheKey = () => `shiwa-wrinkles-${n}${key}`;
     material.needsUpdate = true;
   }
+
+  /** Fragment declarations of the map path: the textures, the time weights, the UV varying. */
+  static mapPars(regions: number, maps: WrinkleMapSet): string {
+    const lines = ["varying vec2 vShiwaUv;", "uniform float shiwaWrinkles;", "uniform float shiwaUseMaps;", `uniform float shiwaTimeWeight[${regions}];`];
+    maps.normals.forEach((_, k) => lines.push(`uniform sampler2D shiwaNormalMap${k};`));
+    maps.masks.forEach((_, k) => lines.push(`uniform sampler2D shiwaMaskMap${k};`));
+    return lines.join("\n");
+  }
+
+  /** The map path's normal: per map the factor sum(R(t; n_t) * mask) over its regions, the
+   * slopes n.xy / n.z added by those factors, then tilted in the UVs' tangent frame. */
+  static mapNormal(maps: WrinkleMapSet): string {
+    const c = "rgba";
+    const lines = ["#ifndef FLAT_SHADED", "\tif (shiwaWrinkles > 0.0) {"];
+    maps.masks.forEach((_, k) => lines.push(`\t\tvec4 shiwaM${k} = texture2D(shiwaMaskMap${k}, vShiwaUv);`));
+    maps.normals.forEach((_, k) => lines.push(`\t\tfloat shiwaF${k} = 0.0;`));
+    for (const s of maps.slots) lines.push(`\t\tshiwaF${s.normal} += shiwaTimeWeight[${s.region}] * shiwaM${s.mask}.${c[s.channel]};`);
+    lines.push("\t\tvec2 shiwaS = vec2(0.0);");
+    maps.normals.forEach((_, k) => lines.push(
+      `\t\tif (shiwaF${k} > 0.0) { vec3 m = texture2D(shiwaNormalMap${k}, vShiwaUv).xyz * 2.0 - 1.0; shiwaS += shiwaF${k} * m.xy / max(m.z, 0.2); }`));
+    lines.push(MAP_TILT, "\t}", "#endif");
+    return lines.join("\n");
+  }
 }
+
+// normal = normalize(N + s.x T + s.y B): the folds' summed slopes in the tangent frame of the
+// UVs (three.js's cotangent frame from screen derivatives, T made perpendicular to N, B = N x T).
+const MAP_TILT = /* glsl */ `
+		if (shiwaS.x != 0.0 || shiwaS.y != 0.0) {
+			vec3 q0 = dFdx(-vViewPosition);
+			vec3 q1 = dFdy(-vViewPosition);
+			vec2 st0 = dFdx(vShiwaUv);
+			vec2 st1 = dFdy(vShiwaUv);
+			vec3 N = normal;
+			vec3 T = cross(q1, N) * st0.x + cross(N, q0) * st1.x;
+			T -= N * dot(N, T);
+			float lt = length(T);
+			if (lt > 0.0) {
+				T /= lt;
+				normal = normalize(N + shiwaS.x * T + shiwaS.y * cross(N, T));
+			}
+		}`;
 
 const VERTEX_PARS = /* glsl */ `
 attribute vec4 shiwaSlot0;

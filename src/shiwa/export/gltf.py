@@ -437,7 +437,7 @@ def _wrinkle_maps(buf: _Buffer, textures: TextureTable, rig, rt: RigRuntime, siz
     packed = wrinkle_map_images(rig, size)
     normals = [textures.image(png_bytes(img), f"wrinkle_normal_{k}") for k, img in enumerate(packed.normals)]
     masks = [textures.image(png_bytes(img), f"wrinkle_mask_{m}") for m, img in enumerate(packed.masks)]
-    return maps_metadata(packed, normals, masks, {}, {w.name: w.n_t for w in rt.wrinkles}, size)
+    return maps_metadata(packed, normals, masks, {}, {w.name: (w.n_s, w.n_t) for w in rt.wrinkles}, size)
 
 
 def _glb(doc: dict, blob: bytes) -> bytes:

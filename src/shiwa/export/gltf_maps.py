@@ -68,8 +68,9 @@ def wrinkle_map_images(rig, size: int, *, progress: bool = False):
     return pack(rig_wrinkle_maps(rig, size=size, progress=progress))
 
 
-def maps_metadata(packed, normal_textures: list, mask_textures: list, targets: dict, n_t: dict, size: int) -> dict:
-    """The extension's ``wrinkleMaps`` entry (texture indices of this file, or file names)."""
+def maps_metadata(packed, normal_textures: list, mask_textures: list, targets: dict, shape: dict, size: int) -> dict:
+    """The extension's ``wrinkleMaps`` entry (texture indices of this file, or file names);
+    ``shape``: region -> (n_s the map was baked at, n_t)."""
     regions = []
     for e in packed.entries:
         regions.append({
@@ -79,7 +80,8 @@ def maps_metadata(packed, normal_textures: list, mask_textures: list, targets: d
             "mask": [int(e["mask"][0]), int(e["mask"][1])],
             "drivers": e["drivers"],
             "controls": region_controls(e["drivers"]),
-            "n_t": float(n_t[e["region"]]),
+            "n_s": float(shape[e["region"]][0]),
+            "n_t": float(shape[e["region"]][1]),
         })
     return {"size": int(size), "texCoord": 0, "encoding": MAP_ENCODING, "normals": normal_textures,
             "masks": mask_textures, "regions": regions}
@@ -102,7 +104,7 @@ def write_map_pngs(rig, folder, *, size: int = 1024, albedo: bool = True, progre
         masks.append(paths[-1].name)
     rt = rig.runtime
     targets = {w.name: f"wrinkle_{w.name}" for w in rt.wrinkles}
-    meta = maps_metadata(packed, normals, masks, targets, {w.name: w.n_t for w in rt.wrinkles}, size)
+    meta = maps_metadata(packed, normals, masks, targets, {w.name: (w.n_s, w.n_t) for w in rt.wrinkles}, size)
     if albedo:
         from ..rig.albedo import rig_albedo
 

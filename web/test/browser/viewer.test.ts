@@ -21,7 +21,7 @@ interface Hook {
   setMode(m: string): void;
   setFlatShading(on: boolean): void;
   project(name: string): { x: number; y: number } | null;
-  info(): { vertexCount: number; muscles: string[]; regions: string[]; presets: string[]; shader: boolean; overfull: number;
+  info(): { vertexCount: number; muscles: string[]; regions: string[]; presets: string[]; shader: boolean; overfull: number; wrinkleMaps: number; mapsOn: boolean;
     influences: number[]; targets: string[]; timeWeights: number[]; playing: boolean; performance: string | null };
   playDemo(): Promise<void>;
 }
@@ -71,6 +71,8 @@ describe.skipIf(reason !== null)("the viewer in chromium (SwiftShader)", () => {
     expect(info.presets).toEqual(expect.arrayContaining(["happiness", "sadness", "surprise", "anger", "fear", "disgust"]));
     expect(info.shader).toBe(true);
     expect(info.overfull).toBe(0);
+    expect(info.wrinkleMaps).toBeGreaterThan(0); // the built-in head has UVs: its folds shade from the baked maps
+    expect(info.mapsOn).toBe(true);
     expect(errors).toEqual([]);
   });
 
