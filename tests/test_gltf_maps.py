@@ -109,7 +109,7 @@ def test_png_folder(low, tmp_path):
     paths = write_map_pngs(low, tmp_path / "maps", size=128)
     names = sorted(p.name for p in paths)
     meta = json.loads((tmp_path / "maps" / "wrinkle_maps.json").read_text())
-    assert set(meta["normals"] + meta["masks"] + [meta["albedo"], "wrinkle_maps.json"]) == set(names)
+    assert set(meta["normals"] + meta["masks"] + [meta["albedo"], "wrinkle_maps.json", "blender_wrinkle_maps.py"]) == set(names)
     for name in meta["normals"]:
         with Image.open(Path(tmp_path / "maps" / name)) as img:
             assert img.mode == "RGB" and img.size == (128, 128)

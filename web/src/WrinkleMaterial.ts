@@ -23,7 +23,7 @@ export type WrinkleMode = "shader" | "morph" | "off";
  * fragment shader shades the folds from them instead, at the texture's resolution: each map's
  * factor is the sum over its regions of `R(t; n_t) * mask`, the maps' slopes `n.xy / n.z` add
  * by those factors (the normal of the weighted sum of the folds' heights) and tilt the normal
- * in the tangent frame of the UVs (T along +U, B = N x T, as the maps were baked).
+ * in the tangent frame of the UVs (T along dP/dU, B = N x T, as the maps were baked).
  */
 export class WrinkleMaterial {
   static readonly SLOTS = 2;
@@ -194,18 +194,20 @@ export class WrinkleMaterial {
 }
 
 // normal = normalize(N + s.x T + s.y B): the folds' summed slopes in the tangent frame of the
-// UVs (three.js's cotangent frame from screen derivatives, T made perpendicular to N, B = N x T).
+// UVs, as the maps were baked: T along dP/dU (from screen derivatives of the position and the
+// UVs) made perpendicular to N, B = N x T.
 const MAP_TILT = /* glsl */ `
 		if (shiwaS.x != 0.0 || shiwaS.y != 0.0) {
 			vec3 q0 = dFdx(-vViewPosition);
 			vec3 q1 = dFdy(-vViewPosition);
 			vec2 st0 = dFdx(vShiwaUv);
 			vec2 st1 = dFdy(vShiwaUv);
+			float det = st0.x * st1.y - st1.x * st0.y;
 			vec3 N = normal;
-			vec3 T = cross(q1, N) * st0.x + cross(N, q0) * st1.x;
+			vec3 T = (q0 * st1.y - q1 * st0.y) * sign(det);
 			T -= N * dot(N, T);
 			float lt = length(T);
-			if (lt > 0.0) {
+			if (det != 0.0 && lt > 0.0) {
 				T /= lt;
 				normal = normalize(N + shiwaS.x * T + shiwaS.y * cross(N, T));
 			}

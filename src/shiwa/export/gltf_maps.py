@@ -89,8 +89,9 @@ def maps_metadata(packed, normal_textures: list, mask_textures: list, targets: d
 
 def write_map_pngs(rig, folder, *, size: int = 1024, albedo: bool = True, progress: bool = False) -> list[Path]:
     """Write ``wrinkle_normal_<k>.png``, ``wrinkle_mask_<m>.png``, ``albedo.png`` (with
-    ``albedo`` and a rig that names its parts) and ``wrinkle_maps.json`` (the extension's
-    ``wrinkleMaps`` entry with file names for textures) into ``folder``; return the paths."""
+    ``albedo`` and a rig that names its parts), ``wrinkle_maps.json`` (the extension's
+    ``wrinkleMaps`` entry with file names for textures and target names) and the Blender
+    script that wires them (``blender_wrinkle_maps.py``) into ``folder``; return the paths."""
     size = check_map_size(size)
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -114,4 +115,6 @@ def write_map_pngs(rig, folder, *, size: int = 1024, albedo: bool = True, progre
             paths.append(write_atomic(folder / "albedo.png", png_bytes(srgb8(albedo_texture(rig, size)))))
             meta["albedo"] = paths[-1].name
     paths.append(write_atomic(folder / "wrinkle_maps.json", (json.dumps(meta, indent=1) + "\n").encode()))
+    script = Path(__file__).with_name("blender_wrinkle_maps.py")
+    paths.append(write_atomic(folder / script.name, script.read_bytes()))
     return paths

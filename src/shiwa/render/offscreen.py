@@ -158,6 +158,7 @@ def render(
     cull_back: bool = False,
     backend: str | None = None,
     surface=None,
+    detail=None,
 ) -> np.ndarray:
     """Render a triangle mesh to an ``(H, W, 3) uint8`` sRGB image.
 
@@ -181,6 +182,12 @@ def render(
     draws each triangle in its material's colour and the texel at its centre, shells blended
     in its back-to-front order.
 
+    detail : optional ``(S, S, 3)`` unit tangent-space normals over ``surface``'s UVs (rows from
+    the image's top; T along +U, B = N x T, as ``rig.wrinkle_maps`` bakes them, e.g. their
+    blend ``wrinkle_maps.blend_maps``): each pixel's normal is tilted by the texel's, in the
+    tangent frame of the UVs (from screen derivatives). GL only; the matplotlib fallback
+    ignores it.
+
     Pass the same ``camera`` for every frame of a video: framing from each frame's own box
     would make the picture breathe.
     """
@@ -202,6 +209,12 @@ def render(
     from .surface import draw_list
 
     draw = draw_list(v, f, n, albedo, surface, colors_given=colors is not None)
+    if detail is not None:
+        detail = np.asarray(detail, dtype=np.float32)
+        if detail.ndim != 3 or detail.shape[2] != 3 or detail.shape[0] != detail.shape[1] or not np.isfinite(detail).all():
+            raise ShiwaError(f"expected detail normals of shape (S, S, 3), got {detail.shape}")
+        if draw.uv is None:
+            raise ShiwaError("expected a surface with UVs to place the detail normals on, got none")
 
     chosen = backend if backend is not None else os.environ.get(BACKEND_ENV, "").strip().lower() or None
     if chosen not in (None, "egl", "matplotlib"):
@@ -218,7 +231,7 @@ def render(
                 stacklevel=2,
             )
         else:
-            return renderer.draw(draw, cam, lighting, mat, bg, (w, h), int(samples), bool(cull_back))
+            return renderer.draw(draw, cam, lighting, mat, bg, (w, h), int(samples), bool(cull_back), detail)
     from .fallback import draw as draw_fallback
 
     return draw_fallback(draw, cam, lighting, mat, bg, (w, h), cull_back=bool(cull_back))
@@ -256,6 +269,8 @@ in vec3 v_albedo;
 in vec2 v_uv;
 uniform sampler2D tex;
 uniform float use_tex;
+uniform sampler2D detail_tex;
+uniform float use_detail;
 uniform vec4 base;
 uniform float own;
 uniform vec3 eye;
@@ -271,6 +286,20 @@ out vec4 f_color;
 void main() {
     vec3 n = normalize(v_normal);
     if (!gl_FrontFacing) n = -n;
+    if (use_detail > 0.5) {
+        // the texel's tangent-space normal in the UVs' frame: T along dP/dU (from the
+        // screen derivatives of the position and the UVs), made perpendicular to n
+        vec3 q0 = dFdx(v_pos), q1 = dFdy(v_pos);
+        vec2 st0 = dFdx(v_uv), st1 = dFdy(v_uv);
+        float det = st0.x * st1.y - st1.x * st0.y;
+        vec3 t = (q0 * st1.y - q1 * st0.y) * sign(det);
+        t -= n * dot(n, t);
+        if (det != 0.0 && dot(t, t) > 0.0) {
+            t = normalize(t);
+            vec3 m = texture(detail_tex, v_uv).xyz;
+            n = normalize(m.x * t + m.y * cross(n, t) + m.z * n);
+        }
+    }
     vec3 v = normalize(eye - v_pos);
     vec3 irradiance = mix(ground, sky, 0.5 + 0.5 * dot(n, world_up));
     vec3 sheen = vec3(0.0);
@@ -383,7 +412,8 @@ class _GLRenderer:
                 index_element_size=4,
             )
 
-    def draw(self, draw, cam: Camera, lighting: Lighting, mat: Material, bg, size, samples, cull_back=False) -> np.ndarray:
+    def draw(self, draw, cam: Camera, lighting: Lighting, mat: Material, bg, size, samples, cull_back=False,
+             detail=None) -> np.ndarray:
         """Render a ``surface.DrawList``: its opaque groups, then its blended ones over them."""
         import moderngl
 
@@ -415,6 +445,14 @@ class _GLRenderer:
         else:
             self.ctx.disable(moderngl.CULL_FACE)
         prog["tex"].value = 0
+        detail_tex = None
+        if detail is not None:
+            detail_tex = self.ctx.texture((detail.shape[1], detail.shape[0]), 3, np.ascontiguousarray(detail).tobytes(),
+                                          dtype="f4")
+            detail_tex.build_mipmaps()
+            detail_tex.use(location=1)
+        prog["detail_tex"].value = 1
+        prog["use_detail"].value = 0.0 if detail is None else 1.0
         for group in draw.groups:
             prog["base"].value = tuple(group.base)
             prog["own"].value = 1.0 if group.own else 0.0
@@ -429,6 +467,8 @@ class _GLRenderer:
                 self.ctx.disable(moderngl.BLEND)
                 msaa.depth_mask = True
         self.ctx.copy_framebuffer(resolve, msaa)
+        if detail_tex is not None:
+            detail_tex.release()
         data = resolve.read(components=3, alignment=1)
         return np.frombuffer(data, dtype=np.uint8).reshape(h, w, 3)[::-1].copy()
 

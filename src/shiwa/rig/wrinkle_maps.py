@@ -41,7 +41,7 @@ from ..mesh import vertex_normals
 from ..runtime.fields import WrinkleField
 from .texels import TexelMap, fill_gaps, rasterize
 
-__all__ = ["RegionMap", "WrinkleMaps", "PackedMaps", "bake_wrinkle_maps", "rig_wrinkle_maps", "pack",
+__all__ = ["RegionMap", "WrinkleMaps", "PackedMaps", "bake_wrinkle_maps", "rig_wrinkle_maps", "pack", "blend_maps",
            "encode_normals", "decode_normals", "tangent_frames", "DEFAULT_SIZE"]
 
 DEFAULT_SIZE = 1024
@@ -220,6 +220,20 @@ def rig_wrinkle_maps(rig, *, size: int = DEFAULT_SIZE, progress: bool = False) -
                              - 0.5 * (lm["eye_inner_right"] + lm["eye_outer_right"])))
     return bake_wrinkle_maps(rig.rest_vertices, rig.faces, surface.uv, lm, rig.runtime.wrinkles, size=size,
                              scale=d / TYPICAL_EYE_DISTANCE, progress=progress)
+
+
+def blend_maps(maps: WrinkleMaps, weights) -> np.ndarray:
+    """(size, size, 3) unit tangent-space normals of the regions' folds at their weights
+    (``weights``: region name -> weight, a region's time weight ``R(t; n_t)``): the slopes
+    ``n.xy / n.z`` add by ``weight * mask`` (the normal of the weighted sum of the folds'
+    heights), as a player blends the maps."""
+    slope = np.zeros((maps.size, maps.size, 2))
+    for r in maps.regions:
+        w = float(weights.get(r.name, 0.0))
+        if w:
+            slope += (w * r.mask)[..., None] * r.normal[..., :2] / np.maximum(r.normal[..., 2:], 0.2)
+    out = np.concatenate([slope, np.ones((maps.size, maps.size, 1))], axis=-1)
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
 
 
 def encode_normals(normal: np.ndarray) -> np.ndarray:
