@@ -51,18 +51,24 @@ def albedo_texture(rig, size: int, *, smoothing: int = 6) -> np.ndarray:
             sides.append(None)
     image = np.zeros((tex.size, tex.size, 3))
     cov = tex.covered
-    corners = faces[tex.face[cov]]
-    b = tex.bary[cov]
+    flat = np.flatnonzero(cov.ravel())  # the covered texels, row-major
+    pixels = image.reshape(-1, 3)
+    texel_face = tex.face.ravel()[flat]
+    corners = faces[texel_face]
+    b = tex.bary.reshape(-1, 3)[flat]
     # each part's membership, smoothed over the surface, interpolated per texel: the texel
     # takes the part scoring highest (the border a smooth curve between the parts' vertices)
     member = _smoothed_membership(label, len(colours), faces, smoothing)
-    best = np.full(len(b), -1.0)
-    pick = np.zeros(len(b), dtype=np.int64)
+    pure = (member.max(axis=1) == 1.0)[faces].all(axis=1) & (label[faces] == label[faces[:, :1]]).all(axis=1)
+    pick = label[corners[:, 0]].copy()  # inside one part: that part
+    mixed = np.flatnonzero(~pure[texel_face])
+    best = np.full(len(mixed), -1.0)
     for k in range(len(colours)):
-        score = np.einsum("kj,kj->k", b, member[corners, k])
+        score = np.einsum("kj,kj->k", b[mixed], member[corners[mixed], k])
         better = score > best
-        best[better], pick[better] = score[better], k
-    image[cov] = colours[pick]
+        best[better] = score[better]
+        pick[mixed[better]] = k
+    pixels[flat] = colours[pick]
     on_eye = eye[corners]
     for k, centre in enumerate(sides):
         rows = (on_eye == k).all(axis=1)
@@ -74,9 +80,7 @@ def albedo_texture(rig, size: int, *, smoothing: int = 6) -> np.ndarray:
         front = rel[:, 2] > 0
         colour = np.where(front & (off_axis < IRIS_RADIUS), 1, 0) + np.where(front & (off_axis < PUPIL_RADIUS), 1, 0)
         palette = np.array([SCLERA_ALBEDO, IRIS_ALBEDO, PUPIL_ALBEDO])
-        sub = image[cov]
-        sub[rows] = palette[colour]
-        image[cov] = sub
+        pixels[flat[rows]] = palette[colour]
     cov = cov | _paint_points(image, cov, surface.uv, faces, label, colours)
     image = fill_gaps(image, cov)
     n = int(size)
