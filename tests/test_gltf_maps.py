@@ -117,3 +117,30 @@ def test_png_folder(low, tmp_path):
         with Image.open(Path(tmp_path / "maps" / name)) as img:
             assert img.mode == "RGBA"
     assert meta["regions"][0]["target"] == "wrinkle_forehead_left"
+
+
+def test_a_users_head_gets_maps_through_its_own_uvs(tmp_path, node_dir):
+    """A head brought as a user would (centimetres, +Z up, cylindrical UVs of its own, refined
+    where wrinkles form): every region gets a mask on the user's layout and a fold in its map,
+    the file validates and keeps the user's look (no baked albedo)."""
+    import pygltflib
+    from textured_head import write_textured_head
+
+    import shiwa
+    from shiwa.rig.wrinkle_maps import rig_wrinkle_maps
+
+    head = write_textured_head(tmp_path / "head")
+    rig = shiwa.build_rig(head.obj, head.landmarks, quality="medium")
+    assert len(rig.rest_vertices) > len(head.vertices)  # refined: the UVs were carried through
+    maps = rig_wrinkle_maps(rig, size=256)
+    for r in maps.regions:
+        on = r.mask > 0
+        assert on.sum() > 20, r.name
+        tilt = np.degrees(np.arccos(np.clip(r.normal[on][:, 2], -1, 1)))
+        assert np.percentile(tilt, 95) > 5.0, r.name
+    path = export_gltf(rig, tmp_path / "mine.glb", map_size=256)
+    report = validate(node_dir, path)
+    assert errors_of(report) == [] and report["issues"]["numWarnings"] == 0
+    gltf = pygltflib.GLTF2().load(str(path))
+    assert len(gltf.extensions[EXTENSION]["wrinkleMaps"]["regions"]) == len(rig.runtime.wrinkles)
+    assert "albedo" not in [i.name for i in gltf.images]
