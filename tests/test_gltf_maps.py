@@ -144,3 +144,22 @@ def test_a_users_head_gets_maps_through_its_own_uvs(tmp_path, node_dir):
     gltf = pygltflib.GLTF2().load(str(path))
     assert len(gltf.extensions[EXTENSION]["wrinkleMaps"]["regions"]) == len(rig.runtime.wrinkles)
     assert "albedo" not in [i.name for i in gltf.images]
+
+
+def test_cli_writes_maps_and_refuses_a_bad_size(low, tmp_path, monkeypatch, capsys):
+    from shiwa import cli
+    from shiwa.export import cli as export_cli
+
+    monkeypatch.setattr(export_cli, "rig_from_args", lambda mesh, landmarks: low)
+    out = tmp_path / "face.glb"
+    assert cli.main(["export", "--out", str(out), "--map-size", "64", "--maps-dir", str(tmp_path / "maps"),
+                     "--wrinkle-shading", "maps"]) == 0
+    assert "wrinkle map files" in capsys.readouterr().out
+    assert (tmp_path / "maps" / "blender_wrinkle_maps.py").is_file()
+    import pygltflib
+
+    assert pygltflib.GLTF2().load(str(out)).extensions[EXTENSION]["wrinkleMaps"]["size"] == 64
+    assert cli.main(["export", "--out", str(tmp_path / "b.glb"), "--map-size", "100"]) != 0
+    assert "power of two" in capsys.readouterr().err
+    assert cli.main(["export", "--out", str(tmp_path / "c.glb"), "--no-wrinkle-maps", "--map-size", "64"]) == 0
+    assert "wrinkleMaps" not in pygltflib.GLTF2().load(str(tmp_path / "c.glb")).extensions[EXTENSION]

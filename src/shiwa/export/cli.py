@@ -78,12 +78,12 @@ def cli_export(args) -> int:
                        viewer_data=not getattr(args, "no_viewer_data", False),
                        wrinkle_maps=not getattr(args, "no_wrinkle_maps", False),
                        map_size=int(getattr(args, "map_size", None) or 1024),
-                       wrinkle_shading=getattr(args, "wrinkle_shading", None) or "both")
+                       wrinkle_shading=getattr(args, "wrinkle_shading", None) or "both", progress=True)
     print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
     maps_dir = getattr(args, "maps_dir", None)
     if maps_dir:
         from .gltf_maps import write_map_pngs
 
-        paths = write_map_pngs(rig, maps_dir, size=int(getattr(args, "map_size", None) or 1024))
+        paths = write_map_pngs(rig, maps_dir, size=int(getattr(args, "map_size", None) or 1024), progress=True)
         print(f"wrote {len(paths)} wrinkle map files to {maps_dir}")
     return 0

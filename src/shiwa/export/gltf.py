@@ -185,7 +185,7 @@ def _landmarks(rig_or_runtime) -> dict[str, list[float]] | None:
 def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name: str = MESH_NODE,
                 colors="auto", targets: str = "rig", presets: bool = True, compress: bool = False,
                 viewer_data: bool = True, wrinkle_maps: bool = True, map_size: int = 1024,
-                wrinkle_shading: str = "both") -> Path:
+                wrinkle_shading: str = "both", progress: bool = False) -> Path:
     """Write the rig (a ``FaceRig`` or ``RigRuntime``) as a .glb at ``path``; return the path.
 
     animation : None, a Timeline (sampled at ``fps``), a Capture, or a list of Frames (or of
@@ -215,6 +215,7 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
         not blend the maps still shade the folds), or "maps" (with maps: the wrinkle targets
         carry positions only, for an engine whose material blends the maps, which would
         otherwise add the fold's slope twice where the mesh resolves it).
+    progress : a progress bar while the wrinkle maps are baked.
 
     A ``FaceRig``'s ``landmarks`` go into ``SHIWA_rig.landmarks`` (rig frame, metres).
 
@@ -271,7 +272,7 @@ def export_gltf(rig_or_runtime, path, *, animation=None, fps: float = 30.0, name
 
     maps_entry = None
     if textured and wrinkle_maps and rt.wrinkles:
-        maps_entry = _wrinkle_maps(buf, textures, rig_or_runtime, rt, map_size)
+        maps_entry = _wrinkle_maps(buf, textures, rig_or_runtime, rt, map_size, progress=progress)
     target_list = rig_targets(rt, n_s) if skinned else arkit_targets(rt)
     gltf_targets, target_names = [], []
     fold_targets = {f"wrinkle_{w.name}" for w in rt.wrinkles} if maps_entry and wrinkle_shading == "maps" else set()
@@ -429,12 +430,12 @@ def _albedo_image(rig, colors, surface, size: int) -> bytes | None:
     return png_bytes(srgb8(albedo_texture(rig, size)))
 
 
-def _wrinkle_maps(buf: _Buffer, textures: TextureTable, rig, rt: RigRuntime, size: int) -> dict:
+def _wrinkle_maps(buf: _Buffer, textures: TextureTable, rig, rt: RigRuntime, size: int, *, progress: bool = False) -> dict:
     """Embed the packed wrinkle maps; the extension's ``wrinkleMaps`` entry (targets filled
     in by the caller)."""
     from .gltf_maps import maps_metadata, png_bytes, wrinkle_map_images
 
-    packed = wrinkle_map_images(rig, size)
+    packed = wrinkle_map_images(rig, size, progress=progress)
     normals = [textures.image(png_bytes(img), f"wrinkle_normal_{k}") for k, img in enumerate(packed.normals)]
     masks = [textures.image(png_bytes(img), f"wrinkle_mask_{m}") for m, img in enumerate(packed.masks)]
     return maps_metadata(packed, normals, masks, {}, {w.name: (w.n_s, w.n_t) for w in rt.wrinkles}, size)
