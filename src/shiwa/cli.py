@@ -79,6 +79,15 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--lean", action="store_true",
                    help="positions and morph deltas as normalised shorts on a 10 um grid (KHR_mesh_quantization), "
                         "without the viewer's per-vertex wrinkle data: the smallest file for glTF players")
+    p.add_argument("--no-wrinkle-maps", action="store_true",
+                   help="leave out the wrinkle normal maps and masks (a rig with UVs has them by default)")
+    p.add_argument("--map-size", type=int, default=None,
+                   help="texels per side of the wrinkle maps and the albedo texture (a power of two, default 1024)")
+    p.add_argument("--wrinkle-shading", choices=("both", "maps"), default=None,
+                   help="'maps': the wrinkle targets carry no NORMAL deltas, for an engine whose material blends "
+                        "the maps (default 'both')")
+    p.add_argument("--maps-dir", metavar="DIR",
+                   help="also write the wrinkle maps, masks and albedo as PNG files with wrinkle_maps.json")
     _rig_args(p)
 
     p = sub.add_parser("serve", help="serve the real-time web viewer")
