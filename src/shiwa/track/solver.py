@@ -219,6 +219,7 @@ class ExpressionSolver:
         for s in samples:
             if not isinstance(s, FaceLandmarks):
                 raise ShiwaError(f"calibrate: expected FaceLandmarks samples, got {type(s).__name__}")
+        self.reset()  # a resting face: no last expression for the points' depths
         template = self.basis.neutral
         for _ in range(2):  # pose onto the canonical face, then onto the first estimate
             rig_pts = [(*self._posed(s, template), s) for s in samples]
