@@ -11,7 +11,10 @@ pivots, and are morph targets like the muscles' (exactly linear in their activat
 - ``orbicularis_oris_close`` (``mouthClose``): the lower lip turned back up about the jaw's
   hinge by the jaw's opening angle, ``w_jaw(p) * lip(p) * (R_x(-JAW_OPEN) - I)(p - hinge)``,
   and the upper lip lowered a little: with ``jawOpen`` at 1, skinning turns the lower lip back
-  down by the same angle, so the lips meet over the open jaw;
+  down by the same angle, so the lips meet over the open jaw. The jaw's own skin weight says
+  which skin is the lower lip's (it parts the lips where the mesh parts them and meets smoothly
+  at the corners), so the closing is as smooth as the opening; ``lip`` reaches the corners and
+  the skin below the lip, as the lower face rises with the lip, and the corners take 40% of it;
 - ``lid_follow_<up|down|in|out>_<side>`` (with ``eyeLook*``): the lids ride on the eyeball as it
   turns, the upper one more than the lower, and the skin around the eye with them, fading out
   toward the brow and the cheek: ``w(p) * (R(k * angle) - I)(p - eye centre)`` with the gaze's
@@ -27,7 +30,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..runtime.fields import Skeleton, axis_angle_matrix
-from .muscles import _raised_cos, _smoother, below_mouth_line
+from .muscles import _raised_cos, _smoother
 
 __all__ = ["JAW_SLIDE_FORWARD", "JAW_SLIDE_SIDE", "LID_FOLLOW", "FOLLOW_FIELDS", "follow_fields"]
 
@@ -86,12 +89,13 @@ def follow_fields(v: np.ndarray, lm: Mapping[str, np.ndarray], skeleton: Skeleto
     back = axis_angle_matrix(axis, -theta) - np.eye(3)
     mouth = 0.5 * (lm["upper_lip"] + lm["lower_lip"])
     half = 0.5 * abs(float(lm["mouth_left"][0] - lm["mouth_right"][0]))
-    below = below_mouth_line(v, lm, band=0.04 * d)
     rel = v - mouth
-    e = np.sqrt((rel[:, 0] / (1.3 * half)) ** 2 + (rel[:, 1] / (0.55 * d)) ** 2)
+    e = np.sqrt((rel[:, 0] / (1.6 * half)) ** 2 + (rel[:, 1] / (0.7 * d)) ** 2)
     lip = _raised_cos((e - 0.25) / 0.75) * _raised_cos(np.clip(mouth[2] - v[:, 2], 0.0, None) / (0.6 * d))
-    close = (w_jaw * lip * below * movable)[:, None] * ((v - hinge) @ back.T)
-    upper = _raised_cos((e - 0.2) / 0.5) * (1.0 - below) * movable
+    # the corners, where the lips' inner skin turns tightly into the mouth, take a share only
+    corner = 1.0 - 0.6 * _smoother((np.abs(rel[:, 0]) / half - 0.6) / 0.6)
+    close = (w_jaw * lip * corner * movable)[:, None] * ((v - hinge) @ back.T)
+    upper = _raised_cos((e - 0.2) / 0.5) * (1.0 - w_jaw) * movable
     close -= (0.02 * d * upper)[:, None] * Y
     out["orbicularis_oris_close"] = close
     for s in ("left", "right"):
