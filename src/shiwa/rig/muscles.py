@@ -51,6 +51,10 @@ __all__ = [
     "as_field",
 ]
 
+CORNER_BAND = 0.25
+"""Eye distances: the width of the step between the upper and the lower lip's sides at the
+mouth corners (``below_mouth_line``'s ``corner_band``), where the lips are one sheet."""
+
 NEGLIGIBLE = 1e-7
 """Displacements under this (metres, at activation 1) are dropped from a field's support."""
 
@@ -386,16 +390,23 @@ def _lower_lid_lift(vertices, muscle: SphincterMuscle, e, weight) -> np.ndarray:
     return out
 
 
-def below_mouth_line(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *, band: float) -> np.ndarray:
+def below_mouth_line(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *, band: float,
+                     corner_band: float | None = None) -> np.ndarray:
     """(V,) in [0, 1]: 1 below the mouth line (lower lip side), 0 above, a smooth step of
     width ``band`` (m) across it. The line is the parabola through the mouth corners and the
-    point midway between ``upper_lip`` and ``lower_lip``; beyond the corners it is level."""
+    point midway between ``upper_lip`` and ``lower_lip``; beyond the corners it is level.
+    ``corner_band`` (m): the step widens to this from half-way out to the corners on, where
+    the two lips are one sheet of skin (a step there shears the corner over itself when the
+    two sides move apart); None keeps ``band`` everywhere."""
     cl, cr = landmarks["mouth_left"], landmarks["mouth_right"]
     mid = 0.5 * (landmarks["upper_lip"] + landmarks["lower_lip"])
     half = 0.5 * abs(cl[0] - cr[0])
     corner_y = 0.5 * (cl[1] + cr[1])
     t = np.clip((vertices[:, 0] - mid[0]) / half, -1.0, 1.0)
     line = mid[1] + (corner_y - mid[1]) * t * t
+    if corner_band is not None:
+        out = _smoother((np.abs(vertices[:, 0] - mid[0]) / half - 0.5) / 0.6)
+        band = band + out * (corner_band - band)
     s = np.clip((line - vertices[:, 1]) / band + 0.5, 0.0, 1.0)
     return s * s * (3.0 - 2.0 * s)
 
@@ -494,7 +505,7 @@ def muscle_fields(vertices: np.ndarray, normals: np.ndarray, landmarks: Mapping[
     mov = np.ones(len(v), dtype=bool) if movable is None else np.asarray(movable, dtype=bool)
     eye = {s: 0.5 * (landmarks[f"eye_inner_{s}"] + landmarks[f"eye_outer_{s}"]) for s in ("left", "right")}
     d = float(np.linalg.norm(eye["left"] - eye["right"]))
-    below = below_mouth_line(v, landmarks, band=0.04 * d)
+    below = below_mouth_line(v, landmarks, band=0.04 * d, corner_band=CORNER_BAND * d)
     region = _lip_region(v, landmarks, d)
     masks = {"upper": 1.0 - region * below, "lower": 1.0 - region * (1.0 - below)}
     from scipy.spatial import cKDTree
