@@ -116,9 +116,9 @@ def test_sided_variants_sum_to_bilateral():
 
 
 def test_arkit_left_is_subjects_left():
-    assert set(C.resolve({"mouthSmileLeft": 1.0})) == {"zygomaticus_major_left", "risorius_left",
-                                                        "levator_labii_superioris_left"}
-    assert C.resolve({"eyeBlinkRight": 1.0}) == {"eyelid_right": 1.0}
+    assert set(C.resolve({"mouthSmileLeft": 1.0})) == {"zygomaticus_major_left", "buccinator_left",
+                                                        "levator_labii_superioris_left", "orbicularis_oculi_left"}
+    assert C.resolve({"eyeBlinkRight": 1.0}) == {"eyelid_right": 1.0, "orbicularis_oculi_palpebral_right": 0.3}
     assert C.resolve({"browOuterUpLeft": 1.0}) == {"frontalis_outer_left": 1.0}
     assert set(C.resolve({"eyeLookInLeft": 1.0})) == {"eye_look_in_left", "lid_follow_in_left"}
 

@@ -171,21 +171,27 @@ def _sided(side: str) -> dict[str, _Map]:
     s = side.capitalize()
     one = lambda au: _AU[f"{au}{s[0]}"]
     return {
-        f"eyeBlink{s}": {f"eyelid_{side}": 1.0},
+        # the lid closed, the lid part of the orbicularis drawing the lower lid in with it
+        f"eyeBlink{s}": {f"eyelid_{side}": 1.0, f"orbicularis_oculi_palpebral_{side}": 0.3},
         # the eyeball turns (a joint) and the lids and the skin around follow (a field)
         **{f"eyeLook{g.capitalize()}{s}": {f"eye_look_{g}_{side}": 1.0, f"lid_follow_{g}_{side}": 1.0}
            for g in ("down", "in", "out", "up")},
         # the eye narrowed from below as ARKit's captures show it: the palpebral part raises the
-        # lower lid and draws it toward the inner corner; the upper lid comes down a little
-        f"eyeSquint{s}": {f"orbicularis_oculi_palpebral_{side}": 1.0, f"eyelid_{side}": 0.12},
+        # lower lid and draws it toward the inner corner, the orbital ring lifts the skin below
+        f"eyeSquint{s}": {f"orbicularis_oculi_palpebral_{side}": 0.8, f"orbicularis_oculi_{side}": 0.35},
         f"eyeWide{s}": {f"levator_palpebrae_{side}": 1.0},
-        # the smile of ARKit's captures: the corner drawn up (zygomaticus major) and out and back
-        # (risorius), the upper lip raised with it (levator labii superioris)
-        f"mouthSmile{s}": {f"zygomaticus_major_{side}": 0.5, f"risorius_{side}": 1.0,
-                           f"levator_labii_superioris_{side}": 0.7},
+        # the smile of ARKit's captures: the corner drawn up (zygomaticus major) and back
+        # (buccinator), the upper lip raised a little with it (levator labii superioris) and the
+        # cheek lifted toward the eye (the orbital orbicularis: a smile that reaches the eyes)
+        f"mouthSmile{s}": {f"zygomaticus_major_{side}": 0.8, f"buccinator_{side}": 0.7,
+                           f"levator_labii_superioris_{side}": 0.3, f"orbicularis_oculi_{side}": 0.7},
         f"mouthFrown{s}": one("AU15"),
-        f"mouthDimple{s}": {f"buccinator_{side}": 1.0},
-        f"mouthStretch{s}": one("AU20"),
+        # the corner drawn back (buccinator), a little up with the zygomaticus
+        f"mouthDimple{s}": {f"buccinator_{side}": 1.0, f"zygomaticus_major_{side}": 0.2},
+        # the corner drawn out (risorius), back (buccinator) and down a little (the platysma's
+        # share, here the depressor anguli oris)
+        f"mouthStretch{s}": {f"risorius_{side}": 1.0, f"buccinator_{side}": 0.6,
+                             f"depressor_anguli_oris_{side}": 0.3},
         # one side's lips pressed together: the lower lip pushed up against the upper one
         f"mouthPress{s}": {f"orbicularis_oris_press_{side}": 1.0},
         f"mouthLowerDown{s}": {f"depressor_labii_inferioris_{side}": 1.0},
@@ -194,8 +200,10 @@ def _sided(side: str) -> dict[str, _Map]:
         f"browOuterUp{s}": one("AU2"),
         f"cheekSquint{s}": one("AU6"),
         f"noseSneer{s}": one("AU9"),
-        # the closed mouth slid toward one side, the lips as a whole
-        f"mouth{s}": {f"mouth_shift_{side}": 1.0},
+        # the closed mouth slid toward one side, the lips as a whole, held together by the
+        # orbicularis oris and drawn by that side's risorius and zygomaticus
+        f"mouth{s}": {f"mouth_shift_{side}": 1.0, "orbicularis_oris": 0.6, f"risorius_{side}": 0.4,
+                      f"zygomaticus_major_{side}": 0.3},
     }
 
 
@@ -214,7 +222,9 @@ _ARKIT: dict[str, _Map] = {
     "mouthPucker": {"incisivus": 1.0},
     "mouthRollLower": {"orbicularis_oris_roll_lower": 1.0},
     "mouthRollUpper": {"orbicularis_oris_roll_upper": 1.0},
-    "mouthShrugLower": _AU["AU17"],
+    # the lower lip pushed up as a whole: both sides pressed up (the marginal orbicularis) with
+    # the mentalis raising the chin's skin below
+    "mouthShrugLower": {"mentalis": 0.5, "orbicularis_oris_press_left": 1.0, "orbicularis_oris_press_right": 1.0},
     "mouthShrugUpper": {"orbicularis_oris_shrug_upper": 1.0},
     "cheekPuff": {"cheek_puff": 1.0},
     "tongueOut": {"tongue_out": 1.0},
