@@ -47,17 +47,19 @@ LID_BELOW = 0.0
 """Where the covered-eye lid weight starts, below the line through the eye corners (in units of
 ``0.12`` eye widths): 0, the upper lid's weight rises from that line (the lower lid, below
 it, stays; a weight reaching under the line turned the lower lid down into the eye)."""
-LID_FULL_COVERED = 0.0
-"""Across a covered-eye lid (no lid parts), the weight falls from the middle of the eye
-(|x - middle| / half width = this) to nothing just past the corners: a lid full only in its
-middle half dipped into a notch there as it closed, the skin above following it."""
+LID_FULL_COVERED = 0.12
+"""Across a covered-eye lid (no lid parts), the weight is full over the middle of the eye out
+to |x - middle| / half width = this and falls to nothing just past the corners: a lid full over
+its middle half dipped into a notch there as it closed, the skin above following it; one that
+falls from the very middle leaves the lashes near the corners behind (the ICT head's blink)."""
 LID_CLOSE_COVERED = 0.45
 """Lid closure angle (rad) on meshes whose eyes are covered (no lid parts)."""
 LID_RAISE = 0.2
 """Upper-lid raise (``levator_palpebrae_*`` at 1), radians about the eye centre (about 11
 degrees: the margin rises ~2.5 mm and bares more sclera above the iris)."""
-LID_RAISE_COVERED = 0.1
-"""Upper-lid raise (rad) on meshes whose eyes are covered (no lid parts)."""
+LID_RAISE_COVERED = 0.2
+"""Upper-lid raise (rad) on meshes whose eyes are covered (no lid parts): as far as with lid
+parts (``eyeWide`` on the ICT head is then 0.8 of its artists' own, from 0.4 at 0.1 rad)."""
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
