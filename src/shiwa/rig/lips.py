@@ -156,7 +156,7 @@ def lip_fields(v: np.ndarray, n: np.ndarray, lm: Mapping[str, np.ndarray], movab
         side = _smoother(sign * (v[:, 0] - mouth[0]) / (0.7 * half) + 0.3)
         press = _zone(v, lm["lower_lip"] + lateral * 0.7 * half - Y * 0.15 * d, 1.3 * half, 0.5 * d, 0.5 * d,
                       core=0.3) * mov
-        w = 0.075 * d * press * side * (0.15 + 0.85 * soft_below)
+        w = 0.097 * d * press * side * (0.15 + 0.85 * soft_below)
         out[f"orbicularis_oris_press_{s}"] = w[:, None] * (np.array([0.0, 1.0, 0.55]) / np.hypot(1.0, 0.55))
 
     # the cheeks blown out: the mouth's walls (skin and the socket inside alike) pushed away
