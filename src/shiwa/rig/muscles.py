@@ -55,6 +55,9 @@ CORNER_BAND = 0.25
 """Eye distances: the width of the step between the upper and the lower lip's sides at the
 mouth corners (``below_mouth_line``'s ``corner_band``), where the lips are one sheet."""
 
+ONTO_SKIN_NEIGHBOURS = 24
+"""How many rest vertices' tangent planes a moved vertex is put back onto (``_onto_skin``)."""
+
 NEGLIGIBLE = 1e-7
 """Displacements under this (metres, at activation 1) are dropped from a field's support."""
 
@@ -199,7 +202,10 @@ def _onto_skin(vertices: np.ndarray, normals: np.ndarray, disp: np.ndarray, mova
                tree=None) -> np.ndarray:
     """``disp`` (V, 3) corrected so that moved vertices land back on the rest skin: a step along
     a tangent leaves a curved surface (the brow ridge, the cheek) by about ``|d|^2 / 2R``;
-    each target is put back on the tangent plane of the rest vertex nearest to it. ``tree``:
+    each target is put back on the tangent planes of the rest vertices nearest to it
+    (``ONTO_SKIN_NEIGHBOURS`` of them, weighted by how much farther than the nearest one each
+    is, on the scale of half the step), so the correction varies smoothly where the nearest
+    vertex jumps across a groove (the nose wing's, the brow's) and creases nothing. ``tree``:
     a ``cKDTree`` of ``vertices[movable]`` (built here when None)."""
     from scipy.spatial import cKDTree
 
@@ -209,8 +215,14 @@ def _onto_skin(vertices: np.ndarray, normals: np.ndarray, disp: np.ndarray, mova
         return disp
     target = vertices[moved] + disp[moved]
     tree = cKDTree(vertices[skin]) if tree is None else tree
-    j = skin[tree.query(target)[1]]
-    target -= np.sum((target - vertices[j]) * normals[j], axis=1, keepdims=True) * normals[j]
+    k = min(ONTO_SKIN_NEIGHBOURS, skin.size)
+    dist, j = tree.query(target, k=k)
+    dist, j = dist.reshape(len(moved), k), skin[j.reshape(len(moved), k)]
+    scale = 0.5 * np.linalg.norm(disp[moved], axis=1, keepdims=True)
+    w = np.exp(-(((dist - dist[:, :1]) / scale) ** 2))
+    w /= w.sum(axis=1, keepdims=True)
+    off = np.einsum("ikc,ikc->ik", target[:, None, :] - vertices[j], normals[j])
+    target -= np.einsum("ik,ikc->ic", w * off, normals[j])
     out = disp.copy()
     out[moved] = target - vertices[moved]
     return out
