@@ -172,14 +172,13 @@ NEW = ("jawForward", "jawLeft", "jawRight", "mouthFunnel", "mouthPucker", "mouth
 
 # Not yet clean: on the canonical face (lips joined across the mouth) and the ICT head (the jaw's
 # slides and the lip rolls at the lip line, the lower lid at a downward gaze, the tongue put out
-# through the teeth) these still turn some triangles over at weight 1; and mouthClose over the
-# open jaw still folds lip-line triangles where the jaw's skin weight is partial (linear blend
-# skinning of the turned-back lip). Any other control folding fails the test.
+# through the teeth) these still turn some triangles over at weight 1 (as measured). Any other
+# control folding fails the test; mouthClose over the open jaw folds nothing the open jaw does
+# not, on every head.
 KNOWN_FOLDS = {
-    "builtin": {"mouthClose"},  # with jawOpen: the lower lip's band of partial jaw weight
-    "canonical": {"jawForward", "jawLeft", "jawRight", "mouthRollLower", "mouthClose"},
-    "ict": {"jawForward", "jawLeft", "jawRight", "mouthRollUpper", "mouthRollLower", "eyeLookDownLeft",
-            "mouthClose", "tongueOut"},
+    "builtin": set(),
+    "canonical": {"jawLeft", "jawRight", "mouthRollLower"},
+    "ict": {"jawForward", "jawLeft", "jawRight", "mouthRollUpper", "mouthRollLower", "eyeLookDownLeft", "tongueOut"},
 }
 
 
@@ -201,4 +200,4 @@ def test_new_controls_fold_no_triangle(which, request):
     rest_n = np.cross(x0[f[:, 1]] - x0[f[:, 0]], x0[f[:, 2]] - x0[f[:, 0]])
     opened = flipped(rig.evaluate({"jawOpen": 1.0}))
     closed = flipped(rig.evaluate({"jawOpen": 1.0, "mouthClose": 1.0}))
-    assert closed <= opened or "mouthClose" in KNOWN_FOLDS[which], sorted(closed - opened)
+    assert closed <= opened, sorted(closed - opened)

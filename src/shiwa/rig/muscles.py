@@ -204,7 +204,7 @@ def _onto_skin(vertices: np.ndarray, normals: np.ndarray, disp: np.ndarray, mova
     a tangent leaves a curved surface (the brow ridge, the cheek) by about ``|d|^2 / 2R``;
     each target is put back on the tangent planes of the rest vertices nearest to it
     (``ONTO_SKIN_NEIGHBOURS`` of them, weighted by how much farther than the nearest one each
-    is, on the scale of half the step), so the correction varies smoothly where the nearest
+    is, on the scale of half the step, and tapered to nothing at the farthest), so the correction varies smoothly where the nearest
     vertex jumps across a groove (the nose wing's, the brow's) and creases nothing. ``tree``:
     a ``cKDTree`` of ``vertices[movable]`` (built here when None)."""
     from scipy.spatial import cKDTree
@@ -219,7 +219,11 @@ def _onto_skin(vertices: np.ndarray, normals: np.ndarray, disp: np.ndarray, mova
     dist, j = tree.query(target, k=k)
     dist, j = dist.reshape(len(moved), k), skin[j.reshape(len(moved), k)]
     scale = 0.5 * np.linalg.norm(disp[moved], axis=1, keepdims=True)
-    w = np.exp(-(((dist - dist[:, :1]) / scale) ** 2))
+    # tapered to nothing at the farthest neighbour, so which of two equally far vertices the
+    # query keeps never matters (a mirror-symmetric mesh keeps mirrored corrections)
+    reach = np.maximum(dist[:, -1:] - dist[:, :1], 1e-12)
+    w = np.exp(-(((dist - dist[:, :1]) / scale) ** 2)) * _raised_cos((dist - dist[:, :1]) / reach)
+    w[:, 0] = np.maximum(w[:, 0], 1e-300)
     w /= w.sum(axis=1, keepdims=True)
     off = np.einsum("ikc,ikc->ik", target[:, None, :] - vertices[j], normals[j])
     target -= np.einsum("ik,ikc->ic", w * off, normals[j])

@@ -188,10 +188,8 @@ def _sided(side: str) -> dict[str, _Map]:
         f"mouthFrown{s}": one("AU15"),
         # the corner drawn back (buccinator), a little up with the zygomaticus
         f"mouthDimple{s}": {f"buccinator_{side}": 1.0, f"zygomaticus_major_{side}": 0.2},
-        # the corner drawn out (risorius), back (buccinator) and down a little (the platysma's
-        # share, here the depressor anguli oris)
-        f"mouthStretch{s}": {f"risorius_{side}": 1.0, f"buccinator_{side}": 0.6,
-                             f"depressor_anguli_oris_{side}": 0.3},
+        # the corner drawn out (risorius) and back (buccinator)
+        f"mouthStretch{s}": {f"risorius_{side}": 1.0, f"buccinator_{side}": 0.6},
         # one side's lips pressed together: the lower lip pushed up against the upper one
         f"mouthPress{s}": {f"orbicularis_oris_press_{side}": 1.0},
         f"mouthLowerDown{s}": {f"depressor_labii_inferioris_{side}": 1.0},
