@@ -481,9 +481,10 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple:
                                 lip="upper"))
         att = eo + lateral * 0.25 * d - Y * 0.45 * d
         # a broad cone: the whole cheek mass rides up with the corner (a narrow one creases the
-        # cheek along the muscle's line)
-        out.append(LinearMuscle(f"zygomaticus_major_{s}", att, corner, np.radians(38), 0.3 * d, 0.010,
-                                bulge=0.0015))
+        # cheek along the muscle's line), and a long fall past the corner into the lips and the
+        # chin, which are drawn along (a short one creased the skin under the corner); no bulge:
+        # the cheek bunches under the eye by the orbital orbicularis
+        out.append(LinearMuscle(f"zygomaticus_major_{s}", att, corner, np.radians(38), 0.75 * d, 0.010))
         att = corner + lateral * 1.0 * d - Z * 0.35 * d
         out.append(LinearMuscle(f"risorius_{s}", att, corner, np.radians(30), 0.25 * d, 0.007))
         att = corner + lateral * 0.2 * d - Y * 0.65 * d
