@@ -487,8 +487,10 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple:
         out.append(LinearMuscle(f"zygomaticus_major_{s}", att, corner, np.radians(38), 0.75 * d, 0.010))
         att = corner + lateral * 1.0 * d - Z * 0.35 * d
         out.append(LinearMuscle(f"risorius_{s}", att, corner, np.radians(30), 0.25 * d, 0.007))
+        # drawn over a long fall past the corner (the lips and the cheek beside go down with it)
+        # rather than a high peak at the corner, which creased the skin just under it
         att = corner + lateral * 0.2 * d - Y * 0.65 * d
-        out.append(LinearMuscle(f"depressor_anguli_oris_{s}", att, corner, np.radians(25), 0.2 * d, 0.007))
+        out.append(LinearMuscle(f"depressor_anguli_oris_{s}", att, corner, np.radians(25), 0.5 * d, 0.0055))
     glabella, nose = lm["glabella"], lm["nose_tip"]
     out.append(LinearMuscle("procerus", glabella + 0.45 * (nose - glabella), glabella + Y * 0.3 * d,
                             np.radians(40), 0.3 * d, 0.006))
