@@ -59,7 +59,7 @@ LID_RAISE = 0.2
 degrees: the margin rises ~2.5 mm and bares more sclera above the iris)."""
 LID_RAISE_COVERED = 0.2
 """Upper-lid raise (rad) on meshes whose eyes are covered (no lid parts): as far as with lid
-parts (``eyeWide`` on the ICT head is then 0.8 of its artists' own, from 0.4 at 0.1 rad)."""
+parts (``eyeWide`` on the ICT head is then 0.9 of its artists' own, from 0.4 at 0.1 rad)."""
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
