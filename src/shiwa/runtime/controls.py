@@ -192,11 +192,15 @@ def _sided(side: str) -> dict[str, _Map]:
         f"mouthStretch{s}": {f"risorius_{side}": 1.0, f"buccinator_{side}": 0.6},
         # one side's lips pressed together: the lower lip pushed up against the upper one
         f"mouthPress{s}": {f"orbicularis_oris_press_{side}": 1.0},
-        f"mouthLowerDown{s}": {f"depressor_labii_inferioris_{side}": 1.0},
+        # the lower lip drawn down and out, the corner down a little with it
+        f"mouthLowerDown{s}": {f"depressor_labii_inferioris_{side}": 1.0, f"depressor_anguli_oris_{side}": 0.35},
         f"mouthUpperUp{s}": one("AU10"),
         f"browDown{s}": one("AU4"),
         f"browOuterUp{s}": one("AU2"),
-        f"cheekSquint{s}": one("AU6"),
+        # the cheek raised toward the eye (the orbital orbicularis), the lower lid tightened and
+        # the cheek mass lifted a little by the zygomaticus, as ARKit's captures show it
+        f"cheekSquint{s}": {f"orbicularis_oculi_{side}": 1.0, f"orbicularis_oculi_palpebral_{side}": 0.35,
+                            f"zygomaticus_major_{side}": 0.2},
         f"noseSneer{s}": one("AU9"),
         # the closed mouth slid toward one side, the lips as a whole, held together by the
         # orbicularis oris and drawn by that side's risorius and zygomaticus
