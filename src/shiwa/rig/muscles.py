@@ -51,6 +51,13 @@ __all__ = [
     "as_field",
 ]
 
+CORNER_BAND = 0.25
+"""Eye distances: the width of the step between the upper and the lower lip's sides at the
+mouth corners (``below_mouth_line``'s ``corner_band``), where the lips are one sheet."""
+
+ONTO_SKIN_NEIGHBOURS = 24
+"""How many rest vertices' tangent planes a moved vertex is put back onto (``_onto_skin``)."""
+
 NEGLIGIBLE = 1e-7
 """Displacements under this (metres, at activation 1) are dropped from a field's support."""
 
@@ -195,7 +202,10 @@ def _onto_skin(vertices: np.ndarray, normals: np.ndarray, disp: np.ndarray, mova
                tree=None) -> np.ndarray:
     """``disp`` (V, 3) corrected so that moved vertices land back on the rest skin: a step along
     a tangent leaves a curved surface (the brow ridge, the cheek) by about ``|d|^2 / 2R``;
-    each target is put back on the tangent plane of the rest vertex nearest to it. ``tree``:
+    each target is put back on the tangent planes of the rest vertices nearest to it
+    (``ONTO_SKIN_NEIGHBOURS`` of them, weighted by how much farther than the nearest one each
+    is, on the scale of half the step, and tapered to nothing at the farthest), so the correction varies smoothly where the nearest
+    vertex jumps across a groove (the nose wing's, the brow's) and creases nothing. ``tree``:
     a ``cKDTree`` of ``vertices[movable]`` (built here when None)."""
     from scipy.spatial import cKDTree
 
@@ -205,8 +215,18 @@ def _onto_skin(vertices: np.ndarray, normals: np.ndarray, disp: np.ndarray, mova
         return disp
     target = vertices[moved] + disp[moved]
     tree = cKDTree(vertices[skin]) if tree is None else tree
-    j = skin[tree.query(target)[1]]
-    target -= np.sum((target - vertices[j]) * normals[j], axis=1, keepdims=True) * normals[j]
+    k = min(ONTO_SKIN_NEIGHBOURS, skin.size)
+    dist, j = tree.query(target, k=k)
+    dist, j = dist.reshape(len(moved), k), skin[j.reshape(len(moved), k)]
+    scale = 0.5 * np.linalg.norm(disp[moved], axis=1, keepdims=True)
+    # tapered to nothing at the farthest neighbour, so which of two equally far vertices the
+    # query keeps never matters (a mirror-symmetric mesh keeps mirrored corrections)
+    reach = np.maximum(dist[:, -1:] - dist[:, :1], 1e-12)
+    w = np.exp(-(((dist - dist[:, :1]) / scale) ** 2)) * _raised_cos((dist - dist[:, :1]) / reach)
+    w[:, 0] = np.maximum(w[:, 0], 1e-300)
+    w /= w.sum(axis=1, keepdims=True)
+    off = np.einsum("ikc,ikc->ik", target[:, None, :] - vertices[j], normals[j])
+    target -= np.einsum("ik,ikc->ic", w * off, normals[j])
     out = disp.copy()
     out[moved] = target - vertices[moved]
     return out
@@ -386,16 +406,23 @@ def _lower_lid_lift(vertices, muscle: SphincterMuscle, e, weight) -> np.ndarray:
     return out
 
 
-def below_mouth_line(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *, band: float) -> np.ndarray:
+def below_mouth_line(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *, band: float,
+                     corner_band: float | None = None) -> np.ndarray:
     """(V,) in [0, 1]: 1 below the mouth line (lower lip side), 0 above, a smooth step of
     width ``band`` (m) across it. The line is the parabola through the mouth corners and the
-    point midway between ``upper_lip`` and ``lower_lip``; beyond the corners it is level."""
+    point midway between ``upper_lip`` and ``lower_lip``; beyond the corners it is level.
+    ``corner_band`` (m): the step widens to this from half-way out to the corners on, where
+    the two lips are one sheet of skin (a step there shears the corner over itself when the
+    two sides move apart); None keeps ``band`` everywhere."""
     cl, cr = landmarks["mouth_left"], landmarks["mouth_right"]
     mid = 0.5 * (landmarks["upper_lip"] + landmarks["lower_lip"])
     half = 0.5 * abs(cl[0] - cr[0])
     corner_y = 0.5 * (cl[1] + cr[1])
     t = np.clip((vertices[:, 0] - mid[0]) / half, -1.0, 1.0)
     line = mid[1] + (corner_y - mid[1]) * t * t
+    if corner_band is not None:
+        out = _smoother((np.abs(vertices[:, 0] - mid[0]) / half - 0.5) / 0.6)
+        band = band + out * (corner_band - band)
     s = np.clip((line - vertices[:, 1]) / band + 0.5, 0.0, 1.0)
     return s * s * (3.0 - 2.0 * s)
 
@@ -454,13 +481,16 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple:
                                 lip="upper"))
         att = eo + lateral * 0.25 * d - Y * 0.45 * d
         # a broad cone: the whole cheek mass rides up with the corner (a narrow one creases the
-        # cheek along the muscle's line)
-        out.append(LinearMuscle(f"zygomaticus_major_{s}", att, corner, np.radians(38), 0.3 * d, 0.010,
-                                bulge=0.0015))
+        # cheek along the muscle's line), and a long fall past the corner into the lips and the
+        # chin, which are drawn along (a short one creased the skin under the corner); no bulge:
+        # the cheek bunches under the eye by the orbital orbicularis
+        out.append(LinearMuscle(f"zygomaticus_major_{s}", att, corner, np.radians(38), 0.75 * d, 0.010))
         att = corner + lateral * 1.0 * d - Z * 0.35 * d
         out.append(LinearMuscle(f"risorius_{s}", att, corner, np.radians(30), 0.25 * d, 0.007))
+        # drawn over a long fall past the corner (the lips and the cheek beside go down with it)
+        # rather than a high peak at the corner, which creased the skin just under it
         att = corner + lateral * 0.2 * d - Y * 0.65 * d
-        out.append(LinearMuscle(f"depressor_anguli_oris_{s}", att, corner, np.radians(25), 0.2 * d, 0.007))
+        out.append(LinearMuscle(f"depressor_anguli_oris_{s}", att, corner, np.radians(25), 0.5 * d, 0.0055))
     glabella, nose = lm["glabella"], lm["nose_tip"]
     out.append(LinearMuscle("procerus", glabella + 0.45 * (nose - glabella), glabella + Y * 0.3 * d,
                             np.radians(40), 0.3 * d, 0.006))
@@ -494,7 +524,7 @@ def muscle_fields(vertices: np.ndarray, normals: np.ndarray, landmarks: Mapping[
     mov = np.ones(len(v), dtype=bool) if movable is None else np.asarray(movable, dtype=bool)
     eye = {s: 0.5 * (landmarks[f"eye_inner_{s}"] + landmarks[f"eye_outer_{s}"]) for s in ("left", "right")}
     d = float(np.linalg.norm(eye["left"] - eye["right"]))
-    below = below_mouth_line(v, landmarks, band=0.04 * d)
+    below = below_mouth_line(v, landmarks, band=0.04 * d, corner_band=CORNER_BAND * d)
     region = _lip_region(v, landmarks, d)
     masks = {"upper": 1.0 - region * below, "lower": 1.0 - region * (1.0 - below)}
     from scipy.spatial import cKDTree
