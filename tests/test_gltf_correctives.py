@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from gltf_read import read_accessor
 
-from shiwa.export.gltf import EXTENSION, export_gltf
+from shiwa.export.gltf import EXTENSION, as_runtime, export_gltf
 from shiwa.anim.timeline import demo_timeline
 from shiwa.export.gltf_correctives import PREFIX, Corrective, corrective_weights, mixed_pairs
 from shiwa.export.gltf_targets import Target
@@ -40,7 +40,9 @@ def _player_angles(rig, path, clips=PRESETS, drop=()) -> dict[str, np.ndarray]:
     rest = read_accessor(g, blob, prim.attributes.POSITION)
     d = [read_accessor(g, blob, t["POSITION"]) for t in prim.targets]
     dn = [read_accessor(g, blob, t["NORMAL"]) for t in prim.targets]
-    faces = vertex_layout(rig).faces
+    # exact normals on the rig's own (welded) triangles: the file's UV-seam copies share them
+    layout = vertex_layout(rig)
+    src, faces = layout.source, np.asarray(as_runtime(rig).faces, dtype=np.int64)
     out = {}
     for anim in g.animations:
         if anim.name not in clips:
@@ -51,7 +53,9 @@ def _player_angles(rig, path, clips=PRESETS, drop=()) -> dict[str, np.ndarray]:
             w[g.meshes[0].extras["targetNames"].index(name)] = 0.0
         x = rest + sum(wi * di for wi, di in zip(w, d))
         s = n0 + sum(wi * di for wi, di in zip(w, dn))
-        exact = vertex_normals(x, faces)
+        x_rig = np.zeros((int(src.max()) + 1, 3))
+        x_rig[src] = x
+        exact = vertex_normals(x_rig, faces)[src]
         cos = np.einsum("ij,ij->i", exact, s / np.linalg.norm(s, axis=1, keepdims=True))
         out[anim.name] = np.degrees(np.arccos(np.clip(cos, -1, 1)))
     return out
