@@ -72,18 +72,28 @@ def test_numpy_player_dequantises_through_the_inverse_bind_matrices(tmp_path):
     assert path.stat().st_size < plain.stat().st_size
 
 
+def _bytes_but_images(path) -> int:
+    """The file's size less its embedded images' (PNG textures, which neither the grid nor
+    meshopt touches)."""
+    import pygltflib
+
+    g = pygltflib.GLTF2().load(str(path))
+    views = {im.bufferView for im in g.images if im.bufferView is not None}
+    return path.stat().st_size - sum(g.bufferViews[v].byteLength for v in views)
+
+
 def test_lean_demo_file_validates_and_plays_in_three(builtin_low, node_dir, tmp_path):
     """The built-in head's demo, lean and lean + compressed: 0 errors, 0 warnings, no unused
     accessor; three.js' frames at the demo's peaks within 0.05 mm of shiwa's."""
     timeline = demo_timeline()
     lean = export_gltf(builtin_low, tmp_path / "lean.glb", animation=timeline, fps=FPS, positions="int16", viewer_data=False)
     plain = export_gltf(builtin_low, tmp_path / "plain.glb", animation=timeline, fps=FPS)
-    assert lean.stat().st_size < 0.8 * plain.stat().st_size
+    assert _bytes_but_images(lean) < 0.8 * _bytes_but_images(plain)
     files = [lean]
     if _has_meshopt():
         files.append(export_gltf(builtin_low, tmp_path / "z.glb", animation=timeline, fps=FPS, positions="int16",
                                  viewer_data=False, compress=True))
-        assert files[1].stat().st_size < 0.4 * plain.stat().st_size
+        assert _bytes_but_images(files[1]) < 0.4 * _bytes_but_images(plain)
     samples = samples_from(timeline, fps=FPS)
     src = vertex_layout(builtin_low).source
     times = ",".join(map(repr, PEAKS.values()))
