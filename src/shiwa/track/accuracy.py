@@ -33,16 +33,22 @@ EXCLUSIVE_PAIRS = (("jawLeft", "jawRight"), ("mouthLeft", "mouthRight"))
 
 
 def random_sequence(n_frames: int, *, fps: float = 30.0, names: Sequence[str] | None = None, active: float = 3.0,
-                    head_amplitude: float = 0.2, rest_seconds: float = 1.0, seed: int = 0):
+                    head_amplitude: float = 0.2, rest_seconds: float = 1.0, repeats: int | None = None,
+                    seed: int = 0):
     """(controls (T, K) in [0, 1], heads (T, 3) radians, names): a smooth random performance.
 
     names : the controls that may move (default: ARKit-52 less ``UNSEEN_CONTROLS``)
     active : about how many controls move at any instant
     head_amplitude : the yaw's largest excursion, radians (pitch 0.6 and roll 0.4 of it)
     rest_seconds : the first frames at rest, head still (what ``calibrate`` takes)
+    repeats : if given, every control gets exactly this many pulses (in a shuffled order, at
+        random times) instead of ``active`` setting how many are drawn; choose the length so
+        that about ``len(names) * repeats * 1.2 / active`` seconds follow the rest
     """
     if n_frames < 2 or fps <= 0:
         raise ShiwaError(f"expected at least 2 frames at a positive fps, got {n_frames} at {fps}")
+    if repeats is not None and repeats < 1:
+        raise ShiwaError(f"repeats: expected at least 1 pulse per control, got {repeats}")
     names = [n for n in ARKIT_BLENDSHAPES if n not in UNSEEN_CONTROLS] if names is None else list(names)
     rng = np.random.default_rng(seed)
     t = np.arange(n_frames) / fps
@@ -50,12 +56,17 @@ def random_sequence(n_frames: int, *, fps: float = 30.0, names: Sequence[str] | 
     span = max(t[-1] - start, 1e-9)
     c = np.zeros((n_frames, len(names)))
     mean_len = 1.2
-    n_pulses = max(1, int(round(active * span / mean_len)))
+    if repeats is None:
+        n_pulses = max(1, int(round(active * span / mean_len)))
+        order = None
+    else:
+        order = rng.permutation(np.repeat(np.arange(len(names)), repeats))
+        n_pulses = len(order)
     busy = {n: [] for n in names}
     partner = {a: b for a, b in EXCLUSIVE_PAIRS} | {b: a for a, b in EXCLUSIVE_PAIRS}
-    for _ in range(n_pulses):
+    for p in range(n_pulses):
         for _try in range(20):
-            k = int(rng.integers(len(names)))
+            k = int(rng.integers(len(names))) if order is None else int(order[p])
             name = names[k]
             length = float(rng.uniform(0.4, 2.0))
             t0 = float(rng.uniform(start, max(start, t[-1] - length)))
