@@ -10,6 +10,15 @@ tracks it with ``FaceTracker`` (video mode), calibrates the solver on the first 
 solves the rest; ``AccuracyReport`` holds per-control mean absolute error and correlation and
 the head's angle errors (degrees) over the frames after the first second.
 
+It also says how far each control stands out of the tracker's error on that sequence, its
+signal-to-noise ratio (``AccuracyReport.snr``): with ``D_k`` the control's basis displacement,
+``W`` the solve's coordinate weights and ``e`` each frame's misfit left when the true values of
+every control are put through the basis (``r - B c_true``: the tracker's error, its reading of
+the head's turn and the light, and the basis's own error),
+``snr_k = |D_k|_W^2 / std(e . W D_k)``: a control at 1 over the spread of everything else the
+points do along its own direction. A control under ``VISIBLE_SNR`` is not told apart from that
+error however the solve weighs it; such controls are counted as not visible.
+
 The figures are in docs/benchmarks.md; ``bench/bench_track.py`` runs this.
 """
 
@@ -24,12 +33,16 @@ import numpy as np
 from ..errors import ShiwaError
 from ..runtime.controls import ARKIT_BLENDSHAPES
 from .basis import UNSEEN_CONTROLS
+from .tracker import N_MESH
 
-__all__ = ["EXCLUSIVE_PAIRS", "AccuracyReport", "random_sequence", "random_lighting", "track_sequence",
+__all__ = ["EXCLUSIVE_PAIRS", "VISIBLE_SNR", "AccuracyReport", "random_sequence", "random_lighting", "track_sequence",
            "solve_sequence", "measure", "format_table"]
 
 EXCLUSIVE_PAIRS = (("jawLeft", "jawRight"), ("mouthLeft", "mouthRight"))
 """Opposite controls whose sum cancels on the face: a sequence moves one of each pair at a time."""
+VISIBLE_SNR = 3.0
+"""The signal-to-noise ratio (``AccuracyReport.snr``) under which a control counts as not
+visible: at full weight it moves the points less than three standard deviations of the misfit."""
 
 
 def random_sequence(n_frames: int, *, fps: float = 30.0, names: Sequence[str] | None = None, active: float = 3.0,
@@ -117,7 +130,9 @@ class AccuracyReport:
     correlation of solved and true values (NaN where either is constant); moved : (K,) whether
     the control moved in the truth; head_error : (3,) mean absolute (yaw, pitch, roll) error,
     degrees; head_max : (3,) the largest, degrees; lost : frames the tracker found no face in;
-    frames : frames compared; seconds : their span
+    frames : frames compared; seconds : their span; snr : (K,) each control's signal-to-noise
+    ratio on the sequence (see the module; NaN for the gaze, read from the irises, and for
+    ``UNSEEN_CONTROLS``)
     """
 
     names: tuple[str, ...]
@@ -129,18 +144,29 @@ class AccuracyReport:
     lost: int
     frames: int
     seconds: float
+    snr: np.ndarray | None = None
+
+    @property
+    def visible(self) -> np.ndarray:
+        """(K,) bool: the controls whose ``snr`` reaches ``VISIBLE_SNR`` (the gaze, with no
+        ``snr``, counts as visible)."""
+        if self.snr is None:
+            return np.ones(len(self.names), dtype=bool)
+        return ~(self.snr < VISIBLE_SNR)
 
     def as_dict(self) -> dict:
         return {
             "frames": self.frames, "seconds": self.seconds, "lost": self.lost,
             "head_mae_deg": [round(float(x), 3) for x in self.head_error],
             "head_max_deg": [round(float(x), 3) for x in self.head_max],
-            "controls": {n: {"mae": round(float(m), 4), "corr": None if not np.isfinite(r) else round(float(r), 4)}
-                         for n, m, r in zip(self.names, self.mae, self.corr)},
+            "controls": {n: {"mae": round(float(m), 4), "corr": None if not np.isfinite(r) else round(float(r), 4),
+                             "snr": None if self.snr is None or not np.isfinite(q) else round(float(q), 3)}
+                         for n, m, r, q in zip(self.names, self.mae, self.corr,
+                                               self.snr if self.snr is not None else self.mae)},
         }
 
 
-def _compare(names, truth, solved, heads_true, heads_solved, lost, fps):
+def _compare(names, truth, solved, heads_true, heads_solved, lost, fps, snr=None):
     mae = np.abs(solved - truth).mean(axis=0)
     corr = np.full(len(names), np.nan)
     for k in range(len(names)):
@@ -149,7 +175,23 @@ def _compare(names, truth, solved, heads_true, heads_solved, lost, fps):
             corr[k] = float(np.corrcoef(a, b)[0, 1])
     herr = np.degrees(np.abs(heads_solved - heads_true))
     return AccuracyReport(tuple(names), mae, corr, truth.max(axis=0) > 0.05, herr.mean(axis=0), herr.max(axis=0),
-                          lost, len(truth), len(truth) / fps)
+                          lost, len(truth), len(truth) / fps, snr)
+
+
+def _snr(solver, names, truth, displacements, gaze) -> np.ndarray:
+    """(K,) each solved control's signal-to-noise ratio (the module) from the frames' posed
+    displacements (T, 1404, face sizes), the true values (T, K) and the gaze read (T, 8)."""
+    b = solver.basis
+    cols = [names.index(c) if c in names else -1 for c in b.controls]
+    c_true = np.stack([truth[:, i] if i >= 0 else np.zeros(len(truth)) for i in cols], axis=1)
+    misfit = displacements - c_true @ solver._d0 - gaze @ solver._gaze
+    out = np.full(len(names), np.nan)
+    for k, c in enumerate(b.controls):
+        if c in names:
+            u = solver._d0[k] * solver._w
+            spread = float((misfit @ u).std())
+            out[names.index(c)] = float(u @ solver._d0[k]) / spread if spread > 0 else np.inf
+    return out
 
 
 def track_sequence(rig, controls: np.ndarray, heads: np.ndarray, names: Sequence[str], *, size=(640, 480),
@@ -183,7 +225,7 @@ def solve_sequence(landmarks: Sequence, controls: np.ndarray, heads: np.ndarray,
     if not rest:
         raise ShiwaError("accuracy: expected the tracker to find the rest face, got none")
     solver.calibrate(rest)
-    truth, solved, h_true, h_solved = [], [], [], []
+    truth, solved, h_true, h_solved, disp, gaze = [], [], [], [], [], []
     lost = 0
     for i in range(n_rest, len(landmarks)):
         lm = landmarks[i]
@@ -191,14 +233,19 @@ def solve_sequence(landmarks: Sequence, controls: np.ndarray, heads: np.ndarray,
             lost += 1
             solver.reset()
             continue
+        _, q = solver._posed(lm, solver._neutral)  # the displacement the solve sees, for the snr
+        disp.append(((q[:N_MESH] - solver._neutral) / solver.basis.face_size).ravel())
         sol = solver.solve(lm)
+        gaze.append(solver._prev_gaze.copy())
         truth.append(controls[i])
         solved.append([sol.controls[n] for n in names])
         h_true.append(heads[i])
         h_solved.append(sol.head)
     if not truth:
         raise ShiwaError("accuracy: expected tracked frames after the rest second, got none")
-    return _compare(names, np.array(truth), np.array(solved), np.array(h_true), np.array(h_solved), lost, fps)
+    truth = np.array(truth)
+    snr = _snr(solver, list(names), truth, np.array(disp), np.array(gaze))
+    return _compare(names, truth, np.array(solved), np.array(h_true), np.array(h_solved), lost, fps, snr)
 
 
 def measure(rig, controls: np.ndarray, heads: np.ndarray, names: Sequence[str], *, fps: float = 30.0,
@@ -209,24 +256,31 @@ def measure(rig, controls: np.ndarray, heads: np.ndarray, names: Sequence[str], 
 
 
 def format_table(reports: dict[str, AccuracyReport]) -> str:
-    """A markdown table: one row per control, MAE and correlation per face (``r`` is "-"
-    where the truth or the reading stayed constant; a control that never moved in the truth
-    has its MAE in parentheses: it measures only false readings)."""
+    """A markdown table: one row per control, MAE, correlation and signal-to-noise ratio per
+    face (``r`` is "-" where the truth or the reading stayed constant; a control that never
+    moved in the truth has its MAE in parentheses: it measures only false readings; an snr
+    under ``VISIBLE_SNR`` is starred: not visible on that face), then per face the head's
+    errors and how many of the visible controls that moved meet MAE <= 0.1 and r >= 0.9."""
     faces = list(reports)
     names = reports[faces[0]].names
-    head = "| control | " + " | ".join(f"{f} MAE | {f} r" for f in faces) + " |"
-    rule = "|---|" + "---:|---:|" * len(faces)
+    head = "| control | " + " | ".join(f"{f} MAE | {f} r | {f} snr" for f in faces) + " |"
+    rule = "|---|" + "---:|---:|---:|" * len(faces)
     rows = [head, rule]
     for k, n in enumerate(names):
         cells = []
         for f in faces:
             r = reports[f]
             mae = f"{r.mae[k]:.3f}" if r.moved[k] else f"({r.mae[k]:.3f})"
-            cells += [mae, "-" if not np.isfinite(r.corr[k]) else f"{r.corr[k]:.2f}"]
+            q = r.snr[k] if r.snr is not None else np.nan
+            snr = "-" if not np.isfinite(q) else f"{q:.1f}" + ("" if q >= VISIBLE_SNR else "*")
+            cells += [mae, "-" if not np.isfinite(r.corr[k]) else f"{r.corr[k]:.2f}", snr]
         rows.append(f"| {n} | " + " | ".join(cells) + " |")
     for f in faces:
         r = reports[f]
+        seen = r.moved & r.visible
+        ok = seen & (r.mae <= 0.1) & (np.nan_to_num(r.corr, nan=-1.0) >= 0.9)
         rows.append(f"\n{f}: {r.frames} frames ({r.seconds:.1f} s) compared, {r.lost} lost; head error mean "
                     f"yaw/pitch/roll {r.head_error[0]:.2f}/{r.head_error[1]:.2f}/{r.head_error[2]:.2f} deg, "
-                    f"max {r.head_max[0]:.2f}/{r.head_max[1]:.2f}/{r.head_max[2]:.2f} deg")
+                    f"max {r.head_max[0]:.2f}/{r.head_max[1]:.2f}/{r.head_max[2]:.2f} deg; "
+                    f"{int(seen.sum())} visible controls moved, {int(ok.sum())} of them meet MAE <= 0.1 and r >= 0.9")
     return "\n".join(rows)

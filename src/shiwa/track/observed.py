@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -39,6 +40,15 @@ __all__ = ["OBSERVED_WEIGHTS", "observe_basis", "main"]
 OBSERVED_WEIGHTS = (0.5, 1.0)
 """The control values rendered for each control."""
 SIZE = (640, 480)
+ICT_DIR = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "meshes" / "ict-facekit"
+"""The ICT-FaceKit generic head beside the checkout (``../shared``), a third identity for the
+build where it is present; the shipped basis never needs it at run time."""
+
+
+def ict_face_paths(folder: Path = ICT_DIR) -> tuple[Path, Path] | None:
+    """(mesh, landmarks) of the ICT-FaceKit head in ``folder``, or None where it is absent."""
+    mesh, marks = folder / "generic_neutral_mesh.obj", folder / "landmarks.json"
+    return (mesh, marks) if mesh.is_file() and marks.is_file() else None
 
 
 def _tracked(tracker, image, template, geo: SolverBasis, floor: float):
@@ -137,16 +147,22 @@ def observe_basis(rigs: Sequence, *, geometric: SolverBasis | None = None, progr
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description="Build the solver's observed basis from tracked renders of shiwa faces.")
     p.add_argument("--out", default=str(observed_basis_path()), help="the .npz to write (default: the shipped one)")
-    p.add_argument("--faces", default="builtin,canonical",
-                   help="the faces to render, comma-separated among builtin, canonical (default both)")
+    p.add_argument("--faces", default=None,
+                   help="the faces to render, comma-separated among builtin, canonical, ict (default: builtin and "
+                        "canonical, and ict where ../shared holds it)")
     args = p.parse_args(argv)
     from ..render.cli import load_rig
 
+    ict = ict_face_paths()
     makers = {"builtin": load_rig, "canonical": lambda: load_rig(*canonical_face_paths())}
-    faces = [f.strip() for f in args.faces.split(",") if f.strip()]
+    if ict is not None:
+        makers["ict"] = lambda: load_rig(*ict)
+    default = "builtin,canonical" + (",ict" if ict is not None else "")
+    faces = [f.strip() for f in (args.faces or default).split(",") if f.strip()]
     unknown = [f for f in faces if f not in makers]
     if unknown or not faces:
-        raise ShiwaError(f"--faces: expected names among {sorted(makers)}, got {args.faces!r}")
+        raise ShiwaError(f"--faces: expected names among {sorted(makers)}, got {args.faces!r}"
+                         + ("" if ict is not None else f" (the ICT head is not at {ICT_DIR})"))
     rigs = [makers[f]() for f in faces]
     b = observe_basis(rigs)
     save_basis(args.out, b, dtype=np.float32)
