@@ -39,3 +39,52 @@ def test_repeats_keeps_the_sequence_rules():
 def test_repeats_must_be_positive():
     with pytest.raises(ShiwaError, match="repeats"):
         random_sequence(50, repeats=0)
+
+
+# -- the signal-to-noise ratio (AccuracyReport.snr) ------------------------------------------
+PIXELS_PER_METRE = 2500.0  # a face about 220 px wide on a 640 x 480 frame
+
+
+def _landmarks(points):
+    """Rig-frame points (metres) as an orthographic tracker reports them on a 640 x 480 image."""
+    from shiwa.track.tracker import FaceLandmarks
+
+    pix = np.column_stack([points[:, 0], -points[:, 1], -points[:, 2]]) * PIXELS_PER_METRE + (320.0, 240.0, 0.0)
+    return FaceLandmarks(pix, (640, 480))
+
+
+def _synthetic_report(noise_px: float):
+    """A sequence made from the basis itself (so the solver's model is exact) with Gaussian
+    pixel noise, solved by an orthographic solver."""
+    from shiwa.track.accuracy import solve_sequence
+    from shiwa.track.basis import default_basis
+    from shiwa.track.solver import ExpressionSolver
+
+    basis = default_basis()
+    names = ["jawOpen", "mouthSmileLeft", "mouthPucker", "browInnerUp"]
+    fps, n = 10.0, 80
+    c, heads, _ = random_sequence(n, fps=fps, names=names, repeats=3, active=2.0, head_amplitude=0.0, seed=9)
+    rng = np.random.default_rng(10)
+    rows = [basis.controls.index(x) for x in names]
+    marks = []
+    for frame in c:
+        pts = basis.neutral + np.tensordot(frame, basis.displacements[rows], axes=1)
+        marks.append(_landmarks(pts + rng.normal(0.0, noise_px / PIXELS_PER_METRE, pts.shape)))
+    solver = ExpressionSolver(basis)
+    solver.fov_y = None
+    return solve_sequence(marks, c, heads, names, fps=fps, solver=solver), names
+
+
+def test_snr_falls_as_the_points_get_noisier():
+    quiet, names = _synthetic_report(0.5)
+    loud, _ = _synthetic_report(2.0)
+    assert np.all(np.isfinite(quiet.snr)) and np.all(np.isfinite(loud.snr))
+    # four times the noise: about a quarter of the ratio (the pose fit's own misfit adds a
+    # floor that noise-free points show as ratios of 70 to 500)
+    ratio = quiet.snr / loud.snr
+    assert np.all((ratio > 2.5) & (ratio < 4.5)), dict(zip(names, ratio))
+    assert quiet.visible.all() and loud.visible.all()
+    assert np.argmax(quiet.snr) == names.index("jawOpen")  # the jaw moves the points most
+    blurred, _ = _synthetic_report(12.0)  # noise of a few percent of the face size
+    assert not blurred.visible[names.index("browInnerUp")]
+    assert blurred.corr[names.index("browInnerUp")] < quiet.corr[names.index("browInnerUp")]
