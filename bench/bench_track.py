@@ -10,11 +10,13 @@ times (the size of the solver's data term), so a slower machine shows as a slowe
 Accuracy (``shiwa.track.accuracy``): random smooth known performances rendered on the built-in
 head and the canonical face (a random key light each, the head turning up to ~12 degrees),
 tracked, solved, compared per control (mean absolute error, correlation) and for the head
-pose (mean and largest angle error). ``quick`` renders 4 s per face; the full run 20 s per face
-at 10 frames a second (rendering on the CPU is nearly all its time, 1-2.5 s a frame with
-llvmpipe on a shared two-core machine: 20 s at 30 fps on both faces would take over 40
-minutes; the solver's smoothness prior is the only part that sees the frame rate).
-Targets: MAE <= 0.1 and r >= 0.9 for the controls the landmarks see, head within 3 degrees.
+pose (mean and largest angle error), with each control's signal-to-noise ratio (the controls
+under ``VISIBLE_SNR`` count as not visible). ``quick`` renders 4 s per face; the full run moves
+every control three times (``repeats=3``, about four at a time: 42 s after the rest second)
+at 10 frames a second (rendering on the CPU is nearly all its time, 0.4-2 s a frame with
+llvmpipe on a shared two-core machine; the solver's smoothness prior is the only part that
+sees the frame rate). Targets: MAE <= 0.1 and r >= 0.9 for the controls the landmarks see,
+head within 3 degrees.
 """
 
 from __future__ import annotations
@@ -83,33 +85,41 @@ def speed(n_frames: int = 60) -> dict:
     return out
 
 
-def accuracy(seconds: float) -> dict:
+def accuracy(seconds: float, *, quick: bool = False) -> dict:
     from shiwa.render.cli import load_rig
     from shiwa.track.accuracy import format_table, measure, random_lighting, random_sequence
     from shiwa.track.basis import canonical_face_paths
 
     faces = {"builtin": load_rig, "canonical": lambda: load_rig(*canonical_face_paths())}
+    seeds = {"builtin": 301, "canonical": 300}
     reports = {}
-    for i, (label, make) in enumerate(faces.items()):
+    for label, make in faces.items():
         n = int(round((seconds + 1.0) * ACCURACY_FPS))
-        controls, heads, names = random_sequence(n, fps=ACCURACY_FPS, seed=100 + i)
-        reports[label] = measure(make(), controls, heads, names, fps=ACCURACY_FPS, lighting=random_lighting(200 + i))
+        seed = seeds[label]
+        if quick:
+            controls, heads, names = random_sequence(n, fps=ACCURACY_FPS, seed=seed)
+        else:  # every control three times, about four at a time
+            controls, heads, names = random_sequence(n, fps=ACCURACY_FPS, seed=seed, repeats=3, active=4.0)
+        reports[label] = measure(make(), controls, heads, names, fps=ACCURACY_FPS, lighting=random_lighting(seed + 100))
     table = format_table(reports)
     print(table, flush=True)
     out = {label: r.as_dict() for label, r in reports.items()}
     for label, r in reports.items():
-        ok = [n for n, m, c, mv in zip(r.names, r.mae, r.corr, r.moved)
-              if mv and m <= TARGET_MAE and np.isfinite(c) and c >= TARGET_CORR]
+        seen = r.moved & r.visible
+        ok = [n for n, m, c, s in zip(r.names, r.mae, r.corr, seen)
+              if s and m <= TARGET_MAE and np.isfinite(c) and c >= TARGET_CORR]
         out[label]["meets_targets"] = ok
+        out[label]["not_visible"] = [n for n, v in zip(r.names, r.visible) if not v]
         out[label]["head_within_target"] = bool(r.head_max.max() <= TARGET_HEAD_DEG)
-        print(f"{label}: {len(ok)} of {int(r.moved.sum())} moved controls meet MAE <= {TARGET_MAE} and r >= "
-              f"{TARGET_CORR}; head max error {r.head_max.max():.2f} deg (target {TARGET_HEAD_DEG})", flush=True)
+        print(f"{label}: {len(ok)} of {int(seen.sum())} visible moved controls meet MAE <= {TARGET_MAE} and r >= "
+              f"{TARGET_CORR} ({int((r.moved & ~r.visible).sum())} moved but not visible); head max error "
+              f"{r.head_max.max():.2f} deg (target {TARGET_HEAD_DEG})", flush=True)
     out["table"] = table
     return out
 
 
 def main(quick: bool = False) -> dict:
-    return {"speed": speed(30 if quick else 60), "accuracy": accuracy(4.0 if quick else 20.0)}
+    return {"speed": speed(30 if quick else 60), "accuracy": accuracy(4.0 if quick else 42.0, quick=quick)}
 
 
 if __name__ == "__main__":
