@@ -41,8 +41,10 @@ OBSERVED_WEIGHTS = (0.5, 1.0)
 """The control values rendered for each control."""
 SIZE = (640, 480)
 ICT_DIR = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "meshes" / "ict-facekit"
-"""The ICT-FaceKit generic head beside the checkout (``../shared``), a third identity for the
-build where it is present; the shipped basis never needs it at run time."""
+"""The ICT-FaceKit generic head beside the checkout (``../shared``): ``--faces ...,ict`` adds it
+as a third identity where it is present (not by default: measured on the accuracy sequences it
+changed the mean correlation by under 0.02, see docs/benchmarks.md); the shipped basis never
+needs it at run time."""
 
 
 def ict_face_paths(folder: Path = ICT_DIR) -> tuple[Path, Path] | None:
@@ -148,8 +150,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description="Build the solver's observed basis from tracked renders of shiwa faces.")
     p.add_argument("--out", default=str(observed_basis_path()), help="the .npz to write (default: the shipped one)")
     p.add_argument("--faces", default=None,
-                   help="the faces to render, comma-separated among builtin, canonical, ict (default: builtin and "
-                        "canonical, and ict where ../shared holds it)")
+                   help="the faces to render, comma-separated among builtin, canonical and (where ../shared "
+                        "holds it) ict; default builtin,canonical")
     args = p.parse_args(argv)
     from ..render.cli import load_rig
 
@@ -157,8 +159,7 @@ def main(argv=None) -> int:
     makers = {"builtin": load_rig, "canonical": lambda: load_rig(*canonical_face_paths())}
     if ict is not None:
         makers["ict"] = lambda: load_rig(*ict)
-    default = "builtin,canonical" + (",ict" if ict is not None else "")
-    faces = [f.strip() for f in (args.faces or default).split(",") if f.strip()]
+    faces = [f.strip() for f in (args.faces or "builtin,canonical").split(",") if f.strip()]
     unknown = [f for f in faces if f not in makers]
     if unknown or not faces:
         raise ShiwaError(f"--faces: expected names among {sorted(makers)}, got {args.faces!r}"
