@@ -15,7 +15,8 @@ under ``VISIBLE_SNR`` count as not visible). ``quick`` renders 4 s per face; the
 every control three times (``repeats=3``, about four at a time: 42 s after the rest second)
 at 10 frames a second (rendering on the CPU is nearly all its time, 0.4-2 s a frame with
 llvmpipe on a shared two-core machine; the solver's smoothness prior is the only part that
-sees the frame rate). Targets: MAE <= 0.1 and r >= 0.9 for the controls the landmarks see,
+sees the frame rate), and a third sequence on the canonical face with the head held still
+(28 s, every control twice), which shows what the head's turn costs. Targets: MAE <= 0.1 and r >= 0.9 for the controls the landmarks see,
 head within 3 degrees.
 """
 
@@ -101,6 +102,12 @@ def accuracy(seconds: float, *, quick: bool = False) -> dict:
         else:  # every control three times, about four at a time
             controls, heads, names = random_sequence(n, fps=ACCURACY_FPS, seed=seed, repeats=3, active=4.0)
         reports[label] = measure(make(), controls, heads, names, fps=ACCURACY_FPS, lighting=random_lighting(seed + 100))
+    if not quick:  # the head held still: what the head's turn costs (every control twice, 28 s)
+        n = int(round(29.0 * ACCURACY_FPS))
+        controls, heads, names = random_sequence(n, fps=ACCURACY_FPS, seed=302, repeats=2, active=4.0,
+                                                 head_amplitude=0.0)
+        reports["canonical, head still"] = measure(faces["canonical"](), controls, heads, names, fps=ACCURACY_FPS,
+                                                   lighting=random_lighting(402))
     table = format_table(reports)
     print(table, flush=True)
     out = {label: r.as_dict() for label, r in reports.items()}
