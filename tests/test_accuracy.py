@@ -88,3 +88,14 @@ def test_snr_falls_as_the_points_get_noisier():
     blurred, _ = _synthetic_report(12.0)  # noise of a few percent of the face size
     assert not blurred.visible[names.index("browInnerUp")]
     assert blurred.corr[names.index("browInnerUp")] < quiet.corr[names.index("browInnerUp")]
+
+
+def test_visible_takes_the_snr_and_the_gaze_as_told():
+    from shiwa.track.accuracy import AccuracyReport
+
+    names = ("jawOpen", "browInnerUp", "eyeLookUpLeft")
+    z = np.zeros(3)
+    common = dict(names=names, mae=z, corr=z, moved=np.ones(3, bool), head_error=z, head_max=z, lost=0, frames=10,
+                  seconds=1.0, snr=np.array([5.0, 2.0, np.nan]))
+    assert AccuracyReport(**common).visible.tolist() == [True, False, True]
+    assert AccuracyReport(**common, gaze_visible=False).visible.tolist() == [True, False, False]

@@ -24,6 +24,7 @@ The figures are in docs/benchmarks.md; ``bench/bench_track.py`` runs this.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -32,7 +33,7 @@ import numpy as np
 
 from ..errors import ShiwaError
 from ..runtime.controls import ARKIT_BLENDSHAPES
-from .basis import UNSEEN_CONTROLS
+from .basis import GAZE_CONTROLS, UNSEEN_CONTROLS
 from .tracker import N_MESH
 
 __all__ = ["EXCLUSIVE_PAIRS", "VISIBLE_SNR", "AccuracyReport", "random_sequence", "random_lighting", "track_sequence",
@@ -145,14 +146,19 @@ class AccuracyReport:
     frames: int
     seconds: float
     snr: np.ndarray | None = None
+    gaze_visible: bool = True
 
     @property
     def visible(self) -> np.ndarray:
-        """(K,) bool: the controls whose ``snr`` reaches ``VISIBLE_SNR`` (the gaze, with no
-        ``snr``, counts as visible)."""
+        """(K,) bool: the controls whose ``snr`` reaches ``VISIBLE_SNR``; the gaze (read from the
+        irises, no ``snr``) as ``gaze_visible`` says (False for a face whose eyes are skin)."""
         if self.snr is None:
-            return np.ones(len(self.names), dtype=bool)
-        return ~(self.snr < VISIBLE_SNR)
+            out = np.ones(len(self.names), dtype=bool)
+        else:
+            out = ~(self.snr < VISIBLE_SNR)
+        gaze = np.array([n in GAZE_CONTROLS for n in self.names], dtype=bool)
+        out[gaze] = self.gaze_visible
+        return out
 
     def as_dict(self) -> dict:
         return {
@@ -213,10 +219,12 @@ def track_sequence(rig, controls: np.ndarray, heads: np.ndarray, names: Sequence
 
 
 def solve_sequence(landmarks: Sequence, controls: np.ndarray, heads: np.ndarray, names: Sequence[str], *,
-                   fps: float = 30.0, solver=None, rest_seconds: float = 1.0) -> AccuracyReport:
+                   fps: float = 30.0, solver=None, rest_seconds: float = 1.0,
+                   gaze_visible: bool = True) -> AccuracyReport:
     """Calibrate ``solver`` (default: a new ``ExpressionSolver``) on the tracked frames of the
     first ``rest_seconds``, solve the rest (a lost frame resets the solver: a gap, not a
-    jump) and compare with the truth."""
+    jump) and compare with the truth. ``gaze_visible``: whether the face has eyeballs the
+    tracker's iris points can follow (``AccuracyReport.visible``)."""
     from .solver import ExpressionSolver
 
     solver = ExpressionSolver() if solver is None else solver
@@ -245,14 +253,18 @@ def solve_sequence(landmarks: Sequence, controls: np.ndarray, heads: np.ndarray,
         raise ShiwaError("accuracy: expected tracked frames after the rest second, got none")
     truth = np.array(truth)
     snr = _snr(solver, list(names), truth, np.array(disp), np.array(gaze))
-    return _compare(names, truth, np.array(solved), np.array(h_true), np.array(h_solved), lost, fps, snr)
+    report = _compare(names, truth, np.array(solved), np.array(h_true), np.array(h_solved), lost, fps, snr)
+    return dataclasses.replace(report, gaze_visible=bool(gaze_visible))
 
 
 def measure(rig, controls: np.ndarray, heads: np.ndarray, names: Sequence[str], *, fps: float = 30.0,
             size=(640, 480), lighting=None, solver=None, rest_seconds: float = 1.0, progress: bool = True) -> AccuracyReport:
-    """``track_sequence`` then ``solve_sequence``."""
+    """``track_sequence`` then ``solve_sequence`` (the gaze counted visible where the rig has
+    eyeballs, ``rig.parts["eyeball_left"]``)."""
     marks = track_sequence(rig, controls, heads, names, size=size, lighting=lighting, progress=progress)
-    return solve_sequence(marks, controls, heads, names, fps=fps, solver=solver, rest_seconds=rest_seconds)
+    eyes = "eyeball_left" in (getattr(rig, "parts", None) or {})
+    return solve_sequence(marks, controls, heads, names, fps=fps, solver=solver, rest_seconds=rest_seconds,
+                          gaze_visible=eyes)
 
 
 def format_table(reports: dict[str, AccuracyReport]) -> str:
