@@ -167,10 +167,10 @@ describe.skipIf(reason !== null)("send my face in chromium (fake camera)", () =>
 
   it("a viewer in the room plays the face the page sends", async () => {
     const { page: watcher } = await h.open(`panel=0&overlay=0&room=${room.room}&token=${room.viewer_token}`);
-    await watcher.waitForFunction(() => (window as unknown as { shiwa: TrackHookView }).shiwa.live?.state() === "live", null, { timeout: 60_000 });
-    await watcher.waitForFunction(() => ((window as unknown as { shiwa: TrackHookView }).shiwa.live?.stats()["frames"] ?? 0) > 5, null, { timeout: 60_000 });
+    await watcher.waitForFunction(() => (window as unknown as { shiwa: TrackHookView }).shiwa.live?.state() === "live", null, { timeout: 150_000 });
+    await watcher.waitForFunction(() => ((window as unknown as { shiwa: TrackHookView }).shiwa.live?.stats()["frames"] ?? 0) > 5, null, { timeout: 150_000 });
     const got = await call(watcher, (s) => s.live?.stats() ?? {});
     expect(got["frames"]).toBeGreaterThan(5);
     await watcher.close();
-  }, 180_000);
+  }, 360_000); // the browser suites share two cores under SwiftShader: loading the rig can take minutes
 });
