@@ -14,7 +14,7 @@ from pathlib import Path
 
 from .errors import ShiwaError
 
-ORDER = ("homotopy", "face", "animation", "viewer", "arkit", "live", "glb", "track", "capture")
+ORDER = ("homotopy", "face", "animation", "viewer", "arkit", "live", "glb", "track", "capture", "send")
 
 
 def bench_dir() -> Path:

@@ -109,7 +109,7 @@ def parser() -> argparse.ArgumentParser:
     add_live_commands(sub)
 
     p = sub.add_parser("bench", help="run the benchmarks (speed as ratios to same-process baselines)")
-    p.add_argument("which", nargs="*", help="homotopy, face, animation, viewer, arkit, live, glb, track, capture (default: all)")
+    p.add_argument("which", nargs="*", help="homotopy, face, animation, viewer, arkit, live, glb, track, capture, send (default: all)")
     p.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
     p.add_argument("--json", metavar="PATH", help="also write the results as JSON to PATH")
 
