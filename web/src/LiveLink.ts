@@ -14,8 +14,11 @@ import { decode, ProtocolError, type SchemaMessage } from "./Protocol";
  */
 
 export interface LiveLinkOptions {
-  /** ms without a frame before the stream counts as stalled */
+  /** ms without a frame before the stream counts as stalled; a slow stream (a sender tracking
+   * at a few frames a second) stalls only after three of its own frame intervals, up to
+   * `stallMax` */
   stallAfter?: number;
+  stallMax?: number;
   /** ms the last frame is held after the stall, then ms of the ease to neutral */
   hold?: number;
   ease?: number;
@@ -31,7 +34,7 @@ export interface LiveLinkOptions {
 }
 
 export const LIVE_LINK_DEFAULTS: Required<LiveLinkOptions> = {
-  stallAfter: 500, hold: 1000, ease: 1500, blinkEvery: 4000, retryMin: 250, retryMax: 5000,
+  stallAfter: 500, stallMax: 3000, hold: 1000, ease: 1500, blinkEvery: 4000, retryMin: 250, retryMax: 5000,
   face: { minCutoff: 2.0, beta: 0.5 }, eyes: { minCutoff: 4.0, beta: 1.0 }, head: { minCutoff: 0.8, beta: 0.2 },
 };
 
@@ -74,6 +77,8 @@ export class LiveLink implements Performance {
   private faceScratch = new Float64Array(0);
   private eyeScratch = new Float64Array(0);
   private lastArrival = -1;
+  /** the stream's frame interval, ms (an average of the gaps between arrivals; -1: none yet) */
+  private interval = -1;
   private lastSample = -1;
   private firstSeq = -1;
   private lastSeq = -1;
@@ -150,6 +155,9 @@ export class LiveLink implements Performance {
       if (this.firstSeq < 0) this.firstSeq = m.seq;
       this.lastSeq = m.seq;
       this.stats.frames++;
+      const gap = this.lastArrival < 0 ? -1 : now - this.lastArrival;
+      // an outage is not the stream's pace: gaps past the longest stall are left out
+      if (gap >= 0 && gap < this.options.stallMax) this.interval = this.interval < 0 ? gap : this.interval + (gap - this.interval) / 8;
       this.lastArrival = now;
       const age = wall - timeMs; // valid where the sender's clock is synchronised with this one
       this.stats.latencyMs = Number.isNaN(this.stats.latencyMs) ? age : this.stats.latencyMs + (age - this.stats.latencyMs) / 16;
@@ -187,8 +195,16 @@ export class LiveLink implements Performance {
     this.faceFilter = new OneEuro(face.length, this.options.face);
     this.headFilter.reset();
     this.firstSeq = this.lastSeq = -1;
+    this.interval = -1;
     this.state = "waiting";
     this.onSchema?.(this);
+  }
+
+  /** ms of silence after which the stream counts as stalled: `stallAfter`, or three of the
+   * stream's own frame intervals where it is slower, at most `stallMax` */
+  get stallAfter(): number {
+    const { stallAfter, stallMax } = this.options;
+    return this.interval < 0 ? stallAfter : Math.min(stallMax, Math.max(stallAfter, 3 * this.interval));
   }
 
   createFrame(): PerformanceFrame {
@@ -214,7 +230,8 @@ export class LiveLink implements Performance {
     this.stats.bufferMs = buffer.delay;
     this.stats.depth = buffer.depth;
     const silent = this.lastArrival < 0 ? Infinity : now - this.lastArrival;
-    if (played !== "empty" && silent < this.options.stallAfter) this.state = "live";
+    const stallAfter = this.stallAfter;
+    if (played !== "empty" && silent < stallAfter) this.state = "live";
     else if (played !== "empty" && this.state !== "refused") this.state = "stalled";
     // filters: face, eyes (with the gaze angles), head
     for (let k = 0; k < this.faceIndex.length; k++) this.faceScratch[k] = raw[this.faceIndex[k] as number] as number;
@@ -231,7 +248,7 @@ export class LiveLink implements Performance {
     let keep = 1;
     let blink = 0;
     if (this.state === "stalled") {
-      const since = silent - this.options.stallAfter;
+      const since = silent - stallAfter;
       const e = Math.min(1, Math.max(0, (since - this.options.hold) / this.options.ease));
       keep = 1 - e * e * (3 - 2 * e);
       const phase = since % this.options.blinkEvery;

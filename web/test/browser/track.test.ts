@@ -84,7 +84,10 @@ describe.skipIf(reason !== null)("send my face in chromium (fake camera)", () =>
     await h.start(["--use-fake-device-for-media-stream", "--use-fake-ui-for-media-stream", `--use-file-for-fake-video-capture=${file}`]);
     const made = await promisify(execFile)(SHIWA, ["room", "create", "--json", "--url", h.url], { cwd: REPO, env: process.env });
     room = JSON.parse(made.stdout) as typeof room;
-    ({ page, errors } = await h.open(`panel=0&track=1&room=${room.room}&token=${room.sender_token}`));
+    // face=0: the page tracks and sends without drawing its own face. Under SwiftShader a drawn
+    // frame of the rig takes most of a second, and MediaPipe's picture upload waits behind it in
+    // the one GPU process; on a real GPU both take milliseconds
+    ({ page, errors } = await h.open(`panel=0&face=0&track=1&room=${room.room}&token=${room.sender_token}`));
   });
   afterAll(async () => {
     await h.stop();
@@ -153,12 +156,11 @@ describe.skipIf(reason !== null)("send my face in chromium (fake camera)", () =>
     }
     const mean = (a: number[]) => a.reduce((x, y) => x + y, 0) / Math.max(1, a.length);
     const stats = await call(page, (s) => s.track?.stats() ?? {});
-    const drawn = await call(page, (s) => s.stats().fps);
     const line = `jawOpen: closed ${mean(jaw.closed).toFixed(3)} (${jaw.closed.length} frames), open ${mean(jaw.open).toFixed(3)} (${jaw.open.length} frames); ` +
-      `${stats["fps"]?.toFixed(1)} frames/s tracked and solved (landmarks ${stats["detectMs"]?.toFixed(1)} ms, solve ${stats["solveMs"]?.toFixed(2)} ms), face drawn at ${drawn.toFixed(1)} frames/s (SwiftShader)`;
+      `${stats["fps"]?.toFixed(1)} frames/s tracked and solved (landmarks ${stats["detectMs"]?.toFixed(1)} ms, solve ${stats["solveMs"]?.toFixed(2)} ms) (SwiftShader)`;
     console.log(line);
     const log = process.env["SHIWA_TRACK_LOG"];
-    if (log !== undefined) writeFileSync(log, `${JSON.stringify({ jaw: { closed: mean(jaw.closed), open: mean(jaw.open), n: [jaw.closed.length, jaw.open.length] }, stats, drawn })}\n`, { flag: "a" });
+    if (log !== undefined) writeFileSync(log, `${JSON.stringify({ jaw: { closed: mean(jaw.closed), open: mean(jaw.open), n: [jaw.closed.length, jaw.open.length] }, stats })}\n`, { flag: "a" });
     expect(jaw.closed.length, line).toBeGreaterThan(2);
     expect(jaw.open.length, line).toBeGreaterThan(2);
     expect(mean(jaw.open) - mean(jaw.closed), line).toBeGreaterThan(0.25);
@@ -167,10 +169,22 @@ describe.skipIf(reason !== null)("send my face in chromium (fake camera)", () =>
 
   it("a viewer in the room plays the face the page sends", async () => {
     const { page: watcher } = await h.open(`panel=0&overlay=0&room=${room.room}&token=${room.viewer_token}`);
-    await watcher.waitForFunction(() => (window as unknown as { shiwa: TrackHookView }).shiwa.live?.state() === "live", null, { timeout: 150_000 });
-    await watcher.waitForFunction(() => ((window as unknown as { shiwa: TrackHookView }).shiwa.live?.stats()["frames"] ?? 0) > 5, null, { timeout: 150_000 });
-    const got = await call(watcher, (s) => s.live?.stats() ?? {});
-    expect(got["frames"]).toBeGreaterThan(5);
+    // the watcher's drawing and the page's tracking share SwiftShader's two cores: the stream
+    // slows to a frame a second or so, which the viewer must still call live
+    const until = Date.now() + 150_000;
+    let got: Record<string, number> = {};
+    let state = "";
+    while (Date.now() < until) {
+      state = await call(watcher, (s) => s.live?.state() ?? "none");
+      got = await call(watcher, (s) => s.live?.stats() ?? {});
+      if (state === "live" && (got["frames"] ?? 0) > 5) break;
+      await watcher.waitForTimeout(1000);
+    }
+    const sender = await call(page, (s) => s.track?.stats() ?? {});
+    const line = `watcher ${state}, ${JSON.stringify(got)}; sender ${JSON.stringify(sender)}`;
+    console.log(line);
+    expect(state, line).toBe("live");
+    expect(got["frames"], line).toBeGreaterThan(5);
     await watcher.close();
   }, 360_000); // the browser suites share two cores under SwiftShader: loading the rig can take minutes
 });

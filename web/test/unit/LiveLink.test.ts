@@ -117,4 +117,29 @@ describe("LiveLink", () => {
     expect(out.controls[0]).toBeCloseTo(0, 6); // eased to neutral
     expect(out.head?.[0]).toBeCloseTo(0, 6);
   });
+
+  it("does not call a slow stream stalled between its frames, and still stalls when it stops", () => {
+    vi.useFakeTimers({ toFake: ["performance", "Date"] });
+    const link = new LiveLink("ws://127.0.0.1:1/live/room");
+    link.receive(encodeSchema({ stream: 5, names: ["AU1"], head: false, gaze: false }).buffer as ArrayBuffer, performance.now(), Date.now());
+    const out = link.createFrame();
+    const states = new Set<string>();
+    // a sender tracking at 1.25 frames a second, sampled by the viewer at 20 frames a second
+    for (let i = 1; i <= 12; i++) {
+      const now = Date.now();
+      link.receive(encodeFrame({ stream: 5, seq: i, timeUs: now * 1000, values: Float64Array.of(0.6), head: null, gaze: null }).buffer as ArrayBuffer, performance.now(), now);
+      for (let k = 0; k < 16; k++) {
+        vi.advanceTimersByTime(50);
+        link.sampleInto(0, out);
+        if (i > 3) states.add(link.state);
+      }
+    }
+    expect(link.stallAfter).toBeGreaterThan(2000);
+    expect(link.stallAfter).toBeLessThanOrEqual(link.options.stallMax);
+    expect([...states]).toEqual(["live"]);
+    expect(out.controls[0]).toBeCloseTo(0.6, 3);
+    vi.advanceTimersByTime(link.options.stallMax + 100);
+    link.sampleInto(0, out);
+    expect(link.state).toBe("stalled");
+  });
 });
