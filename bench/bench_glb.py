@@ -1,14 +1,15 @@
 """The demo's .glb sizes, and what takes the bytes.
 
-Exports the built-in head's demo performance (``demo_timeline``, 30 fps) three ways: the full
-file (float32 positions, the viewer's per-vertex wrinkle data), the lean file ``shiwa demo``
-writes (``positions="int16"``, no viewer data) and the lean file compressed
-(``EXT_meshopt_compression``), and prints for each the bytes per kind of data: the mesh's
-attributes and indices, the morph targets' POSITION and NORMAL values and their sparse indices,
-the viewer's wrinkle data, the clips. Compressed views count their encoded bytes.
+Exports the built-in head's demo performance (``demo_timeline``, 30 fps) at the demo's level of
+detail (``shiwa.demo.GLB_QUALITY``) three ways: the full file (float32 positions, the viewer's
+per-vertex wrinkle data), the lean file ``shiwa demo`` writes (``positions="int16"``, no viewer
+data) and the lean file compressed (``EXT_meshopt_compression``), and prints for each the bytes
+per kind of data: the mesh's attributes and indices, the morph targets' POSITION and NORMAL
+values and their sparse indices, the viewer's wrinkle data, the clips. Compressed views count
+their encoded bytes. The "high" head's lean files are measured too, for comparison.
 
-Targets (issue 10): the lean file <= 8 MB, compressed <= 3 MB. Not a speed benchmark: sizes
-are deterministic; ``quick`` uses the built-in head's ``"low"`` quality.
+Targets (issue 10): the demo's lean file <= 8 MB, compressed <= 3 MB. Not a speed benchmark:
+sizes are deterministic; ``quick`` uses the built-in head's ``"low"`` quality only.
 """
 
 from __future__ import annotations
@@ -53,29 +54,39 @@ def breakdown(path: Path) -> Counter:
     return out
 
 
+def _measure(rig, timeline, tmp: Path, prefix: str, kinds=("full", "lean", "lean+compress")) -> dict:
+    from shiwa.export.gltf import export_gltf
+
+    lean = {"positions": "int16", "viewer_data": False}
+    options = {"full": {}, "lean": lean, "lean+compress": {"compress": True, **lean}}
+    results = {}
+    for name in kinds:
+        try:
+            path = export_gltf(rig, tmp / f"{prefix}-{name}.glb", animation=timeline, fps=30, **options[name])
+        except Exception as exc:  # no meshopt: the compressed size is not measured
+            print(f"  {prefix} {name} skipped: {exc}")
+            continue
+        size = path.stat().st_size
+        parts = breakdown(path)
+        print(f"  {prefix} {name}: {size / 1e6:.2f} MB ({len(rig.rest_vertices):,} vertices)")
+        for kind, n in parts.most_common():
+            print(f"    {kind:26s} {n / 1e6:6.3f} MB")
+        results[name] = {"bytes": size, "parts": dict(parts), "vertices": len(rig.rest_vertices)}
+    return results
+
+
 def main(quick: bool = False) -> dict:
     from shiwa.anim.timeline import demo_timeline
-    from shiwa.export.gltf import export_gltf
+    from shiwa.demo import GLB_QUALITY
     from shiwa.rig.build import default_rig
 
-    rig = default_rig("low" if quick else "high")
+    quality = "low" if quick else GLB_QUALITY
     timeline = demo_timeline()
-    lean = {"positions": "int16", "viewer_data": False}
-    results = {}
     with tempfile.TemporaryDirectory(prefix="shiwa-bench-glb-") as tmp:
-        files = {"full": export_gltf(rig, Path(tmp) / "full.glb", animation=timeline, fps=30)}
-        files["lean"] = export_gltf(rig, Path(tmp) / "lean.glb", animation=timeline, fps=30, **lean)
-        try:
-            files["lean+compress"] = export_gltf(rig, Path(tmp) / "z.glb", animation=timeline, fps=30, compress=True, **lean)
-        except Exception as exc:  # no meshopt: the compressed size is not measured
-            print(f"  compressed file skipped: {exc}")
-        for name, path in files.items():
-            size = path.stat().st_size
-            parts = breakdown(path)
-            print(f"  {name}: {size / 1e6:.2f} MB")
-            for kind, n in parts.most_common():
-                print(f"    {kind:26s} {n / 1e6:6.3f} MB")
-            results[name] = {"bytes": size, "parts": dict(parts)}
+        results = _measure(default_rig(quality), timeline, Path(tmp), f"demo ({quality})")
+        if not quick and quality != "high":
+            results["high"] = _measure(default_rig("high"), timeline, Path(tmp), "high", kinds=("lean", "lean+compress"))
+    results["quality"] = quality
     results["lean_within_target"] = results["lean"]["bytes"] <= TARGET_PLAIN_MB * 1e6
     if "lean+compress" in results:
         results["compressed_within_target"] = results["lean+compress"]["bytes"] <= TARGET_COMPRESSED_MB * 1e6

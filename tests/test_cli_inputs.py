@@ -119,3 +119,27 @@ def test_export_takes_the_timelines_own_fps_and_refuses_millions_of_frames(capsy
     (tmp_path / "dir.glb").mkdir()
     code = main(["export", "--out", str(tmp_path / "dir.glb")])
     assert code == 2 and "got the directory" in capsys.readouterr().err
+
+
+def test_quality_picks_the_builtin_heads_level_of_detail(monkeypatch, tmp_path):
+    """--quality reaches the rig: export builds the built-in head at the level asked, and an
+    unknown level is refused by the parser before any work."""
+    from shiwa.export import cli as export_cli
+
+    class Built(Exception):
+        pass
+
+    def built(mesh, landmarks, quality=None):
+        raise Built(quality)
+
+    monkeypatch.setattr(export_cli, "rig_from_args", built)
+    with pytest.raises(Built) as got:
+        main(["export", "--out", str(tmp_path / "x.glb"), "--quality", "medium"])
+    assert got.value.args == ("medium",)
+    with pytest.raises(Built) as got:
+        main(["export", "--out", str(tmp_path / "x.glb")])
+    assert got.value.args == (None,)  # rig_from_args' default: "high"
+    with pytest.raises(SystemExit) as exc:
+        main(["export", "--out", str(tmp_path / "x.glb"), "--quality", "ultra"])
+    assert exc.value.code == 2
+    assert not (tmp_path / "x.glb").exists()

@@ -560,7 +560,7 @@ def test_cli_export_glb_and_frames(tmp_path, monkeypatch, capsys):
     from shiwa import cli
     from shiwa.export import cli as export_cli
 
-    monkeypatch.setattr(export_cli, "rig_from_args", lambda mesh, landmarks: tiny_runtime())
+    monkeypatch.setattr(export_cli, "rig_from_args", lambda mesh, landmarks, quality=None: tiny_runtime())
     assert cli.main(["export", "--out", str(tmp_path / "a.glb")]) == 0
     assert (tmp_path / "a.glb").read_bytes()[:4] == b"glTF"
     assert "a.glb" in capsys.readouterr().out
@@ -603,7 +603,7 @@ def test_capture_export_keeps_its_own_frame_times(tmp_path, monkeypatch, node_di
     from shiwa.export import cli as export_cli
 
     rt = tiny_runtime()
-    monkeypatch.setattr(export_cli, "rig_from_args", lambda mesh, landmarks: rt)
+    monkeypatch.setattr(export_cli, "rig_from_args", lambda mesh, landmarks, quality=None: rt)
     csv = tmp_path / "take.csv"
     csv.write_text("time,jawOpen,browInnerUp,zygomaticus_major_left,head_yaw,head_pitch,head_roll\n"
                    "0.00,0.0,0.0,0.0,0.0,0.0,0.0\n"

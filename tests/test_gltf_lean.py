@@ -153,7 +153,7 @@ def test_cli_lean_flag(tmp_path, monkeypatch):
     from shiwa import cli
     from shiwa.export import cli as export_cli
 
-    monkeypatch.setattr(export_cli, "rig_from_args", lambda mesh, landmarks: tiny_runtime())
+    monkeypatch.setattr(export_cli, "rig_from_args", lambda mesh, landmarks, quality=None: tiny_runtime())
     assert cli.main(["export", "--out", str(tmp_path / "l.glb"), "--lean"]) == 0
     assert cli.main(["export", "--out", str(tmp_path / "f.glb")]) == 0
     lean, full = (pygltflib.GLTF2().load(str(tmp_path / n)) for n in ("l.glb", "f.glb"))

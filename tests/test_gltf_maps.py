@@ -150,7 +150,7 @@ def test_cli_writes_maps_and_refuses_a_bad_size(low, tmp_path, monkeypatch, caps
     from shiwa import cli
     from shiwa.export import cli as export_cli
 
-    monkeypatch.setattr(export_cli, "rig_from_args", lambda mesh, landmarks: low)
+    monkeypatch.setattr(export_cli, "rig_from_args", lambda mesh, landmarks, quality=None: low)
     out = tmp_path / "face.glb"
     assert cli.main(["export", "--out", str(out), "--map-size", "64", "--maps-dir", str(tmp_path / "maps"),
                      "--wrinkle-shading", "maps"]) == 0

@@ -474,7 +474,7 @@ def test_cli_render_writes_the_png_with_the_controls(egl, tmp_path, monkeypatch)
     from shiwa.render import cli
 
     rig = FakeRig()
-    monkeypatch.setattr(cli, "load_rig", lambda mesh=None, landmarks=None: rig)
+    monkeypatch.setattr(cli, "load_rig", lambda mesh=None, landmarks=None, quality=None: rig)
     out = tmp_path / "s.png"
     assert cli.cli_render(render_args(expression="surprise", out=str(out), size="96x64")) == 0
     assert rig.calls[-1][0] == {"surprise": 1.0}

@@ -188,7 +188,7 @@ def fake_rig(monkeypatch):
     import test_render
 
     rig = test_render.FakeRig()
-    monkeypatch.setattr(cli, "load_rig", lambda mesh=None, landmarks=None: rig)
+    monkeypatch.setattr(cli, "load_rig", lambda mesh=None, landmarks=None, quality=None: rig)
     return rig
 
 

@@ -12,6 +12,9 @@ from .errors import ShiwaError
 def _rig_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mesh", help="a head mesh (OBJ, PLY, GLB/glTF, STL); default: the built-in head")
     p.add_argument("--landmarks", help="landmarks JSON for --mesh (the format of docs/formats.md)")
+    p.add_argument("--quality", choices=("high", "medium", "low"), default=None,
+                   help="the built-in head's level of detail, or the vertex spacing a --mesh's wrinkle areas are "
+                        "refined to: high (about 1 mm; the default, `serve`'s is medium), medium (2 mm), low")
 
 
 def _view_args(p: argparse.ArgumentParser) -> None:

@@ -9,6 +9,11 @@ from pathlib import Path
 
 DEMO_FPS = 30.0
 GIF_FPS = 15.0
+GLB_QUALITY = "medium"
+"""The built-in head's level of detail in the demo's .glb files. Players draw the fine furrows
+from the wrinkle maps and the morph normals, so the "medium" head (59 k vertices: 16-bit
+indices) shades as the "high" one does there (docs/export.md, "How a player shades it") at a
+quarter of the bytes; the video and the pictures use the "high" head."""
 
 
 def run_demo(out="out", *, fps: float = DEMO_FPS, size=(640, 640)) -> dict[str, Path]:
@@ -40,12 +45,13 @@ def run_demo(out="out", *, fps: float = DEMO_FPS, size=(640, 640)) -> dict[str, 
         n_frames=len(frames),
     )
     written["mp4"], written["gif"] = Path(mp4), Path(gif)
-    # for glTF players: lean (positions on a 10 um grid, no data only shiwa's viewer reads,
-    # which `shiwa serve` exports for itself)
+    # for glTF players: the head at GLB_QUALITY, lean (positions on a 10 um grid, no data only
+    # shiwa's viewer reads, which `shiwa serve` exports for itself)
+    player = default_rig(GLB_QUALITY)
     lean = {"positions": "int16", "viewer_data": False}
-    written["glb"] = Path(export_gltf(rig, out / "demo.glb", animation=timeline, fps=fps, **lean))
+    written["glb"] = Path(export_gltf(player, out / "demo.glb", animation=timeline, fps=fps, **lean))
     try:  # the same file with EXT_meshopt_compression, where the encoder is installed
-        written["glb_z"] = Path(export_gltf(rig, out / "demo.meshopt.glb", animation=timeline, fps=fps, compress=True, **lean))
+        written["glb_z"] = Path(export_gltf(player, out / "demo.meshopt.glb", animation=timeline, fps=fps, compress=True, **lean))
     except ExportError:
         pass
     written["sheet"] = write_expression_sheet(rig, out / "expressions.png")

@@ -5,6 +5,8 @@ load.mjs --normals), and the same without the NORMAL deltas (load.mjs --rest-nor
 drawn by shiwa's renderer, so only the normals differ.
 
     .venv/bin/python tests/node/player_shading.py OUT.png [low|medium|high]
+
+(default: the demo's own level of detail, ``shiwa.demo.GLB_QUALITY``)
 """
 
 from __future__ import annotations
@@ -38,8 +40,10 @@ def three(path: Path, times: list[float], tmp: Path, *extra: str) -> tuple[np.nd
     return p.astype(np.float64), n.astype(np.float64)
 
 
-def main(out: str, quality: str = "high") -> None:
-    rig = default_rig(quality)
+def main(out: str, quality: str | None = None) -> None:
+    from shiwa.demo import GLB_QUALITY
+
+    rig = default_rig(quality or GLB_QUALITY)
     layout = vertex_layout(rig)
     rig_rows = layout.mesh_index  # rig vertex r is file vertex mesh_index[r]
     times = list(PEAKS.values())

@@ -15,17 +15,18 @@ MAX_FRAMES = 100_000
 """The most frames an export samples unless ``--max-frames`` says more (as ``shiwa animate``)."""
 
 
-def rig_from_args(mesh: str | None, landmarks: str | None):
-    """The built-in head's rig, or one built from ``--mesh`` and ``--landmarks`` (both needed)."""
+def rig_from_args(mesh: str | None, landmarks: str | None, quality: str | None = None):
+    """The built-in head's rig, or one built from ``--mesh`` and ``--landmarks`` (both needed),
+    at ``--quality`` (default "high")."""
     if (mesh is None) != (landmarks is None):
         raise ExportError("expected --mesh and --landmarks together (a rig needs both), got only one")
     if mesh is None:
         from ..rig.build import default_rig
 
-        return default_rig()
+        return default_rig(quality or "high")
     from ..rig.build import build_rig
 
-    return build_rig(mesh, landmarks, progress=True)
+    return build_rig(mesh, landmarks, quality=quality or "high", progress=True)
 
 
 def _animation(args):
@@ -63,7 +64,7 @@ def cli_export(args) -> int:
         if n > limit:
             raise ExportError(f"{n:,} frames at {fps:g} fps ({animation.duration:,.1f} s) is more than --max-frames "
                               f"{limit:,}; check the times and --fps, or raise --max-frames")
-    rig = rig_from_args(getattr(args, "mesh", None), getattr(args, "landmarks", None))
+    rig = rig_from_args(getattr(args, "mesh", None), getattr(args, "landmarks", None), getattr(args, "quality", None))
     if fmt is not None:
         from ..frame import Frame
         from .frames import write_frames

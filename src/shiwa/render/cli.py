@@ -75,18 +75,19 @@ def parse_controls(text: str) -> dict[str, float]:
     return check_controls(out)
 
 
-def load_rig(mesh=None, landmarks=None):
-    """The built-in head's rig, or one built from ``mesh`` and ``landmarks`` (both needed)."""
+def load_rig(mesh=None, landmarks=None, quality=None):
+    """The built-in head's rig, or one built from ``mesh`` and ``landmarks`` (both needed), at
+    ``quality`` (default "high")."""
     if (mesh is None) != (landmarks is None):
         given, missing = ("--mesh", "--landmarks") if landmarks is None else ("--landmarks", "--mesh")
         raise ShiwaError(f"{given} needs {missing} as well (a mesh's landmarks place its muscles)")
     if mesh is None:
         from ..rig.build import default_rig
 
-        return default_rig()
+        return default_rig(quality or "high")
     from ..rig.build import build_rig
 
-    return build_rig(mesh, landmarks)
+    return build_rig(mesh, landmarks, quality=quality or "high")
 
 
 def rig_camera(rig, *, view: str = "front", size=(768, 768)) -> Camera:
@@ -256,7 +257,7 @@ def cli_render(args) -> int:
         controls = {args.expression: 1.0}
     else:
         controls = {}
-    rig = load_rig(getattr(args, "mesh", None), getattr(args, "landmarks", None))
+    rig = load_rig(getattr(args, "mesh", None), getattr(args, "landmarks", None), getattr(args, "quality", None))
     vertices, normals = rig.evaluate_with_normals(controls)
     image = render(vertices, rig.faces, normals, size=size, camera=rig_camera(rig, view=args.view, size=size),
                    colors=rig_colors(rig), surface=getattr(rig, "surface", None), cull_back=True)
@@ -281,7 +282,7 @@ def cli_animate(args) -> int:
     frames = load_performance(args.source, fps, max_frames=max_frames, time_unit=getattr(args, "time_unit", "s"))
     rate = frames.fps
     print(f"{len(frames):,} frames at {rate:g} fps: {len(frames) / rate:,.1f} s of video -> {out}")
-    rig = load_rig(getattr(args, "mesh", None), getattr(args, "landmarks", None))
+    rig = load_rig(getattr(args, "mesh", None), getattr(args, "landmarks", None), getattr(args, "quality", None))
     write_video(render_frames(rig, frames, view=args.view, size=size), out, fps=rate, n_frames=len(frames))
     print(out)
     return 0

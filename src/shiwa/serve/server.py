@@ -237,7 +237,7 @@ def cli_serve(args) -> int:
         content = ViewerContent(glb=b"", timeline=_timeline_json(), info={"mesh": None})
     else:
         print("shiwa serve: preparing the rig ...", file=sys.stderr, flush=True)
-        content = build_content(args.mesh, args.landmarks)
+        content = build_content(args.mesh, args.landmarks, quality=getattr(args, "quality", None) or DEFAULT_QUALITY)
     server = make_server(content, host=args.host, port=args.port, relay=relay, quiet=getattr(args, "quiet", False),
                          allow_hosts=getattr(args, "allow_host", None) or ())
     host, port = server.server_address[:2]

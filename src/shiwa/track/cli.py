@@ -224,7 +224,7 @@ def cli_track(args) -> int:
     if preview is not None:
         from ..render.cli import load_rig
 
-        rig = load_rig(args.mesh, args.landmarks)
+        rig = load_rig(args.mesh, args.landmarks, getattr(args, "quality", None))
     solver = load_solver(args.fov)
     s = track_video(video, out, solver=solver, calibrate=args.calibrate, filtered=not args.no_filter,
                     min_confidence=args.min_confidence, preview=preview, rig=rig, progress=not args.quiet)
