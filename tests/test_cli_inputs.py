@@ -143,3 +143,46 @@ def test_quality_picks_the_builtin_heads_level_of_detail(monkeypatch, tmp_path):
         main(["export", "--out", str(tmp_path / "x.glb"), "--quality", "ultra"])
     assert exc.value.code == 2
     assert not (tmp_path / "x.glb").exists()
+
+
+def test_a_mesh_without_landmarks_is_rigged_with_found_landmarks(monkeypatch, tmp_path):
+    """--mesh alone: render, export and the track preview build the rig with landmarks=None, so
+    ``build_rig`` finds them by face tracking (and warns that it did); --landmarks alone is
+    refused before any work."""
+    from shiwa.export import cli as export_cli
+    from shiwa.render import cli as render_cli
+    from shiwa.rig import build
+
+    calls = []
+
+    class Built(Exception):
+        pass
+
+    def fake_build_rig(mesh, landmarks=None, **kw):
+        calls.append((mesh, landmarks, kw.get("quality")))
+        raise Built
+
+    monkeypatch.setattr(build, "build_rig", fake_build_rig)
+    with pytest.raises(Built):
+        render_cli.load_rig("head.obj", None)
+    with pytest.raises(Built):
+        export_cli.rig_from_args("head.obj", None, "low")
+    assert calls == [("head.obj", None, "high"), ("head.obj", None, "low")]
+    assert main(["render", "--landmarks", str(tmp_path / "lm.json"), "--out", str(tmp_path / "x.png")]) == 2
+    assert main(["export", "--landmarks", str(tmp_path / "lm.json"), "--out", str(tmp_path / "x.glb")]) == 2
+    assert not any(tmp_path.iterdir())
+
+
+def test_warnings_reach_the_terminal_as_one_line_naming_the_command(monkeypatch, tmp_path, capsys):
+    import warnings
+
+    from shiwa import figures
+
+    def run(args):
+        warnings.warn("the landmarks were found by face tracking", UserWarning, stacklevel=2)
+        return 0
+
+    monkeypatch.setattr(figures, "cli_figures", run)
+    assert main(["figures", "--out", str(tmp_path)]) == 0
+    err = capsys.readouterr().err
+    assert err == "shiwa figures: warning: the landmarks were found by face tracking\n"

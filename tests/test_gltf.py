@@ -589,8 +589,8 @@ def test_cli_export_bad_arguments(tmp_path, capsys):
     assert "expected --out to name a .glb" in capsys.readouterr().err
     assert cli.main(["export", "--out", str(tmp_path / "a.glb"), "--frames", "obj"]) == 2
     assert "a folder for --frames obj" in capsys.readouterr().err
-    with pytest.raises(ExportError, match="--mesh and --landmarks together"):
-        rig_from_args("head.obj", None)
+    with pytest.raises(ExportError, match="expected --mesh with --landmarks"):
+        rig_from_args(None, "head_landmarks.json")
     import argparse
 
     with pytest.raises(ExportError, match=".glb"):

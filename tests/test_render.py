@@ -496,7 +496,7 @@ def test_cli_render_writes_the_png_with_the_controls(egl, tmp_path, monkeypatch)
         ({"out": "x.jpg"}, r"\.png"),
         ({"expression": "boredom"}, "one of happiness"),
         ({"size": "huge"}, "size"),
-        ({"mesh": "head.obj"}, "--mesh needs --landmarks"),
+        ({"mesh": "head.obj"}, "head.obj"),  # no such file (without --landmarks it would be tracked)
         ({"landmarks": "lm.json"}, "--landmarks needs --mesh"),
     ],
 )

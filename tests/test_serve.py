@@ -125,10 +125,10 @@ def test_bad_port_and_busy_port(glb):
 
 
 def test_bad_rig_arguments():
-    with pytest.raises(ShiwaError, match="--mesh and --landmarks together, got --landmarks without --mesh"):
+    with pytest.raises(ShiwaError, match="expected --mesh with --landmarks, got --landmarks without --mesh"):
         srv.build_content(None, "landmarks.json")
-    with pytest.raises(ShiwaError, match="got --mesh without --landmarks"):
-        srv.build_content("mesh.obj", None)
+    with pytest.raises(ShiwaError, match="not found"):
+        srv.build_content("/no/such/mesh.obj", None)
     with pytest.raises(ShiwaError, match="not found"):
         srv.build_content("/no/such/mesh.obj", "/no/such/landmarks.json")
 

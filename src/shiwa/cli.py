@@ -125,7 +125,16 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
     args = parser().parse_args(argv)
+    with warnings.catch_warnings():
+        warnings.showwarning = lambda message, category, filename, lineno, file=None, line=None: print(
+            f"shiwa {args.command}: warning: {message}", file=sys.stderr if file is None else file)
+        return _run(args)
+
+
+def _run(args) -> int:
     try:
         if args.command == "figures":
             from .figures import cli_figures as run

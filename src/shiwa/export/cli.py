@@ -16,10 +16,10 @@ MAX_FRAMES = 100_000
 
 
 def rig_from_args(mesh: str | None, landmarks: str | None, quality: str | None = None):
-    """The built-in head's rig, or one built from ``--mesh`` and ``--landmarks`` (both needed),
-    at ``--quality`` (default "high")."""
-    if (mesh is None) != (landmarks is None):
-        raise ExportError("expected --mesh and --landmarks together (a rig needs both), got only one")
+    """The built-in head's rig, or one built from ``--mesh`` (with ``--landmarks``, else
+    landmarks found by face tracking, ``build_rig``), at ``--quality`` (default "high")."""
+    if mesh is None and landmarks is not None:
+        raise ExportError("expected --mesh with --landmarks (the landmarks of which mesh?), got --landmarks alone")
     if mesh is None:
         from ..rig.build import default_rig
 

@@ -76,11 +76,10 @@ def parse_controls(text: str) -> dict[str, float]:
 
 
 def load_rig(mesh=None, landmarks=None, quality=None):
-    """The built-in head's rig, or one built from ``mesh`` and ``landmarks`` (both needed), at
-    ``quality`` (default "high")."""
-    if (mesh is None) != (landmarks is None):
-        given, missing = ("--mesh", "--landmarks") if landmarks is None else ("--landmarks", "--mesh")
-        raise ShiwaError(f"{given} needs {missing} as well (a mesh's landmarks place its muscles)")
+    """The built-in head's rig, or one built from ``mesh`` (with ``landmarks``, else landmarks
+    found by face tracking, ``build_rig``), at ``quality`` (default "high")."""
+    if mesh is None and landmarks is not None:
+        raise ShiwaError("--landmarks needs --mesh as well (the landmarks of which mesh?)")
     if mesh is None:
         from ..rig.build import default_rig
 

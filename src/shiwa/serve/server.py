@@ -145,9 +145,8 @@ def _file_digest(path: str | None) -> str:
 
 
 def _check_rig_args(mesh: str | None, landmarks: str | None) -> None:
-    if (mesh is None) != (landmarks is None):
-        given, missing = ("--mesh", "--landmarks") if landmarks is None else ("--landmarks", "--mesh")
-        raise ShiwaError(f"expected --mesh and --landmarks together, got {given} without {missing} (a mesh's landmarks place its muscles)")
+    if mesh is None and landmarks is not None:
+        raise ShiwaError("expected --mesh with --landmarks, got --landmarks without --mesh (the landmarks of which mesh?)")
 
 
 def _build_rig(mesh: str | None, landmarks: str | None, quality: str):
