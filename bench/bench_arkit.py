@@ -38,6 +38,7 @@ TARGET_MEDIAN, TARGET_MIN, TARGET_RATIO = 0.8, 0.5, (0.7, 1.4)
 # the comparison (ICT's blendshapes never move them)
 EYEBALLS = {"eyeball_left": (21451, 23020), "eyeball_right": (23021, 24590)}
 N_VERTICES = 26719
+SKIN_END = 11248  # SOURCE.txt: the face, head and neck are vertices 0-11247 (the skin tests/test_quality.py measures)
 
 
 def _missing() -> str | None:
@@ -120,6 +121,25 @@ def compare(rig, reference: dict[str, np.ndarray]) -> dict[str, dict[str, float]
     return out
 
 
+def reference_quality(reference: dict[str, np.ndarray]) -> dict[str, tuple[int, int]]:
+    """ARKit name -> (folded faces, creased edges) of ICT's *own* blendshape on its skin, by the
+    measure the rig is held to (``shiwa.rig.quality.measure_deformation``: a face whose normal
+    turns past 90 degrees, an edge whose dihedral angle grows by more than 30): how an artist's
+    shapes for the same names fare on it."""
+    from shiwa.mesh import load_mesh
+    from shiwa.rig.quality import measure_deformation
+
+    m = load_mesh(ICT / "generic_neutral_mesh.obj")
+    v = np.asarray(m.vertices, dtype=np.float64)[:N_VERTICES]
+    f = np.asarray(m.faces)
+    f = f[(f < SKIN_END).all(axis=1)]
+    out = {}
+    for name, d in reference.items():
+        r = measure_deformation(v, v + d, f)
+        out[name] = (int(len(r.folded_faces)), int(len(r.crease_edges)))
+    return out
+
+
 def summary(table: dict[str, dict[str, float]]) -> dict:
     cos = np.array([r["cosine"] for r in table.values()])
     ratio = np.array([r["ratio"] for r in table.values()])
@@ -164,7 +184,12 @@ def main(quick: bool = False) -> dict:
     print(f"  ICT head rigged in {build_s:.1f} s; {len(table)} ARKit controls compared over its "
           f"{N_VERTICES - int(eyeball_vertices().sum())} vertices but the eyeballs (tongueOut: no ICT blendshape)")
     print_table(table, summ)
-    return {"summary": summ, "controls": table}
+    own = reference_quality(reference)
+    bad = {k: v for k, v in own.items() if v != (0, 0)}
+    print(f"  ICT's own shapes by the rig's fold/crease measure: {len(bad)} of {len(own)} fold or crease its skin "
+          f"({sum(1 for v in own.values() if v[0])} fold); the most: "
+          + ", ".join(f"{k} {a}/{b}" for k, (a, b) in sorted(bad.items(), key=lambda kv: -kv[1][0])[:6]))
+    return {"summary": summ, "controls": table, "reference_quality": own}
 
 
 if __name__ == "__main__":  # python bench/bench_arkit.py [--json PATH]
