@@ -20,13 +20,9 @@ def rig_from_args(mesh: str | None, landmarks: str | None, quality: str | None =
     landmarks found by face tracking, ``build_rig``), at ``--quality`` (default "high")."""
     if mesh is None and landmarks is not None:
         raise ExportError("expected --mesh with --landmarks (the landmarks of which mesh?), got --landmarks alone")
-    if mesh is None:
-        from ..rig.build import default_rig
+    from ..render.cli import load_rig
 
-        return default_rig(quality or "high")
-    from ..rig.build import build_rig
-
-    return build_rig(mesh, landmarks, quality=quality or "high", progress=True)
+    return load_rig(mesh, landmarks, quality, progress=True)
 
 
 def _animation(args):

@@ -75,9 +75,10 @@ def parse_controls(text: str) -> dict[str, float]:
     return check_controls(out)
 
 
-def load_rig(mesh=None, landmarks=None, quality=None):
+def load_rig(mesh=None, landmarks=None, quality=None, *, progress: bool = False):
     """The built-in head's rig, or one built from ``mesh`` (with ``landmarks``, else landmarks
-    found by face tracking, ``build_rig``), at ``quality`` (default "high")."""
+    found by face tracking, ``build_rig``), at ``quality`` (default "high"); ``progress``: a
+    progress bar while a mesh is rigged."""
     if mesh is None and landmarks is not None:
         raise ShiwaError("--landmarks needs --mesh as well (the landmarks of which mesh?)")
     if mesh is None:
@@ -86,7 +87,7 @@ def load_rig(mesh=None, landmarks=None, quality=None):
         return default_rig(quality or "high")
     from ..rig.build import build_rig
 
-    return build_rig(mesh, landmarks, quality=quality or "high")
+    return build_rig(mesh, landmarks, quality=quality or "high", progress=progress)
 
 
 def rig_camera(rig, *, view: str = "front", size=(768, 768)) -> Camera:
