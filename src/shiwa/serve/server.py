@@ -150,14 +150,11 @@ def _check_rig_args(mesh: str | None, landmarks: str | None) -> None:
 
 
 def _build_rig(mesh: str | None, landmarks: str | None, quality: str):
-    """The built-in head's rig at ``quality``, or one built from a mesh and its landmarks."""
-    if mesh is None:
-        from ..rig.build import default_rig
+    """The built-in head's rig at ``quality``, or one built from a mesh (and its landmarks, else
+    found by face tracking)."""
+    from ..render.cli import load_rig
 
-        return default_rig(quality=quality)
-    from ..rig.build import build_rig
-
-    return build_rig(mesh, landmarks, quality=quality, progress=True)
+    return load_rig(mesh, landmarks, quality, progress=True)
 
 
 def _rig_glb(mesh: str | None, landmarks: str | None, quality: str, *, demo: bool = True) -> bytes:
