@@ -194,24 +194,14 @@ def _sided(side: str) -> dict[str, _Map]:
         f"mouthPress{s}": {f"orbicularis_oris_press_{side}": 1.0},
         # the lower lip drawn down and out, the corner down a little with it
         f"mouthLowerDown{s}": {f"depressor_labii_inferioris_{side}": 1.0, f"depressor_anguli_oris_{side}": 0.35},
-        # the upper lip raised on one side, the nasolabial furrow deepened and the cheek beside
-        # it raised (FACS' AU10 with its infraorbital triangle: the orbital orbicularis and the
-        # zygomaticus lift the cheek as the levator raises the lip)
-        f"mouthUpperUp{s}": {f"levator_labii_superioris_{side}": 1.0, f"orbicularis_oculi_{side}": 0.5,
-                             f"zygomaticus_major_{side}": 0.3},
+        f"mouthUpperUp{s}": one("AU10"),
         f"browDown{s}": one("AU4"),
         f"browOuterUp{s}": one("AU2"),
         # the cheek raised toward the eye (the orbital orbicularis), the lower lid tightened and
         # the cheek mass lifted a little by the zygomaticus, as ARKit's captures show it
         f"cheekSquint{s}": {f"orbicularis_oculi_{side}": 1.0, f"orbicularis_oculi_palpebral_{side}": 0.35,
                             f"zygomaticus_major_{side}": 0.2},
-        # the sneer of ARKit's captures: the upper lip and the nostril's side raised (levator
-        # labii superioris), the cheek beside the nose pushed up toward the eye (the orbital
-        # orbicularis, with the zygomaticus lifting the cheek mass), the skin between the brows
-        # drawn down a little (procerus): on ICT-FaceKit's head its artists' shape moves the
-        # cheek beside the nose up by up to 1 cm, which the levator alone (AU9) does not
-        f"noseSneer{s}": {f"levator_labii_superioris_{side}": 0.8, f"orbicularis_oculi_{side}": 1.0,
-                          f"zygomaticus_major_{side}": 0.5, "procerus": 0.3},
+        f"noseSneer{s}": one("AU9"),
         # the closed mouth slid toward one side, the lips as a whole, held together by the
         # orbicularis oris and drawn by that side's risorius and zygomaticus
         f"mouth{s}": {f"mouth_shift_{side}": 1.0, "orbicularis_oris": 0.6, f"risorius_{side}": 0.4,
