@@ -100,15 +100,17 @@ def _round_mouth(v, mouth, d, direction):
 
 
 def lip_fields(v: np.ndarray, n: np.ndarray, lm: Mapping[str, np.ndarray], movable: np.ndarray,
-               masks: Mapping[str, np.ndarray], tree=None) -> dict[str, np.ndarray]:
+               masks: Mapping[str, np.ndarray], tree=None, below: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """name -> (V, 3) displacement (m, activation 1) of every ``LIP_ACTIONS`` field.
 
     ``v``, ``n``: (V, 3) rest vertices and unit normals (rig frame, m); ``movable`` (V,) bool;
-    ``masks``: ``"upper"`` / ``"lower"`` (V,) lip-side weights as in ``muscles.muscle_fields``.
+    ``masks``: ``"upper"`` / ``"lower"`` (V,) lip-side weights as in ``muscles.muscle_fields``;
+    ``below``: (V,) in [0, 1], 1 on the lower lip (default ``below_mouth_line`` with a step
+    0.04 eye distances wide).
     """
     X, Y, Z = np.eye(3)
     mouth, half, gap, d = mouth_frame(lm)
-    below = below_mouth_line(v, lm, band=0.04 * d)
+    below = below_mouth_line(v, lm, band=0.04 * d) if below is None else below
     soft_below = below_mouth_line(v, lm, band=0.3 * d)  # across the lips and their neighbours
     mov = movable.astype(np.float64)
     ay = gap + 0.12 * d
@@ -165,7 +167,12 @@ def lip_fields(v: np.ndarray, n: np.ndarray, lm: Mapping[str, np.ndarray], movab
     for s, sign in (("left", 1.0), ("right", -1.0)):
         c = lm[f"mouth_{s}"] + sign * X * 0.3 * d + Y * 0.1 * d
         puff += _zone(v, c, 0.6 * d, 0.6 * d, 1.0 * d)
-    puff = np.maximum(np.minimum(puff, 1.0), 0.6 * lips) * mov
+    # the two joined smoothly (a maximum would put a kink, a crease down through both lips,
+    # where the cheeks' slope meets the lips' plateau)
+    # (the lips' share over a taller zone: cut off at the lips' own height, it creased the
+    # skin under the nose and over the chin)
+    blown = _zone(v, mouth, 1.25 * half, ay + 0.1 * d, 0.45 * d, core=0.3)
+    puff = (1.0 - (1.0 - np.minimum(puff, 1.0)) * (1.0 - 0.6 * blown)) * mov
     axis = np.array([mouth[0], 0.0, mouth[2] - 0.6 * d])
     away = v - axis
     away[:, 1] = 0.0

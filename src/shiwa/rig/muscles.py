@@ -291,6 +291,11 @@ def linear_displacement(vertices: np.ndarray, normals: np.ndarray, muscle: Linea
 _RING_PEAK = None
 
 
+NO_OVERTAKE = 0.6
+"""A sphincter's pull toward its centre grows, near the centre, at most this fraction as fast
+as the distance to it (per semi-axis), so no skin is pulled past the centre."""
+
+
 def _ring(e: np.ndarray) -> np.ndarray:
     """``e cos^2(pi e / 2)`` normalised to a peak of 1 (zero at the centre and at e = 1)."""
     global _RING_PEAK
@@ -323,6 +328,14 @@ def sphincter_displacement(vertices: np.ndarray, normals: np.ndarray, muscle: Sp
     else:
         ring = _ring(e)
     out = (muscle.k * weight * ring)[:, None] * inward
+    if muscle.inner <= 0:
+        # near the centre the pull grows as ``k e / peak``: where that outruns the distance to
+        # the centre along an axis (k > peak * semi-axis) the skin there would pass through the
+        # centre, the lips drawn to a point and through each other. Each axis' pull is capped
+        # at NO_OVERTAKE of that, so the skin gathers toward the centre without overtaking it.
+        _ring(e)  # sets the peak
+        for axis, a in ((0, ax), (1, ay)):
+            out[:, axis] *= min(1.0, NO_OVERTAKE * _RING_PEAK * a / muscle.k)
     if muscle.push:
         out[:, 2] += muscle.push * weight * _raised_cos(e)
     if muscle.lid_lift and muscle.ball is not None and muscle.inner > 0:
@@ -506,7 +519,8 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple:
 
 
 def muscle_fields(vertices: np.ndarray, normals: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
-                  movable: np.ndarray | None = None, scale: float = 1.0) -> tuple[MuscleField, ...]:
+                  movable: np.ndarray | None = None, scale: float = 1.0,
+                  lower_lip: np.ndarray | None = None) -> tuple[MuscleField, ...]:
     """Every muscle's and lip action's sparse ``MuscleField`` on a mesh in the rig frame, in
     ``MUSCLES`` order (the skeleton-following fields are ``shiwa.rig.follow``'s).
 
@@ -516,6 +530,10 @@ def muscle_fields(vertices: np.ndarray, normals: np.ndarray, landmarks: Mapping[
     landmarks : name -> (3,) rig frame (the required names)
     movable : (V,) bool, vertices muscles may move (eyeballs excluded); default all
     scale : multiplies every magnitude (1 = the adult values of the module docstring)
+    lower_lip : optional (V,) in [0, 1], which lip a vertex is on (1 the lower): the jaw's skin
+        weight, which parts the lips where the surface parts them. Around the lips it takes
+        the place of the mouth line's parabola (``below_mouth_line``), which on a head whose
+        lower lip rises above that line put its top with the upper lip
     """
     v = np.asarray(vertices, dtype=np.float64)
     n = np.asarray(normals, dtype=np.float64)
@@ -525,7 +543,14 @@ def muscle_fields(vertices: np.ndarray, normals: np.ndarray, landmarks: Mapping[
     eye = {s: 0.5 * (landmarks[f"eye_inner_{s}"] + landmarks[f"eye_outer_{s}"]) for s in ("left", "right")}
     d = float(np.linalg.norm(eye["left"] - eye["right"]))
     below = below_mouth_line(v, landmarks, band=0.04 * d, corner_band=CORNER_BAND * d)
+    sharp = below_mouth_line(v, landmarks, band=0.04 * d)
     region = _lip_region(v, landmarks, d)
+    if lower_lip is not None:
+        side = np.clip(np.asarray(lower_lip, dtype=np.float64), 0.0, 1.0)
+        if side.shape != (len(v),):
+            raise MeshError(f"expected lower_lip as ({len(v)},) weights, got shape {side.shape}")
+        below = region * side + (1.0 - region) * below
+        sharp = region * side + (1.0 - region) * sharp
     masks = {"upper": 1.0 - region * below, "lower": 1.0 - region * (1.0 - below)}
     from scipy.spatial import cKDTree
 
@@ -552,7 +577,7 @@ def muscle_fields(vertices: np.ndarray, normals: np.ndarray, landmarks: Mapping[
     from .lips import lip_fields
 
     # the lips' own actions are placed in eye distances already (no ``scale``)
-    for name, disp in lip_fields(v, n, landmarks, mov, masks, tree).items():
+    for name, disp in lip_fields(v, n, landmarks, mov, masks, tree, below=sharp).items():
         fields.append(as_field(name, disp))
     order = {name: k for k, name in enumerate(MUSCLES)}
     return tuple(sorted(fields, key=lambda f: order[f.name]))
