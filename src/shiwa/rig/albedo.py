@@ -33,7 +33,8 @@ PUPIL_RADIUS = 0.0020
 
 #: Part-name prefixes -> albedo, for the parts a head's file names (``shiwa.rig.parts``).
 FILE_PART_ALBEDO = (("teeth_", TEETH_ALBEDO), ("gums_", GUM_ALBEDO), ("tongue", TONGUE_ALBEDO),
-                    ("lashes_", HAIR_ALBEDO), ("brows", HAIR_ALBEDO), ("mouth_socket", MOUTH_ALBEDO))
+                    ("lashes_", HAIR_ALBEDO), ("brows", HAIR_ALBEDO), ("mouth_socket", MOUTH_ALBEDO),
+                    ("mouth_cover", MOUTH_ALBEDO))
 
 #: Parts drawn transparent in engines (thin shells over the eyes), left out of opaque pictures.
 TRANSPARENT_PARTS = ("shell_",)  # ``shiwa.rig.parts.TRANSPARENT_ROLES``

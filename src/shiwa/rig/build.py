@@ -31,7 +31,8 @@ from ..runtime.stream import StreamEvaluator
 from .landmarks import TYPICAL_EYE_DISTANCE, Similarity, check_landmarks, load_landmarks, mesh_to_rig
 from .follow import follow_fields
 from .muscles import as_field, muscle_fields
-from .skinning import build_skeleton
+from .mouth_cover import cover_vertices, find_mouth_cover
+from .skinning import build_skeleton, lower_lip_side
 
 __all__ = ["FaceRig", "build_rig", "default_rig", "assemble_rig", "QUALITY_SPACING"]
 
@@ -186,6 +187,8 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
             landmarks.setdefault(f"eye_center_{side}", centre)
         if eye_radius is None and found.eyes:
             eye_radius = float(np.mean([r for _, r in found.eyes.values()]))
+    # a sheet of triangles closing the mouth is not skin (found before refinement splits it)
+    cover = _mouth_cover(v, f, landmarks, found, parts)
     parent_map = None
     normals = vertex_normals(v, f)
     if spacing is not None and wrinkles:
@@ -206,7 +209,16 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
     movable = np.ones(len(v), dtype=bool)
     if found is not None:
         movable[: n_mesh] &= ~found.not_skin
-    fields = muscle_fields(v, normals, landmarks, movable=movable, scale=scale)
+    # which lip each vertex is on, by where the surface parts them
+    side = lower_lip_side(v, landmarks, _surface_faces(f, found, len(v)))
+    if cover is not None:  # the cover's faces, refined: the vertices only they hold
+        if parent_map is not None and parent_map.face_origin is not None:
+            cover = cover[parent_map.face_origin]
+        if len(cover) == len(f):
+            idx = cover_vertices(f, cover, len(v))
+            if idx.size:
+                parts = {**parts, "mouth_cover": idx}
+    fields = muscle_fields(v, normals, landmarks, movable=movable, scale=scale, lower_lip=side)
     if jaw_weight is not None and len(jaw_weight) != len(v):
         jaw_weight = None  # refined: the built-in weights no longer match the vertices
     skeleton, drives = build_skeleton(v, landmarks, parts=parts, eye_radius=eye_radius, jaw_weight=jaw_weight,
@@ -306,6 +318,19 @@ def _refine(v, f, normals, landmarks, spacing, scale, skin=None):
     parent_map = ParentMap(tri, np.concatenate([w, pm.weights[k:]]), pm.smooth, origin)
     faces = np.concatenate([back[np.asarray(rf, dtype=np.int64)], f[~inside]])
     return np.concatenate([v, rv[k:]]), faces, parent_map
+
+
+def _mouth_cover(v, f, landmarks, found, parts) -> np.ndarray | None:
+    """(F,) bool, the faces closing the mouth (``mouth_cover.find_mouth_cover``), or None
+    where the head names its cover itself or has none."""
+    if "mouth_cover" in parts:
+        return None
+    taken = np.zeros(len(v), dtype=bool)
+    for idx in parts.values():
+        taken[np.asarray(idx, dtype=np.int64)] = True
+    side = lower_lip_side(v, landmarks, _surface_faces(f, found, len(v)))
+    cover = find_mouth_cover(v, f, landmarks, side, taken=taken)
+    return cover if cover.any() else None
 
 
 def _surface_faces(f: np.ndarray, found, n: int) -> np.ndarray:

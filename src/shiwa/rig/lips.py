@@ -122,11 +122,11 @@ def lip_fields(v: np.ndarray, n: np.ndarray, lm: Mapping[str, np.ndarray], movab
     out["incisivus"] = sphincter_displacement(v, n, pucker, movable=movable)
 
     # funnel: forward, less drawn in, the lips parted about the mouth line
-    funnel = SphincterMuscle("orbicularis_oris_funnel", mouth, (1.4 * half, ay + 0.05 * d), 0.09 * d,
+    funnel = SphincterMuscle("orbicularis_oris_funnel", mouth, (1.4 * half, ay + 0.05 * d), 0.06 * d,
                              push=0.2 * d)
     part = (1.0 - 2.0 * below) * lips
     out["orbicularis_oris_funnel"] = (sphincter_displacement(v, n, funnel, movable=movable)
-                                      + (0.18 * d * part * _raised_cos(np.abs(v[:, 0] - mouth[0]) / (1.2 * half)))[:, None] * Y)
+                                      + (0.16 * d * part * _raised_cos(np.abs(v[:, 0] - mouth[0]) / (1.2 * half)))[:, None] * Y)
 
     # lip rolls: the red lip curled in, toward the mouth line and back
     red = _zone(v, mouth, 1.1 * half, gap + 0.05 * d, 0.4 * d, core=0.35) * mov

@@ -314,11 +314,14 @@ def sphincter_displacement(vertices: np.ndarray, normals: np.ndarray, muscle: Sp
     e = np.sqrt((rel[:, 0] / ax) ** 2 + (rel[:, 1] / ay) ** 2)
     depth = _raised_cos(np.clip(-rel[:, 2], 0.0, None) / max(ax, ay))
     weight = movable * depth * (e < 1.0)
+    # toward the centre along the ellipse's own radius: (x / a_x, y / a_y) / e, a unit vector
+    # in the ellipse's frame, so the pull grows smoothly from the centre (a pull straight at
+    # the centre point turns with the direction there: a cone's tip, a crease down the lips'
+    # midline)
     inward = np.zeros_like(rel)
-    inward[:, 0] = -rel[:, 0]
-    inward[:, 1] = -rel[:, 1]
-    length = np.linalg.norm(inward, axis=1)
-    np.divide(inward, length[:, None], out=inward, where=length[:, None] > 0)
+    inward[:, 0] = -rel[:, 0] / ax
+    inward[:, 1] = -rel[:, 1] / ay
+    np.divide(inward, e[:, None], out=inward, where=e[:, None] > 0)
     e = np.minimum(e, 1.0)
     if muscle.inner > 0:
         # an orbital ring: still inside ``inner``, full from twice that, zero at the border

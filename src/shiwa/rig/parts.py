@@ -57,7 +57,7 @@ __all__ = ["ROLES", "KINDS", "TRANSPARENT_ROLES", "FileParts", "label_of", "load
 ROLES: tuple[str, ...] = (
     "eyeball_left", "eyeball_right", "teeth_upper", "teeth_lower", "gums_upper", "gums_lower", "tongue",
     "lashes_left", "lashes_right", "brows", "shell_left", "shell_right", "mouth_socket",
-    "eye_socket_left", "eye_socket_right",
+    "eye_socket_left", "eye_socket_right", "mouth_cover",
 )
 """The parts a rig knows (``FaceRig.parts`` names; every other vertex is skin)."""
 
@@ -213,7 +213,7 @@ def fit_sphere(points: np.ndarray) -> tuple[np.ndarray, float, float]:
     return centre, radius, rms
 
 
-SOCKETS = frozenset({"mouth_socket", "eye_socket_left", "eye_socket_right"})
+SOCKETS = frozenset({"mouth_socket", "eye_socket_left", "eye_socket_right", "mouth_cover"})
 """Parts that are skin turned inward: moved by the fields like skin (``FileParts.not_skin``)."""
 
 

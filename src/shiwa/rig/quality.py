@@ -61,7 +61,7 @@ CREASE_LIMIT = 30.0
 
 NON_SKIN_PARTS: tuple[str, ...] = (
     "eyeball", "iris", "sclera", "cornea", "pupil", "teeth", "tooth", "tongue", "gums",
-    "eyelash", "lash", "mouth_inner", "mouth_socket", "eye_socket", "lacrimal", "eye_blend", "eye_occlusion",
+    "eyelash", "lash", "mouth_inner", "mouth_socket", "mouth_cover", "eye_socket", "lacrimal", "eye_blend", "eye_occlusion",
 )
 """Part-name prefixes of a rig's parts that are not skin (left out of the measures)."""
 

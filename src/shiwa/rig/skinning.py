@@ -30,7 +30,7 @@ from ..runtime.actuators import JOINTS
 from .muscles import below_mouth_line
 from ..runtime.fields import JointDrive, Skeleton
 
-__all__ = ["JAW_OPEN", "GAZE_HORIZONTAL", "GAZE_VERTICAL", "pivots_from_landmarks", "build_skeleton"]
+__all__ = ["JAW_OPEN", "GAZE_HORIZONTAL", "GAZE_VERTICAL", "pivots_from_landmarks", "build_skeleton", "lower_lip_side"]
 
 JAW_OPEN = 0.3
 """Jaw rotation at activation 1, radians (about 17 degrees: a wide-open mouth)."""
@@ -133,21 +133,34 @@ def _lip_sides(v: np.ndarray, faces: np.ndarray, lm, d: float, band: float) -> t
     return _smoothstep(gap / band + 0.5), known, 1.0 - _smoothstep((near - 0.6 * d) / (0.4 * d))
 
 
+def lower_lip_side(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], faces: np.ndarray | None = None) -> np.ndarray:
+    """(V,) in [0, 1]: which lip each vertex is on, 1 the lower. Between the corners the lips
+    part where the surface parts, not at a height (``_lip_sides``: the inner skin of the lower
+    lip is the lower lip's however high it curls); toward the corners, and without ``faces``,
+    the mouth line's parabola (``muscles.below_mouth_line``), a step 0.04 eye distances wide."""
+    v = np.asarray(vertices, dtype=np.float64)
+    lm = landmarks
+    d = _eye_distance(lm)
+    cl, cr = lm["mouth_left"], lm["mouth_right"]
+    half = 0.5 * abs(cl[0] - cr[0])
+    lips = below_mouth_line(v, lm, band=0.04 * d)
+    if faces is not None and len(faces):
+        split, known, trust = _lip_sides(v, np.asarray(faces, dtype=np.int64), lm, d, 0.04 * d)
+        # continuous at the reach, and toward the corners back to the mouth line (which the
+        # cheeks' weights continue)
+        trust = trust * (1.0 - _smoothstep((np.abs(v[:, 0] - 0.5 * (cl[0] + cr[0])) - 0.6 * half) / (0.4 * half)))
+        lips = np.where(known, trust * split + (1.0 - trust) * lips, lips)
+    return lips
+
+
 def _jaw_weights(v: np.ndarray, lm, piv, d: float, faces: np.ndarray | None = None) -> np.ndarray:
     hinge = piv["jaw"]
     cl, cr = lm["mouth_left"], lm["mouth_right"]
     half = 0.5 * abs(cl[0] - cr[0])
     hinge_x = max(0.5 * abs(piv["jaw_hinge_left"][0] - piv["jaw_hinge_right"][0]), 1.5 * half)
     corner_y = 0.5 * (cl[1] + cr[1])
-    lips = below_mouth_line(v, lm, band=0.04 * d)
-    if faces is not None and len(faces):
-        # between the corners the lips part where the surface parts, not at a height: an
-        # open jaw takes the lower lip's inner skin along and leaves the upper's
-        split, known, trust = _lip_sides(v, faces, lm, d, 0.04 * d)
-        # continuous at the reach, and toward the corners back to the mouth line (which the
-        # cheeks' weights continue)
-        trust = trust * (1.0 - _smoothstep((np.abs(v[:, 0] - 0.5 * (cl[0] + cr[0])) - 0.6 * half) / (0.4 * half)))
-        lips = np.where(known, trust * split + (1.0 - trust) * lips, lips)
+    # an open jaw takes the lower lip's inner skin along and leaves the upper's
+    lips = lower_lip_side(v, lm, faces)
     t = np.clip((np.abs(v[:, 0] - 0.5 * (cl[0] + cr[0])) - half) / (hinge_x - half), 0.0, 1.0)
     line = corner_y + t * (hinge[1] - 0.3 * d - corner_y)
     band = 0.04 * d + np.sqrt(t) * 0.4 * d
