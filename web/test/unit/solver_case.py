@@ -15,6 +15,7 @@ import sys
 import numpy as np
 
 from shiwa.runtime.fields import head_rotation_matrix
+from shiwa.track.pose import DEFAULT_FOV_Y, focal_pixels
 from shiwa.track.solver import ExpressionSolver, default_basis
 from shiwa.track.tracker import FaceLandmarks
 
@@ -23,7 +24,17 @@ CENTRE = np.array([320.0, 240.0, 0.0])
 
 
 def pixels(points, head):
-    p = points @ head_rotation_matrix(*head).T * PIXELS_PER_METRE
+    """The points turned by ``head`` and seen through the pinhole the solver assumes (its
+    default ``fov_y``, shiwa's render camera): a point nearer than the face's centre by ``d``
+    is magnified by ``Z0 / (Z0 - d)``, ``Z0`` the distance at which the face is
+    ``PIXELS_PER_METRE`` (``shiwa.track.pose.undo_perspective`` undoes exactly this). An
+    orthographic view would be read, through the solver's perspective undo, as expressions
+    that are not there (a neutral frame read as cheekSquintRight 0.99)."""
+    p = points @ head_rotation_matrix(*head).T
+    z0 = focal_pixels((640, 480), DEFAULT_FOV_Y) / PIXELS_PER_METRE
+    depth = p[:, 2] - p[:, 2].mean()
+    p = p * PIXELS_PER_METRE
+    p[:, :2] *= (z0 / (z0 - depth))[:, None]
     p[:, 1:] *= -1.0
     return p + CENTRE
 
