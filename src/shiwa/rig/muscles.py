@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -288,21 +289,21 @@ def linear_displacement(vertices: np.ndarray, normals: np.ndarray, muscle: Linea
     return out
 
 
-_RING_PEAK = None
-
-
 NO_OVERTAKE = 0.6
 """A sphincter's pull toward its centre grows, near the centre, at most this fraction as fast
 as the distance to it (per semi-axis), so no skin is pulled past the centre."""
 
 
+@lru_cache(maxsize=1)
+def _ring_peak() -> float:
+    """The peak of ``e cos^2(pi e / 2)`` over [0, 1] (about 0.26, near e = 0.4)."""
+    s = np.linspace(0, 1, 20001)
+    return float((s * _raised_cos(s)).max())
+
+
 def _ring(e: np.ndarray) -> np.ndarray:
     """``e cos^2(pi e / 2)`` normalised to a peak of 1 (zero at the centre and at e = 1)."""
-    global _RING_PEAK
-    if _RING_PEAK is None:
-        s = np.linspace(0, 1, 20001)
-        _RING_PEAK = float((s * _raised_cos(s)).max())
-    return e * _raised_cos(e) / _RING_PEAK
+    return e * _raised_cos(e) / _ring_peak()
 
 
 def sphincter_displacement(vertices: np.ndarray, normals: np.ndarray, muscle: SphincterMuscle, *,
@@ -336,9 +337,8 @@ def sphincter_displacement(vertices: np.ndarray, normals: np.ndarray, muscle: Sp
         # the centre along an axis (k > peak * semi-axis) the skin there would pass through the
         # centre, the lips drawn to a point and through each other. Each axis' pull is capped
         # at NO_OVERTAKE of that, so the skin gathers toward the centre without overtaking it.
-        _ring(e)  # sets the peak
         for axis, a in ((0, ax), (1, ay)):
-            out[:, axis] *= min(1.0, NO_OVERTAKE * _RING_PEAK * a / muscle.k)
+            out[:, axis] *= min(1.0, NO_OVERTAKE * _ring_peak() * a / muscle.k)
     if muscle.push:
         out[:, 2] += muscle.push * weight * _raised_cos(e)
     if muscle.lid_lift and muscle.ball is not None and muscle.inner > 0:
