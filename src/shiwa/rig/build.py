@@ -32,7 +32,7 @@ from .landmarks import TYPICAL_EYE_DISTANCE, Similarity, check_landmarks, load_l
 from .follow import follow_fields
 from .muscles import as_field, muscle_fields
 from .mouth_cover import cover_vertices, find_mouth_cover
-from .skinning import build_skeleton, lower_lip_side
+from .skinning import build_skeleton, lip_sides, lower_lip_side
 
 __all__ = ["FaceRig", "build_rig", "default_rig", "assemble_rig", "QUALITY_SPACING"]
 
@@ -210,7 +210,9 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
     if found is not None:
         movable[: n_mesh] &= ~found.not_skin
     # which lip each vertex is on, by where the surface parts them
-    side = lower_lip_side(v, landmarks, _surface_faces(f, found, len(v)))
+    surface_faces = _surface_faces(f, found, len(v))
+    sides = lip_sides(v, surface_faces, landmarks)  # shared by the fields and the skeleton
+    side = lower_lip_side(v, landmarks, surface_faces, sides=sides)
     if cover is not None:  # the cover's faces, refined: the vertices only they hold
         if parent_map is not None and parent_map.face_origin is not None:
             cover = cover[parent_map.face_origin]
@@ -222,7 +224,7 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
     if jaw_weight is not None and len(jaw_weight) != len(v):
         jaw_weight = None  # refined: the built-in weights no longer match the vertices
     skeleton, drives = build_skeleton(v, landmarks, parts=parts, eye_radius=eye_radius, jaw_weight=jaw_weight,
-                                      faces=_surface_faces(f, found, len(v)))
+                                      faces=surface_faces, sides=sides)
     fields = fields + tuple(as_field(name, disp) for name, disp in follow_fields(
         v, landmarks, skeleton, drives, parts=parts, movable=movable).items())
     if found is not None:

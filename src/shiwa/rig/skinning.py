@@ -30,7 +30,7 @@ from ..runtime.actuators import JOINTS
 from .muscles import below_mouth_line
 from ..runtime.fields import JointDrive, Skeleton
 
-__all__ = ["JAW_OPEN", "GAZE_HORIZONTAL", "GAZE_VERTICAL", "pivots_from_landmarks", "build_skeleton", "lower_lip_side"]
+__all__ = ["JAW_OPEN", "GAZE_HORIZONTAL", "GAZE_VERTICAL", "pivots_from_landmarks", "build_skeleton", "lip_sides", "lower_lip_side"]
 
 JAW_OPEN = 0.3
 """Jaw rotation at activation 1, radians (about 17 degrees: a wide-open mouth)."""
@@ -133,11 +133,22 @@ def _lip_sides(v: np.ndarray, faces: np.ndarray, lm, d: float, band: float) -> t
     return _smoothstep(gap / band + 0.5), known, 1.0 - _smoothstep((near - 0.6 * d) / (0.4 * d))
 
 
-def lower_lip_side(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], faces: np.ndarray | None = None) -> np.ndarray:
+def lip_sides(vertices: np.ndarray, faces: np.ndarray, landmarks: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``_lip_sides`` with the rig's step (0.04 eye distances): (side, known, trust), each
+    (V,), for ``lower_lip_side`` and ``build_skeleton`` to share (one geodesic search, about
+    1 s on a 170 k-vertex head)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    d = _eye_distance(landmarks)
+    return _lip_sides(v, np.asarray(faces, dtype=np.int64), landmarks, d, 0.04 * d)
+
+
+def lower_lip_side(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], faces: np.ndarray | None = None,
+                   *, sides: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """(V,) in [0, 1]: which lip each vertex is on, 1 the lower. Between the corners the lips
     part where the surface parts, not at a height (``_lip_sides``: the inner skin of the lower
     lip is the lower lip's however high it curls); toward the corners, and without ``faces``,
-    the mouth line's parabola (``muscles.below_mouth_line``), a step 0.04 eye distances wide."""
+    the mouth line's parabola (``muscles.below_mouth_line``), a step 0.04 eye distances wide.
+    ``sides``: ``lip_sides(vertices, faces, landmarks)`` when already computed."""
     v = np.asarray(vertices, dtype=np.float64)
     lm = landmarks
     d = _eye_distance(lm)
@@ -145,7 +156,7 @@ def lower_lip_side(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], fa
     half = 0.5 * abs(cl[0] - cr[0])
     lips = below_mouth_line(v, lm, band=0.04 * d)
     if faces is not None and len(faces):
-        split, known, trust = _lip_sides(v, np.asarray(faces, dtype=np.int64), lm, d, 0.04 * d)
+        split, known, trust = lip_sides(v, faces, lm) if sides is None else sides
         # continuous at the reach, and toward the corners back to the mouth line (which the
         # cheeks' weights continue)
         trust = trust * (1.0 - _smoothstep((np.abs(v[:, 0] - 0.5 * (cl[0] + cr[0])) - 0.6 * half) / (0.4 * half)))
@@ -153,14 +164,14 @@ def lower_lip_side(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], fa
     return lips
 
 
-def _jaw_weights(v: np.ndarray, lm, piv, d: float, faces: np.ndarray | None = None) -> np.ndarray:
+def _jaw_weights(v: np.ndarray, lm, piv, d: float, faces: np.ndarray | None = None, sides=None) -> np.ndarray:
     hinge = piv["jaw"]
     cl, cr = lm["mouth_left"], lm["mouth_right"]
     half = 0.5 * abs(cl[0] - cr[0])
     hinge_x = max(0.5 * abs(piv["jaw_hinge_left"][0] - piv["jaw_hinge_right"][0]), 1.5 * half)
     corner_y = 0.5 * (cl[1] + cr[1])
     # an open jaw takes the lower lip's inner skin along and leaves the upper's
-    lips = lower_lip_side(v, lm, faces)
+    lips = lower_lip_side(v, lm, faces, sides=sides)
     t = np.clip((np.abs(v[:, 0] - 0.5 * (cl[0] + cr[0])) - half) / (hinge_x - half), 0.0, 1.0)
     line = corner_y + t * (hinge[1] - 0.3 * d - corner_y)
     band = 0.04 * d + np.sqrt(t) * 0.4 * d
@@ -358,7 +369,8 @@ def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
                    parts: Mapping[str, np.ndarray] | None = None,
                    eye_radius: float | None = None,
                    jaw_weight: np.ndarray | None = None,
-                   faces: np.ndarray | None = None) -> tuple[Skeleton, tuple[JointDrive, ...]]:
+                   faces: np.ndarray | None = None,
+                   sides: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> tuple[Skeleton, tuple[JointDrive, ...]]:
     """The skeleton (``actuators.JOINTS``) and its drives for a mesh in the rig frame.
 
     Parameters
@@ -373,6 +385,7 @@ def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
         with ``faces``, between the mouth corners from the way over the surface to each lip,
         ``_lip_sides``, so the lips part where the mesh parts them)
     faces : optional (F, 3) int64, the mesh's triangles
+    sides : optional ``lip_sides(vertices, faces, landmarks)``, when the caller has it
     """
     v = np.asarray(vertices, dtype=np.float64)
     parts = dict(parts or {})
@@ -380,10 +393,12 @@ def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
     d = _eye_distance(landmarks)
     n = len(v)
     other = np.zeros((n, len(JOINTS)))
+    if faces is not None and len(faces) and sides is None:
+        sides = lip_sides(v, faces, landmarks)
     if jaw_weight is not None:
         jaw = np.clip(np.asarray(jaw_weight, dtype=np.float64), 0.0, 1.0).copy()
     else:
-        jaw = _jaw_weights(v, landmarks, piv, d, None if faces is None else np.asarray(faces, dtype=np.int64))
+        jaw = _jaw_weights(v, landmarks, piv, d, None if faces is None else np.asarray(faces, dtype=np.int64), sides)
     if faces is not None and len(faces):
         # the weights vary slowly over the skin: a band of partial weight a centimetre wide
         # under the chin or at the lip corners shears the skin over itself as the jaw turns
@@ -394,7 +409,7 @@ def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
                 keep[np.asarray(idx, dtype=np.int64)] = False
         # where the lips part (between the corners), the weights keep their step: the edges
         # joining the two lips' sides are left out of the flow
-        split, known, trust = _lip_sides(v, fc, landmarks, d, 0.04 * d)
+        split, known, trust = sides
         cx = 0.5 * float(landmarks["mouth_left"][0] + landmarks["mouth_right"][0])
         half_w = 0.5 * abs(float(landmarks["mouth_left"][0] - landmarks["mouth_right"][0]))
         parting = known & (trust > 0.5) & (np.abs(v[:, 0] - cx) < 0.8 * half_w)
