@@ -57,6 +57,11 @@ LIP_ACTIONS: tuple[str, ...] = (
 """The displacement fields this module places (``actuators.MUSCLES`` names)."""
 
 
+ROLL_SHARE = 0.5
+"""A lip roll draws the red lip toward the mouth line by this share of each point's height
+above or below it."""
+
+
 def mouth_frame(lm: Mapping[str, np.ndarray]) -> tuple[np.ndarray, float, float, float]:
     """(centre (3,), half width, lip gap, eye distance d), metres: the mouth's centre is midway
     between ``upper_lip`` and ``lower_lip``, the half width half the corners' distance."""
@@ -77,16 +82,15 @@ def _zone(v, centre, ax, ay, depth, core=0.0):
     return w * _raised_cos(np.clip(centre[2] - v[:, 2], 0.0, None) / depth)
 
 
-def _smoother_abs(v, lm, gap):
-    """(V,) 0 on the mouth line (the parabola of ``muscles.below_mouth_line``), rising smoothly
-    to 1 half the lip gap above or below it."""
+def _line_distance(v, lm):
+    """(V,) metres: each vertex's height above or below the mouth line (the parabola of
+    ``muscles.below_mouth_line``), unsigned."""
     cl, cr = lm["mouth_left"], lm["mouth_right"]
     mid = 0.5 * (lm["upper_lip"] + lm["lower_lip"])
     half = 0.5 * abs(cl[0] - cr[0])
     t = np.clip((v[:, 0] - mid[0]) / half, -1.0, 1.0)
     line = mid[1] + (0.5 * (cl[1] + cr[1]) - mid[1]) * t * t
-    x = np.clip(np.abs(v[:, 1] - line) / (0.5 * gap), 0.0, 1.0)
-    return x * x * (3.0 - 2.0 * x)
+    return np.abs(v[:, 1] - line)
 
 
 def _round_mouth(v, mouth, d, direction):
@@ -131,11 +135,12 @@ def lip_fields(v: np.ndarray, n: np.ndarray, lm: Mapping[str, np.ndarray], movab
     # lip rolls: the red lip curled in, toward the mouth line and back
     red = _zone(v, mouth, 1.1 * half, gap + 0.05 * d, 0.4 * d, core=0.35) * mov
     upper, lower = red * (1.0 - below), red * below
-    # the vertical part fades out on the mouth line, where the lips already meet (they curl
-    # back there, not into each other)
-    off = _smoother_abs(v, lm, gap)
-    out["orbicularis_oris_roll_upper"] = (upper * off)[:, None] * (-0.1 * d * Y) + upper[:, None] * (-0.11 * d * Z)
-    out["orbicularis_oris_roll_lower"] = (lower * off)[:, None] * (0.16 * d * Y) + lower[:, None] * (-0.08 * d * Z)
+    # each point curls toward the mouth line by a share of its height above or below it, so
+    # no skin overtakes the line or the lip's edge (a lift of a fixed height, reached at half
+    # the lip gap, folded the ICT head's lower lip over its own top), and back
+    h = _line_distance(v, lm)
+    out["orbicularis_oris_roll_upper"] = (upper * np.minimum(ROLL_SHARE * h, 0.1 * d))[:, None] * -Y + upper[:, None] * (-0.11 * d * Z)
+    out["orbicularis_oris_roll_lower"] = (lower * np.minimum(ROLL_SHARE * h, 0.16 * d))[:, None] * Y + lower[:, None] * (-0.10 * d * Z)
 
     # upper lip shrug: the upper lip up as a whole
     out["orbicularis_oris_shrug_upper"] = (0.09 * d * lips * (1.0 - below))[:, None] * Y
