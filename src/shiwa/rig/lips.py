@@ -33,7 +33,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .muscles import (LinearMuscle, SphincterMuscle, _raised_cos, _smoother, below_mouth_line,
+from .muscles import (LinearMuscle, SphincterMuscle, _raised_cos, _smoother, below_mouth_line, line_distance,
                       linear_displacement, sphincter_displacement)
 
 __all__ = ["LIP_ACTIONS", "lip_fields", "mouth_frame"]
@@ -82,17 +82,6 @@ def _zone(v, centre, ax, ay, depth, core=0.0):
     return w * _raised_cos(np.clip(centre[2] - v[:, 2], 0.0, None) / depth)
 
 
-def _line_distance(v, lm):
-    """(V,) metres: each vertex's height above or below the mouth line (the parabola of
-    ``muscles.below_mouth_line``), unsigned."""
-    cl, cr = lm["mouth_left"], lm["mouth_right"]
-    mid = 0.5 * (lm["upper_lip"] + lm["lower_lip"])
-    half = 0.5 * abs(cl[0] - cr[0])
-    t = np.clip((v[:, 0] - mid[0]) / half, -1.0, 1.0)
-    line = mid[1] + (0.5 * (cl[1] + cr[1]) - mid[1]) * t * t
-    return np.abs(v[:, 1] - line)
-
-
 def _round_mouth(v, mouth, d, direction):
     """(V, 3): ``direction`` (horizontal) turned round the dental arch: projected off the
     horizontal radius from a vertical axis ``0.6 d`` behind the mouth, so a sideways slide
@@ -138,7 +127,7 @@ def lip_fields(v: np.ndarray, n: np.ndarray, lm: Mapping[str, np.ndarray], movab
     # each point curls toward the mouth line by a share of its height above or below it, so
     # no skin overtakes the line or the lip's edge (a lift of a fixed height, reached at half
     # the lip gap, folded the ICT head's lower lip over its own top), and back
-    h = _line_distance(v, lm)
+    h = line_distance(v, lm)
     out["orbicularis_oris_roll_upper"] = (upper * np.minimum(ROLL_SHARE * h, 0.1 * d))[:, None] * -Y + upper[:, None] * (-0.11 * d * Z)
     out["orbicularis_oris_roll_lower"] = (lower * np.minimum(ROLL_SHARE * h, 0.16 * d))[:, None] * Y + lower[:, None] * (-0.10 * d * Z)
 

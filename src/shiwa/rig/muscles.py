@@ -443,6 +443,37 @@ def below_mouth_line(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], 
     return s * s * (3.0 - 2.0 * s)
 
 
+def line_distance(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray]) -> np.ndarray:
+    """(V,) metres: each vertex's height above or below the mouth line (the parabola of
+    ``below_mouth_line``), unsigned."""
+    cl, cr = landmarks["mouth_left"], landmarks["mouth_right"]
+    mid = 0.5 * (landmarks["upper_lip"] + landmarks["lower_lip"])
+    half = 0.5 * abs(cl[0] - cr[0])
+    t = np.clip((vertices[:, 0] - mid[0]) / half, -1.0, 1.0)
+    line = mid[1] + (0.5 * (cl[1] + cr[1]) - mid[1]) * t * t
+    return np.abs(vertices[:, 1] - line)
+
+
+def _short_of_line(disp: np.ndarray, vertices: np.ndarray, landmarks, lip: str, side: np.ndarray) -> np.ndarray:
+    """``disp`` with its motion toward the mouth line (up on the lower lip, down on the upper)
+    kept short of it: softly capped at ``LINE_SHARE`` of each vertex's height from the line
+    (``a b / (a + b)``, smooth, never past either), weighted by ``side``, (V,) in [0, 1], how
+    much the vertex is on that lip. A lip muscle pushing its lip toward the other one (the
+    mentalis, the lower lip up) then no longer drives the lip's edge through the other's."""
+    sign = 1.0 if lip == "lower" else -1.0
+    toward = np.clip(sign * disp[:, 1], 0.0, None)
+    cap = LINE_SHARE * line_distance(vertices, landmarks)
+    capped = np.divide(toward * cap, toward + cap, out=np.zeros_like(toward), where=(toward + cap) > 0)
+    out = disp.copy()
+    out[:, 1] -= sign * side * (toward - capped)
+    return out
+
+
+LINE_SHARE = 0.5
+"""How far a lip muscle moves a vertex toward the mouth line at most: this share of its height
+from the line (``_short_of_line``)."""
+
+
 def _lip_region(vertices, landmarks, eye_distance) -> np.ndarray:
     """(V,) 1 around the lips, fading to 0 a little past the corners and above/below."""
     mid = 0.5 * (landmarks["upper_lip"] + landmarks["lower_lip"])
@@ -570,6 +601,8 @@ def muscle_fields(vertices: np.ndarray, normals: np.ndarray, landmarks: Mapping[
             disp = slide + (_onto_skin(v, n, slide, mov, tree) - slide) * (1.0 - region)[:, None]
             if m.bulge:
                 disp += linear_displacement(v, n, m, movable=mov, lip_weight=lip) - slide
+            if m.lip is not None:
+                disp = _short_of_line(disp, v, landmarks, m.lip, region * (below if m.lip == "lower" else 1.0 - below))
         elif isinstance(m, OrbicularisOculi):
             disp = orbicularis_oculi_displacement(v, m, movable=mov)
         elif isinstance(m, SheetMuscle):
