@@ -30,7 +30,8 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..runtime.fields import Skeleton, axis_angle_matrix
-from .muscles import _raised_cos, _smoother
+from .falloff import raised_cos as _raised_cos
+from .falloff import smoother as _smoother
 
 __all__ = ["JAW_SLIDE_FORWARD", "JAW_SLIDE_SIDE", "LID_FOLLOW", "FOLLOW_FIELDS", "follow_fields"]
 

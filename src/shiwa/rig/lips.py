@@ -33,8 +33,10 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .muscles import (LinearMuscle, SphincterMuscle, _raised_cos, _smoother, below_mouth_line, line_distance,
-                      linear_displacement, sphincter_displacement)
+from .falloff import raised_cos as _raised_cos
+from .falloff import smoother as _smoother
+from .mouth_line import below_mouth_line, line_distance
+from .muscles import LinearMuscle, SphincterMuscle, linear_displacement, sphincter_displacement
 
 __all__ = ["LIP_ACTIONS", "lip_fields", "mouth_frame"]
 

@@ -36,6 +36,9 @@ import numpy as np
 from ..errors import MeshError
 from ..runtime.actuators import MUSCLES
 from ..runtime.fields import MuscleField
+from .falloff import raised_cos as _raised_cos
+from .falloff import smoother as _smoother
+from .mouth_line import below_mouth_line, lip_region, short_of_line
 
 __all__ = [
     "LinearMuscle",
@@ -165,12 +168,6 @@ class SheetMuscle:
     k: float
 
 
-def _smoother(x):
-    """C2 step 0 -> 1 on [0, 1], clamped outside."""
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * x * (x * (6.0 * x - 15.0) + 10.0)
-
-
 def sheet_displacement(vertices: np.ndarray, normals: np.ndarray, muscle: SheetMuscle, *,
                        movable: np.ndarray) -> np.ndarray:
     """(V, 3) displacement (m) of one frontalis part at activation 1 (see ``SheetMuscle``):
@@ -231,13 +228,6 @@ def _onto_skin(vertices: np.ndarray, normals: np.ndarray, disp: np.ndarray, mova
     out = disp.copy()
     out[moved] = target - vertices[moved]
     return out
-
-
-def _raised_cos(x: np.ndarray) -> np.ndarray:
-    """1 at x <= 0, 0 at x >= 1, C1: ``cos^2(pi x / 2)`` between."""
-    x = np.asarray(x, dtype=np.float64)
-    c = np.cos(0.5 * np.pi * np.clip(x, 0.0, 1.0))
-    return np.where(x >= 1.0, 0.0, c * c)  # exactly zero past the border: compact support
 
 
 def _plane_normal(vertices, normals, point, radius, movable) -> np.ndarray:
@@ -422,69 +412,6 @@ def _lower_lid_lift(vertices, muscle: SphincterMuscle, e, weight) -> np.ndarray:
     return out
 
 
-def below_mouth_line(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *, band: float,
-                     corner_band: float | None = None) -> np.ndarray:
-    """(V,) in [0, 1]: 1 below the mouth line (lower lip side), 0 above, a smooth step of
-    width ``band`` (m) across it. The line is the parabola through the mouth corners and the
-    point midway between ``upper_lip`` and ``lower_lip``; beyond the corners it is level.
-    ``corner_band`` (m): the step widens to this from half-way out to the corners on, where
-    the two lips are one sheet of skin (a step there shears the corner over itself when the
-    two sides move apart); None keeps ``band`` everywhere."""
-    cl, cr = landmarks["mouth_left"], landmarks["mouth_right"]
-    mid = 0.5 * (landmarks["upper_lip"] + landmarks["lower_lip"])
-    half = 0.5 * abs(cl[0] - cr[0])
-    corner_y = 0.5 * (cl[1] + cr[1])
-    t = np.clip((vertices[:, 0] - mid[0]) / half, -1.0, 1.0)
-    line = mid[1] + (corner_y - mid[1]) * t * t
-    if corner_band is not None:
-        out = _smoother((np.abs(vertices[:, 0] - mid[0]) / half - 0.5) / 0.6)
-        band = band + out * (corner_band - band)
-    s = np.clip((line - vertices[:, 1]) / band + 0.5, 0.0, 1.0)
-    return s * s * (3.0 - 2.0 * s)
-
-
-def line_distance(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray]) -> np.ndarray:
-    """(V,) metres: each vertex's height above or below the mouth line (the parabola of
-    ``below_mouth_line``), unsigned."""
-    cl, cr = landmarks["mouth_left"], landmarks["mouth_right"]
-    mid = 0.5 * (landmarks["upper_lip"] + landmarks["lower_lip"])
-    half = 0.5 * abs(cl[0] - cr[0])
-    t = np.clip((vertices[:, 0] - mid[0]) / half, -1.0, 1.0)
-    line = mid[1] + (0.5 * (cl[1] + cr[1]) - mid[1]) * t * t
-    return np.abs(vertices[:, 1] - line)
-
-
-def _short_of_line(disp: np.ndarray, vertices: np.ndarray, landmarks, lip: str, side: np.ndarray) -> np.ndarray:
-    """``disp`` with its motion toward the mouth line (up on the lower lip, down on the upper)
-    kept short of it: softly capped at ``LINE_SHARE`` of each vertex's height from the line
-    (``a b / (a + b)``, smooth, never past either), weighted by ``side``, (V,) in [0, 1], how
-    much the vertex is on that lip. A lip muscle pushing its lip toward the other one (the
-    mentalis, the lower lip up) then no longer drives the lip's edge through the other's."""
-    sign = 1.0 if lip == "lower" else -1.0
-    toward = np.clip(sign * disp[:, 1], 0.0, None)
-    cap = LINE_SHARE * line_distance(vertices, landmarks)
-    capped = np.divide(toward * cap, toward + cap, out=np.zeros_like(toward), where=(toward + cap) > 0)
-    out = disp.copy()
-    out[:, 1] -= sign * side * (toward - capped)
-    return out
-
-
-LINE_SHARE = 0.5
-"""How far a lip muscle moves a vertex toward the mouth line at most: this share of its height
-from the line (``_short_of_line``)."""
-
-
-def _lip_region(vertices, landmarks, eye_distance) -> np.ndarray:
-    """(V,) 1 around the lips, fading to 0 a little past the corners and above/below."""
-    mid = 0.5 * (landmarks["upper_lip"] + landmarks["lower_lip"])
-    half = 0.5 * abs(landmarks["mouth_left"][0] - landmarks["mouth_right"][0])
-    gap = abs(landmarks["upper_lip"][1] - landmarks["lower_lip"][1])
-    rel = vertices - mid
-    ex = np.abs(rel[:, 0]) / (1.15 * half)
-    ey = np.abs(rel[:, 1]) / (0.9 * gap + 0.05 * eye_distance)
-    return _raised_cos((np.maximum(ex, ey) - 1.0) / 0.3)
-
-
 def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple:
     """The rig's Waters muscles (the first 21 of ``actuators.MUSCLES``) placed from landmarks
     in the rig frame."""
@@ -564,8 +491,9 @@ def muscle_fields(vertices: np.ndarray, normals: np.ndarray, landmarks: Mapping[
     landmarks : name -> (3,) rig frame (the required names)
     movable : (V,) bool, vertices muscles may move (eyeballs excluded); default all
     scale : multiplies every magnitude (1 = the adult values of the module docstring)
-    lower_lip : optional (V,) in [0, 1], which lip a vertex is on (1 the lower): the jaw's skin
-        weight, which parts the lips where the surface parts them. Around the lips it takes
+    lower_lip : optional (V,) in [0, 1], which lip a vertex is on (1 the lower;
+        ``skinning.lower_lip_side``, which parts the lips where the surface parts them, as the
+        jaw's weights do). Around the lips it takes
         the place of the mouth line's parabola (``below_mouth_line``), which on a head whose
         lower lip rises above that line put its top with the upper lip
     """
@@ -578,7 +506,7 @@ def muscle_fields(vertices: np.ndarray, normals: np.ndarray, landmarks: Mapping[
     d = float(np.linalg.norm(eye["left"] - eye["right"]))
     below = below_mouth_line(v, landmarks, band=0.04 * d, corner_band=CORNER_BAND * d)
     sharp = below_mouth_line(v, landmarks, band=0.04 * d)
-    region = _lip_region(v, landmarks, d)
+    region = lip_region(v, landmarks, d)
     if lower_lip is not None:
         side = np.clip(np.asarray(lower_lip, dtype=np.float64), 0.0, 1.0)
         if side.shape != (len(v),):
@@ -602,7 +530,7 @@ def muscle_fields(vertices: np.ndarray, normals: np.ndarray, landmarks: Mapping[
             if m.bulge:
                 disp += linear_displacement(v, n, m, movable=mov, lip_weight=lip) - slide
             if m.lip is not None:
-                disp = _short_of_line(disp, v, landmarks, m.lip, region * (below if m.lip == "lower" else 1.0 - below))
+                disp = short_of_line(disp, v, landmarks, m.lip, region * (below if m.lip == "lower" else 1.0 - below))
         elif isinstance(m, OrbicularisOculi):
             disp = orbicularis_oculi_displacement(v, m, movable=mov)
         elif isinstance(m, SheetMuscle):

@@ -27,7 +27,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..runtime.actuators import JOINTS
-from .muscles import below_mouth_line
+from .mouth_line import below_mouth_line
 from ..runtime.fields import JointDrive, Skeleton
 
 __all__ = ["JAW_OPEN", "GAZE_HORIZONTAL", "GAZE_VERTICAL", "pivots_from_landmarks", "build_skeleton", "lip_sides", "lower_lip_side"]
@@ -147,7 +147,7 @@ def lower_lip_side(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], fa
     """(V,) in [0, 1]: which lip each vertex is on, 1 the lower. Between the corners the lips
     part where the surface parts, not at a height (``_lip_sides``: the inner skin of the lower
     lip is the lower lip's however high it curls); toward the corners, and without ``faces``,
-    the mouth line's parabola (``muscles.below_mouth_line``), a step 0.04 eye distances wide.
+    the mouth line's parabola (``mouth_line.below_mouth_line``), a step 0.04 eye distances wide.
     ``sides``: ``lip_sides(vertices, faces, landmarks)`` when already computed."""
     v = np.asarray(vertices, dtype=np.float64)
     lm = landmarks
