@@ -60,6 +60,8 @@ CORNER_BAND = 0.25
 mouth corners (``below_mouth_line``'s ``corner_band``), where the lips are one sheet."""
 
 ONTO_SKIN_NEIGHBOURS = 24
+ONTO_SKIN_CAP = 0.2
+"""``_onto_skin``'s correction, softly capped at this share of the step it corrects."""
 """How many rest vertices' tangent planes a moved vertex is put back onto (``_onto_skin``)."""
 
 NEGLIGIBLE = 1e-7
@@ -226,6 +228,11 @@ def _onto_skin(vertices: np.ndarray, normals: np.ndarray, disp: np.ndarray, mova
     off = np.einsum("ikc,ikc->ik", target[:, None, :] - vertices[j], normals[j])
     target -= np.einsum("ik,ikc->ic", w * off, normals[j])
     out = disp.copy()
+    # a correction far past the |d|^2 / 2R of a smooth surface means the nearest skin is
+    # another surface (a nostril's far wall, the inside of the lip): softly capped there
+    step = target - vertices[moved] - disp[moved]
+    cap = ONTO_SKIN_CAP * np.linalg.norm(disp[moved], axis=1, keepdims=True)
+    target = vertices[moved] + disp[moved] + step / np.sqrt(1.0 + (np.linalg.norm(step, axis=1, keepdims=True) / np.maximum(cap, 1e-30)) ** 2)
     out[moved] = target - vertices[moved]
     return out
 
@@ -449,9 +456,11 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple:
                                     brow=0.2, lid_lift=0.0015))
         out.append(OrbicularisOculi(f"orbicularis_oculi_palpebral_{s}", "palpebral", eye[s], ew, sign, ball,
                                     0.0033))
+        # a broad cone and fall (the upper lip rises as a whole, the skin beside the nose wing
+        # with it, as the captures of AU10 show; a narrow one lifted a strip of lip)
         att = 0.6 * ei + 0.4 * eye[s] - Y * 0.3 * d
         ins = 0.55 * lm["upper_lip"] + 0.45 * corner + Y * 0.03 * d
-        out.append(LinearMuscle(f"levator_labii_superioris_{s}", att, ins, np.radians(25), 0.2 * d, 0.006,
+        out.append(LinearMuscle(f"levator_labii_superioris_{s}", att, ins, np.radians(30), 0.3 * d, 0.007,
                                 lip="upper"))
         att = eo + lateral * 0.25 * d - Y * 0.45 * d
         # a broad cone: the whole cheek mass rides up with the corner (a narrow one creases the

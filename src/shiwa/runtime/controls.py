@@ -201,7 +201,13 @@ def _sided(side: str) -> dict[str, _Map]:
         # the cheek mass lifted a little by the zygomaticus, as ARKit's captures show it
         f"cheekSquint{s}": {f"orbicularis_oculi_{side}": 1.0, f"orbicularis_oculi_palpebral_{side}": 0.35,
                             f"zygomaticus_major_{side}": 0.2},
-        f"noseSneer{s}": one("AU9"),
+        # the sneer of ARKit's captures: the upper lip and the nose wing raised (the levator
+        # labii superioris alaeque nasi), the cheek pushed up toward the eye with them (the
+        # orbital orbicularis, the zygomaticus a little) and the inner brow drawn down (the
+        # corrugator, the procerus: the bunny lines)
+        f"noseSneer{s}": {f"levator_labii_superioris_{side}": 1.0, "procerus": 0.35,
+                          f"orbicularis_oculi_{side}": 1.0, f"corrugator_{side}": 0.6,
+                          f"zygomaticus_major_{side}": 0.3},
         # the closed mouth slid toward one side, the lips as a whole, held together by the
         # orbicularis oris and drawn by that side's risorius and zygomaticus
         f"mouth{s}": {f"mouth_shift_{side}": 1.0, "orbicularis_oris": 0.6, f"risorius_{side}": 0.4,
