@@ -18,7 +18,8 @@ centre cannot make. They are the actions of the orbicularis oris' parts and its 
   relaxed): the cheek skin pushed out along its normal;
 - **orbicularis_oris_press_*** (``mouthPress*``, one side of AU24): the lower lip pressed up
   against the upper one on one side, the corner and the chin's skin carried up with it (the
-  marginal orbicularis with the mentalis pushing from below), fading across the midline;
+  marginal orbicularis with the mentalis pushing from below), fading across the midline, where
+  each side gives half (the two sides together press the whole lip evenly: ``mouthShrugLower``);
 - **mouth_shift_*** (``mouthLeft`` / ``mouthRight``): the closed mouth slid toward one side
   (that side's buccinator and risorius with the other side yielding), the lips as a whole,
   sliding round the dental arch.
@@ -150,8 +151,9 @@ def lip_fields(v: np.ndarray, n: np.ndarray, lm: Mapping[str, np.ndarray], movab
         # the mouth slid toward this side: the lips as a whole, fading into the cheeks
         shift = _zone(v, mouth, 1.7 * half, ay + 0.2 * d, 0.5 * d, core=0.35) * mov
         out[f"mouth_shift_{s}"] = (0.26 * d * shift)[:, None] * _round_mouth(v, mouth, d, lateral)
-        # one side pressed: the lower lip, the corner and the chin below up and a little forward
-        side = _smoother(sign * (v[:, 0] - mouth[0]) / (0.7 * half) + 0.3)
+        # one side pressed: the lower lip, the corner and the chin below up and a little forward;
+        # the sides' shares sum to 1 across the midline (no dip there when both press)
+        side = _smoother(sign * (v[:, 0] - mouth[0]) / (0.7 * half) + 0.5)
         press = _zone(v, lm["lower_lip"] + lateral * 0.7 * half - Y * 0.15 * d, 1.3 * half, 0.5 * d, 0.5 * d,
                       core=0.3) * mov
         w = 0.097 * d * press * side * (0.15 + 0.85 * soft_below)

@@ -448,7 +448,10 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple:
         # pulls the inner brow in toward the midline and down (the vertical glabellar lines)
         ins = bi + 0.4 * (bm - bi)
         att = lm["glabella"] + lateral * 0.03 * d - Y * 0.05 * d
-        out.append(LinearMuscle(f"corrugator_{s}", att, ins, np.radians(45), 0.35 * d, 0.0075, bulge=0.0015))
+        # a wide cone and a long fall: the whole brow is drawn down and bunches forward, out
+        # past its middle, as in ARKit's captures (a 45-degree cone over 0.35 eye distances
+        # moved the inner third of the brow only)
+        out.append(LinearMuscle(f"corrugator_{s}", att, ins, np.radians(60), 0.6 * d, 0.0075, bulge=0.003))
         # the orbital part only: the lids (inside ``inner``) stay on the eyeball; the ring lifts
         # the cheek toward the eye and draws the skin at the eye corner in (crow's feet)
         ball = lm.get(f"eye_center_{s}", eye[s] - Z * 0.25 * ew)

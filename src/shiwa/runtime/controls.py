@@ -232,7 +232,7 @@ _ARKIT: dict[str, _Map] = {
     "mouthRollUpper": {"orbicularis_oris_roll_upper": 1.0},
     # the lower lip pushed up as a whole: both sides pressed up (the marginal orbicularis) with
     # the mentalis raising the chin's skin below
-    "mouthShrugLower": {"mentalis": 0.5, "orbicularis_oris_press_left": 1.0, "orbicularis_oris_press_right": 1.0},
+    "mouthShrugLower": {"mentalis": 0.7, "orbicularis_oris_press_left": 1.0, "orbicularis_oris_press_right": 1.0},
     "mouthShrugUpper": {"orbicularis_oris_shrug_upper": 1.0},
     "cheekPuff": {"cheek_puff": 1.0},
     "tongueOut": {"tongue_out": 1.0},
