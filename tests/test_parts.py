@@ -265,18 +265,41 @@ def test_ict_eyes_turn_about_their_fitted_centres(ict):
 
 
 def test_ict_lower_teeth_and_tongue_move_exactly_with_the_jaw(ict):
+    from shiwa.rig.jaw_share import SEAM_REACH
+    from shiwa.rig.landmarks import eye_distance
+
     _, rig, _ = ict
     sk = rig.skeleton
     jaw = sk.index("jaw")
-    for name in ("teeth_lower", "gums_lower", "tongue"):
-        idx = rig.parts[name]
-        assert (sk.joints[idx, 1] == jaw).all() and (sk.weights[idx, 1] == 1.0).all(), name
-    for name in ("teeth_upper", "gums_upper"):
-        idx = rig.parts[name]
-        assert (sk.weights[idx, 0] == 1.0).all() and (sk.joints[idx] == 0).all(), name
+    w = np.where(sk.joints == jaw, sk.weights, 0.0).sum(axis=1)
+    idx = rig.parts["teeth_lower"]
+    assert (sk.joints[idx, 1] == jaw).all() and (sk.weights[idx, 1] == 1.0).all()
+    idx = rig.parts["teeth_upper"]
+    assert (sk.weights[idx, 0] == 1.0).all() and (sk.joints[idx] == 0).all()
+    # ICT's gums and tongue are one piece, joined upper to lower behind the molars: there the
+    # jaw's weight is spread; away from that seam each part is wholly on its bone
+    f = rig.faces
+    gums = np.concatenate([rig.parts[k] for k in ("gums_upper", "gums_lower", "tongue")])
+    inside = np.zeros(len(w), dtype=bool)
+    inside[gums] = True
+    lower = np.zeros(len(w), dtype=bool)
+    lower[np.concatenate([rig.parts["gums_lower"], rig.parts["tongue"]])] = True
+    tri = f[inside[f].all(axis=1)]
+    seam = np.unique(tri[lower[tri].any(axis=1) & ~lower[tri].all(axis=1)])
+    assert seam.size > 0  # the premise: the piece is joined
+    from scipy.spatial import cKDTree
+
+    far = gums[cKDTree(rig.rest_vertices[seam]).query(rig.rest_vertices[gums])[0]
+               > SEAM_REACH * eye_distance(rig.landmarks) * 1.001]
+    assert far.size > 0.3 * gums.size
+    np.testing.assert_array_equal(w[far], lower[far].astype(float))
+    # and spread smoothly: no triangle of the piece steps by more than 0.3 (it stepped by 1,
+    # which stretched spikes across the open mouth)
+    assert (w[tri].max(axis=1) - w[tri].min(axis=1)).max() <= 0.3 + 1e-9
     rest = rig.rest_vertices
     x = rig.evaluate({"jawOpen": 0.6})
-    lower = np.concatenate([rig.parts["teeth_lower"], rig.parts["tongue"]])
+    tongue = rig.parts["tongue"]
+    lower = np.concatenate([rig.parts["teeth_lower"], tongue[w[tongue] == 1.0]])
     # one rigid motion: the one that carries the jaw's own weight-1 points (Kabsch on the teeth)
     a, b = rest[lower], x[lower]
     ca, cb = a.mean(axis=0), b.mean(axis=0)

@@ -28,8 +28,9 @@ from ..runtime.blocks import streaming_order
 from ..runtime.face_rig import FaceRig
 from ..runtime.fields import MuscleField, RigRuntime, WrinkleField
 from ..runtime.stream import StreamEvaluator
-from .landmarks import TYPICAL_EYE_DISTANCE, Similarity, check_landmarks, load_landmarks, mesh_to_rig
+from .landmarks import TYPICAL_EYE_DISTANCE, Similarity, check_landmarks, eye_distance, load_landmarks, mesh_to_rig
 from .follow import follow_fields
+from .jaw_share import mouth_part_jaw_weights
 from .muscles import as_field, muscle_fields
 from .mouth_cover import cover_vertices, find_mouth_cover
 from .skinning import build_skeleton, lip_sides, lower_lip_side
@@ -225,13 +226,15 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
         jaw_weight = None  # refined: the built-in weights no longer match the vertices
     skeleton, drives = build_skeleton(v, landmarks, parts=parts, eye_radius=eye_radius, jaw_weight=jaw_weight,
                                       faces=surface_faces, sides=sides)
+    # the mouth's rigid parts on the skull or the jaw, spread over a seam joining the two
+    share = mouth_part_jaw_weights(v, f, parts, eye_distance(landmarks))
     fields = fields + tuple(as_field(name, disp) for name, disp in follow_fields(
-        v, landmarks, skeleton, drives, parts=parts, movable=movable).items())
+        v, landmarks, skeleton, drives, parts=parts, movable=movable, jaw_share=share).items())
     if found is not None:
         from .parts import ride_on_skin, skin_regions
 
         found = _grown(found, len(v))
-        skeleton, fields = ride_on_skin(found, skeleton, fields, jaw=skeleton.index("jaw"))
+        skeleton, fields = ride_on_skin(found, skeleton, fields, jaw=skeleton.index("jaw"), jaw_share=share)
         regions = skin_regions(found, regions)
     steps.update()
     rig = assemble_rig(v, f, landmarks, fields, regions, skeleton, drives, parts=parts, transform=transform,

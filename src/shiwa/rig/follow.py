@@ -29,6 +29,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from .landmarks import eye_distance
+
 from ..runtime.fields import Skeleton, axis_angle_matrix
 from .falloff import raised_cos as _raised_cos
 from .falloff import smoother as _smoother
@@ -54,20 +56,16 @@ FOLLOW_FIELDS: tuple[str, ...] = (
 tongue part."""
 
 
-def _eye_distance(lm) -> float:
-    eye = {s: 0.5 * (lm[f"eye_inner_{s}"] + lm[f"eye_outer_{s}"]) for s in ("left", "right")}
-    return float(np.linalg.norm(eye["left"] - eye["right"]))
-
-
 def follow_fields(v: np.ndarray, lm: Mapping[str, np.ndarray], skeleton: Skeleton, drives, *,
-                  parts: Mapping[str, np.ndarray], movable: np.ndarray) -> dict[str, np.ndarray]:
+                  parts: Mapping[str, np.ndarray], movable: np.ndarray,
+                  jaw_share: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, np.ndarray]:
     """name -> (V, 3) displacement (m, activation 1) for ``FOLLOW_FIELDS``.
 
     ``v`` (V, 3) rest vertices, rig frame, m, in the skeleton's vertex order; ``drives`` the
     skeleton's ``JointDrive`` s (the gaze and jaw angles are read from them); ``movable`` (V,)
     bool, vertices muscles may move (the eyeballs, teeth and tongue are not)."""
     X, Y, Z = np.eye(3)
-    d = _eye_distance(lm)
+    d = eye_distance(lm)
     sk = skeleton
     jaw_j = sk.index("jaw")
     w_jaw = np.where(sk.joints == jaw_j, sk.weights, 0.0).sum(axis=1)
@@ -75,10 +73,16 @@ def follow_fields(v: np.ndarray, lm: Mapping[str, np.ndarray], skeleton: Skeleto
     w_slide = _slide_weight(v, lm, w_jaw, d)
     # what sits on the mandible (lower teeth, lower gums, the tongue) slides with it whole; what
     # sits on the maxilla (upper teeth and gums) stays
-    for name, on_jaw in (("teeth_lower", 1.0), ("gums_lower", 1.0), ("tongue", 1.0),
-                         ("teeth_upper", 0.0), ("gums_upper", 0.0)):
-        if name in parts and len(parts[name]):
-            w_slide[np.asarray(parts[name], dtype=np.int64)] = on_jaw
+    # (``jaw_share``: ``jaw_share.mouth_part_jaw_weights``, the same spread over a seam joining
+    # the two, as the skin weights have it)
+    if jaw_share is None:
+        from .jaw_share import RIGID_ON_JAW
+
+        for name, on_jaw in RIGID_ON_JAW.items():
+            if name in parts and len(parts[name]):
+                w_slide[np.asarray(parts[name], dtype=np.int64)] = on_jaw
+    else:
+        w_slide[jaw_share[0]] = jaw_share[1]
     out: dict[str, np.ndarray] = {
         "jaw_forward": (JAW_SLIDE_FORWARD * d * w_slide)[:, None] * (Z - JAW_SLIDE_DROP * Y),
         "jaw_left": (JAW_SLIDE_SIDE * d * w_slide)[:, None] * X,

@@ -37,6 +37,7 @@ __all__ = [
     "check_landmarks",
     "mesh_to_rig",
     "eye_centres_surface",
+    "eye_distance",
 ]
 
 REQUIRED_LANDMARKS: tuple[str, ...] = (
@@ -330,3 +331,11 @@ def mesh_to_rig(landmarks: Mapping[str, np.ndarray], *, units="auto") -> Similar
             raise LandmarkError(f"expected positive metres per mesh unit, got {units!r}")
     mid = 0.5 * sum(eye_centres_surface(landmarks))
     return Similarity(scale, axes, -scale * (axes @ mid))
+
+
+def eye_distance(landmarks) -> float:
+    """The distance between the eyes' middles (each midway between its corners): the face's
+    unit of size for every field placed from landmarks."""
+    left = 0.5 * (np.asarray(landmarks["eye_inner_left"]) + np.asarray(landmarks["eye_outer_left"]))
+    right = 0.5 * (np.asarray(landmarks["eye_inner_right"]) + np.asarray(landmarks["eye_outer_right"]))
+    return float(np.linalg.norm(left - right))

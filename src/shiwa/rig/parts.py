@@ -47,6 +47,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .landmarks import eye_distance
+
 from ..errors import LandmarkError, MeshError
 from ..mesh import closest_on_triangles
 from ..runtime.fields import MuscleField, Skeleton, WrinkleField
@@ -266,7 +268,7 @@ def find_parts(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, land
         labels = component_labels(v, f, lm)
     mid_x = 0.5 * float(lm["eye_inner_left"][0] + lm["eye_inner_right"][0])
     mouth_y = float(np.mean([lm[k][1] for k in ("mouth_left", "mouth_right", "upper_lip", "lower_lip")]))
-    d = _eye_distance(lm)
+    d = eye_distance(lm)
     # a vertex is in a part when every face around it is (a vertex a part shares with the skin is skin)
     skin_vertex = np.zeros(n, dtype=bool)
     skin_vertex[f[labels < 0].ravel()] = True
@@ -341,7 +343,7 @@ def component_labels(vertices: np.ndarray, faces: np.ndarray, landmarks: Mapping
     pieces = _pieces(f, len(v))
     if len(pieces) < 2:
         return out
-    d = _eye_distance(landmarks)
+    d = eye_distance(landmarks)
     biggest = int(np.argmax([len(p) for p in pieces]))
     face_piece = np.full(len(v), -1, dtype=np.int64)
     for i, p in enumerate(pieces):
@@ -379,7 +381,7 @@ def find_mouth_socket(vertices: np.ndarray, skin_faces: np.ndarray, landmarks: M
     if not len(f):
         return np.zeros(0, dtype=np.int64)
     lm = landmarks
-    d = _eye_distance(lm)
+    d = eye_distance(lm)
     used = np.unique(f)
     p = v[used]
     cl, cr = lm["mouth_left"], lm["mouth_right"]
@@ -422,13 +424,15 @@ the lower teeth and gums slid with the mandible)."""
 
 
 def ride_on_skin(found: FileParts, skeleton: Skeleton, fields: Sequence[MuscleField], *,
-                 jaw: int) -> tuple[Skeleton, tuple[MuscleField, ...]]:
+                 jaw: int, jaw_share: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[Skeleton, tuple[MuscleField, ...]]:
     """The skin weights and muscle fields with the parts moving as parts do.
 
     Riders (``found.anchors >= 0``) take their anchor's joints, weights and muscle
     displacement; eyeballs keep the eye joints ``build_skeleton`` gave them; the mouth socket
     keeps its graded jaw weight; upper teeth and gums and the eye sockets move with the head
-    only, lower teeth, lower gums and the tongue with the jaw (joint ``jaw``) at weight 1. No
+    only, lower teeth, lower gums and the tongue with the jaw (joint ``jaw``) at weight 1
+    (``jaw_share``, (indices, weights): those weights spread over a seam joining the two,
+    ``jaw_share.mouth_part_jaw_weights``). No
     other part vertex is in any muscle field, except the fields of ``PART_FIELDS``, which move
     a part itself (the tongue put out).
     """
@@ -442,6 +446,12 @@ def ride_on_skin(found: FileParts, skeleton: Skeleton, fields: Sequence[MuscleFi
                 weights[idx, 1] = 1.0
             else:
                 weights[idx, 0] = 1.0
+    if jaw_share is not None:
+        idx, w = jaw_share
+        joints[idx] = 0
+        joints[idx, 1] = np.where(w > 0.0, jaw, 0)
+        weights[idx] = 0.0
+        weights[idx, 0], weights[idx, 1] = 1.0 - w, w
     riders = np.flatnonzero(found.anchors >= 0)
     anchor = found.anchors[riders]
     joints[riders] = joints[anchor]
@@ -478,12 +488,6 @@ def skin_regions(found: FileParts, regions: Sequence[WrinkleField]) -> tuple[Wri
                                normal=np.ascontiguousarray(w.normal[keep]), shift=np.ascontiguousarray(w.shift[keep]),
                                _default=None))
     return tuple(out)
-
-
-def _eye_distance(lm) -> float:
-    left = 0.5 * (lm["eye_inner_left"] + lm["eye_outer_left"])
-    right = 0.5 * (lm["eye_inner_right"] + lm["eye_outer_right"])
-    return float(np.linalg.norm(np.asarray(left) - np.asarray(right)))
 
 
 def _mask(parts, n):

@@ -26,6 +26,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from .landmarks import eye_distance
+
 from ..runtime.actuators import JOINTS
 from .mouth_line import below_mouth_line
 from ..runtime.fields import JointDrive, Skeleton
@@ -67,19 +69,13 @@ def _smoothstep(x: np.ndarray) -> np.ndarray:
     return s * s * (3.0 - 2.0 * s)
 
 
-def _eye_distance(lm) -> float:
-    left = 0.5 * (lm["eye_inner_left"] + lm["eye_outer_left"])
-    right = 0.5 * (lm["eye_inner_right"] + lm["eye_outer_right"])
-    return float(np.linalg.norm(left - right))
-
-
 def pivots_from_landmarks(landmarks: Mapping[str, np.ndarray], *, eye_radius: float | None = None) -> dict[str, np.ndarray]:
     """Joint pivots (rig frame, m): ``eye_left``/``eye_right`` (eyeball centres),
     ``jaw_hinge_left``/``jaw_hinge_right``, ``jaw`` (their midpoint) and ``head`` (the
     neck pivot). Given landmarks (``eye_center_*``, ``jaw_hinge_*``) are used; missing ones
     are estimated from the eye corners, the mouth and the chin."""
     lm = landmarks
-    d = _eye_distance(lm)
+    d = eye_distance(lm)
     out: dict[str, np.ndarray] = {}
     for s, sign in (("left", 1.0), ("right", -1.0)):
         key = f"eye_center_{s}"
@@ -138,7 +134,7 @@ def lip_sides(vertices: np.ndarray, faces: np.ndarray, landmarks: Mapping[str, n
     (V,), for ``lower_lip_side`` and ``build_skeleton`` to share (one geodesic search, about
     1 s on a 170 k-vertex head)."""
     v = np.asarray(vertices, dtype=np.float64)
-    d = _eye_distance(landmarks)
+    d = eye_distance(landmarks)
     return _lip_sides(v, np.asarray(faces, dtype=np.int64), landmarks, d, 0.04 * d)
 
 
@@ -151,7 +147,7 @@ def lower_lip_side(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], fa
     ``sides``: ``lip_sides(vertices, faces, landmarks)`` when already computed."""
     v = np.asarray(vertices, dtype=np.float64)
     lm = landmarks
-    d = _eye_distance(lm)
+    d = eye_distance(lm)
     cl, cr = lm["mouth_left"], lm["mouth_right"]
     half = 0.5 * abs(cl[0] - cr[0])
     lips = below_mouth_line(v, lm, band=0.04 * d)
@@ -390,7 +386,7 @@ def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
     v = np.asarray(vertices, dtype=np.float64)
     parts = dict(parts or {})
     piv = pivots_from_landmarks(landmarks, eye_radius=eye_radius)
-    d = _eye_distance(landmarks)
+    d = eye_distance(landmarks)
     n = len(v)
     other = np.zeros((n, len(JOINTS)))
     if faces is not None and len(faces) and sides is None:
