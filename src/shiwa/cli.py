@@ -63,6 +63,16 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--no-jitter", action="store_true",
                    help="track the straight-on render only (faster; by default four views a few degrees off too)")
 
+    p = sub.add_parser("check", help="check a head: the parts read from its file, and the controls that fold or "
+                                      "crease it at full weight (on the file's own vertices)")
+    _rig_args(p)
+    p.add_argument("--controls", default="all",
+                   help="all (default), presets, arkit, facs, actuators, or NAME,NAME,... (muscles, AUs, ARKit names)")
+    p.add_argument("--json", metavar="PATH", help="write the whole report as JSON (the file's vertex indices per control)")
+    p.add_argument("--sheet", metavar="PNG", help="also draw the rest face and the six presets")
+    p.add_argument("--top", type=int, default=12, help="how many failing controls to print (default 12)")
+    p.add_argument("--strict", action="store_true", help="exit 1 when any control folds or creases")
+
     p = sub.add_parser("export", help="export the rig (and an animation) as glTF .glb, or OBJ/PLY frames")
     p.add_argument("--out", required=True, help="output .glb, or a folder for --frames")
     g = p.add_mutually_exclusive_group()
@@ -144,6 +154,8 @@ def _run(args) -> int:
             from .render.cli import cli_animate as run
         elif args.command == "landmarks":
             from .track.landmarks_cli import cli_landmarks as run
+        elif args.command == "check":
+            from .rig.check import cli_check as run
         elif args.command == "export":
             from .export.cli import cli_export as run
         elif args.command == "serve":

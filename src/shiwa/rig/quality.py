@@ -23,8 +23,9 @@ does not move) counts. Folded faces count everywhere, wrinkle lines included: a 
 the skin, it never turns a triangle over.
 
 **Skin only.** Only faces whose three vertices are skin are measured: a rig's parts that are not
-skin (``NON_SKIN_PARTS``: eyeballs, teeth, tongue, gums, eyelashes, the inside of the mouth, the eye sockets
-and the thin shells around the eyes) are left out, and a caller can give its own skin mask.
+skin (``NON_SKIN_PARTS``: eyeballs, teeth, tongue, gums, eyelashes and brows, the inside of the
+mouth, the eye sockets and the thin shells around the eyes, ``shell_*`` as ``build_rig`` names
+them) are left out, and a caller can give its own skin mask.
 
 :func:`rig_quality` measures a rig for every preset and every single control at weight 1
 (``shiwa.runtime.controls.ALL_CONTROLS``: actuators, FACS action units, ARKit names, presets)
@@ -61,7 +62,8 @@ CREASE_LIMIT = 30.0
 
 NON_SKIN_PARTS: tuple[str, ...] = (
     "eyeball", "iris", "sclera", "cornea", "pupil", "teeth", "tooth", "tongue", "gums",
-    "eyelash", "lash", "mouth_inner", "mouth_socket", "mouth_cover", "eye_socket", "lacrimal", "eye_blend", "eye_occlusion",
+    "eyelash", "lash", "brows", "mouth_inner", "mouth_socket", "mouth_cover", "eye_socket", "lacrimal", "eye_blend",
+    "eye_occlusion", "shell",
 )
 """Part-name prefixes of a rig's parts that are not skin (left out of the measures)."""
 
@@ -305,7 +307,8 @@ def _check_mask(mask, n: int, what: str) -> np.ndarray:
 
 
 def rig_quality(rig, controls: Iterable[str] | None = None, *, weight: float = 1.0, skin=None,
-                crease_limit: float = CREASE_LIMIT, exclude_wrinkle_lines: bool = True) -> QualityReport:
+                crease_limit: float = CREASE_LIMIT, exclude_wrinkle_lines: bool = True,
+                progress: bool = False) -> QualityReport:
     """Folds and creases of a rig at every control (or those named) at ``weight``.
 
     rig : a ``FaceRig``
@@ -314,6 +317,7 @@ def rig_quality(rig, controls: Iterable[str] | None = None, *, weight: float = 1
     skin : (V,) bool, rig order, the vertices measured (default ``skin_vertices(rig)``)
     exclude_wrinkle_lines : False counts creases inside the active wrinkle regions too (to
         look at the regions themselves)
+    progress : a progress bar over the controls
     """
     from ..runtime.controls import ALL_CONTROLS
 
@@ -331,7 +335,9 @@ def rig_quality(rig, controls: Iterable[str] | None = None, *, weight: float = 1
     n0 = _unit_face_normals(rest, faces)
     b0 = edge_bends(rest, faces, (e, fa, fb))
     out = []
-    for name in names:
+    from tqdm import tqdm
+
+    for name in tqdm(names, desc="checking controls", unit="control", disable=not progress, leave=False):
         act = rig.activations({name: weight})
         if not act:
             continue  # accepted without effect (e.g. _neutral): nothing to measure
