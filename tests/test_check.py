@@ -110,3 +110,18 @@ def test_the_sheet_is_drawn(tmp_path):
     img = np.asarray(Image.open(sheet))
     assert img.shape[0] > 300 and img.shape[1] > 2 * img.shape[0] - 10
     assert img.std() > 10  # faces drawn, not a blank canvas
+
+
+def test_where_draws_the_worst_distinct_motions_with_the_trouble_in_red(tmp_path, capsys):
+    from PIL import Image
+
+    where = tmp_path / "where.png"
+    # jaw, AU27 and jawOpen are one motion: one row for the three
+    assert main(["check", "--quality", "low", "--controls", "jaw,AU27,jawOpen", "--where", str(where)]) == 0
+    img = np.asarray(Image.open(where)).astype(int)
+    assert img.shape[1] == 3 * img.shape[0]
+    red = (img[..., 0] > 180) & (img[..., 1] < 60) & (img[..., 2] < 60)
+    assert red.sum() > 20
+    clean = tmp_path / "clean.png"
+    assert main(["check", "--quality", "low", "--controls", "AU1", "--where", str(clean)]) == 0
+    assert not clean.exists() and "nothing folds or creases" in capsys.readouterr().out

@@ -70,6 +70,7 @@ def parser() -> argparse.ArgumentParser:
                    help="all (default), presets, arkit, facs, actuators, or NAME,NAME,... (muscles, AUs, ARKit names)")
     p.add_argument("--json", metavar="PATH", help="write the whole report as JSON (the file's vertex indices per control)")
     p.add_argument("--sheet", metavar="PNG", help="also draw the rest face and the six presets")
+    p.add_argument("--where", metavar="PNG", help="also draw the four worst controls, the folds and creases in red")
     p.add_argument("--top", type=int, default=12, help="how many failing controls to print (default 12)")
     p.add_argument("--strict", action="store_true", help="exit 1 when any control folds or creases")
 

@@ -5,7 +5,8 @@ groups and materials were read as, how far the mesh was refined, and which contr
 triangle over or crease the skin outside the wrinkle lines at full weight (``rig.quality``),
 and where: near which landmark, on which of *their* file's vertices (its own order, so they
 can be selected in Blender or Maya). ``--json`` keeps all of it for a pipeline, ``--strict``
-fails the run when anything folds or creases, ``--sheet`` draws the six presets to look at.
+fails the run when anything folds or creases, ``--where`` draws the worst controls with the
+trouble in red, ``--sheet`` the six presets to look at.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 
 from ..errors import ShiwaError
 
-__all__ = ["CONTROL_SETS", "check_report", "cli_check", "control_set"]
+__all__ = ["CONTROL_SETS", "check_report", "cli_check", "control_set", "write_trouble_sheet"]
 
 CONTROL_SETS = ("all", "presets", "arkit", "facs", "actuators")
 """The names ``--controls`` accepts for a whole set (else a comma-separated list of controls)."""
@@ -92,6 +93,56 @@ def check_report(rig, controls: Iterable[str] | None = None, *, progress: bool =
     }
 
 
+def write_trouble_sheet(rig, report: dict, path, *, count: int = 4, tile: int = 384) -> Path:
+    """A PNG of the ``count`` worst failing controls of ``report`` (``check_report``; one per
+    distinct motion), each at weight 1: the whole face, then the trouble close up from the
+    front and three-quarter, the vertices of its folded faces and creased edges in red,
+    labelled; None when nothing fails."""
+    from PIL import Image, ImageDraw
+
+    from ..render.cli import opaque_faces, rig_camera, rig_colors
+    from ..render.offscreen import render, save_png
+
+    from ..render.camera import frame_mesh
+    from .landmarks import eye_distance
+    from .quality import rig_quality
+
+    # one picture per distinct motion (jaw, AU27 and jawOpen are one and the same)
+    worst, seen = [], []
+    for item in report["failing"]:
+        act = rig.activations({item["control"]: 1.0})
+        if act not in seen:
+            seen.append(act)
+            worst.append(item)
+        if len(worst) == count:
+            break
+    if not worst:
+        return None
+    base = rig_colors(rig)
+    base = np.full((len(rig.rest_vertices), 3), 0.72) if base is None else np.asarray(base, dtype=np.float64)
+    faces = opaque_faces(rig)
+    pad = 0.35 * eye_distance(rig.landmarks)
+    sheet = Image.new("RGB", (tile * 3, tile * len(worst)), (24, 26, 30))
+    draw = ImageDraw.Draw(sheet)
+    for row, item in enumerate(worst):
+        r = rig_quality(rig, [item["control"]]).results[0]
+        x, n = rig.evaluate_with_normals({item["control"]: 1.0})
+        col = base.copy()
+        trouble = r.vertices(rig.faces)
+        col[trouble] = (0.9, 0.05, 0.05)
+        lo, hi = x[trouble].min(axis=0) - pad, x[trouble].max(axis=0) + pad
+        box = np.array([[a, b, c] for a in (lo[0], hi[0]) for b in (lo[1], hi[1]) for c in (lo[2], hi[2])])
+        # the whole face to see what the control does, then the trouble close up
+        cams = [rig_camera(rig, view="three-quarter", size=(tile, tile))]
+        cams += [frame_mesh(box, view=v, size=(tile, tile)) for v in ("front", "three-quarter")]
+        for k, cam in enumerate(cams):
+            img = render(x, faces, n, camera=cam, size=(tile, tile), colors=col, cull_back=True)
+            sheet.paste(Image.fromarray(img), (k * tile, row * tile))
+        draw.text((10, row * tile + 8), f"{item['control']}: {item['folded_faces']} folded, "
+                  f"{item['creased_edges']} creased", fill=(235, 235, 235))
+    return save_png(np.asarray(sheet), path)
+
+
 def _print(report: dict, source: str, top: int) -> None:
     refined = report["vertices"] - report["file_vertices"]
     print(f"head: {source}: {report['file_vertices']:,} vertices in the file"
@@ -117,6 +168,11 @@ def cli_check(args) -> int:
     controls = control_set(getattr(args, "controls", None))
     json_out = Path(args.json) if getattr(args, "json", None) else None
     sheet = Path(args.sheet) if getattr(args, "sheet", None) else None
+    where = Path(args.where) if getattr(args, "where", None) else None
+    if where is not None:
+        if where.suffix.lower() != ".png":
+            raise ShiwaError(f"--where: expected a .png path, got {str(where)!r}")
+        check_writable(where, what="--where PNG")
     if json_out is not None:
         check_writable(json_out, what="--json")
     if sheet is not None:
@@ -131,6 +187,11 @@ def cli_check(args) -> int:
     if json_out is not None:
         write_atomic(json_out, (json.dumps(report, indent=1) + "\n").encode())
         print(f"wrote {json_out}")
+    if where is not None:
+        if write_trouble_sheet(rig, report, where) is None:
+            print(f"nothing folds or creases: {where} not written")
+        else:
+            print(f"wrote {where}")
     if sheet is not None:
         from ..demo import write_expression_sheet
 
