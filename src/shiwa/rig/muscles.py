@@ -485,7 +485,9 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple:
     gap = abs(lm["upper_lip"][1] - lm["lower_lip"][1])
     out.append(SphincterMuscle("orbicularis_oris", mouth, (1.35 * half, 1.0 * gap + 0.1 * d), 0.004, push=0.004))
     ins = 0.5 * (lm["lower_lip"] + lm["chin"])
-    out.append(LinearMuscle("mentalis", lm["lower_lip"] + Y * 0.3 * d, ins, np.radians(35), 0.3 * d, 0.009,
+    # a wide cone and a long fall, the chin's whole pad pushed up (a 35-degree cone over 0.3 eye
+    # distances at 9 mm raised a ridge under the lower lip and deepened the groove below it)
+    out.append(LinearMuscle("mentalis", lm["lower_lip"] + Y * 0.3 * d, ins, np.radians(50), 0.5 * d, 0.0075,
                             bulge=0.005, lip="lower"))
     order = {n: k for k, n in enumerate(MUSCLES)}
     return tuple(sorted(out, key=lambda m: order[m.name]))
