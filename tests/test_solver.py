@@ -129,8 +129,13 @@ def test_jaw_open_with_other_controls_uses_the_open_basis(rig, basis):
         solver.relinearise = relinearise
         sol = settled(solver, FaceLandmarks(pix, (640, 480)))
         errors[relinearise] = max(abs(sol.controls[n] - truth.get(n, 0.0)) for n in SOLVED_CONTROLS)
+        if relinearise:
+            for n, value in truth.items():  # the controls themselves
+                assert sol.controls[n] == pytest.approx(value, abs=0.05), n
         solver.reset()
-    assert errors[True] < 0.1
+    # the largest error left is jawForward's: the jaw's arc modelled as its chord leaks about
+    # 0.1 into it (docs/track.md, "Known limits"; 0.16 without relinearising)
+    assert errors[True] < 0.11
     assert errors[True] <= errors[False]
 
 

@@ -114,7 +114,10 @@ def lip_fields(v: np.ndarray, n: np.ndarray, lm: Mapping[str, np.ndarray], movab
     out: dict[str, np.ndarray] = {}
 
     # pucker: the incisivi draw the corners in and push the lips forward (a Waters sphincter)
-    pucker = SphincterMuscle("incisivus", mouth, (1.4 * half, ay + 0.05 * d), 0.13 * d, push=0.24 * d)
+    # over a zone reaching the cheeks beside the corners and the skin above and below the lips,
+    # which the pucker draws in with them (a zone of the lips' own size kept the cheeks still:
+    # cosine 0.68 against ICT's mouthPucker, now 0.79)
+    pucker = SphincterMuscle("incisivus", mouth, (2.0 * half, ay + 0.2 * d), 0.12 * d, push=0.22 * d)
     out["incisivus"] = sphincter_displacement(v, n, pucker, movable=movable)
 
     # funnel: forward, less drawn in, the lips parted about the mouth line
@@ -149,7 +152,10 @@ def lip_fields(v: np.ndarray, n: np.ndarray, lm: Mapping[str, np.ndarray], movab
         m = LinearMuscle(f"buccinator_{s}", att, corner, np.radians(30), 0.25 * d, 0.10 * d)
         out[m.name] = _buccinator(v, n, m, movable)
         # the mouth slid toward this side: the lips as a whole, fading into the cheeks
-        shift = _zone(v, mouth, 1.7 * half, ay + 0.2 * d, 0.5 * d, core=0.35) * mov
+        # (a zone 2 half-widths wide, rounded from its middle: one with a flat top out to a
+        # third of 1.7 creased the cheek where it fell away; at 2.4 it took the cheeks the
+        # expression solver fits the head's pose on)
+        shift = _zone(v, mouth, 2.0 * half, ay + 0.2 * d, 0.8 * d) * mov
         out[f"mouth_shift_{s}"] = (0.26 * d * shift)[:, None] * _round_mouth(v, mouth, d, lateral)
         # one side pressed: the lower lip, the corner and the chin below up and a little forward;
         # the sides' shares sum to 1 across the midline (no dip there when both press)

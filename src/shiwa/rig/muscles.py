@@ -476,7 +476,9 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple:
         # drawn over a long fall past the corner (the lips and the cheek beside go down with it)
         # rather than a high peak at the corner, which creased the skin just under it
         att = corner + lateral * 0.2 * d - Y * 0.65 * d
-        out.append(LinearMuscle(f"depressor_anguli_oris_{s}", att, corner, np.radians(25), 0.5 * d, 0.0055))
+        # (a 40-degree cone over 0.7 eye distances at 4.5 mm: the cheek beside the chin goes
+        # down with the corner; 25 degrees over 0.5 at 5.5 mm creased the skin under the corner)
+        out.append(LinearMuscle(f"depressor_anguli_oris_{s}", att, corner, np.radians(40), 0.7 * d, 0.0045))
     glabella, nose = lm["glabella"], lm["nose_tip"]
     out.append(LinearMuscle("procerus", glabella + 0.45 * (nose - glabella), glabella + Y * 0.3 * d,
                             np.radians(40), 0.3 * d, 0.006))
