@@ -160,11 +160,10 @@ def _report(head: str):
 # must not get worse.
 KNOWN = {
     "builtin": {
-        "AU18": (0, 4), "AU22": (0, 8), "AU23": (0, 2), "AU26": (0, 4), "AU27": (0, 52),
-        "AU28": (0, 2), "incisivus": (0, 4), "jaw": (0, 52), "jawForward": (0, 2),
-        "jawOpen": (0, 52), "jaw_forward": (0, 2), "mouthClose": (0, 4), "mouthFunnel": (0, 8),
-        "mouthPucker": (0, 4), "mouthRollLower": (0, 6), "mouthRollUpper": (0, 4),
-        "orbicularis_oris": (0, 2), "orbicularis_oris_close": (0, 4),
+        "AU18": (0, 4), "AU22": (0, 8), "AU26": (0, 4), "AU27": (0, 52), "AU28": (0, 2),
+        "incisivus": (0, 4), "jaw": (0, 52), "jawForward": (0, 2), "jawOpen": (0, 52),
+        "jaw_forward": (0, 2), "mouthClose": (0, 4), "mouthFunnel": (0, 8), "mouthPucker": (0, 4),
+        "mouthRollLower": (0, 6), "mouthRollUpper": (0, 4), "orbicularis_oris_close": (0, 4),
         "orbicularis_oris_funnel": (0, 8), "orbicularis_oris_roll_lower": (0, 6),
         "orbicularis_oris_roll_upper": (0, 4),
     },

@@ -485,7 +485,9 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple:
     mouth = 0.5 * (lm["upper_lip"] + lm["lower_lip"])
     half = 0.5 * abs(lm["mouth_left"][0] - lm["mouth_right"][0])
     gap = abs(lm["upper_lip"][1] - lm["lower_lip"][1])
-    out.append(SphincterMuscle("orbicularis_oris", mouth, (1.35 * half, 1.0 * gap + 0.1 * d), 0.004, push=0.004))
+    # the ring reaches past the lips' own size (1.7 half-widths, 0.2 eye distances above and
+    # below): the lips tighten with the skin round them (1.35 and 0.1 creased the built-in head)
+    out.append(SphincterMuscle("orbicularis_oris", mouth, (1.7 * half, 1.0 * gap + 0.2 * d), 0.004, push=0.004))
     ins = 0.5 * (lm["lower_lip"] + lm["chin"])
     # a wide cone and a long fall, the chin's whole pad pushed up (a 35-degree cone over 0.3 eye
     # distances at 9 mm raised a ridge under the lower lip and deepened the groove below it)
