@@ -29,11 +29,10 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .landmarks import eye_distance
-
 from ..runtime.fields import Skeleton, axis_angle_matrix
 from .falloff import raised_cos as _raised_cos
 from .falloff import smoother as _smoother
+from .landmarks import eye_distance
 
 __all__ = ["JAW_SLIDE_FORWARD", "JAW_SLIDE_SIDE", "LID_FOLLOW", "FOLLOW_FIELDS", "follow_fields"]
 

@@ -60,9 +60,10 @@ CORNER_BAND = 0.25
 mouth corners (``below_mouth_line``'s ``corner_band``), where the lips are one sheet."""
 
 ONTO_SKIN_NEIGHBOURS = 24
+"""How many rest vertices' tangent planes a moved vertex is put back onto (``_onto_skin``)."""
+
 ONTO_SKIN_CAP = 0.2
 """``_onto_skin``'s correction, softly capped at this share of the step it corrects."""
-"""How many rest vertices' tangent planes a moved vertex is put back onto (``_onto_skin``)."""
 
 NEGLIGIBLE = 1e-7
 """Displacements under this (metres, at activation 1) are dropped from a field's support."""
@@ -205,7 +206,9 @@ def _onto_skin(vertices: np.ndarray, normals: np.ndarray, disp: np.ndarray, mova
     each target is put back on the tangent planes of the rest vertices nearest to it
     (``ONTO_SKIN_NEIGHBOURS`` of them, weighted by how much farther than the nearest one each
     is, on the scale of half the step, and tapered to nothing at the farthest), so the correction varies smoothly where the nearest
-    vertex jumps across a groove (the nose wing's, the brow's) and creases nothing. ``tree``:
+    vertex jumps across a groove (the nose wing's, the brow's) and creases nothing; the
+    correction is softly capped at ``ONTO_SKIN_CAP`` of the step (``c / sqrt(1 + (|c| / cap)^2)``),
+    so a target whose nearest skin is another surface is left nearly where the step put it. ``tree``:
     a ``cKDTree`` of ``vertices[movable]`` (built here when None)."""
     from scipy.spatial import cKDTree
 
@@ -231,8 +234,9 @@ def _onto_skin(vertices: np.ndarray, normals: np.ndarray, disp: np.ndarray, mova
     # a correction far past the |d|^2 / 2R of a smooth surface means the nearest skin is
     # another surface (a nostril's far wall, the inside of the lip): softly capped there
     step = target - vertices[moved] - disp[moved]
-    cap = ONTO_SKIN_CAP * np.linalg.norm(disp[moved], axis=1, keepdims=True)
-    target = vertices[moved] + disp[moved] + step / np.sqrt(1.0 + (np.linalg.norm(step, axis=1, keepdims=True) / np.maximum(cap, 1e-30)) ** 2)
+    cap = np.maximum(ONTO_SKIN_CAP * np.linalg.norm(disp[moved], axis=1, keepdims=True), 1e-30)
+    step /= np.sqrt(1.0 + (np.linalg.norm(step, axis=1, keepdims=True) / cap) ** 2)
+    target = vertices[moved] + disp[moved] + step
     out[moved] = target - vertices[moved]
     return out
 

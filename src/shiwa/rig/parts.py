@@ -47,11 +47,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .landmarks import eye_distance
-
 from ..errors import LandmarkError, MeshError
 from ..mesh import closest_on_triangles
 from ..runtime.fields import MuscleField, Skeleton, WrinkleField
+from .landmarks import eye_distance
 
 __all__ = ["ROLES", "KINDS", "TRANSPARENT_ROLES", "FileParts", "label_of", "load_parts_map", "face_labels",
            "component_labels", "find_parts", "find_mouth_socket", "fit_sphere", "ride_on_skin", "skin_regions"]

@@ -26,11 +26,10 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .landmarks import eye_distance
-
 from ..runtime.actuators import JOINTS
 from .mouth_line import below_mouth_line
 from ..runtime.fields import JointDrive, Skeleton
+from .landmarks import eye_distance
 
 __all__ = ["JAW_OPEN", "GAZE_HORIZONTAL", "GAZE_VERTICAL", "pivots_from_landmarks", "build_skeleton", "lip_sides", "lower_lip_side"]
 
