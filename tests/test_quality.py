@@ -185,8 +185,7 @@ KNOWN = {
         "incisivus": (0, 2), "jaw": (30, 20), "jawForward": (0, 10), "jawLeft": (1, 15),
         "jawOpen": (30, 20), "jawRight": (1, 15), "jaw_forward": (0, 10), "jaw_left": (1, 15),
         "jaw_right": (1, 15), "mouthClose": (10, 48), "mouthPucker": (0, 2),
-        "noseSneerLeft": (0, 1), "noseSneerRight": (0, 1), "orbicularis_oris_close": (10, 48),
-        "surprise": (0, 6),
+        "orbicularis_oris_close": (10, 48), "surprise": (0, 6),
     },
 }
 

@@ -467,7 +467,9 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple:
         # with it, as the captures of AU10 show; a narrow one lifted a strip of lip)
         att = 0.6 * ei + 0.4 * eye[s] - Y * 0.3 * d
         ins = 0.55 * lm["upper_lip"] + 0.45 * corner + Y * 0.03 * d
-        out.append(LinearMuscle(f"levator_labii_superioris_{s}", att, ins, np.radians(30), 0.3 * d, 0.007,
+        # (a fall of 0.3 eye distances creased the built-in "medium" head's upper lip inside,
+        # at the midline: AU9 0 / 12, disgust 0 / 14)
+        out.append(LinearMuscle(f"levator_labii_superioris_{s}", att, ins, np.radians(30), 0.2 * d, 0.007,
                                 lip="upper"))
         att = eo + lateral * 0.25 * d - Y * 0.45 * d
         # a broad cone: the whole cheek mass rides up with the corner (a narrow one creases the
