@@ -22,8 +22,9 @@ import { N_MESH, type SolverBasis } from "./SolverBasis";
  * With the 10 iris points (478 points), the gaze as Python reads it: each iris centre's offset
  * from its rest place over the eye's radius (times `gaze_gains`), read as the eye's turn, gives
  * the `eyeLook*` controls (an eye shut in the last frame keeps its gaze), and the lids' follow
- * of that gaze is taken off the data. The page's tracker gives the 468 mesh points without
- * irises, so there the gaze controls stay 0 (as Python's solver leaves them).
+ * of that gaze is taken off the data. The page's tracker gives the irises from the iris model
+ * (`FaceTracker.current()`); with the 468 mesh points alone the gaze controls stay 0 (as
+ * Python's solver leaves them).
  */
 
 export interface ExpressionSolverOptions {

@@ -18,8 +18,8 @@ import type { Viewer } from "./Viewer";
 /** What the page needs of a solver: the control names it sets, and one solve per frame. */
 export interface TrackSolver {
   readonly names: readonly string[];
-  /** from the 468 points (pixels, `FaceTracker.points`) of an image `width` x `height`,
-   * writes `out` (no allocation) */
+  /** from the 468 points, or 478 with the irises (pixels, `FaceTracker.current()`), of an
+   * image `width` x `height`, writes `out` (no allocation) */
   solveInto(points: Float64Array, width: number, height: number, out: TrackSolution): void;
   reset(): void;
   /** take the person's rest shape from frames of their resting face (each as `points`) */
@@ -68,8 +68,9 @@ export interface FaceSendHook {
   controls(): Record<string, number>;
   head(): number[];
   sending(on: boolean): void;
-  /** one tracked frame's points and reading together: {frame, points, controls} or null */
-  sample(): { frame: number; points: number[]; controls: Record<string, number> } | null;
+  /** one tracked frame's points and reading together: {frame, points (468 x 3), irises (the
+   * 10 iris points after them, the subject's right first, or null), controls} or null */
+  sample(): { frame: number; points: number[]; irises: number[] | null; controls: Record<string, number> } | null;
   /** take the next `seconds` of tracked frames as the person's resting face */
   calibrate(seconds?: number): Promise<number>;
 }
@@ -94,7 +95,7 @@ export class FaceSend {
   private controlIndex = new Int32Array(0);
   private lastTime = -1;
   private hasPoints = false;
-  private readonly stats = { frames: 0, found: 0, solved: 0, fps: 0, detectMs: 0, solveMs: 0, sent: 0, width: 0, height: 0 };
+  private readonly stats = { frames: 0, found: 0, irises: 0, solved: 0, fps: 0, detectMs: 0, solveMs: 0, sent: 0, width: 0, height: 0 };
   private fpsCount = 0;
   private fpsStart = -1;
   /** frames being gathered for `calibrate` (only while it runs), and when it ends */
@@ -184,8 +185,10 @@ export class FaceSend {
     this.state = found ? "tracking" : "no face";
     if (found) {
       this.stats.found++;
-      if (this.resting !== null) this.rest(tracker.points, now);
-      this.solve(tracker.points, v.videoWidth, v.videoHeight, now);
+      if (tracker.hasIris) this.stats.irises++;
+      const points = tracker.current(); // with the irises when found: the gaze
+      if (this.resting !== null) this.rest(points, now);
+      this.solve(points, v.videoWidth, v.videoHeight, now);
     } else {
       // a lost face: the next reading starts afresh (no smoothing toward where it left)
       this.solver?.reset();
@@ -193,7 +196,7 @@ export class FaceSend {
       this.headFilter.reset();
       this.lastTime = -1;
     }
-    this.drawPoints(found ? tracker.points : null);
+    this.drawPoints(found ? tracker.current() : null);
     this.schedule();
   }
 
@@ -291,7 +294,8 @@ export class FaceSend {
     const st = this.stats;
     const solver = this.solver === null ? " · no solver" : "";
     const sending = this.sender === null ? "" : ` · room ${this.sender.state}${this.sender.refusal !== null ? ` (${this.sender.refusal})` : ""}, ${st.sent} sent`;
-    return `${this.state === "tracking" ? "tracking" : "no face found"} · ${st.fps.toFixed(1)} fps · landmarks ${st.detectMs.toFixed(0)} ms${solver}${sending}`;
+    const gaze = this.tracker?.irisNote != null ? " · no gaze (no iris model)" : "";
+    return `${this.state === "tracking" ? "tracking" : "no face found"} · ${st.fps.toFixed(1)} fps · landmarks ${st.detectMs.toFixed(0)} ms${gaze}${solver}${sending}`;
   }
 
   hook(): FaceSendHook {
@@ -311,7 +315,9 @@ export class FaceSend {
         if (!this.hasPoints || this.tracker === null) return null;
         const controls: Record<string, number> = {};
         this.solver?.names.forEach((n, i) => (controls[n] = (this.smoothed[i] as number | undefined) ?? 0));
-        return { frame: this.stats.frames, points: Array.from(this.tracker.points), controls };
+        const t = this.tracker;
+        const irises = t.hasIris ? Array.from(t.withIris.subarray(t.points.length)) : null;
+        return { frame: this.stats.frames, points: Array.from(t.points), irises, controls };
       },
       calibrate: (seconds) => this.calibrate(seconds),
       sending: (on) => {

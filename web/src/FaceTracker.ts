@@ -14,9 +14,17 @@ import { FaceDetector, FilesetResolver, ImageEmbedder } from "@mediapipe/tasks-v
  * square comes from these points (the eye corners 33 and 263 level it), so the detector runs
  * again only when the face flag says the face was lost.
  *
- * `detect(video, ms)` writes the 468 points into `points` in the image's pixels, as
- * `shiwa.track.tracker` gives them: x right, y down from the top-left corner, z the model's
- * relative depth on the x scale.
+ * The irises, as MediaPipe's iris graph finds them: per eye a square 2.3 times the span of its
+ * two corners (33-133, 362-263), turned along them, cut at 64 x 64 (the subject's left eye
+ * mirrored: the model knows one eye) and given to the wheel's iris model (its served copy
+ * carries the input's normalisation the runtime needs, `shiwa.track.web_models`); its centre
+ * and four rim points go back into the image after the mesh's 468, the subject's right eye
+ * first, as Python's 478 points.
+ *
+ * `detect(video, ms)` writes the points into `points` (468) and `withIris` (478, valid when
+ * `hasIris`) in the image's pixels, as `shiwa.track.tracker` gives them: x right, y down from
+ * the top-left corner, z the model's relative depth on the x scale. `current()` is the one to
+ * solve.
  */
 
 export interface FaceTrackerOptions {
@@ -25,6 +33,8 @@ export interface FaceTrackerOptions {
   /** URLs of the two models */
   detectorUrl?: string;
   landmarksUrl?: string;
+  /** URL of the iris model ("" for none: no irises, no gaze) */
+  irisUrl?: string;
   /** the detector's score and the face flag's probability that keep a face */
   minDetection?: number;
   minPresence?: number;
@@ -36,19 +46,39 @@ export const FACE_TRACKER_DEFAULTS: Required<FaceTrackerOptions> = {
   wasmBase: "track/wasm",
   detectorUrl: "track/face_detector.tflite",
   landmarksUrl: "track/face_landmarks_detector.tflite",
+  irisUrl: "track/iris_landmark.tflite",
   minDetection: 0.5,
   minPresence: 0.5,
   scale: 1.5,
 };
 
 export const N_POINTS = 468;
+/** with the two irises' 5 points each */
+export const N_WITH_IRIS = 478;
 const INPUT = 192;
+const EYE_INPUT = 64;
+/** the eye square's side, times the span of the eye's corners (MediaPipe's iris graph) */
+const EYE_SCALE = 2.3;
+/** per eye, the subject's right first: the corners that place its square, whether mirrored */
+const EYES: readonly { from: number; to: number; mirrored: boolean }[] = [
+  { from: 33, to: 133, mirrored: false },
+  { from: 362, to: 263, mirrored: true },
+];
 const EYE_RIGHT = 33; // the subject's right eye's outer corner (image left)
 const EYE_LEFT = 263;
 
 /** The models or the runtime could not be loaded; the message says what to install or run. */
 export class TrackerUnavailable extends Error {
   override readonly name = "TrackerUnavailable";
+}
+
+function canvas(side: number, what: string): [HTMLCanvasElement, CanvasRenderingContext2D] {
+  const c = document.createElement("canvas");
+  c.width = side;
+  c.height = side;
+  const ctx = c.getContext("2d", { willReadFrequently: true });
+  if (ctx === null) throw new TrackerUnavailable(`expected a 2D canvas to cut ${what} from the camera picture, got none`);
+  return [c, ctx];
 }
 
 async function fetchModel(url: string): Promise<Uint8Array> {
@@ -62,8 +92,15 @@ async function fetchModel(url: string): Promise<Uint8Array> {
 
 export class FaceTracker {
   readonly options: Required<FaceTrackerOptions>;
-  /** (468, 3) row-major, pixels; valid after `detect` returned true */
-  readonly points = new Float64Array(N_POINTS * 3);
+  /** (478, 3) row-major, pixels: the mesh's 468 points, then the irises; valid after
+   * `detect` returned true (the irises when `hasIris`) */
+  readonly withIris = new Float64Array(N_WITH_IRIS * 3);
+  /** the mesh's 468 points: the start of `withIris` */
+  readonly points = this.withIris.subarray(0, N_POINTS * 3);
+  /** whether the last found face's irises were found too */
+  hasIris = false;
+  /** why the irises are not tracked (the iris model did not load), or null */
+  irisNote: string | null = null;
   /** frames given, frames where a face was found, frames that ran the detector */
   frames = 0;
   found = 0;
@@ -75,21 +112,28 @@ export class FaceTracker {
   readonly roi = { cx: 0, cy: 0, size: 0, angle: 0, valid: false };
   private readonly crop: HTMLCanvasElement;
   private readonly ctx: CanvasRenderingContext2D;
+  private readonly eyeCrop: HTMLCanvasElement;
+  private readonly eyeCtx: CanvasRenderingContext2D;
   private lastTime = -Infinity;
 
-  private constructor(private readonly detector: FaceDetector, private readonly embedder: ImageEmbedder, options: Required<FaceTrackerOptions>) {
+  private constructor(private readonly detector: FaceDetector, private readonly embedder: ImageEmbedder,
+                      private readonly iris: ImageEmbedder | null, options: Required<FaceTrackerOptions>) {
     this.options = options;
-    this.crop = document.createElement("canvas");
-    this.crop.width = INPUT;
-    this.crop.height = INPUT;
-    const ctx = this.crop.getContext("2d", { willReadFrequently: true });
-    if (ctx === null) throw new TrackerUnavailable("expected a 2D canvas to cut the face from the camera picture, got none");
-    this.ctx = ctx;
+    [this.crop, this.ctx] = canvas(INPUT, "the face");
+    [this.eyeCrop, this.eyeCtx] = canvas(EYE_INPUT, "the eyes");
   }
 
   static async create(options: FaceTrackerOptions = {}): Promise<FaceTracker> {
     const o = { ...FACE_TRACKER_DEFAULTS, ...options };
-    const [detectorModel, landmarksModel] = await Promise.all([fetchModel(o.detectorUrl), fetchModel(o.landmarksUrl)]);
+    let irisNote: string | null = o.irisUrl === "" ? "no iris model asked for" : null;
+    const [detectorModel, landmarksModel, irisModel] = await Promise.all([
+      fetchModel(o.detectorUrl), fetchModel(o.landmarksUrl),
+      // the irises are optional: without their model the page tracks the face and reads no gaze
+      o.irisUrl === "" ? Promise.resolve(null) : fetchModel(o.irisUrl).catch((e: unknown) => {
+        irisNote = e instanceof Error ? e.message : String(e);
+        return null;
+      }),
+    ]);
     try {
       const fileset = await FilesetResolver.forVisionTasks(o.wasmBase);
       const detector = await FaceDetector.createFromOptions(fileset, {
@@ -103,7 +147,15 @@ export class FaceTracker {
         l2Normalize: false,
         quantize: false,
       });
-      return new FaceTracker(detector, embedder, o);
+      const iris = irisModel === null ? null : await ImageEmbedder.createFromOptions(fileset, {
+        baseOptions: { modelAssetBuffer: irisModel, delegate: "CPU" },
+        runningMode: "IMAGE",
+        l2Normalize: false,
+        quantize: false,
+      });
+      const tracker = new FaceTracker(detector, embedder, iris, o);
+      tracker.irisNote = irisNote;
+      return tracker;
     } catch (e) {
       if (e instanceof TrackerUnavailable) throw e;
       const text = e instanceof Error ? e.message : String(e);
@@ -121,6 +173,7 @@ export class FaceTracker {
     const ok = (this.roi.valid || this.findFace(source, timeMs, w, h)) && this.landmarks(source);
     if (!ok) this.roi.valid = false;
     else this.found++;
+    this.hasIris = ok && this.irises(source);
     this.lastMs = performance.now() - t0;
     return ok;
   }
@@ -179,6 +232,58 @@ export class FaceTracker {
     return true;
   }
 
+  /** The points to solve: `withIris` when the irises were found, else `points`. */
+  current(): Float64Array {
+    return this.hasIris ? this.withIris : this.points;
+  }
+
+  /** The iris model on each eye's square: the irises' points after the mesh's (false: none). */
+  private irises(source: HTMLVideoElement): boolean {
+    const iris = this.iris;
+    if (iris === null) return false;
+    const p = this.withIris;
+    const g = this.eyeCtx;
+    for (let e = 0; e < EYES.length; e++) {
+      const eye = EYES[e] as (typeof EYES)[number];
+      const ax = p[3 * eye.from] as number;
+      const ay = p[3 * eye.from + 1] as number;
+      const bx = p[3 * eye.to] as number;
+      const by = p[3 * eye.to + 1] as number;
+      // the corners' box, squared on its long side and grown, turned along the corners
+      const cx = (ax + bx) / 2;
+      const cy = (ay + by) / 2;
+      const side = EYE_SCALE * Math.max(Math.abs(bx - ax), Math.abs(by - ay));
+      if (!(side > 1)) return false;
+      const angle = Math.atan2(by - ay, bx - ax);
+      const m = eye.mirrored ? -1 : 1;
+      // crop = EYE_INPUT/2 + (EYE_INPUT/side) Mirror Rot(-angle) (p - centre)
+      g.setTransform(1, 0, 0, 1, 0, 0);
+      g.fillStyle = "#000";
+      g.fillRect(0, 0, EYE_INPUT, EYE_INPUT);
+      g.translate(EYE_INPUT / 2, EYE_INPUT / 2);
+      g.scale((m * EYE_INPUT) / side, EYE_INPUT / side);
+      g.rotate(-angle);
+      g.translate(-cx, -cy);
+      g.drawImage(source, 0, 0);
+      // two outputs: the eye's 71 points (213 numbers) and the iris's 5 (15)
+      const raw = iris.embed(this.eyeCrop).embeddings.map((x) => x.floatEmbedding).find((x) => x !== undefined && x.length === 15);
+      if (raw === undefined) return false;
+      // back into the image: p = centre + Rot(angle) Mirror (crop - EYE_INPUT/2) side/EYE_INPUT
+      const k = side / EYE_INPUT;
+      const c = Math.cos(angle);
+      const s = Math.sin(angle);
+      for (let j = 0; j < 5; j++) {
+        const dx = m * ((raw[3 * j] as number) - EYE_INPUT / 2) * k;
+        const dy = ((raw[3 * j + 1] as number) - EYE_INPUT / 2) * k;
+        const o = 3 * (N_POINTS + 5 * e + j);
+        p[o] = cx + c * dx - s * dy;
+        p[o + 1] = cy + s * dx + c * dy;
+        p[o + 2] = (raw[3 * j + 2] as number) * k;
+      }
+    }
+    return true;
+  }
+
   /** The next square from the points: levelled by the eye corners, around the points' extent
    * in that turned frame, times `scale`. */
   private follow(): void {
@@ -212,5 +317,6 @@ export class FaceTracker {
   close(): void {
     this.detector.close();
     this.embedder.close();
+    this.iris?.close();
   }
 }

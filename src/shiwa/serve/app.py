@@ -181,14 +181,14 @@ def make_app(content, relay, *, allowed_hosts=LOOPBACK_HOSTS):
 
     async def face_model(request):
         from ..track.tracker import TrackerUnavailable
-        from ..track.web_models import model_files
+        from ..track.web_models import model_bytes
 
         name = request.url.path.rsplit("/", 1)[-1]
         built = static_file(content.static_dir, f"track/{name}")
         if built is not None:
             return respond(built.read_bytes(), HTTP_MIME[".tflite"])
         try:
-            return respond(model_files()[name].read_bytes(), HTTP_MIME[".tflite"])
+            return respond(model_bytes(name), HTTP_MIME[".tflite"])
         except TrackerUnavailable as exc:
             body = f"the face model {name} is not installed: {exc}; then rebuild the viewer (make web) or restart shiwa serve\n"
             return respond(body.encode(), "text/plain; charset=utf-8", 404)

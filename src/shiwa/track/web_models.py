@@ -1,4 +1,4 @@
-"""The browser's face models: the two TensorFlow Lite files of the installed wheel, served to
+"""The browser's face models: three TensorFlow Lite files of the installed wheel, served to
 the "send my face" page.
 
 The page (the viewer's ``?track=1`` mode, docs/viewer.md) tracks the webcam with the runtime of
@@ -11,6 +11,9 @@ served as ``track/...``             from the wheel (``mediapipe/modules/...``)
 ==================================  =========================================================
 ``face_detector.tflite``            ``face_detection/face_detection_short_range.tflite``
 ``face_landmarks_detector.tflite``  ``face_landmark/face_landmark.tflite`` (468 points)
+``iris_landmark.tflite``            ``iris_landmark/iris_landmark.tflite`` (5 points an iris,
+                                    71 round the eye), with its input's normalisation written
+                                    into it (below)
 ==================================  =========================================================
 
 The page runs the detector with tasks-vision's ``FaceDetector`` and the landmark model with its
@@ -21,11 +24,21 @@ this 468-point model's 1,404 numbers then come out as 478 two-number points, all
 wheel's 478-point model (``face_landmark_with_attention.tflite``) needs operators the web
 runtime lacks.
 
+The irises come from the wheel's iris model, run once per eye on a 64 x 64 square cut round the
+eye's corners, as MediaPipe's iris graph does. The wheel's file carries no metadata, and
+tasks-vision's ``ImageEmbedder`` refuses a float image input without its normalisation
+("requires specifying NormalizationOptions metadata"); the graph feeds it pixels scaled to
+[0, 1]. So the served copy is the same model with TensorFlow Lite metadata added: an RGB image
+input normalised by mean 0 and std 255 (``[0, 1]``, as the face landmark model's own metadata
+says for its input), written by the wheel's own metadata writer. The weights and the graph are
+unchanged byte for byte (``model_bytes``; a test checks it).
+
 ``make web`` copies them into the built viewer (``shiwa/serve/static/track/``)::
 
     python -m shiwa.track.web_models --out src/shiwa/serve/static/track
 
-Finding the models does not import ``mediapipe`` (only its install location is looked up).
+Finding the models does not import ``mediapipe`` (only its install location is looked up);
+adding the iris model's metadata imports the wheel's metadata writer.
 """
 
 from __future__ import annotations
@@ -38,14 +51,19 @@ from pathlib import Path
 from ..atomic import write_atomic
 from .tracker import INSTALL_HINT, TrackerUnavailable
 
-__all__ = ["WEB_MODELS", "model_files", "write_web_models", "main"]
+__all__ = ["WEB_MODELS", "IMAGE_NORMALISATION", "model_files", "model_bytes", "write_web_models", "main"]
 
 WEB_MODELS = {
     "face_detector.tflite": ("modules", "face_detection", "face_detection_short_range.tflite"),
     "face_landmarks_detector.tflite": ("modules", "face_landmark", "face_landmark.tflite"),
+    "iris_landmark.tflite": ("modules", "iris_landmark", "iris_landmark.tflite"),
 }
 """Each model's name in the built viewer and on the server (under ``track/``) -> its path
 inside the installed ``mediapipe`` package."""
+
+IMAGE_NORMALISATION = {"iris_landmark.tflite": (0.0, 255.0)}
+"""Models served with an image-input normalisation (mean, std) added as metadata: the pixels'
+0-255 become (p - mean) / std, [0, 1] here, as MediaPipe's iris graph converts them."""
 
 
 def _package_dir() -> Path:
@@ -71,15 +89,44 @@ def model_files() -> dict[str, Path]:
     return files
 
 
+def _with_normalisation(model: bytes, mean: float, std: float) -> bytes:
+    """``model`` with TensorFlow Lite metadata saying its input is an RGB image normalised by
+    ``mean`` and ``std``, written with the installed wheel's metadata writer."""
+    try:
+        from mediapipe.tasks.python.metadata.metadata_writers import metadata_writer
+    except ImportError as exc:  # the wheel is there (model_files found it) but broken
+        raise TrackerUnavailable(f"expected the mediapipe wheel's metadata writer to add the iris model's "
+                                 f"input normalisation, got: {exc}; {INSTALL_HINT}") from exc
+    writer = metadata_writer.MetadataWriter.create(bytearray(model))
+    writer.add_general_info("Iris landmarks", "MediaPipe's iris model, with its input's normalisation for the web runtime")
+    writer.add_image_input(norm_mean=[mean], norm_std=[std])
+    writer.add_feature_output("eye contours and brows", "71 points x (x, y, z), pixels of the 64 x 64 input")
+    writer.add_feature_output("iris", "5 points x (x, y, z): the iris centre, then four round it")
+    out, _ = writer.populate()
+    return bytes(out)
+
+
+def model_bytes(name: str) -> bytes:
+    """The served bytes of model ``name`` (a ``WEB_MODELS`` key): the wheel's file, with its
+    input normalisation added where ``IMAGE_NORMALISATION`` names one."""
+    files = model_files()
+    if name not in files:
+        raise KeyError(f"expected one of {sorted(files)}, got {name!r}")
+    data = files[name].read_bytes()
+    if name in IMAGE_NORMALISATION:
+        data = _with_normalisation(data, *IMAGE_NORMALISATION[name])
+    return data
+
+
 def write_web_models(folder) -> list[Path]:
-    """Copy the models into ``folder`` (each written atomically); return the paths written."""
+    """Write the served models into ``folder`` (each atomically); return the paths written."""
     folder = Path(folder)
-    return [write_atomic(folder / name, path.read_bytes()) for name, path in model_files().items()]
+    return [write_atomic(folder / name, model_bytes(name)) for name in model_files()]
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m shiwa.track.web_models",
-                                 description="Copy the browser's face models from the installed wheel.")
+                                 description="Write the browser's face models from the installed wheel.")
     ap.add_argument("--out", required=True, help="the folder to write them to (the viewer's is static/track)")
     ap.add_argument("--optional", action="store_true",
                     help="without the track extra, say so and exit 0 instead of failing (for `make web`)")

@@ -2,9 +2,9 @@
 YUV4MPEG2 (.y4m) file that headless chromium plays as its fake camera
 (--use-fake-device-for-media-stream --use-file-for-fake-video-capture=FILE).
 
-The face holds neutral, opens its jaw, holds it open, and closes it again; the camera loops the
-file. The schedule (seconds, jawOpen) is printed as JSON on the last line, so the test knows
-what the face did.
+The face holds neutral (looking to its own left for a while: ``GAZE``), opens its jaw, holds it
+open, and closes it again; the camera loops the file. The schedule (seconds, jawOpen, gaze) is
+printed as JSON on the last line, so the test knows what the face did.
 
     python face_video.py OUT.y4m [--fps 10] [--size 640x480]
 """
@@ -29,6 +29,16 @@ def jaw_at(t: float, period: float) -> float:
     if u < 0.9:
         return 1.0
     return 1.0 - (u - 0.9) / 0.1
+
+
+GAZE = {"eyeLookOutLeft": 1.0, "eyeLookInRight": 1.0}
+"""The look of the gazing frames: both eyes turned to the subject's left."""
+
+
+def gaze_at(t: float, period: float) -> float:
+    """1 while the closed face looks to its left (15 % to 35 % of the period), else 0."""
+    u = (t % period) / period
+    return 1.0 if 0.15 <= u < 0.35 else 0.0
 
 
 def rgb_to_i420(rgb: np.ndarray) -> bytes:
@@ -65,8 +75,9 @@ def main(argv=None) -> int:
     n = int(round(args.period * args.fps))
     times = [i / args.fps for i in range(n)]
     jaw = [jaw_at(t, args.period) for t in times]
-    frames = [Frame({"jawOpen": j}) for j in jaw]
-    keep = {jaw.index(0.0): "closed", jaw.index(1.0): "open"} if args.landmarks else {}
+    gaze = [gaze_at(t, args.period) for t in times]
+    frames = [Frame({"jawOpen": j, **{k: g * v for k, v in GAZE.items()}}) for j, g in zip(jaw, gaze)]
+    keep = {jaw.index(0.0): "closed", jaw.index(1.0): "open", gaze.index(1.0): "looking"} if args.landmarks else {}
     kept = {}
     with open(args.out, "wb") as f:
         f.write(f"YUV4MPEG2 W{w} H{h} F{args.fps}:1 Ip A1:1 C420\n".encode())
@@ -76,7 +87,7 @@ def main(argv=None) -> int:
             f.write(rgb_to_i420(rgb))
             if i in keep:
                 kept[keep[i]] = rgb
-    out = {"fps": args.fps, "period": args.period, "frames": n, "jawOpen": jaw}
+    out = {"fps": args.fps, "period": args.period, "frames": n, "jawOpen": jaw, "gaze": gaze, "look": GAZE}
     if kept:
         from shiwa.track.tracker import FaceTracker
 
@@ -84,6 +95,12 @@ def main(argv=None) -> int:
             for name, rgb in kept.items():
                 found = tracker.track(rgb)
                 out[name] = None if found is None else found.points.round(3).tolist()
+        # the irises of the face looking straight and to its left (Python's 478-point model), to compare
+        # the page's iris points with
+        with FaceTracker(video=False, iris=True) as tracker:
+            for name in ("closed", "looking"):
+                found = tracker.track(kept[name])
+                out[f"{name}_irises"] = None if found is None or not found.has_iris else found.points[468:].round(3).tolist()
     print(json.dumps(out))
     return 0
 

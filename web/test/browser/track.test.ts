@@ -3,7 +3,8 @@
  * built-in head, rendered by shiwa itself (face_video.py: neutral, the jaw opening, open,
  * closing, looped); the page (`?track=1`) tracks it with MediaPipe's face models from the
  * wheel, and its points agree with Python's tracker (`shiwa.track.tracker`) on the same
- * pictures; its solver reads jawOpen higher on the open face than on the closed one; a viewer in
+ * pictures; its iris points agree with Python's (the face looks to its left for a while), its
+ * solver reads that look, and jawOpen higher on the open face than on the closed one; a viewer in
  * the room the page sends to plays the stream. The rates under SwiftShader are logged (not
  * asserted).
  */
@@ -22,7 +23,7 @@ interface TrackHookView {
   stats(): { fps: number };
   live: { state(): string; stats(): Record<string, number> } | null;
   track: {
-    sample(): { frame: number; points: number[]; controls: Record<string, number> } | null;
+    sample(): { frame: number; points: number[]; irises: number[] | null; controls: Record<string, number> } | null;
     state(): string;
     text(): string;
     error(): string | null;
@@ -52,8 +53,23 @@ interface Video {
   period: number;
   frames: number;
   jawOpen: number[];
+  gaze: number[];
+  look: Record<string, number>;
   closed: number[][] | null;
   open: number[][] | null;
+  closed_irises: number[][] | null;
+  looking_irises: number[][] | null;
+}
+
+/** mean distance (pixels) between the two iris centres of the browser's 10 flat iris points
+ * and Python's 10 rows (the centres are each iris's first point) */
+function irisDistance(flat: number[], rows: number[][]): number {
+  let sum = 0;
+  for (const i of [0, 5]) {
+    const r = rows[i] as number[];
+    sum += Math.hypot((flat[3 * i] as number) - (r[0] as number), (flat[3 * i + 1] as number) - (r[1] as number));
+  }
+  return sum / 2;
 }
 
 /** mean distance (pixels) between the browser's flat points and Python's rows */
@@ -80,7 +96,9 @@ describe.skipIf(reason !== null)("send my face in chromium (fake camera)", () =>
     const { stdout } = await promisify(execFile)(PYTHON, [`${REPO}web/test/browser/face_video.py`, file, "--fps", "10", "--landmarks"], { cwd: REPO, maxBuffer: 64 << 20 });
     const out = stdout.trim().split("\n");
     video = JSON.parse(out[out.length - 1] as string) as Video;
-    if (video.closed === null || video.open === null) throw new Error("expected Python's tracker to find the rendered face in the test video, got none");
+    if (video.closed === null || video.open === null || video.closed_irises === null || video.looking_irises === null) {
+      throw new Error("expected Python's tracker to find the rendered face and its irises in the test video, got none");
+    }
     await h.start(["--use-fake-device-for-media-stream", "--use-fake-ui-for-media-stream", `--use-file-for-fake-video-capture=${file}`]);
     const made = await promisify(execFile)(SHIWA, ["room", "create", "--json", "--url", h.url], { cwd: REPO, env: process.env });
     room = JSON.parse(made.stdout) as typeof room;
@@ -134,6 +152,58 @@ describe.skipIf(reason !== null)("send my face in chromium (fake camera)", () =>
     const real = errors.filter((e) => !e.startsWith("INFO: "));
     expect(real, real.join("\n")).toEqual([]);
   });
+
+  it("finds the irises where Python's tracker does, and reads the face's look to its left", async () => {
+    const straight = video.closed_irises as number[][];
+    const looking = video.looking_irises as number[][];
+    const shift = irisDistance(straight.flat(), looking);
+    const read: { straight: Record<string, number[]>; looking: Record<string, number[]> } = { straight: {}, looking: {} };
+    const names = [...Object.keys(video.look), "eyeLookInLeft", "eyeLookOutRight"];
+    let best = { straight: Infinity, looking: Infinity };
+    let withIris = 0;
+    let last = -1;
+    const until = Date.now() + 1000 * video.period * 3;
+    while (Date.now() < until) {
+      const s = await call(page, (x) => x.track?.sample() ?? null);
+      if (s !== null && s.frame !== last && s.irises !== null) {
+        last = s.frame;
+        withIris++;
+        expect(s.irises.length).toBe(30);
+        const ds = irisDistance(s.irises, straight);
+        const dl = irisDistance(s.irises, looking);
+        best = { straight: Math.min(best.straight, ds), looking: Math.min(best.looking, dl) };
+        // frames of the closed face (not the jaw's), held straight or looking, by which of
+        // Python's irises they are nearer; the smoothed gaze lags a frame or two, so only
+        // frames well inside either state are read
+        if (meanDistance(s.points, video.closed as number[][]) < 3 && Math.min(ds, dl) < shift / 3) {
+          const into = ds < dl ? read.straight : read.looking;
+          for (const n of names) (into[n] ??= []).push(s.controls[n] ?? NaN);
+        }
+      }
+      await page.waitForTimeout(40);
+    }
+    const mean = (a: number[] | undefined) => (a === undefined ? NaN : a.reduce((x, y) => x + y, 0) / Math.max(1, a.length));
+    const stats = await call(page, (s) => s.track?.stats() ?? {});
+    const line = `irises: ${withIris} frames with irises (of ${stats["found"]} found); the look moves them ${shift.toFixed(1)} px; ` +
+      `closest to Python's: straight ${best.straight.toFixed(2)} px, looking ${best.looking.toFixed(2)} px; ` +
+      names.map((n) => `${n} ${mean(read.straight[n]).toFixed(2)} -> ${mean(read.looking[n]).toFixed(2)}`).join(", ") +
+      ` (${read.straight[names[0] as string]?.length ?? 0} straight, ${read.looking[names[0] as string]?.length ?? 0} looking frames)`;
+    console.log(line);
+    expect(withIris, line).toBeGreaterThan(10);
+    expect(shift, "the look moves Python's iris centres").toBeGreaterThan(4);
+    // the page's iris model is MediaPipe's iris graph's, Python's the face mesh's own iris
+    // refinement: two models, which agree to 1.3 px looking straight and 2.7 px looking aside
+    // (of an 8.5 px look) here; within 40 % of the look's shift, the page sees where the irises are
+    expect(best.straight, line).toBeLessThan(shift / 2.5);
+    expect(best.looking, line).toBeLessThan(shift / 2.5);
+    expect(read.straight[names[0] as string]?.length ?? 0, line).toBeGreaterThan(2);
+    expect(read.looking[names[0] as string]?.length ?? 0, line).toBeGreaterThan(2);
+    for (const n of Object.keys(video.look)) {
+      expect(mean(read.looking[n]) - mean(read.straight[n]), `${n}: ${line}`).toBeGreaterThan(0.3);
+    }
+    // and not read as the opposite look
+    for (const n of ["eyeLookInLeft", "eyeLookOutRight"]) expect(mean(read.looking[n]), `${n}: ${line}`).toBeLessThan(0.15);
+  }, 120_000);
 
   it("reads jawOpen higher on the open face than on the closed one", async () => {
     const closed = video.closed as number[][];
