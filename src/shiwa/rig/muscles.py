@@ -74,7 +74,9 @@ class LinearMuscle:
     """A Waters linear muscle (rig frame, metres). ``cone`` is the half-angle in radians,
     ``r_falloff`` how far past the insertion the influence reaches, ``k`` the skin motion at
     the insertion at activation 1, ``bulge`` motion along the insertion's normal,
-    ``lip`` "upper" / "lower" / None: confine the muscle to that side of the mouth line."""
+    ``lip`` "upper" / "lower" / None: confine the muscle to that side of the mouth line;
+    ``onto_skin_cap``: the slide's correction back onto the skin, capped at this share of the
+    step (``_onto_skin``)."""
 
     name: str
     attachment: np.ndarray
@@ -84,6 +86,7 @@ class LinearMuscle:
     k: float
     bulge: float = 0.0
     lip: str | None = None
+    onto_skin_cap: float = ONTO_SKIN_CAP
 
 
 @dataclass(frozen=True, eq=False)
@@ -200,14 +203,14 @@ def sheet_displacement(vertices: np.ndarray, normals: np.ndarray, muscle: SheetM
 
 
 def _onto_skin(vertices: np.ndarray, normals: np.ndarray, disp: np.ndarray, movable: np.ndarray,
-               tree=None) -> np.ndarray:
+               tree=None, cap_share: float = ONTO_SKIN_CAP) -> np.ndarray:
     """``disp`` (V, 3) corrected so that moved vertices land back on the rest skin: a step along
     a tangent leaves a curved surface (the brow ridge, the cheek) by about ``|d|^2 / 2R``;
     each target is put back on the tangent planes of the rest vertices nearest to it
     (``ONTO_SKIN_NEIGHBOURS`` of them, weighted by how much farther than the nearest one each
     is, on the scale of half the step, and tapered to nothing at the farthest), so the correction varies smoothly where the nearest
     vertex jumps across a groove (the nose wing's, the brow's) and creases nothing; the
-    correction is softly capped at ``ONTO_SKIN_CAP`` of the step (``c / sqrt(1 + (|c| / cap)^2)``),
+    correction is softly capped at ``cap_share`` of the step (``c / sqrt(1 + (|c| / cap)^2)``),
     so a target whose nearest skin is another surface is left nearly where the step put it. ``tree``:
     a ``cKDTree`` of ``vertices[movable]`` (built here when None)."""
     from scipy.spatial import cKDTree
@@ -234,7 +237,7 @@ def _onto_skin(vertices: np.ndarray, normals: np.ndarray, disp: np.ndarray, mova
     # a correction far past the |d|^2 / 2R of a smooth surface means the nearest skin is
     # another surface (a nostril's far wall, the inside of the lip): softly capped there
     step = target - vertices[moved] - disp[moved]
-    cap = np.maximum(ONTO_SKIN_CAP * np.linalg.norm(disp[moved], axis=1, keepdims=True), 1e-30)
+    cap = np.maximum(cap_share * np.linalg.norm(disp[moved], axis=1, keepdims=True), 1e-30)
     step /= np.sqrt(1.0 + (np.linalg.norm(step, axis=1, keepdims=True) / cap) ** 2)
     target = vertices[moved] + disp[moved] + step
     out[moved] = target - vertices[moved]
@@ -468,9 +471,12 @@ def place_muscles(landmarks: Mapping[str, np.ndarray]) -> tuple:
         att = 0.6 * ei + 0.4 * eye[s] - Y * 0.3 * d
         ins = 0.55 * lm["upper_lip"] + 0.45 * corner + Y * 0.03 * d
         # (a fall of 0.3 eye distances creased the built-in "medium" head's upper lip inside,
-        # at the midline: AU9 0 / 12, disgust 0 / 14)
+        # at the midline: AU9 0 / 12, disgust 0 / 14). Its slide is kept on the skin at half
+        # the usual cap: across the groove at the nose wing's base the nearest skin is the
+        # wing, and a larger correction toward it creased the canonical face there (one edge
+        # at 31 degrees in AU10, mouthUpperUp and noseSneer)
         out.append(LinearMuscle(f"levator_labii_superioris_{s}", att, ins, np.radians(30), 0.2 * d, 0.007,
-                                lip="upper"))
+                                lip="upper", onto_skin_cap=0.5 * ONTO_SKIN_CAP))
         att = eo + lateral * 0.25 * d - Y * 0.45 * d
         # a broad cone: the whole cheek mass rides up with the corner (a narrow one creases the
         # cheek along the muscle's line), and a long fall past the corner into the lips and the
@@ -550,7 +556,7 @@ def muscle_fields(vertices: np.ndarray, normals: np.ndarray, landmarks: Mapping[
             # other lip); the bulge is added on top
             flat = replace(m, bulge=0.0)
             slide = linear_displacement(v, n, flat, movable=mov, lip_weight=lip)
-            disp = slide + (_onto_skin(v, n, slide, mov, tree) - slide) * (1.0 - region)[:, None]
+            disp = slide + (_onto_skin(v, n, slide, mov, tree, m.onto_skin_cap) - slide) * (1.0 - region)[:, None]
             if m.bulge:
                 disp += linear_displacement(v, n, m, movable=mov, lip_weight=lip) - slide
             if m.lip is not None:
