@@ -23,6 +23,7 @@ aborted after a grace period instead of holding its socket and buffers forever.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import json
 import os
@@ -188,7 +189,8 @@ def make_app(content, relay, *, allowed_hosts=LOOPBACK_HOSTS):
         if built is not None:
             return respond(built.read_bytes(), HTTP_MIME[".tflite"])
         try:
-            return respond(model_bytes(name), HTTP_MIME[".tflite"])
+            # off the event loop: the iris model's metadata is written on its first request
+            return respond(await asyncio.to_thread(model_bytes, name), HTTP_MIME[".tflite"])
         except TrackerUnavailable as exc:
             body = f"the face model {name} is not installed: {exc}; then rebuild the viewer (make web) or restart shiwa serve\n"
             return respond(body.encode(), "text/plain; charset=utf-8", 404)
@@ -196,8 +198,6 @@ def make_app(content, relay, *, allowed_hosts=LOOPBACK_HOSTS):
     basis_json: list[bytes] = []
 
     async def basis(request):
-        import asyncio
-
         if not basis_json:
             def build() -> bytes:
                 from ..track.solver import default_basis

@@ -106,16 +106,24 @@ def _with_normalisation(model: bytes, mean: float, std: float) -> bytes:
     return bytes(out)
 
 
+_normalised: dict[tuple[str, int, int], bytes] = {}
+
+
 def model_bytes(name: str) -> bytes:
     """The served bytes of model ``name`` (a ``WEB_MODELS`` key): the wheel's file, with its
-    input normalisation added where ``IMAGE_NORMALISATION`` names one."""
+    input normalisation added where ``IMAGE_NORMALISATION`` names one (made once per file: the
+    first takes about 3 s, most of it importing the metadata writer)."""
     files = model_files()
     if name not in files:
         raise KeyError(f"expected one of {sorted(files)}, got {name!r}")
-    data = files[name].read_bytes()
-    if name in IMAGE_NORMALISATION:
-        data = _with_normalisation(data, *IMAGE_NORMALISATION[name])
-    return data
+    path = files[name]
+    if name not in IMAGE_NORMALISATION:
+        return path.read_bytes()
+    st = path.stat()
+    key = (str(path), st.st_size, st.st_mtime_ns)
+    if key not in _normalised:
+        _normalised[key] = _with_normalisation(path.read_bytes(), *IMAGE_NORMALISATION[name])
+    return _normalised[key]
 
 
 def write_web_models(folder) -> list[Path]:
