@@ -302,3 +302,57 @@ def test_shiwa_relay_vmc_end_to_end():
     assert len(got) >= 8
     msgs = [(m.message.address, m.message.params) for m in OscPacket(got[-1]).messages]
     assert msgs == [(V.VAL, ["JawOpen", pytest.approx(0.9, abs=1e-4)]), (V.APPLY, [])]  # AU1 has no perfect-sync name
+
+
+# -- a refusal that comes late ------------------------------------------------------------------
+def test_latest_only_keeps_a_refusal_and_drops_what_follows():
+    from shiwa.live.client import LatestOnly, LiveError
+
+    sent = []
+
+    async def send(item):
+        if item == "refused":
+            raise LiveError("the relay refused the connection: 4401 bad token")
+        sent.append(item)
+        return True
+
+    async def main():
+        counts = {"forwarded": 0}
+        latest = LatestOnly(send, counts)
+        latest.put("a")
+        await until(lambda: not latest.busy, 2)
+        latest.put("refused")
+        await until(lambda: not latest.busy, 2)
+        latest.put("b")  # after the refusal: not sent
+        await asyncio.sleep(0.05)
+        return latest, counts
+
+    latest, counts = asyncio.run(main())
+    assert sent == ["a"] and counts["forwarded"] == 1
+    assert isinstance(latest.error, LiveError) and "4401" in str(latest.error)
+    assert not latest.busy
+
+
+def test_settle_raises_a_refusal_that_comes_after_the_stream_ended():
+    from shiwa.live.client import LiveError, LiveSender
+
+    async def main():
+        sender = LiveSender("ws://127.0.0.1:9/live/room", "t", ["jawOpen"])
+
+        async def late_refusal():  # the relay's answer, slower than start()'s wait (a loaded machine)
+            await asyncio.sleep(0.3)
+            sender.error = LiveError("the relay refused the connection: 4401 bad token")
+            sender._up.set()
+
+        sender._task = asyncio.ensure_future(late_refusal())
+        with pytest.raises(LiveError, match="4401"):
+            await sender.settle(wait=5.0)
+        # a relay that never answers: settle gives up after its wait, raising nothing
+        quiet = LiveSender("ws://127.0.0.1:9/live/room", "t", ["jawOpen"])
+        quiet._task = asyncio.ensure_future(asyncio.sleep(10))
+        t0 = asyncio.get_running_loop().time()
+        await quiet.settle(wait=0.2)
+        assert asyncio.get_running_loop().time() - t0 < 2
+        quiet._task.cancel()
+
+    asyncio.run(main())

@@ -123,7 +123,10 @@ async def _send(args) -> int:
     print(f"shiwa send: listening for {what} on UDP {args.bind}:{transport.get_extra_info('sockname')[1]} -> {args.url}", file=sys.stderr, flush=True)
     try:
         while True:
-            await asyncio.sleep(5.0)
+            for _ in range(20):  # a refusal ends the forwarding (LatestOnly keeps it): say why
+                await asyncio.sleep(0.25)
+                if sender.error is not None:
+                    raise sender.error
             print(f"shiwa send: {proto.counts}", file=sys.stderr, flush=True)
     finally:
         transport.close()

@@ -30,12 +30,15 @@ class LatestOnly:
     """Hands what a sender adapter receives to ``send`` (an ``async`` function returning True
     when it went out), one send at a time: an item arriving while a send is in flight replaces
     the unsent one, so a slow link skips frames instead of queueing them. Each send that went
-    out counts in ``counts["forwarded"]``."""
+    out counts in ``counts["forwarded"]``. A send that raises a ``ShiwaError`` (the relay's
+    refusal) ends the forwarding: the error is kept in ``error`` for the owner to raise, and
+    later items are dropped."""
 
     def __init__(self, send, counts: dict):
         self._send, self.counts = send, counts
         self._pending = None
         self._busy = False
+        self.error: ShiwaError | None = None
 
     @property
     def busy(self) -> bool:
@@ -44,6 +47,8 @@ class LatestOnly:
 
     def put(self, item) -> None:
         """Queue ``item`` (from the event loop's thread), replacing an unsent one."""
+        if self.error is not None:
+            return
         self._pending = item
         if not self._busy:
             self._busy = True
@@ -53,7 +58,12 @@ class LatestOnly:
         try:
             while self._pending is not None:
                 item, self._pending = self._pending, None
-                if await self._send(item):
+                try:
+                    went = await self._send(item)
+                except ShiwaError as exc:
+                    self.error, self._pending = exc, None
+                    return
+                if went:
                     self.counts["forwarded"] += 1
         finally:
             self._busy = False
@@ -156,6 +166,15 @@ class LiveSender:
     @property
     def connected(self) -> bool:
         return self._ws is not None
+
+    async def settle(self, wait: float = 5.0) -> None:
+        """Raise the relay's refusal, waiting up to ``wait`` seconds for the first connection's
+        outcome if there is none yet (a refusal can come after a short stream has ended)."""
+        if self.error is None and self._task is not None and not self._up.is_set():
+            with contextlib.suppress(asyncio.TimeoutError):
+                await asyncio.wait_for(self._up.wait(), wait)
+        if self.error is not None:
+            raise self.error
 
     async def send(self, values, *, time_us: int | None = None, head=None, gaze=None) -> bool:
         """Send one frame (values in [0, 1], one per name). False when not connected (the

@@ -86,6 +86,8 @@ async def send_tracked(frames, sender, tracker, solver, *, calibrate: float = 1.
         going = True
     last_report = time.monotonic()
     while going:
+        if sender.error is not None:  # the relay refused the stream: stop, and say why
+            raise sender.error
         got = await asyncio.to_thread(track_next)
         if got is None:
             break
@@ -105,6 +107,8 @@ async def send_tracked(frames, sender, tracker, solver, *, calibrate: float = 1.
         if not latest.busy:
             break
         await asyncio.sleep(0.01)
+    # a refusal that came while the last faces went out, or after a short video ended
+    await sender.settle()
     _update(counts, frames)
     return counts
 
