@@ -30,8 +30,9 @@ tasks-vision's ``ImageEmbedder`` refuses a float image input without its normali
 ("requires specifying NormalizationOptions metadata"); the graph feeds it pixels scaled to
 [0, 1]. So the served copy is the same model with TensorFlow Lite metadata added: an RGB image
 input normalised by mean 0 and std 255 (``[0, 1]``, as the face landmark model's own metadata
-says for its input), written by the wheel's own metadata writer. The weights and the graph are
-unchanged byte for byte (``model_bytes``; a test checks it).
+says for its input), written by the wheel's own metadata writer. Its operators, and every
+tensor's shape, type and weights, are as in the wheel's file (``model_bytes``; a test compares
+them).
 
 ``make web`` copies them into the built viewer (``shiwa/serve/static/track/``)::
 
