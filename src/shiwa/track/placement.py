@@ -28,6 +28,9 @@ onto the mesh's skin (``shiwa.track.cast``): no clicks.
    shiwa's test heads); it is placed as the landmark files define it: on the face's midline,
    half an eye distance above the middle of the brows (``FOREHEAD_ABOVE_BROWS``), where a ray
    straight on meets the skin.
+5. **The inner brows on the brow ridge.** The tracker reads brows from how they look, so an
+   untextured head's come out low; the inner brows are moved up or down the face to the ridge's
+   crest, the most forward skin within a tenth of an eye distance (``_onto_brow_ridge``).
 
 Any units and orientation: the views are framed on the mesh's bounding box and then on the
 face, so a head in millimetres, metres or centimetres, Z-up or Y-forward, is found the same.
@@ -50,7 +53,7 @@ import numpy as np
 
 from ..errors import LandmarkError, ShiwaError
 from ..render.camera import DEFAULT_FOV_Y, Camera, frame_mesh
-from ..rig.landmarks import REQUIRED_LANDMARKS, check_landmarks, mesh_to_rig
+from ..rig.landmarks import REQUIRED_LANDMARKS, check_landmarks, eye_distance, mesh_to_rig
 from .cast import Skin, cast
 
 __all__ = ["TRACKED_POINTS", "NoFaceFound", "Placement", "ViewTried", "place_landmarks", "skin_faces",
@@ -432,12 +435,48 @@ def place_landmarks(mesh, *, parts: Mapping[str, np.ndarray] | None = None, colo
         first = (image, camera.project(median, full)[0], camera)
     image, pixels, camera = first
     found = _as_dict(median)
+    found = _onto_brow_ridge(scene, found, axes, camera, full)
     found["forehead_top"] = _forehead_top(scene, found, camera, full)
     spreads = {n: float(spread[i]) for i, n in enumerate(REQUIRED_LANDMARKS)}
     spreads["forehead_top"] = max(spreads["brow_mid_left"], spreads["brow_mid_right"])  # placed from them
     return Placement(found, spreads, label, image,
                      {n: pixels[i] for i, n in enumerate(REQUIRED_LANDMARKS)}, camera, tuple(tried), renders,
                      mesh_to_rig(found, units=1.0).rotation)
+
+
+RIDGE_BROWS = ("brow_inner_left", "brow_inner_right")
+"""The found landmarks moved onto the brow ridge's crest (``_onto_brow_ridge``)."""
+BROW_RIDGE_REACH = 0.1
+"""How far (eye distances) up and down the face the crest is looked for."""
+_RIDGE_SAMPLES = 21
+
+
+def _onto_brow_ridge(scene: _Scene, lm: Mapping[str, np.ndarray], axes: np.ndarray, camera: Camera,
+                     size) -> dict[str, np.ndarray]:
+    """``lm`` with each ``RIDGE_BROWS`` landmark moved along the face's up axis (``axes[1]``),
+    within ``BROW_RIDGE_REACH`` eye distances, to the most forward point of the skin there
+    (along ``axes[2]``), seen by rays from ``camera``; kept where the most forward point is the
+    end of the reach (no crest within it) or the rays miss.
+
+    The tracker finds the brows from how they look: on an untextured head it reads them low
+    (the ICT head's by 3-6 mm). The inner brow's hand-made landmark lies on the ridge's crest on
+    every head measured (the built-in head, the canonical face, ICT: the crest's height within
+    1.3 mm of it); the middle and outer brows' do not (0-2.5 and -6 to +2.5 mm from it), and
+    moved there ICT's middle brows went from 5.7 to 8 mm off, so they stay as found."""
+    d = eye_distance(lm)
+    up, forward = axes[1], axes[2]
+    heights = np.linspace(-BROW_RIDGE_REACH, BROW_RIDGE_REACH, _RIDGE_SAMPLES) * d
+    out = dict(lm)
+    for name in RIDGE_BROWS:
+        line = np.asarray(lm[name])[None] + heights[:, None] * up[None]
+        points, hit = scene.cast_landmarks(camera, camera.project(line, size)[0], size)
+        points = points[hit]
+        if len(points) < 5:
+            continue
+        k = int(np.argmax(points @ forward))
+        if 0 < k < len(points) - 1:
+            out[name] = points[k]
+    return out
 
 
 FOREHEAD_ABOVE_BROWS = 0.5
