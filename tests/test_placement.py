@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from shiwa.errors import ShiwaError
 from shiwa.mesh import Mesh, load_mesh
-from shiwa.rig.landmarks import REQUIRED_LANDMARKS, TYPICAL_EYE_DISTANCE, check_landmarks, load_landmarks
+from shiwa.rig.landmarks import REQUIRED_LANDMARKS, TYPICAL_EYE_DISTANCE, check_landmarks, eye_distance, load_landmarks
 from shiwa.track.cast import cast, pixel_rays, snap_to_skin
 from shiwa.track.placement import TRACKED_POINTS, _turned_back
 
@@ -166,6 +166,26 @@ def test_builtin_head(builtin, builtin_placement):
     assert p.image.shape == (512, 512, 3)
     # every landmark is on the skin (a point of the mesh's surface, not of an eyeball)
     check_landmarks(p.landmarks, builtin[0].vertices, builtin[0].faces)
+
+
+def test_the_inner_brows_are_moved_onto_the_brow_ridge(builtin, builtin_placement):
+    """The tracker puts the built-in head's inner brows about 3 mm off its hand-made ones; moved
+    onto the ridge's crest they come within 2 mm (1.3 / 1.4 measured), the crest itself no more
+    than a sample step (0.01 eye distances) from the most forward skin around them."""
+    from shiwa.track.placement import BROW_RIDGE_REACH, RIDGE_BROWS
+
+    _, reference, _ = builtin
+    err = mm_errors(builtin_placement.landmarks, reference)
+    assert all(err[n] < 2.0 for n in RIDGE_BROWS), {n: err[n] for n in RIDGE_BROWS}
+    mesh = builtin[0]
+    v = np.asarray(mesh.vertices)
+    lm = builtin_placement.landmarks
+    d = eye_distance(lm)
+    for n in RIDGE_BROWS:
+        p = np.asarray(lm[n])
+        near = v[(np.abs(v[:, 0] - p[0]) < 0.01 * d) & (np.abs(v[:, 1] - p[1]) < BROW_RIDGE_REACH * d)
+                 & (v[:, 2] > p[2] - 0.1 * d)]
+        assert near[:, 2].max() - p[2] < 0.01 * d, n  # the built-in head faces +Z, +Y up
 
 
 def test_written_file_reads_back_and_preview_is_drawn(builtin_placement, tmp_path):
