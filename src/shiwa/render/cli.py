@@ -95,27 +95,30 @@ def rig_camera(rig, *, view: str = "front", size=(768, 768)) -> Camera:
     return frame_face(rig.rest_vertices, getattr(rig, "landmarks", {}) or {}, view=view, size=size)
 
 
-def rig_colors(rig) -> np.ndarray | None:
-    """The per-vertex albedo a picture of ``rig`` uses: ``rig_albedo`` (eyes and lips), unless
-    the rig's surface has materials of its own (a library defines them: the user's look is
-    drawn untinted), as the glTF export does."""
+def rig_colors(rig, *, paint: bool = False) -> np.ndarray | None:
+    """The per-vertex albedo a picture of ``rig`` uses: ``rig_albedo`` (eyes and lips; with
+    ``paint`` brows, lips and lash lines where the head has none, ``rig.paint``), unless the
+    rig's surface has materials of its own (a library defines them: the user's look is drawn
+    untinted), as the glTF export does."""
     surface = getattr(rig, "surface", None)
     if surface is not None and any(m.defined for m in surface.materials):
         return None
-    return rig_albedo(rig)
+    return rig_albedo(rig, paint=paint)
 
 
-def render_frames(rig, frames: Iterable, *, view: str = "front", size=(768, 768), camera: Camera | None = None, **options) -> Iterator[np.ndarray]:
+def render_frames(rig, frames: Iterable, *, view: str = "front", size=(768, 768), camera: Camera | None = None,
+                  paint: bool = False, **options) -> Iterator[np.ndarray]:
     """Render each ``Frame`` of ``frames`` on ``rig``, one image at a time (a generator: hand it
     to ``write_video`` and no more than one frame is held). The camera is fixed for the whole
     sequence, framed on the rig's rest head (``rig_camera``), so the picture does not breathe with the face.
     ``options`` go to ``offscreen.render`` (background, light, material, backend; ``colors``
-    defaults to ``rig_albedo(rig)``: eyes and lips coloured)."""
+    defaults to ``rig_colors(rig, paint=paint)``: eyes and lips coloured, and with ``paint``
+    brows, lips and lash lines painted where the head has none, as a face tracker needs)."""
     from .offscreen import render
 
     cam = camera if camera is not None else rig_camera(rig, view=view, size=size)
     if "colors" not in options:
-        options["colors"] = rig_colors(rig)
+        options["colors"] = rig_colors(rig, paint=paint)
     options.setdefault("surface", getattr(rig, "surface", None))
     options.setdefault("cull_back", True)  # a rig's mesh faces outward: its builder checks
     # with a surface the renderer draws the shells itself (blended, after the opaque faces);

@@ -60,16 +60,18 @@ def opaque_faces(rig) -> np.ndarray:
     return faces[~hide[faces].all(axis=1)]
 
 
-def rig_albedo(rig, *, skin=SKIN_ALBEDO) -> np.ndarray | None:
+def rig_albedo(rig, *, skin=SKIN_ALBEDO, paint: bool = False) -> np.ndarray | None:
     """Per-vertex albedo ``(V, 3)`` (linear RGB) for a rig that names its parts (``rig.parts``:
     name -> vertex indices, over ``rig.rest_vertices``): ``skin`` everywhere, lips and the
     inside of the mouth tinted, eyeballs with sclera, iris and pupil (placed about each
     eyeball's forward (+Z) axis in the rest pose, through the landmark ``eye_center_<side>``
     when the rig has it, so they turn with the eyes). None when the rig names none of these
-    parts (plain skin: the material's own colour)."""
+    parts (plain skin: the material's own colour). ``paint``: brows, lips and lash lines painted
+    where the head has none (``paint.face_paint``; needs the eye corners' landmarks), so a
+    face tracker sees them; never None then."""
     parts = getattr(rig, "parts", None) or {}
     rest = np.asarray(rig.rest_vertices)
-    if not _has_coloured_parts(parts):
+    if not _has_coloured_parts(parts) and not paint:
         return None
     skin = np.asarray(skin, dtype=np.float64)
     if skin.shape != (3,) or not np.all(np.isfinite(skin)) or skin.min() < 0 or skin.max() > 1:
@@ -99,4 +101,8 @@ def rig_albedo(rig, *, skin=SKIN_ALBEDO) -> np.ndarray | None:
         front = rel[:, 2] > 0
         colour = np.where(front & (off_axis < IRIS_RADIUS), 1, 0) + np.where(front & (off_axis < PUPIL_RADIUS), 1, 0)
         albedo[idx] = np.choose(colour[:, None], [np.asarray(SCLERA_ALBEDO), np.asarray(IRIS_ALBEDO), np.asarray(PUPIL_ALBEDO)])
+    if paint:
+        from .paint import face_paint
+
+        albedo = face_paint(rig, albedo)
     return albedo

@@ -96,7 +96,7 @@ def observe_basis(rigs: Sequence, *, geometric: SolverBasis | None = None, progr
     for rig in rigs:
         has_eyes = "eyeball_left" in rig.parts
         with FaceTracker(video=False) as tracker:
-            images = render_frames(rig, frames, size=SIZE, samples=1)
+            images = render_frames(rig, frames, size=SIZE, samples=1, paint=True)
             rest = _tracked(tracker, next(images), geo.neutral, geo, floor)
             bar.update()
             if rest is None:
