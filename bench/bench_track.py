@@ -11,7 +11,10 @@ Accuracy (``shiwa.track.accuracy``): random smooth known performances rendered o
 head and the canonical face (a random key light each, the head turning up to ~12 degrees),
 tracked, solved, compared per control (mean absolute error, correlation) and for the head
 pose (mean and largest angle error), with each control's signal-to-noise ratio (the controls
-under ``VISIBLE_SNR`` count as not visible). ``quick`` renders 4 s per face; the full run moves
+under ``VISIBLE_SNR`` count as not visible). The faces are painted with brows, lips and lash
+lines (``rig.paint``), as the solver's observed basis is. Each moving-head sequence is solved
+twice: with the turn calibration (``ExpressionSolver.calibrate_turns`` on ``TURN_SECONDS`` of
+the same face at rest, turning, in the same light) and without. ``quick`` renders 4 s per face; the full run moves
 every control three times (``repeats=3``, about four at a time: 42 s after the rest second)
 at 10 frames a second (rendering on the CPU is nearly all its time, 0.4-2 s a frame with
 llvmpipe on a shared two-core machine; the solver's smoothness prior is the only part that
@@ -28,6 +31,9 @@ import numpy as np
 
 FPS = 30.0
 ACCURACY_FPS = 10.0
+TURN_SECONDS = 20.0
+"""The turn calibration's length: the resting face turning (``turn_sequence``) after its second
+at rest, rendered and tracked in the sequence's light."""
 TARGET_FPS, TARGET_SOLVER_MS, TARGET_MAE, TARGET_CORR, TARGET_HEAD_DEG = 30.0, 2.0, 0.1, 0.9, 3.0
 
 
@@ -51,7 +57,7 @@ def speed(n_frames: int = 60) -> dict:
     rig = load_rig()
     controls, heads, names = random_sequence(n_frames, fps=FPS, rest_seconds=0.0, seed=11)
     frames = [Frame(dict(zip(names, c.tolist())), head=tuple(h)) for c, h in zip(controls, heads)]
-    images = list(render_frames(rig, frames, size=(640, 480), samples=1))
+    images = list(render_frames(rig, frames, size=(640, 480), samples=1, paint=True))
     solver = ExpressionSolver()
     with FaceTracker(video=True) as tracker:
         tracker.track(images[0])  # the first call loads the models
@@ -69,18 +75,32 @@ def speed(n_frames: int = 60) -> dict:
         for m in found:
             solver.solve(m)
     t_solve = (time.perf_counter() - t) / 3
+    # the same with a turn calibration (a random one over 478 points: for the timing only)
+    from shiwa.track.turns import TurnCorrection
+
+    rng = np.random.default_rng(12)
+    turned = ExpressionSolver()
+    angles = rng.uniform(-0.3, 0.3, (40, 3))
+    turned.turns = TurnCorrection.fit(angles, rng.normal(0.0, 1e-4, (40, 478, 3)))
+    t = time.perf_counter()
+    for _ in range(3):
+        for m in found:
+            turned.solve(m)
+    t_turned = (time.perf_counter() - t) / 3
     per_frame = (t_track + t_solve) / len(images)
     base = _baseline_ms()
     out = {
         "frames": len(images), "found": len(found),
         "track_ms": 1e3 * t_track / len(images),
         "solver_ms": 1e3 * t_solve / max(1, len(found)),
+        "solver_with_turns_ms": 1e3 * t_turned / max(1, len(found)),
         "fps": 1.0 / per_frame,
         "baseline_matvec_1000_ms": 1e3 * base,
         "solver_vs_baseline": t_solve / max(1, len(found)) / base,
         "targets": {"fps": f">= {TARGET_FPS}", "solver_ms": f"<= {TARGET_SOLVER_MS}"},
     }
-    print(f"track {out['track_ms']:.1f} ms/frame, solve {out['solver_ms']:.2f} ms/frame -> {out['fps']:.1f} fps "
+    print(f"track {out['track_ms']:.1f} ms/frame, solve {out['solver_ms']:.2f} ms/frame "
+          f"({out['solver_with_turns_ms']:.2f} with a turn calibration) -> {out['fps']:.1f} fps "
           f"(target >= {TARGET_FPS:.0f}); solver = {out['solver_vs_baseline']:.2f} x the baseline "
           f"({out['baseline_matvec_1000_ms']:.2f} ms for 1000 matvecs)", flush=True)
     return out
@@ -88,11 +108,13 @@ def speed(n_frames: int = 60) -> dict:
 
 def accuracy(seconds: float, *, quick: bool = False) -> dict:
     from shiwa.render.cli import load_rig
-    from shiwa.track.accuracy import format_table, measure, random_lighting, random_sequence
+    from shiwa.track.accuracy import (format_table, measure, random_lighting, random_sequence, solve_sequence,
+                                      track_sequence, turn_sequence)
     from shiwa.track.basis import canonical_face_paths
 
     faces = {"builtin": load_rig, "canonical": lambda: load_rig(*canonical_face_paths())}
     seeds = {"builtin": 301, "canonical": 300}
+    turn_seconds = 8.0 if quick else TURN_SECONDS
     reports = {}
     for label, make in faces.items():
         n = int(round((seconds + 1.0) * ACCURACY_FPS))
@@ -101,7 +123,17 @@ def accuracy(seconds: float, *, quick: bool = False) -> dict:
             controls, heads, names = random_sequence(n, fps=ACCURACY_FPS, seed=seed)
         else:  # every control three times, about four at a time
             controls, heads, names = random_sequence(n, fps=ACCURACY_FPS, seed=seed, repeats=3, active=4.0)
-        reports[label] = measure(make(), controls, heads, names, fps=ACCURACY_FPS, lighting=random_lighting(seed + 100))
+        rig, light = make(), random_lighting(seed + 100)
+        marks = track_sequence(rig, controls, heads, names, lighting=light)
+        # the same face at rest, turning, in the same light: the solver's turn calibration
+        tc, th, tn = turn_sequence(int(round((turn_seconds + 1.0) * ACCURACY_FPS)), fps=ACCURACY_FPS, names=names,
+                                   seed=seed + 7)
+        turning = track_sequence(rig, tc, th, tn, lighting=light)
+        eyes = "eyeball_left" in rig.parts
+        reports[label] = solve_sequence(marks, controls, heads, names, fps=ACCURACY_FPS, gaze_visible=eyes,
+                                        turning=turning)
+        reports[f"{label}, no turn calibration"] = solve_sequence(marks, controls, heads, names, fps=ACCURACY_FPS,
+                                                                  gaze_visible=eyes)
     if not quick:  # the head held still: what the head's turn costs (every control twice, 28 s)
         n = int(round(29.0 * ACCURACY_FPS))
         controls, heads, names = random_sequence(n, fps=ACCURACY_FPS, seed=302, repeats=2, active=4.0,

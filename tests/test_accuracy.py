@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from shiwa.errors import ShiwaError
-from shiwa.track.accuracy import EXCLUSIVE_PAIRS, random_sequence
+from shiwa.track.accuracy import EXCLUSIVE_PAIRS, random_sequence, turn_sequence
 
 
 def _pulse_starts(column: np.ndarray) -> int:
@@ -34,6 +34,19 @@ def test_repeats_keeps_the_sequence_rules():
         assert not np.any((c[:, names.index(a)] > 0) & (c[:, names.index(b)] > 0)), (a, b)
     assert np.all(c[:, names.index("mouthClose")] <= c[:, names.index("jawOpen")] + 1e-12)
     assert c.min() >= 0.0 and c.max() <= 1.0
+
+
+def test_turn_sequence_is_a_resting_face_turning_after_its_rest():
+    fps = 10.0
+    c, heads, names = turn_sequence(int(21 * fps), fps=fps, amplitude=0.3, seed=5)
+    assert c.shape == (210, len(names)) and not c.any()
+    assert np.all(heads[: int(fps) + 1] == 0.0)
+    span = np.degrees(np.ptp(heads, axis=0))
+    assert span[0] > 15 and span[1] > 15 and span[2] > 5  # wide enough for calibrate_turns
+    assert np.abs(heads[:, :2]).max() < 0.3 * 1.5 + 1e-9
+    assert np.abs(np.diff(heads, axis=0)).max() < 0.1  # slow: under 6 degrees a frame at 10 fps
+    with pytest.raises(ShiwaError, match="at least 2 frames"):
+        turn_sequence(1)
 
 
 def test_repeats_must_be_positive():
@@ -85,9 +98,10 @@ def test_snr_falls_as_the_points_get_noisier():
     assert np.all((ratio > 2.5) & (ratio < 4.5)), dict(zip(names, ratio))
     assert quiet.visible.all() and loud.visible.all()
     assert np.argmax(quiet.snr) == names.index("jawOpen")  # the jaw moves the points most
-    blurred, _ = _synthetic_report(12.0)  # noise of a few percent of the face size
-    assert not blurred.visible[names.index("browInnerUp")]
-    assert blurred.corr[names.index("browInnerUp")] < quiet.corr[names.index("browInnerUp")]
+    blurred, _ = _synthetic_report(30.0)  # noise of a tenth of the face size
+    weakest = int(np.argmin(quiet.snr))  # the control that moves the points least
+    assert not blurred.visible[weakest], dict(zip(names, blurred.snr))
+    assert blurred.corr[weakest] < quiet.corr[weakest]
 
 
 def test_visible_takes_the_snr_and_the_gaze_as_told():

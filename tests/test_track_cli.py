@@ -289,3 +289,90 @@ def test_send_tracked_errors(head_video, lip_solver, capsys):
         r = room(base)
         assert main(["send", "--video", str(head_video[0]), "--url", r["sender_url"], "--token", "v1.s.forged"]) == 2
     assert "refused" in capsys.readouterr().err
+
+
+def test_calibrate_turns_needs_a_turning_head_and_a_neutral(head_video, tmp_path, capsys):
+    video = str(head_video[0])
+    out = tmp_path / "o.json"
+    # the video's head never turns: the turn window (the jaw opening) cannot be measured
+    assert main(["track", video, "--out", str(out), "--calibrate", "1", "--calibrate-turns", "0.6", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "turning 6 degrees or more" in err and "spanning 0." in err
+    assert not out.exists()
+    assert main(["track", video, "--out", str(out), "--calibrate", "0", "--calibrate-turns", "2", "--quiet"]) == 2
+    assert "--calibrate-turns: expected a neutral" in capsys.readouterr().err
+    assert main(["track", video, "--out", str(out), "--calibrate-turns", "-2", "--quiet"]) == 2
+    assert "--calibrate-turns: expected seconds >= 0" in capsys.readouterr().err
+
+
+N_TURN = 3 * FPS  # frames of the resting face turning, after a second at rest
+
+
+@pytest.fixture(scope="module")
+def turn_video(tmp_path_factory):
+    """The canonical face (painted) at rest for a second, then turning for three."""
+    import math
+
+    from shiwa.frame import Frame
+    from shiwa.render.cli import load_rig, render_frames
+    from shiwa.render.video import write_video
+    from shiwa.track.basis import canonical_face_paths
+
+    rig = load_rig(*canonical_face_paths())
+    heads = [(0.0, 0.0, 0.0)] * FPS + [
+        (0.25 * math.sin(2 * math.pi * k / N_TURN), 0.15 * math.sin(4 * math.pi * k / N_TURN + 0.6),
+         0.05 * math.sin(6 * math.pi * k / N_TURN)) for k in range(N_TURN)]
+    video = tmp_path_factory.mktemp("turns") / "turns.mp4"
+    write_video(render_frames(rig, [Frame({}, head=h) for h in heads], size=(480, 360), samples=1, paint=True), video,
+                fps=FPS, progress=False)
+    return video
+
+
+def test_calibrate_turns_on_a_turning_head(turn_video, tmp_path, capsys):
+    """A second at rest, then the resting face turning: the turn calibration is measured from
+    the turning frames, reported, and takes the false readings off those frames."""
+    out = tmp_path / "take.json"
+    assert main(["track", str(turn_video), "--out", str(out), "--calibrate", "1", "--calibrate-turns", "3", "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert f"neutral from {FPS} frames, turns from {N_TURN} (turn calibration from {N_TURN} frames (yaw -" in err
+    cap = load_capture(out)
+    assert len(cap) == FPS + N_TURN
+    plain = tmp_path / "plain.json"
+    assert main(["track", str(turn_video), "--out", str(plain), "--calibrate", "1", "--quiet"]) == 0
+    before = load_capture(plain).values[FPS:]
+    after = cap.values[FPS:]
+    # the face is at rest throughout: what the controls read while it turns is false
+    # (measured: mean 0.070 and largest 1.0 without the turn calibration, 0.021 and 0.47 with it)
+    assert after.mean() < 0.5 * before.mean() and after.max() < 0.8 * before.max()
+
+
+def test_send_video_with_a_turn_calibration(turn_video, capsys):
+    import asyncio
+
+    from live_support import Recorder, relay_thread, room, until
+    from shiwa.live.client import watch
+
+    with relay_thread() as (base, relay):
+        r = room(base)
+
+        async def run():
+            log = Recorder()
+            stop = asyncio.Event()
+            task = asyncio.ensure_future(watch(r["sender_url"], r["viewer_token"], log, stop=stop))
+            await until(lambda: r["room"] in relay.rooms, 5)
+            rc = await asyncio.to_thread(main, ["send", "--video", str(turn_video), "--url", r["sender_url"],
+                                                "--token", r["sender_token"], "--calibrate", "1",
+                                                "--calibrate-turns", "2"])
+            await until(lambda: len(log.frames) >= 1, 3)
+            stop.set()
+            await task
+            return rc, log
+
+        rc, log = asyncio.run(run())
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert "now turn your head slowly" in err and "turns from" in err and "turn calibration from" in err
+    assert len(log.frames) >= 3  # the last second, sent after the calibration's three
+    assert main(["send", "--video", str(turn_video), "--url", "ws://127.0.0.1:9/live/r", "--token", "t",
+                 "--calibrate", "0", "--calibrate-turns", "2"]) == 2
+    assert "--calibrate-turns: expected a neutral" in capsys.readouterr().err

@@ -8,7 +8,7 @@ import pytest
 
 from shiwa.errors import ShiwaError
 from shiwa.runtime.controls import ARKIT_BLENDSHAPES
-from shiwa.track.session import TrackingSession, check_seconds, neutral_samples
+from shiwa.track.session import TrackingSession, calibration_samples, check_seconds, neutral_samples
 from shiwa.track.tracker import FaceLandmarks
 from shiwa.track.video import VideoFrame
 from track_support import Solution
@@ -30,6 +30,9 @@ class ScriptedSolver:
 
     def calibrate(self, samples):
         self.calls.append(("calibrate", len(samples)))
+
+    def calibrate_turns(self, samples):
+        self.calls.append(("calibrate_turns", len(samples)))
 
     def solve(self, lm):
         self.calls.append("solve")
@@ -87,11 +90,18 @@ def test_the_calibration_window_starts_at_the_first_face():
     assert len(got) == 30
     assert len(neutral_samples(iter(frames([0] * 5 + [1] * 5)), tracker, 0.0)) == 1
     assert neutral_samples(iter(frames([0] * 5)), tracker, 1.0) == []
+    # with a turn window: the 60 frames after the neutral's 30, and no further
+    stream = iter(frames([0] * 15 + [1] * 120))
+    neutral, turning = calibration_samples(stream, tracker, 1.0, 2.0)
+    assert (len(neutral), len(turning)) == (30, 60)
+    assert next(stream).index == 15 + 90 + 1  # the frame that ended the window was read, no more
     solver = ScriptedSolver([])
     s = TrackingSession(tracker, solver)
     s.calibrate([])  # nothing seen: the solver keeps its own neutral
     s.calibrate(got)
     assert solver.calls == [("calibrate", 30)]
+    s.calibrate(neutral, turning)
+    assert solver.calls[1:] == [("calibrate", 30), ("calibrate_turns", 60)]
     with pytest.raises(ShiwaError, match="seconds >= 0"):
         check_seconds("soon")
     with pytest.raises(ShiwaError, match="seconds >= 0"):

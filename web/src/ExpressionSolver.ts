@@ -52,6 +52,58 @@ export const PERSPECTIVE_ROUNDS = 2;
 export const BLINK_HOLDS_GAZE = 0.5;
 /** gaze values below this read as 0, above twice this as they are, a ramp between */
 export const GAZE_DEADBAND = 0.06;
+/** the least span of yaw and of pitch (degrees) a turn calibration must cover
+ * (`shiwa.track.turns.MIN_TURN_DEG`) */
+export const MIN_TURN_DEG = 6;
+/** the turn calibration's ridge weight, relative to the mean of its terms' squares */
+export const TURN_RIDGE = 1e-3;
+/** the turn calibration's terms: yaw, pitch, roll, their squares and their products */
+export const TURN_TERMS = 9;
+
+/** What `calibrateTurns` measured (as `shiwa.track.turns.TurnCorrection`). */
+export interface TurnCalibration {
+  frames: number;
+  /** the calibration frames' rms offset from the rest shape before and after the correction, metres */
+  rms: [number, number];
+  /** the (yaw, pitch, roll) range covered, radians; angles outside it are clipped to it */
+  low: Float64Array;
+  high: Float64Array;
+}
+
+function turnTerms(a: ArrayLike<number>, out: Float64Array): void {
+  const y = a[0] as number;
+  const p = a[1] as number;
+  const r = a[2] as number;
+  out[0] = y; out[1] = p; out[2] = r; out[3] = y * y; out[4] = p * p; out[5] = r * r; out[6] = y * p; out[7] = y * r; out[8] = p * r;
+}
+
+/** Solve `a x = b` for symmetric positive definite `a` (n x n, row-major) and `m` right-hand
+ * sides (`b` n x m, row-major), by Cholesky; returns x (n x m). */
+function solveSpd(a: Float64Array, b: Float64Array, n: number, m: number): Float64Array {
+  const l = new Float64Array(n * n);
+  for (let i = 0; i < n; i++) {
+    for (let j = 0; j <= i; j++) {
+      let s = a[i * n + j] as number;
+      for (let k = 0; k < j; k++) s -= (l[i * n + k] as number) * (l[j * n + k] as number);
+      l[i * n + j] = i === j ? Math.sqrt(Math.max(s, 1e-300)) : s / (l[j * n + j] as number);
+    }
+  }
+  const x = b.slice();
+  for (let c = 0; c < m; c++) {
+    for (let i = 0; i < n; i++) {
+      let s = x[i * m + c] as number;
+      for (let k = 0; k < i; k++) s -= (l[i * n + k] as number) * (x[k * m + c] as number);
+      x[i * m + c] = s / (l[i * n + i] as number);
+    }
+    for (let i = n - 1; i >= 0; i--) {
+      let s = x[i * m + c] as number;
+      for (let k = i + 1; k < n; k++) s -= (l[k * n + i] as number) * (x[k * m + c] as number);
+      x[i * m + c] = s / (l[i * n + i] as number);
+    }
+  }
+  return x;
+}
+
 /** points with the irises: the mesh's 468, then 5 per iris (the subject's right first) */
 export const N_WITH_IRIS = 478;
 const PI = N_WITH_IRIS * 3;
@@ -120,6 +172,12 @@ export class ExpressionSolver implements TrackSolver {
   private readonly restRotation = Float64Array.from([1, 0, 0, 0, 1, 0, 0, 0, 1]);
   private readonly relative = new Float64Array(9);
   private readonly turned = new SimilarityFit(N_MESH);
+  /** the turn calibration (`calibrateTurns`): TURN_TERMS x m coefficients over the first m/3
+   * points, the calibrated angle range, what was measured */
+  private turnCoef: Float64Array | null = null;
+  private turnInfo: TurnCalibration | null = null;
+  private readonly angles = new Float64Array(3);
+  private readonly terms = new Float64Array(TURN_TERMS);
   private wsum = 0;
   private jawNow = 0;
 
@@ -211,6 +269,9 @@ export class ExpressionSolver implements TrackSolver {
   calibrate(samples: readonly Float64Array[], width: number, height: number): void {
     if (samples.length === 0) throw new RangeError("calibrate: expected at least one sample of 468 points, got none");
     for (const s of samples) if (s.length !== P && s.length !== PI) throw new RangeError(`calibrate: expected samples of ${P} or ${PI} numbers (468 or 478 points), got ${s.length}`);
+    this.turnCoef = null; // measured from the old rest shape
+    this.turnInfo = null;
+    this.reset();
     const rigPoints = samples.map((s) => new Float64Array(s.length));
     const rotations = samples.map(() => new Float64Array(9));
     const column = new Float64Array(samples.length);
@@ -251,8 +312,141 @@ export class ExpressionSolver implements TrackSolver {
     this.reset();
   }
 
+  /** The turn calibration in force (`calibrateTurns`), or null. */
+  get turns(): TurnCalibration | null {
+    return this.turnInfo;
+  }
+
+  /** How this face's tracked rest shape changes as the head turns, from frames of the resting
+   * face while the head turns slowly (after `calibrate`; at least `MIN_TURN_DEG` of yaw and of
+   * pitch): per point, its offset from the rest shape as a quadratic in the head's angles
+   * (ridge least squares), taken off later frames at their angles (clipped to the calibrated
+   * range). As `ExpressionSolver.calibrate_turns` in Python. */
+  calibrateTurns(samples: readonly Float64Array[], width: number, height: number): TurnCalibration {
+    for (const s of samples) if (s.length !== P && s.length !== PI) throw new RangeError(`calibrateTurns: expected samples of ${P} or ${PI} numbers (468 or 478 points), got ${s.length}`);
+    this.turnCoef = null;
+    this.turnInfo = null;
+    this.reset();
+    const iris = samples.length > 0 && samples.every((s) => s.length === PI);
+    const m = iris ? PI : P;
+    const rest = new Float64Array(m);
+    rest.set(this.neutral);
+    if (iris) {
+      const b = this.basis;
+      for (let e = 0; e < 2; e++) {
+        for (let j = 0; j < 5; j++) {
+          const at = 3 * (N_MESH + 5 * e + j);
+          rest[at] = (b.eyeCenters[3 * e] as number) + (this.irisRest[2 * e] as number);
+          rest[at + 1] = (b.eyeCenters[3 * e + 1] as number) + (this.irisRest[2 * e + 1] as number);
+          rest[at + 2] = (b.eyeCenters[3 * e + 2] as number) + b.eyeRadius;
+        }
+      }
+    }
+    const n = samples.length;
+    const f = new Float64Array(n * TURN_TERMS);
+    const y = new Float64Array(n * m);
+    const low = Float64Array.from([Infinity, Infinity, Infinity]);
+    const high = Float64Array.from([-Infinity, -Infinity, -Infinity]);
+    const q = new Float64Array(PI);
+    samples.forEach((s, i) => {
+      const out = q.subarray(0, s.length);
+      this.posed(s, width, height, this.neutral, out);
+      this.relativeAngles(this.angles);
+      for (let a = 0; a < 3; a++) {
+        low[a] = Math.min(low[a] as number, this.angles[a] as number);
+        high[a] = Math.max(high[a] as number, this.angles[a] as number);
+      }
+      turnTerms(this.angles, this.terms);
+      f.set(this.terms, i * TURN_TERMS);
+      for (let p = 0; p < m; p++) y[i * m + p] = (out[p] as number) - (rest[p] as number);
+      if (iris) {
+        // an iris's five points move as its centre (the gaze reads the centre only)
+        for (let e = 0; e < 2; e++) {
+          const c = i * m + 3 * (N_MESH + 5 * e);
+          for (let j = 1; j < 5; j++) for (let a = 0; a < 3; a++) y[c + 3 * j + a] = y[c + a] as number;
+        }
+      }
+    });
+    const deg = (x: number) => (x * 180) / Math.PI;
+    const span = n > 0 ? [deg((high[0] as number) - (low[0] as number)), deg((high[1] as number) - (low[1] as number))] : [0, 0];
+    if (n < 12 || (span[0] as number) < MIN_TURN_DEG || (span[1] as number) < MIN_TURN_DEG) {
+      throw new RangeError(`turn calibration: expected at least 12 frames of the resting face with the head turning ${MIN_TURN_DEG} degrees or more left-right and up-down, got ${n} frames spanning ${(span[0] as number).toFixed(1)} degrees of yaw and ${(span[1] as number).toFixed(1)} of pitch`);
+    }
+    const t = TURN_TERMS;
+    const a = new Float64Array(t * t);
+    let mean = 0;
+    for (let i = 0; i < n * t; i++) mean += (f[i] as number) * (f[i] as number);
+    const lam = TURN_RIDGE * (mean / (n * t)) * n;
+    for (let u = 0; u < t; u++) {
+      for (let v = 0; v < t; v++) {
+        let sum = 0;
+        for (let i = 0; i < n; i++) sum += (f[i * t + u] as number) * (f[i * t + v] as number);
+        a[u * t + v] = sum + (u === v ? lam : 0);
+      }
+    }
+    const rhs = new Float64Array(t * m);
+    for (let i = 0; i < n; i++) {
+      for (let u = 0; u < t; u++) {
+        const fu = f[i * t + u] as number;
+        if (fu === 0) continue;
+        for (let p = 0; p < m; p++) rhs[u * m + p] = (rhs[u * m + p] as number) + fu * (y[i * m + p] as number);
+      }
+    }
+    const coef = solveSpd(a, rhs, t, m);
+    let before = 0;
+    let after = 0;
+    for (let i = 0; i < n; i++) {
+      for (let p = 0; p < m; p++) {
+        let fit = 0;
+        for (let u = 0; u < t; u++) fit += (f[i * t + u] as number) * (coef[u * m + p] as number);
+        const v = y[i * m + p] as number;
+        before += v * v;
+        after += (v - fit) * (v - fit);
+      }
+    }
+    this.turnCoef = coef;
+    this.turnInfo = { frames: n, rms: [Math.sqrt(before / (n * m)), Math.sqrt(after / (n * m))], low, high };
+    this.reset();
+    return this.turnInfo;
+  }
+
+  /** (yaw, pitch, roll) of the fitted rotation relative to the rest rotation, R Rrestᵀ, into `out`. */
+  private relativeAngles(out: Float64Array): void {
+    const R = this.fit.rotation;
+    const Q = this.restRotation;
+    const rel = this.relative;
+    for (let a = 0; a < 3; a++) {
+      for (let b = 0; b < 3; b++) {
+        let x = 0;
+        for (let m = 0; m < 3; m++) x += (R[3 * a + m] as number) * (Q[3 * b + m] as number);
+        rel[3 * a + b] = x;
+      }
+    }
+    out[1] = Math.asin(Math.max(-1, Math.min(1, -(rel[5] as number))));
+    out[0] = Math.atan2(rel[2] as number, rel[8] as number);
+    out[2] = Math.atan2(rel[3] as number, rel[4] as number);
+  }
+
+  /** Take the turn calibration's offset at the fitted angles off the rig points `out`. */
+  private untwist(out: Float64Array): void {
+    const coef = this.turnCoef;
+    const info = this.turnInfo;
+    if (coef === null || info === null) return;
+    this.relativeAngles(this.angles);
+    for (let a = 0; a < 3; a++) this.angles[a] = Math.min(info.high[a] as number, Math.max(info.low[a] as number, this.angles[a] as number));
+    turnTerms(this.angles, this.terms);
+    const m = coef.length / TURN_TERMS;
+    const count = Math.min(m, out.length);
+    for (let u = 0; u < TURN_TERMS; u++) {
+      const fu = this.terms[u] as number;
+      if (fu === 0) continue;
+      for (let p = 0; p < count; p++) out[p] = (out[p] as number) - fu * (coef[u * m + p] as number);
+    }
+  }
+
   /** The pose of tracked `points` against `template` (`this.fit`) and the points in the rig
-   * frame (into `out`), as `shiwa.track.pose.pose_face` with the last frame's expression. */
+   * frame (into `out`), as `shiwa.track.pose.pose_face` with the last frame's expression, less
+   * the turn calibration's offset (`calibrateTurns`). */
   private posed(points: Float64Array, width: number, height: number, template: Float64Array, out: Float64Array): void {
     const n = points.length / 3;
     const seen = this.seen.subarray(0, 3 * n);
@@ -271,6 +465,7 @@ export class ExpressionSolver implements TrackSolver {
       cam.set(seen);
       this.irisDepth(cam, n);
       fit.toRig(cam, out);
+      this.untwist(out);
       return;
     }
     const focal = (0.5 * height) / Math.tan((fovY * Math.PI) / 360);
@@ -305,6 +500,7 @@ export class ExpressionSolver implements TrackSolver {
     }
     this.irisDepth(cam, n);
     fit.toRig(cam, out);
+    this.untwist(out);
   }
 
   /** The iris points' depth: their eye front's under the fitted pose (the tracker's own iris
@@ -451,19 +647,10 @@ export class ExpressionSolver implements TrackSolver {
     for (let i = 0; i < k; i++) out.controls[i] = Math.min(1, Math.max(0, c[i] as number));
     for (let m = 0; m < ng; m++) out.controls[k + m] = gaze[m] as number;
     // head angles relative to the rest rotation: R Rrestᵀ
-    const R = this.fit.rotation;
-    const Q = this.restRotation;
-    const rel = this.relative;
-    for (let a = 0; a < 3; a++) {
-      for (let b = 0; b < 3; b++) {
-        let x = 0;
-        for (let m = 0; m < 3; m++) x += (R[3 * a + m] as number) * (Q[3 * b + m] as number);
-        rel[3 * a + b] = x;
-      }
-    }
-    out.head[1] = Math.asin(Math.max(-1, Math.min(1, -(rel[5] as number))));
-    out.head[0] = Math.atan2(rel[2] as number, rel[8] as number);
-    out.head[2] = Math.atan2(rel[3] as number, rel[4] as number);
+    this.relativeAngles(this.angles);
+    out.head[0] = this.angles[0] as number;
+    out.head[1] = this.angles[1] as number;
+    out.head[2] = this.angles[2] as number;
     out.confidence = Math.min(1, Math.max(0, confidence));
     out.residual = residual;
   }

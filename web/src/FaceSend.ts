@@ -24,6 +24,9 @@ export interface TrackSolver {
   reset(): void;
   /** take the person's rest shape from frames of their resting face (each as `points`) */
   calibrate(samples: readonly Float64Array[], width: number, height: number): void;
+  /** after `calibrate`: the tracker's change of that shape as the head turns, from frames of
+   * the resting face turning slowly (throws where it turned too little) */
+  calibrateTurns?(samples: readonly Float64Array[], width: number, height: number): { frames: number; rms: [number, number] };
 }
 
 export interface TrackSolution {
@@ -73,6 +76,8 @@ export interface FaceSendHook {
   sample(): { frame: number; points: number[]; irises: number[] | null; controls: Record<string, number> } | null;
   /** take the next `seconds` of tracked frames as the person's resting face */
   calibrate(seconds?: number): Promise<number>;
+  /** take the next `seconds` of tracked frames as the resting face turning (after `calibrate`) */
+  calibrateTurns(seconds?: number): Promise<number>;
 }
 
 const FPS_WINDOW = 1000;
@@ -101,7 +106,9 @@ export class FaceSend {
   /** frames being gathered for `calibrate` (only while it runs), and when it ends */
   private resting: Float64Array[] | null = null;
   private restingUntil = 0;
+  private restingTurns = false;
   private restingDone: ((n: number) => void) | null = null;
+  private restingFailed: ((e: Error) => void) | null = null;
 
   constructor(private readonly viewer: Viewer, private solver: TrackSolver | null, options: FaceSendOptions = {}, showPreview = true) {
     this.options = { ...FACE_SEND_DEFAULTS, ...options };
@@ -202,14 +209,35 @@ export class FaceSend {
 
   /** Gather the resting face's frames; at the end, calibrate the solver on them. */
   calibrate(seconds = 1): Promise<number> {
+    return this.gather(seconds, false);
+  }
+
+  /** Gather frames of the resting face while the head turns slowly (left and right, up and
+   * down); at the end, the solver's turn calibration (`ExpressionSolver.calibrateTurns`). */
+  calibrateTurns(seconds = 6): Promise<number> {
+    return this.gather(seconds, true);
+  }
+
+  private gather(seconds: number, turns: boolean): Promise<number> {
+    const what = turns ? "calibrateTurns" : "calibrate";
     return new Promise((resolve, reject) => {
       if (this.solver === null) {
-        reject(new Error("calibrate: expected a solver, got none (the basis did not load)"));
+        reject(new Error(`${what}: expected a solver, got none (the basis did not load)`));
+        return;
+      }
+      if (turns && this.solver.calibrateTurns === undefined) {
+        reject(new Error("calibrateTurns: expected a solver with a turn calibration, got one without"));
+        return;
+      }
+      if (!(Number.isFinite(seconds) && seconds > 0)) {
+        reject(new RangeError(`${what}: expected seconds > 0, got ${seconds}`));
         return;
       }
       this.resting = [];
       this.restingUntil = performance.now() + 1000 * seconds;
+      this.restingTurns = turns;
       this.restingDone = resolve;
+      this.restingFailed = reject;
     });
   }
 
@@ -219,9 +247,18 @@ export class FaceSend {
     frames.push(points.slice());
     if (now < this.restingUntil) return;
     this.resting = null;
-    this.solver?.calibrate(frames, this.video.videoWidth, this.video.videoHeight);
-    this.restingDone?.(frames.length);
+    const done = this.restingDone;
+    const failed = this.restingFailed;
     this.restingDone = null;
+    this.restingFailed = null;
+    try {
+      if (this.restingTurns) this.solver?.calibrateTurns?.(frames, this.video.videoWidth, this.video.videoHeight);
+      else this.solver?.calibrate(frames, this.video.videoWidth, this.video.videoHeight);
+    } catch (e: unknown) {
+      failed?.(e instanceof Error ? e : new Error(String(e)));
+      return;
+    }
+    done?.(frames.length);
   }
 
   private solve(points: Float64Array, width: number, height: number, now: number): void {
@@ -320,6 +357,7 @@ export class FaceSend {
         return { frame: this.stats.frames, points: Array.from(t.points), irises, controls };
       },
       calibrate: (seconds) => this.calibrate(seconds),
+      calibrateTurns: (seconds) => this.calibrateTurns(seconds),
       sending: (on) => {
         if (this.sender === null) return;
         if (on) this.sender.start();
@@ -352,7 +390,15 @@ export class FaceSend {
       rest.disabled = true;
       send.calibrate(1).then((n) => say(`send my face: calibrated on ${n} frames of the resting face`), (e: unknown) => say(e instanceof Error ? e.message : String(e))).finally(() => (rest.disabled = false));
     });
-    status.append(line, rest);
+    const turn = document.createElement("button");
+    turn.textContent = "then: turn my head slowly (6 s)";
+    turn.style.marginLeft = "8px";
+    turn.addEventListener("click", () => {
+      turn.disabled = true;
+      say("send my face: turn your head slowly left and right, up and down, keeping your face at rest");
+      send.calibrateTurns(6).then((n) => say(`send my face: turn calibration from ${n} frames`), (e: unknown) => say(e instanceof Error ? e.message : String(e))).finally(() => (turn.disabled = false));
+    });
+    status.append(line, rest, turn);
     if (show) document.body.appendChild(status);
     setInterval(() => (line.textContent = send.describe()), 250);
     send.start().catch((e: unknown) => say(e instanceof Error ? e.message : String(e)));

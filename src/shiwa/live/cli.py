@@ -39,8 +39,9 @@ def add_live_commands(sub) -> None:
     p.add_argument("--calibrate", type=float, default=1.0, metavar="SECONDS",
                    help="--video/--camera: seconds of a resting face that set the neutral, before sending (default 1; 0: none)")
     p.add_argument("--no-filter", action="store_true", help="--video/--camera: send the solver's values unfiltered")
-    from ..track.cli import add_fov_argument
+    from ..track.cli import add_fov_argument, add_turns_argument
 
+    add_turns_argument(p)
     add_fov_argument(p)
 
     p = sub.add_parser("relay-vmc", help="drive a VMC-speaking avatar app from a live room")
@@ -143,6 +144,9 @@ async def _send_tracked(args) -> int:
 
     with_token(args.url, args.token)  # a malformed URL fails before the camera opens
     calibrate = check_seconds(args.calibrate)
+    turns = check_seconds(args.calibrate_turns, "--calibrate-turns")
+    if turns > 0 and calibrate == 0:
+        raise ShiwaError("--calibrate-turns: expected a neutral to measure the turns from (--calibrate > 0), got --calibrate 0")
     fov = args.fov if args.fov is not None or args.video is not None else CAMERA_FOV_Y
     if fov is not None:
         check_fov(fov)
@@ -162,7 +166,7 @@ async def _send_tracked(args) -> int:
 
         try:
             with LatestFrames(stream) as frames:
-                counts = await send_tracked(frames, sender, tracker, solver, calibrate=calibrate,
+                counts = await send_tracked(frames, sender, tracker, solver, calibrate=calibrate, turns=turns,
                                             filtered=not args.no_filter, label=source.label)
         finally:
             await sender.close()

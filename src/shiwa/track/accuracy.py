@@ -5,8 +5,10 @@ then raised-cosine pulses of random controls (each 0.4-2 s long, peaks 0.3-1.0, 
 ``active`` controls moving at any instant; left/right opposites such as jawLeft and jawRight
 never overlap; mouthClose, the lips met over an open jaw, never exceeds jawOpen) and a slow
 head motion (sums of low sinusoids, up to about 12 degrees of yaw).
-``measure`` renders it on a rig (front camera, 640 x 480, a lighting drawn per sequence),
-tracks it with ``FaceTracker`` (video mode), calibrates the solver on the first second and
+``measure`` renders it on a rig (front camera, 640 x 480, a lighting drawn per sequence, the
+face painted with brows, lips and lash lines where it has none: ``rig.paint``), tracks it with
+``FaceTracker`` (video mode), calibrates the solver on the first second (and, asked, on a
+``turn_sequence`` of the resting face turning: ``ExpressionSolver.calibrate_turns``) and
 solves the rest; ``AccuracyReport`` holds per-control mean absolute error and correlation and
 the head's angle errors (degrees) over the frames after the first second.
 
@@ -36,7 +38,8 @@ from ..runtime.controls import ARKIT_BLENDSHAPES
 from .basis import GAZE_CONTROLS, UNSEEN_CONTROLS
 from .tracker import N_MESH
 
-__all__ = ["EXCLUSIVE_PAIRS", "VISIBLE_SNR", "AccuracyReport", "random_sequence", "random_lighting", "track_sequence",
+__all__ = ["EXCLUSIVE_PAIRS", "VISIBLE_SNR", "AccuracyReport", "random_sequence", "turn_sequence", "random_lighting",
+           "track_sequence",
            "solve_sequence", "measure", "format_table"]
 
 EXCLUSIVE_PAIRS = (("jawLeft", "jawRight"), ("mouthLeft", "mouthRight"))
@@ -107,6 +110,27 @@ def random_sequence(n_frames: int, *, fps: float = 30.0, names: Sequence[str] | 
             heads[:, axis] += amp / 3 * np.sin(2 * math.pi * f * (t - start) + ph) - amp / 3 * math.sin(ph)
     heads *= ramp[:, None]
     return c, heads, names
+
+
+def turn_sequence(n_frames: int, *, fps: float = 30.0, names: Sequence[str] | None = None, amplitude: float = 0.3,
+                  rest_seconds: float = 1.0, seed: int = 0):
+    """(controls (T, K) all 0, heads (T, 3) radians, names): the resting face turning slowly
+    (what ``ExpressionSolver.calibrate_turns`` takes): after ``rest_seconds`` looking ahead,
+    yaw and pitch each a sum of three low sinusoids reaching about ``amplitude`` radians, the
+    roll about half of it, eased in over a second."""
+    if n_frames < 2 or fps <= 0:
+        raise ShiwaError(f"expected at least 2 frames at a positive fps, got {n_frames} at {fps}")
+    names = [n for n in ARKIT_BLENDSHAPES if n not in UNSEEN_CONTROLS] if names is None else list(names)
+    rng = np.random.default_rng(seed)
+    t = np.arange(n_frames) / fps
+    heads = np.zeros((n_frames, 3))
+    for axis, amp in enumerate((amplitude, amplitude, 0.55 * amplitude)):
+        for _ in range(3):
+            f = float(rng.uniform(0.07, 0.3))
+            ph = float(rng.uniform(0, 2 * math.pi))
+            heads[:, axis] += amp / 2 * np.sin(2 * math.pi * f * t + ph)
+    heads *= np.clip(t - rest_seconds, 0.0, 1.0)[:, None]
+    return np.zeros((n_frames, len(names))), heads, names
 
 
 def random_lighting(seed: int):
@@ -212,7 +236,7 @@ def track_sequence(rig, controls: np.ndarray, heads: np.ndarray, names: Sequence
 
     frames = (Frame(dict(zip(names, row.tolist())), head=tuple(h)) for row, h in zip(controls, heads))
     options = {} if lighting is None else {"light": lighting}
-    images = render_frames(rig, frames, size=size, samples=1, **options)
+    images = render_frames(rig, frames, size=size, samples=1, paint=True, **options)
     with FaceTracker(video=True) as tracker:
         return [tracker.track(im) for im in tqdm(images, total=len(controls), desc="render and track",
                                                  unit="frame", disable=not progress)]
@@ -220,11 +244,12 @@ def track_sequence(rig, controls: np.ndarray, heads: np.ndarray, names: Sequence
 
 def solve_sequence(landmarks: Sequence, controls: np.ndarray, heads: np.ndarray, names: Sequence[str], *,
                    fps: float = 30.0, solver=None, rest_seconds: float = 1.0,
-                   gaze_visible: bool = True) -> AccuracyReport:
+                   gaze_visible: bool = True, turning: Sequence | None = None) -> AccuracyReport:
     """Calibrate ``solver`` (default: a new ``ExpressionSolver``) on the tracked frames of the
-    first ``rest_seconds``, solve the rest (a lost frame resets the solver: a gap, not a
-    jump) and compare with the truth. ``gaze_visible``: whether the face has eyeballs the
-    tracker's iris points can follow (``AccuracyReport.visible``)."""
+    first ``rest_seconds`` (and, given ``turning``, the tracked frames of a ``turn_sequence``,
+    on its turns: ``calibrate_turns``), solve the rest (a lost frame resets the solver: a gap,
+    not a jump) and compare with the truth. ``gaze_visible``: whether the face has eyeballs
+    the tracker's iris points can follow (``AccuracyReport.visible``)."""
     from .solver import ExpressionSolver
 
     solver = ExpressionSolver() if solver is None else solver
@@ -233,6 +258,8 @@ def solve_sequence(landmarks: Sequence, controls: np.ndarray, heads: np.ndarray,
     if not rest:
         raise ShiwaError("accuracy: expected the tracker to find the rest face, got none")
     solver.calibrate(rest)
+    if turning is not None:
+        solver.calibrate_turns([lm for lm in turning[n_rest:] if lm is not None])
     truth, solved, h_true, h_solved, disp, gaze = [], [], [], [], [], []
     lost = 0
     for i in range(n_rest, len(landmarks)):
@@ -258,13 +285,21 @@ def solve_sequence(landmarks: Sequence, controls: np.ndarray, heads: np.ndarray,
 
 
 def measure(rig, controls: np.ndarray, heads: np.ndarray, names: Sequence[str], *, fps: float = 30.0,
-            size=(640, 480), lighting=None, solver=None, rest_seconds: float = 1.0, progress: bool = True) -> AccuracyReport:
+            size=(640, 480), lighting=None, solver=None, rest_seconds: float = 1.0, turn_seconds: float = 0.0,
+            turn_seed: int = 0, progress: bool = True) -> AccuracyReport:
     """``track_sequence`` then ``solve_sequence`` (the gaze counted visible where the rig has
-    eyeballs, ``rig.parts["eyeball_left"]``)."""
+    eyeballs, ``rig.parts["eyeball_left"]``); with ``turn_seconds`` a ``turn_sequence`` that
+    long (after its rest) is rendered and tracked too, in the same light, for the solver's
+    turn calibration."""
     marks = track_sequence(rig, controls, heads, names, size=size, lighting=lighting, progress=progress)
+    turning = None
+    if turn_seconds > 0:
+        n = int(round((turn_seconds + rest_seconds) * fps))
+        tc, th, tn = turn_sequence(n, fps=fps, names=names, rest_seconds=rest_seconds, seed=turn_seed)
+        turning = track_sequence(rig, tc, th, tn, size=size, lighting=lighting, progress=progress)
     eyes = "eyeball_left" in (getattr(rig, "parts", None) or {})
     return solve_sequence(marks, controls, heads, names, fps=fps, solver=solver, rest_seconds=rest_seconds,
-                          gaze_visible=eyes)
+                          gaze_visible=eyes, turning=turning)
 
 
 def format_table(reports: dict[str, AccuracyReport]) -> str:

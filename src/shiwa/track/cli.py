@@ -2,7 +2,8 @@
 on the CPU.
 
 The video's first ``--calibrate`` seconds with a face are read first, for the person's neutral
-(``neutral_samples``); then every frame is tracked from the start (``TrackingSession``:
+(and with ``--calibrate-turns`` the seconds after them, the resting face turning:
+``calibration_samples``); then every frame is tracked from the start (``TrackingSession``:
 MediaPipe's face mesh, the expression solver, the One-Euro filter per channel group) and written
 as a capture (``TakeWriter``: plain JSON with the head pose; frames without a face are gaps).
 ``--preview out.mp4`` also writes the video side by side with the re-created face.
@@ -32,6 +33,7 @@ def add_track_command(sub, rig_args) -> None:
     p.add_argument("--preview", metavar="MP4", help="also write the video side by side with the re-created face")
     p.add_argument("--calibrate", type=float, default=1.0, metavar="SECONDS",
                    help="seconds from the first face that set the person's neutral (default 1; 0: none)")
+    add_turns_argument(p)
     p.add_argument("--no-filter", action="store_true", help="write the solver's values unfiltered (no One-Euro)")
     p.add_argument("--min-confidence", type=float, default=0.0,
                    help="solutions less confident than this count as no face (default 0: keep all)")
@@ -49,6 +51,13 @@ def add_fov_argument(p) -> None:
     p.add_argument("--fov", type=float, metavar="DEGREES",
                    help="the camera's vertical field of view, for undoing its perspective (default: 20, shiwa's "
                         f"render camera, for a video file; {CAMERA_FOV_Y:g} for --camera; 0: weak perspective)")
+
+
+def add_turns_argument(p) -> None:
+    p.add_argument("--calibrate-turns", type=float, default=0.0, metavar="SECONDS",
+                   help="seconds after the neutral in which the resting face turns slowly left, right, up and "
+                        "down: the tracker's change of the face's shape with the head's turn is measured there "
+                        "and taken off (default 0: none; 5-10 s, turning 10-20 degrees each way)")
 
 
 def check_fov(fov) -> float:
@@ -79,25 +88,29 @@ def _tracker():
     return FaceTracker(video=True, iris=True)
 
 
-def track_video(video, out, *, solver=None, calibrate: float = 1.0, filtered: bool = True, min_confidence: float = 0.0,
-                preview=None, rig=None, progress: bool = True) -> dict:
+def track_video(video, out, *, solver=None, calibrate: float = 1.0, turns: float = 0.0, filtered: bool = True,
+                min_confidence: float = 0.0, preview=None, rig=None, progress: bool = True) -> dict:
     """Track ``video`` (a ``VideoFile``) into the capture ``out``; with ``preview`` (a path)
-    also the side-by-side video of ``rig``. Returns a summary: frames, tracked, gaps,
-    calibration samples, paths."""
+    also the side-by-side video of ``rig``; ``turns``: the seconds after the neutral's in
+    which the resting face turns (``ExpressionSolver.calibrate_turns``). Returns a summary:
+    frames, tracked, gaps, calibration samples, turn samples, paths."""
     from tqdm import tqdm
 
-    from .session import TrackingSession, check_seconds, neutral_samples
+    from .session import TrackingSession, calibration_samples, check_seconds
     from .take import TakeWriter
 
     calibrate = check_seconds(calibrate)
+    turns = check_seconds(turns, "--calibrate-turns")
+    if turns > 0 and calibrate == 0:
+        raise ShiwaError("--calibrate-turns: expected a neutral to measure the turns from (--calibrate > 0), got --calibrate 0")
     solver = load_solver() if solver is None else solver
-    samples = []
+    samples, turning = [], []
     if calibrate > 0:
         with _tracker() as tracker, contextlib.closing(video.frames()) as frames:
-            samples = neutral_samples(frames, tracker, calibrate)
+            samples, turning = calibration_samples(frames, tracker, calibrate, turns)
     with _tracker() as tracker:
         session = TrackingSession(tracker, solver, filtered=filtered, min_confidence=min_confidence)
-        session.calibrate(samples)
+        session.calibrate(samples, turning)
         take = TakeWriter(out, names=session.names, fps=video.fps, video=video.label)
         shower = None
         if preview is not None:
@@ -129,14 +142,15 @@ def track_video(video, out, *, solver=None, calibrate: float = 1.0, filtered: bo
             raise
         take.close()
     return {"frames": take.total, "tracked": take.tracked, "gaps": len(take.gaps), "calibration": len(samples),
-            "out": Path(out), "preview": None if preview is None else Path(preview)}
+            "turns": len(turning), "out": Path(out), "preview": None if preview is None else Path(preview)}
 
 
-def track_camera(camera, out, *, solver=None, calibrate: float = 1.0, filtered: bool = True,
+def track_camera(camera, out, *, solver=None, calibrate: float = 1.0, turns: float = 0.0, filtered: bool = True,
                  min_confidence: float = 0.0, seconds: float | None = None, progress: bool = True) -> dict:
     """Track ``camera`` (a ``Camera``) into the capture ``out`` until ``seconds`` have been
-    recorded or Ctrl-C. The first ``calibrate`` seconds with a face set the neutral and are not
-    part of the take, whose time 0 is the first frame after them. The newest frame is tracked
+    recorded or Ctrl-C. The first ``calibrate`` seconds with a face set the neutral (and the
+    ``turns`` seconds after them the turn calibration) and are not part of the take, whose
+    time 0 is the first frame after them. The newest frame is tracked
     whenever the last one is done (``LatestFrames``): a slow CPU gives fewer frames, never late
     ones."""
     from tqdm import tqdm
@@ -146,9 +160,12 @@ def track_camera(camera, out, *, solver=None, calibrate: float = 1.0, filtered: 
     from .video import LatestFrames
 
     calibrate = check_seconds(calibrate)
+    turns = check_seconds(turns, "--calibrate-turns")
+    if turns > 0 and calibrate == 0:
+        raise ShiwaError("--calibrate-turns: expected a neutral to measure the turns from (--calibrate > 0), got --calibrate 0")
     limit = None if seconds is None else check_seconds(seconds, "--seconds")
     solver = load_solver() if solver is None else solver
-    samples, start, t0 = [], None, None
+    samples, turning, start, t0 = [], [], None, None
     with _tracker() as tracker, LatestFrames(camera.frames()) as frames:
         session = TrackingSession(tracker, solver, filtered=filtered, min_confidence=min_confidence)
         take = TakeWriter(out, names=session.names, fps=camera.fps, video=camera.label)
@@ -156,15 +173,16 @@ def track_camera(camera, out, *, solver=None, calibrate: float = 1.0, filtered: 
         try:
             with bar:
                 while (f := frames.get()) is not None:
-                    if calibrate > 0 and (start is None or f.time - start < calibrate):
+                    if calibrate > 0 and (start is None or f.time - start < calibrate + turns):
                         lm = tracker.track(f.image)
                         if lm is not None:
                             start = f.time if start is None else start
-                            samples.append(lm)
-                        bar.set_postfix_str(f"calibrating: {len(samples)} faces")
+                            (samples if f.time - start < calibrate else turning).append(lm)
+                        bar.set_postfix_str(f"calibrating: {len(samples)} faces at rest" if not turning else
+                                            f"calibrating: turn your head slowly ({len(turning)} faces)")
                         continue
                     if t0 is None:
-                        session.calibrate(samples)
+                        session.calibrate(samples, turning)
                         t0 = f.time
                         bar.set_postfix_str("")
                     if limit is not None and f.time - t0 > limit:
@@ -180,7 +198,7 @@ def track_camera(camera, out, *, solver=None, calibrate: float = 1.0, filtered: 
         skipped = frames.dropped
         take.close()
     return {"frames": take.total, "tracked": take.tracked, "gaps": len(take.gaps), "calibration": len(samples),
-            "skipped": skipped, "out": Path(out), "preview": None}
+            "turns": len(turning), "skipped": skipped, "out": Path(out), "preview": None}
 
 
 def cli_track(args) -> int:
@@ -212,8 +230,9 @@ def cli_track(args) -> int:
                              "afterwards with shiwa animate)")
         camera = Camera(args.camera)
         _tracker().close()
-        s = track_camera(camera, out, solver=load_solver(CAMERA_FOV_Y if args.fov is None else args.fov), calibrate=args.calibrate, filtered=not args.no_filter,
-                         min_confidence=args.min_confidence, seconds=args.seconds, progress=not args.quiet)
+        s = track_camera(camera, out, solver=load_solver(CAMERA_FOV_Y if args.fov is None else args.fov), calibrate=args.calibrate, turns=args.calibrate_turns,
+                         filtered=not args.no_filter, min_confidence=args.min_confidence, seconds=args.seconds,
+                         progress=not args.quiet)
         print(f"shiwa track: {camera.label}: {s['frames']} frames, a face in {s['tracked']} ({s['gaps']} "
               f"gap{'' if s['gaps'] == 1 else 's'}, {s['skipped']} skipped while tracking), neutral from "
               f"{s['calibration']} frames -> {s['out']}", file=sys.stderr)
@@ -226,9 +245,11 @@ def cli_track(args) -> int:
 
         rig = load_rig(args.mesh, args.landmarks, getattr(args, "quality", None))
     solver = load_solver(args.fov)
-    s = track_video(video, out, solver=solver, calibrate=args.calibrate, filtered=not args.no_filter,
+    s = track_video(video, out, solver=solver, calibrate=args.calibrate, turns=args.calibrate_turns, filtered=not args.no_filter,
                     min_confidence=args.min_confidence, preview=preview, rig=rig, progress=not args.quiet)
     cal = f"neutral from {s['calibration']} frames" if s["calibration"] else "no calibration"
+    if s["turns"]:
+        cal += f", turns from {s['turns']} ({solver.turns.describe()})"
     print(f"shiwa track: {video.label}: {s['frames']} frames at {video.fps:g} fps, a face in {s['tracked']} "
           f"({s['gaps']} gap{'' if s['gaps'] == 1 else 's'}), {cal} -> {s['out']}" + (f", {s['preview']}" if preview else ""), file=sys.stderr)
     return 0

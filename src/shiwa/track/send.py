@@ -8,7 +8,8 @@ the Live Link Face and VMC senders forward): a slow link skips frames instead of
 them. The stream carries the 52 ARKit names in ARKit's order and the head pose; each frame's
 capture time is the wall clock when its picture arrived.
 
-The first ``calibrate`` seconds with a face set the person's neutral, and nothing is sent
+The first ``calibrate`` seconds with a face set the person's neutral (and with ``turns`` the
+seconds after them the tracker's change of it with the head's turn), and nothing is sent
 before. A frame without a face is not sent (counted in ``face_lost``): the viewer holds the
 face, then eases it to neutral, as for any stalled stream; the solver and the filters restart
 when the face is found again.
@@ -28,15 +29,18 @@ from .session import TrackingSession, check_seconds
 __all__ = ["send_tracked"]
 
 
-async def send_tracked(frames, sender, tracker, solver, *, calibrate: float = 1.0, filtered: bool = True,
-                       min_confidence: float = 0.0, report_every: float = 5.0, label: str = "") -> dict:
+async def send_tracked(frames, sender, tracker, solver, *, calibrate: float = 1.0, turns: float = 0.0,
+                       filtered: bool = True, min_confidence: float = 0.0, report_every: float = 5.0,
+                       label: str = "") -> dict:
     """Track ``frames`` (a ``LatestFrames``) and send each face through ``sender`` (a started
-    ``LiveSender`` with ``ARKIT_BLENDSHAPES`` and head) until the frames end. Returns the
-    counts: frames read, skipped (replaced before tracking), tracked, face_lost, forwarded,
-    calibration (samples)."""
+    ``LiveSender`` with ``ARKIT_BLENDSHAPES`` and head) until the frames end; ``turns``: the
+    seconds after the neutral's in which the resting face turns (``ExpressionSolver.calibrate_turns``).
+    Returns the counts: frames read, skipped (replaced before tracking), tracked, face_lost,
+    forwarded, calibration and turns (samples)."""
     calibrate = check_seconds(calibrate)
+    turns = check_seconds(turns, "--calibrate-turns")
     session = TrackingSession(tracker, solver, filtered=filtered, min_confidence=min_confidence)
-    counts = {"read": 0, "skipped": 0, "tracked": 0, "face_lost": 0, "forwarded": 0, "calibration": 0}
+    counts = {"read": 0, "skipped": 0, "tracked": 0, "face_lost": 0, "forwarded": 0, "calibration": 0, "turns": 0}
     clock: dict[str, float] = {}
 
     def capture_us(frame) -> int:
@@ -56,20 +60,26 @@ async def send_tracked(frames, sender, tracker, solver, *, calibrate: float = 1.
     def calibrate_now() -> bool:
         """Read frames until ``calibrate`` seconds of face (False: the frames ended first);
         the frame that ends the window is tracked next, as the first one sent."""
-        samples, start = [], None
+        samples, turning, start = [], [], None
         while True:
             f = frames.get()
-            if f is not None and start is not None and f.time - start >= calibrate:
+            if f is not None and start is not None and f.time - start >= calibrate + turns:
                 pending.append(f)
             if f is None or pending:
-                session.calibrate(samples)
-                counts["calibration"] = len(samples)
+                session.calibrate(samples, turning if f is not None else ())
+                counts["calibration"], counts["turns"] = len(samples), len(turning)
                 return f is not None
             capture_us(f)
             lm = tracker.track(f.image)
             if lm is not None:
                 start = f.time if start is None else start
-                samples.append(lm)
+                if f.time - start < calibrate:
+                    samples.append(lm)
+                else:
+                    if not turning:
+                        print(f"shiwa send: {label}: now turn your head slowly left, right, up and down for "
+                              f"{turns:g} s", file=sys.stderr, flush=True)
+                    turning.append(lm)
 
     def track_next():
         f = pending.pop() if pending else frames.get()
@@ -81,7 +91,8 @@ async def send_tracked(frames, sender, tracker, solver, *, calibrate: float = 1.
     if calibrate > 0:
         print(f"shiwa send: {label}: calibrating: a resting face for {calibrate:g} s", file=sys.stderr, flush=True)
         going = await asyncio.to_thread(calibrate_now)
-        print(f"shiwa send: {label}: neutral from {counts['calibration']} frames; sending", file=sys.stderr, flush=True)
+        turned = f", turns from {counts['turns']} ({solver.turns.describe()})" if counts["turns"] else ""
+        print(f"shiwa send: {label}: neutral from {counts['calibration']} frames{turned}; sending", file=sys.stderr, flush=True)
     else:
         going = True
     last_report = time.monotonic()

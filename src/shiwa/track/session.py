@@ -9,9 +9,12 @@ swept from where it was lost.
 
 Calibration: the first ``seconds`` of a performance, counted from the first frame with a
 face, are the person's neutral (``neutral_samples``); the solver measures expressions from
-there (``ExpressionSolver.calibrate``). ``shiwa track`` reads the window first and then tracks
-the whole video from its start; ``shiwa send`` calibrates on the live stream's first seconds
-before sending.
+there (``ExpressionSolver.calibrate``). With ``--calibrate-turns`` the seconds after that window
+are the resting face turning slowly left, right, up and down: the tracker's change of the rest
+shape with the head's turn is measured there and taken off later frames
+(``ExpressionSolver.calibrate_turns``, ``shiwa.track.turns``). ``shiwa track`` reads the windows
+first and then tracks the whole video from its start; ``shiwa send`` calibrates on the live
+stream's first seconds before sending.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from ..errors import ShiwaError
 from ..runtime.controls import ARKIT_BLENDSHAPES
 from .filter import FaceFilter, OneEuroSettings
 
-__all__ = ["TrackedFrame", "TrackingSession", "neutral_samples", "check_seconds"]
+__all__ = ["TrackedFrame", "TrackingSession", "neutral_samples", "calibration_samples", "check_seconds"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,19 +67,31 @@ def check_seconds(seconds, what: str = "--calibrate") -> float:
 def neutral_samples(frames: Iterable, tracker, seconds: float) -> list:
     """The ``FaceLandmarks`` of the frames (``VideoFrame``) in the ``seconds`` after the first
     frame with a face (at least that frame's); reads no further than the window."""
+    return calibration_samples(frames, tracker, seconds)[0]
+
+
+def calibration_samples(frames: Iterable, tracker, seconds: float, turn_seconds: float = 0.0) -> tuple[list, list]:
+    """(neutral, turning): the ``FaceLandmarks`` of the frames (``VideoFrame``) in the
+    ``seconds`` after the first frame with a face (at least that frame's), and those of the
+    ``turn_seconds`` after them (the resting face turning, for ``ExpressionSolver.calibrate_turns``);
+    reads no further than the two windows."""
     seconds = check_seconds(seconds)
-    samples, start = [], None
+    turn_seconds = check_seconds(turn_seconds, "--calibrate-turns")
+    neutral, turning, start = [], [], None
     for f in frames:
-        if start is not None and f.time - start >= seconds:
+        if start is not None and f.time - start >= seconds + turn_seconds:
             break
         lm = tracker.track(f.image)
         if lm is None:
             continue
         start = f.time if start is None else start
-        samples.append(lm)
-        if seconds == 0:
+        if f.time - start < seconds or not neutral:
+            neutral.append(lm)
+        else:
+            turning.append(lm)
+        if seconds + turn_seconds == 0:
             break
-    return samples
+    return neutral, turning
 
 
 class TrackingSession:
@@ -104,11 +119,16 @@ class TrackingSession:
         self.found = 0
         self.lost = 0
 
-    def calibrate(self, samples) -> None:
-        """The person's neutral from ``samples`` (``FaceLandmarks`` of a resting face)."""
+    def calibrate(self, samples, turning=()) -> None:
+        """The person's neutral from ``samples`` (``FaceLandmarks`` of a resting face), and
+        with ``turning`` (the resting face as the head turns) the tracker's change of that
+        shape with the head's turn (``ExpressionSolver.calibrate_turns``)."""
         samples = list(samples)
         if samples:
             self.solver.calibrate(samples)
+        turning = list(turning)
+        if turning:
+            self.solver.calibrate_turns(turning)
 
     def _gap(self, frame) -> TrackedFrame:
         if not self._lost:

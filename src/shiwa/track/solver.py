@@ -54,6 +54,7 @@ from ..runtime.controls import ARKIT_BLENDSHAPES
 from .basis import GAZE_CONTROLS, UNSEEN_CONTROLS, SolverBasis, default_basis
 from .pose import DEFAULT_FOV_Y, head_angles, pose_face
 from .tracker import IRIS_LEFT, IRIS_RIGHT, N_MESH, FaceLandmarks
+from .turns import TurnCorrection
 
 __all__ = ["Solution", "ExpressionSolver", "SolverBasis", "default_basis", "box_least_squares",
            "UNSEEN_CONTROLS", "GAZE_CONTROLS"]
@@ -197,6 +198,8 @@ class ExpressionSolver:
         self._neutral = basis.neutral.copy()
         self._iris_rest = np.zeros((2, 2))  # (right, left) x (x, y) offset from the eye centre, m
         self._rest_rotation = np.eye(3)
+        self.turns: TurnCorrection | None = None
+        """The face's turn calibration (``calibrate_turns``), or None."""
         self.reset()
 
     # -- state ----------------------------------------------------------------------------
@@ -220,6 +223,7 @@ class ExpressionSolver:
             if not isinstance(s, FaceLandmarks):
                 raise ShiwaError(f"calibrate: expected FaceLandmarks samples, got {type(s).__name__}")
         self.reset()  # a resting face: no last expression for the points' depths
+        self.turns = None  # measured from the old rest shape
         template = self.basis.neutral
         for _ in range(2):  # pose onto the canonical face, then onto the first estimate
             rig_pts = [(*self._posed(s, template), s) for s in samples]
@@ -233,13 +237,56 @@ class ExpressionSolver:
         self._iris_rest = np.median(np.stack(irises), axis=0) if irises else np.zeros((2, 2))
         self.reset()
 
+    def calibrate_turns(self, samples: Sequence[FaceLandmarks]) -> TurnCorrection:
+        """Learn how this face's tracked rest shape changes as the head turns, from ``samples``:
+        frames of the resting face (no expression, looking ahead) while the head turns slowly
+        left and right and up and down (a few seconds, at least ``turns.MIN_TURN_DEG`` each
+        way). Call after ``calibrate``. Later frames have the change at their head angles taken
+        off before the solve (``turns.TurnCorrection``); returns the correction."""
+        samples = list(samples)
+        for s in samples:
+            if not isinstance(s, FaceLandmarks):
+                raise ShiwaError(f"calibrate_turns: expected FaceLandmarks samples, got {type(s).__name__}")
+        self.turns = None
+        self.reset()
+        angles, offsets = [], []
+        iris = bool(samples) and all(s.has_iris for s in samples)
+        rest = self._rest_points(iris)
+        for s in samples:
+            fit, q = self._posed(s, self._neutral)
+            angles.append(head_angles(fit.rotation @ self._rest_rotation.T))
+            off = q[:len(rest)] - rest
+            if iris:  # an iris's five points move as its centre (the gaze reads the centre only)
+                off[IRIS_RIGHT] = off[IRIS_RIGHT][0]
+                off[IRIS_LEFT] = off[IRIS_LEFT][0]
+            offsets.append(off)
+        self.turns = TurnCorrection.fit(np.array(angles), np.array(offsets) if offsets else np.zeros((0, len(rest), 3)))
+        self.reset()
+        return self.turns
+
+    def _rest_points(self, iris: bool) -> np.ndarray:
+        """(468 or 478, 3) the rest shape, each iris's five points at its rest centre."""
+        if not iris:
+            return self._neutral
+        eyes = self.basis.eye_centers.copy()
+        eyes[:, :2] += self._iris_rest
+        eyes[:, 2] += self.basis.eye_radius  # pose_face sets an iris's depth to its eye's front
+        return np.concatenate([self._neutral, np.repeat(eyes[:1], 5, axis=0), np.repeat(eyes[1:], 5, axis=0)])
+
     # -- the solve ------------------------------------------------------------------------
     def _posed(self, landmarks: FaceLandmarks, template: np.ndarray):
         """(fit, (478 or 468, 3) points in the rig frame): ``pose.pose_face`` with the last
-        frame's expression for the points' depths."""
-        return pose_face(landmarks.points, landmarks.image_size, template, self._pose_w, fov_y=self.fov_y,
-                         noise_floor=self._floor, eye_centers=self.basis.eye_centers,
-                         eye_radius=self.basis.eye_radius, expression=self._prev_model)
+        frame's expression for the points' depths, less the turn calibration's change of the
+        rest shape at the fitted head angles (where there is one)."""
+        fit, q = pose_face(landmarks.points, landmarks.image_size, template, self._pose_w, fov_y=self.fov_y,
+                           noise_floor=self._floor, eye_centers=self.basis.eye_centers,
+                           eye_radius=self.basis.eye_radius, expression=self._prev_model)
+        if self.turns is not None:
+            off = self.turns.offsets(head_angles(fit.rotation @ self._rest_rotation.T))
+            n = min(len(off), len(q))
+            q = q.copy()
+            q[:n] -= off[:n]
+        return fit, q
 
     def _iris_offsets(self, rig_points: np.ndarray) -> np.ndarray:
         """(2, 2) each iris centre's (x, y) offset from its eye centre, rig frame, metres."""

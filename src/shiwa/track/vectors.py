@@ -11,14 +11,20 @@
      "sequence": [{"points": [478*3], "image_size": [w, h],
                    "expected": {"controls": {name: value}, "head": [yaw, pitch, roll],
                                 "confidence": c, "residual": r}}, ...],
-     "uncalibrated": [... as "sequence": each solved by a fresh solver, no calibration ...]}
+     "uncalibrated": [... as "sequence": each solved by a fresh solver, no calibration ...],
+     "turning": [{"points": [478*3], "image_size": [w, h]}, ...],
+     "turns": {"rms": [before, after], "low": [3], "high": [3]},
+     "turned_sequence": [... as "sequence", solved after calibrate(calibration) and
+                         calibrate_turns(turning) ...]}
 
 ``sequence`` is solved in order by one solver after ``calibrate(calibration)`` (so the
 smoothness prior, the warm starts and the last frame's depths all play); points are the
 tracker's pixels (x right, y down, z away), row-major. The landmarks are made from the basis
 itself: a rest shape of another face (the canonical rest plus a smooth offset), expressions
 ``neutral + displacements . c``, turned by a head pose, seen by a ``fov_y`` pinhole camera,
-with seeded noise. A port should reproduce every expected number to about 1e-6.
+with seeded noise. ``turning`` is the rest face turning with its shape sheared and sagging as
+it turns (a stand-in for the tracker's change of shape; ``turns`` is what ``calibrate_turns``
+makes of it). A port should reproduce every expected number to about 1e-6.
 """
 
 from __future__ import annotations
@@ -127,6 +133,29 @@ def solver_vectors(basis: SolverBasis | None = None, *, seed: int = 0) -> dict:
     solver.calibrate(calibration)
     sequence = [{"points": _flat(f.points), "image_size": list(f.image_size), "expected": _solution_dict(solver.solve(f))}
                 for f in frames]
+    # the turn calibration: the rest face turning, its shape sheared and sagging with the turn
+    # (a stand-in for the tracker's change of shape), then the sequence solved through it
+    def bent(head):
+        yaw, pitch, roll = head
+        out = np.zeros_like(rest)
+        low = np.clip(-rest[:, 1] / (0.6 * size), 0.0, 1.0)
+        out[:, 0] += 0.05 * size * (yaw + 0.5 * roll) * low
+        out[:, 1] -= 0.3 * size * pitch * pitch * np.clip(rest[:, 1] / (0.4 * size), 0.0, 1.0)
+        return out
+
+    turn_heads = [(0.3 * math.sin(2 * math.pi * i / 16), 0.2 * math.sin(2 * math.pi * 1.7 * i / 16 + 0.5),
+                   0.08 * math.sin(2 * math.pi * 2.9 * i / 16 + 1.3)) for i in range(16)]
+    turning = []
+    for head in turn_heads:
+        px = _pixels(_face(b, rest + bent(head), {}, (0.0, 0.0)), head, fov_y=DEFAULT_FOV_Y, scale=scale,
+                     shift=(0.004, -0.003, 0.0))
+        turning.append(FaceLandmarks(px + rng.normal(0.0, 0.25, px.shape), SIZE))
+    turned = ExpressionSolver(b, smoothness=options["smoothness"], sparsity=options["sparsity"])
+    turned.calibrate(calibration)
+    correction = turned.calibrate_turns(turning)
+    turned_sequence = [{"points": _flat(f.points), "image_size": list(f.image_size),
+                        "expected": _solution_dict(turned.solve(f))} for f in frames]
+
     uncal = []
     for f in frames[::4]:
         fresh = ExpressionSolver(b, smoothness=options["smoothness"], sparsity=options["sparsity"])
@@ -145,6 +174,9 @@ def solver_vectors(basis: SolverBasis | None = None, *, seed: int = 0) -> dict:
         "box_least_squares": boxes,
         "calibration": [{"points": _flat(f.points), "image_size": list(f.image_size)} for f in calibration],
         "sequence": sequence, "uncalibrated": uncal,
+        "turning": [{"points": _flat(f.points), "image_size": list(f.image_size)} for f in turning],
+        "turns": {"rms": list(correction.rms), "low": _flat(correction.low), "high": _flat(correction.high)},
+        "turned_sequence": turned_sequence,
     }
 
 

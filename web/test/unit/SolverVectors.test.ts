@@ -2,7 +2,8 @@
  * The TypeScript solver against the shared solver vectors (`shiwa testvectors` writes
  * test/fixtures/solver_vectors.json beside vectors.json, from `shiwa.track.vectors`): a reduced
  * basis, box least-squares problems, a calibrated sequence of faces with irises (478 points:
- * gaze, blinks, a turning head seen through a pinhole camera) and uncalibrated faces.
+ * gaze, blinks, a turning head seen through a pinhole camera), uncalibrated faces, and the same
+ * sequence solved through a turn calibration (the rest face turning, its shape bent as it turns).
  */
 import { existsSync, readFileSync } from "node:fs";
 import { fileURLToPath } from "node:url";
@@ -22,6 +23,9 @@ interface Vectors {
   calibration: Array<{ points: number[]; image_size: [number, number] }>;
   sequence: Frame[];
   uncalibrated: Frame[];
+  turning: Array<{ points: number[]; image_size: [number, number] }>;
+  turns: { rms: [number, number]; low: number[]; high: number[] };
+  turned_sequence: Frame[];
 }
 
 const reason = existsSync(FILE) ? null : `no ${FILE}: run \`make testvectors\` (shiwa testvectors) first`;
@@ -58,6 +62,28 @@ describe.skipIf(reason !== null)("the solver's shared vectors", () => {
     const size = v.calibration[0]?.image_size ?? [640, 480];
     solver.calibrate(v.calibration.map((c) => Float64Array.from(c.points)), size[0], size[1]);
     v.sequence.forEach((f, i) => check(solver, f, `frame ${i}`));
+  });
+
+  it("a turn calibration: Python's fit, then Python's reading of the sequence through it", () => {
+    const solver = make();
+    const size = v.calibration[0]?.image_size ?? [640, 480];
+    solver.calibrate(v.calibration.map((c) => Float64Array.from(c.points)), size[0], size[1]);
+    const t = solver.calibrateTurns(v.turning.map((c) => Float64Array.from(c.points)), size[0], size[1]);
+    expect(t.frames).toBe(v.turning.length);
+    for (let a = 0; a < 2; a++) expect(Math.abs((t.rms[a] as number) - (v.turns.rms[a] as number))).toBeLessThan(1e-9);
+    for (let a = 0; a < 3; a++) {
+      expect(Math.abs((t.low[a] as number) - (v.turns.low[a] as number))).toBeLessThan(1e-9);
+      expect(Math.abs((t.high[a] as number) - (v.turns.high[a] as number))).toBeLessThan(1e-9);
+    }
+    v.turned_sequence.forEach((f, i) => check(solver, f, `turned frame ${i}`));
+    // too little turn is refused, saying how far the head turned
+    const still = Array.from({ length: 12 }, () => Float64Array.from(v.calibration[0]?.points ?? []));
+    expect(() => solver.calibrateTurns(still, size[0], size[1])).toThrow(/turning 6 degrees or more.*spanning 0\.\d degrees of yaw/);
+    expect(solver.turns).toBeNull();
+    // a new rest shape drops the correction
+    solver.calibrateTurns(v.turning.map((c) => Float64Array.from(c.points)), size[0], size[1]);
+    solver.calibrate(v.calibration.map((c) => Float64Array.from(c.points)), size[0], size[1]);
+    expect(solver.turns).toBeNull();
   });
 
   it("uncalibrated faces, each by a fresh solver", () => {
