@@ -22,9 +22,13 @@ MESHES = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes"
 
 MEDIAN_MM = 3.0
 """The median landmark's distance from the hand-made one: the issue's 3 mm."""
-WORST_MM = 10.0
-"""No landmark farther than this (the chin and the brows of a bare head are the hard ones:
-docs/rig.md lists each landmark's distance)."""
+WORST_MM = 6.5
+"""No landmark farther than this (the brows of a bare head are the hard ones: docs/rig.md lists
+each landmark's distance)."""
+CHIN_MM = 3.0
+"""The chin, placed by its definition on the chin's curve (``placement._chin``): 1.2-1.5 mm
+measured on the three heads (the tracker's own chin point: 8.5 and 8.8 mm off on the built-in
+head and the canonical face)."""
 
 
 def needs_tracker():
@@ -163,6 +167,7 @@ def test_builtin_head(builtin, builtin_placement):
     p = builtin_placement
     assert p.view == "+Z" and p.views[0].label == "+Z"
     assert_close(p.landmarks, reference)
+    assert mm_errors(p.landmarks, reference)["chin"] <= CHIN_MM
     assert p.image.shape == (512, 512, 3)
     # every landmark is on the skin (a point of the mesh's surface, not of an eyeball)
     check_landmarks(p.landmarks, builtin[0].vertices, builtin[0].faces)
@@ -262,6 +267,7 @@ def test_shared_heads(name, obj):
     p = place_landmarks(mesh)
     assert p.view == "+Z"
     assert_close(p.landmarks, reference)
+    assert mm_errors(p.landmarks, reference)["chin"] <= CHIN_MM
 
 
 # -- build_rig without landmarks, and without the tracker --------------------------------

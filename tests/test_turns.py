@@ -9,24 +9,12 @@ import numpy as np
 import pytest
 
 from shiwa.errors import ShiwaError
-from shiwa.track.basis import SOLVED_CONTROLS, basis_from_rig, canonical_face_paths
+from shiwa.track.basis import SOLVED_CONTROLS
 from shiwa.track.solver import ExpressionSolver
 from shiwa.track.tracker import N_MESH, FaceLandmarks
 from shiwa.track.turns import MIN_TURN_DEG, TurnCorrection, turn_features
 
-from test_solver import iris_points, rig_points, settled, to_pixels
-
-
-@pytest.fixture(scope="module")
-def rig():
-    from shiwa.rig.build import build_rig
-
-    return build_rig(*canonical_face_paths())
-
-
-@pytest.fixture(scope="module")
-def basis(rig):
-    return basis_from_rig(rig, key="test")
+from test_solver import basis, iris_points, rig, rig_points, settled, to_pixels  # noqa: F401 (fixtures)
 
 
 def sweep(n=60, amplitude=0.3):

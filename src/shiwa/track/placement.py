@@ -28,7 +28,11 @@ onto the mesh's skin (``shiwa.track.cast``): no clicks.
    shiwa's test heads); it is placed as the landmark files define it: on the face's midline,
    half an eye distance above the middle of the brows (``FOREHEAD_ABOVE_BROWS``), where a ray
    straight on meets the skin.
-5. **The inner brows on the brow ridge.** The tracker reads brows from how they look, so an
+5. **The chin by its definition.** The tracker's chin point comes from the face's outline and
+   lands on the front of an untextured chin; the chin is taken down the midline where the skin
+   turns to face ``CHIN_FACING_DEG`` below forward, or the curve's lowest point where the skin
+   ends first (``_chin``).
+6. **The inner brows on the brow ridge.** The tracker reads brows from how they look, so an
    untextured head's come out low; the inner brows are moved up or down the face to the ridge's
    crest, the most forward skin within a tenth of an eye distance (``_onto_brow_ridge``).
 
@@ -436,6 +440,7 @@ def place_landmarks(mesh, *, parts: Mapping[str, np.ndarray] | None = None, colo
     image, pixels, camera = first
     found = _as_dict(median)
     found = _onto_brow_ridge(scene, found, axes, camera, full)
+    found["chin"] = _chin(scene, found, axes, camera, full)
     found["forehead_top"] = _forehead_top(scene, found, camera, full)
     spreads = {n: float(spread[i]) for i, n in enumerate(REQUIRED_LANDMARKS)}
     spreads["forehead_top"] = max(spreads["brow_mid_left"], spreads["brow_mid_right"])  # placed from them
@@ -477,6 +482,68 @@ def _onto_brow_ridge(scene: _Scene, lm: Mapping[str, np.ndarray], axes: np.ndarr
         if 0 < k < len(points) - 1:
             out[name] = points[k]
     return out
+
+
+CHIN_FACING_DEG = 50.0
+"""The chin landmark is the point of the chin's curve, on the midline, whose skin faces this many
+degrees below the face's forward direction (the hand-made chins face 40, 43 and 53 degrees down
+on the built-in head, the canonical face and ICT; at 45 ICT's found chin was 3.0 mm off, at 50
+1.5 mm, the built-in head's 1.2-1.3 either way)."""
+CHIN_REACH = (0.1, 0.35)
+"""How far (eye distances) above and below the found chin its curve is followed."""
+_CHIN_SAMPLES = 46
+
+
+def _chin(scene: _Scene, lm: Mapping[str, np.ndarray], axes: np.ndarray, camera: Camera, size) -> np.ndarray:
+    """The chin by its definition: down the face's midline from ``CHIN_REACH[0]`` eye distances
+    above the found chin to ``CHIN_REACH[1]`` below, cast from ``camera``, the first point where
+    the skin (its normal interpolated from the vertices' over the triangle hit) faces
+    ``CHIN_FACING_DEG`` below forward, interpolated between the two casts either side. Where
+    the skin ends first (a face mesh cut off under the chin) or the rays leave it (passing the
+    chin onto the neck, a jump back), the lowest point of the curve seen, if it is below the
+    found chin; else the found chin.
+
+    The tracker places its chin point from the face's outline; on an untextured head it lands on
+    the front of the chin: 6 mm above and 6 mm ahead of the hand-made chin on the canonical face."""
+    d = eye_distance(lm)
+    x, up, forward = axes
+    chin = np.asarray(lm["chin"], dtype=np.float64)
+    mid = 0.5 * (np.asarray(lm["eye_inner_left"]) + np.asarray(lm["eye_inner_right"]))
+    start = chin + float((mid - chin) @ x) * x  # onto the midline
+    heights = np.linspace(CHIN_REACH[0], -CHIN_REACH[1], _CHIN_SAMPLES) * d
+    line = start[None] + heights[:, None] * up[None]
+    hits = cast(scene.v, scene.f, camera, camera.project(line, size)[0], size, face_mask=scene.skin)
+    step = float(heights[0] - heights[1])
+    last = None  # (angle below forward, point) of the previous cast on the curve
+    for k in range(len(line)):
+        if not hits.hit[k]:
+            break
+        p = hits.points[k]
+        if last is not None:
+            move = p - last[1]
+            if float(move @ up) >= 0 or float(np.linalg.norm(move)) > 4 * step:  # off the chin's curve
+                break
+        tri = scene.f[hits.faces[k]]
+        corners = scene.v[tri]
+        # barycentric weights of the hit in its triangle, for the interpolated normal
+        e1, e2, r = corners[1] - corners[0], corners[2] - corners[0], p - corners[0]
+        g = np.array([[e1 @ e1, e1 @ e2], [e1 @ e2, e2 @ e2]])
+        try:
+            b1, b2 = np.linalg.solve(g, np.array([r @ e1, r @ e2]))
+        except np.linalg.LinAlgError:
+            b1 = b2 = 1.0 / 3.0
+        n = (1.0 - b1 - b2) * scene.normals[tri[0]] + b1 * scene.normals[tri[1]] + b2 * scene.normals[tri[2]]
+        angle = math.degrees(math.atan2(-float(n @ up), float(n @ forward)))
+        if angle >= CHIN_FACING_DEG:
+            if last is None:
+                return chin  # already facing that far down above the found chin: no turn within reach
+            a0, p0 = last
+            t = (CHIN_FACING_DEG - a0) / max(angle - a0, 1e-9)
+            return scene.skin_surface.closest(((1 - t) * p0 + t * p)[None])[0]
+        last = (angle, p)
+    if last is not None and float((last[1] - chin) @ up) < 0:
+        return last[1]
+    return chin
 
 
 FOREHEAD_ABOVE_BROWS = 0.5
