@@ -167,7 +167,7 @@ class LiveSender:
     def connected(self) -> bool:
         return self._ws is not None
 
-    async def settle(self, wait: float = 5.0) -> None:
+    async def settle(self, wait: float = 15.0) -> None:
         """Raise the relay's refusal, waiting up to ``wait`` seconds for the first connection's
         outcome if there is none yet (a refusal can come after a short stream has ended)."""
         if self.error is None and self._task is not None and not self._up.is_set():
