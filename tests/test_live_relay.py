@@ -64,7 +64,7 @@ def test_refusals_carry_their_close_codes():
             await first.close()
             with pytest.raises(LiveError, match="4401 missing"):
                 s = LiveSender(url, "", ["AU1"])
-                await s.start()
+                await s.start(wait=20.0)  # a loaded machine can take seconds to answer
 
         asyncio.run(main())
         assert relay.refused["missing"] >= 2 and relay.refused["bad-signature"] == 2 and relay.refused["wrong-role"] == 1
@@ -106,7 +106,10 @@ def test_load_one_sender_100_viewers_60_hz_for_10_s():
     """Every viewer receives the frames in order; every frame a viewer misses is one the relay
     counted as skipped for a viewer that had not taken the previous one yet."""
     frames, n_viewers = 600, 100
-    with relay_thread() as (base, relay):
+    # the sender's token bucket is not what this measures: the relay shares this process with
+    # the test's 100 viewers, and on a slow machine it reads the paced frames in bunches that
+    # the default bucket (60 frames) then drops
+    with relay_thread(limits=RelayLimits(sender_burst=float(frames))) as (base, relay):
         r = room(base)
         names = [f"n{i}" for i in range(52)]
 
@@ -126,7 +129,7 @@ def test_load_one_sender_100_viewers_60_hz_for_10_s():
                 values[i % 52] = (i % 100) / 100
                 assert await sender.send(values)
             elapsed = time.monotonic() - start
-            await until(lambda: all(log.frames and log.frames[-1][1] == frames for log in logs), 5)
+            await until(lambda: all(log.frames and log.frames[-1][1] == frames for log in logs), 20)
             stop.set()
             await asyncio.gather(*tasks)
             await sender.close()
