@@ -160,28 +160,20 @@ def _report(head: str):
 # must not get worse.
 KNOWN = {
     "builtin": {
-        "AU18": (0, 4), "AU22": (0, 8), "AU26": (0, 4), "AU27": (0, 52), "AU28": (0, 2),
-        "incisivus": (0, 4), "jaw": (0, 52), "jawForward": (0, 2), "jawOpen": (0, 52),
-        "jaw_forward": (0, 2), "mouthClose": (0, 4), "mouthFunnel": (0, 8), "mouthPucker": (0, 4),
-        "mouthRollLower": (0, 6), "mouthRollUpper": (0, 4), "orbicularis_oris_close": (0, 4),
-        "orbicularis_oris_funnel": (0, 8), "orbicularis_oris_roll_lower": (0, 6),
-        "orbicularis_oris_roll_upper": (0, 4),
+        "AU26": (0, 4), "AU27": (0, 52), "jaw": (0, 52), "jawOpen": (0, 52),
     },
     "canonical": {
-        "AU18": (0, 2), "AU22": (0, 9), "AU26": (0, 4), "AU27": (0, 8), "AU43": (0, 6),
-        "AU43L": (0, 3), "AU43R": (0, 3), "AU45": (0, 6), "AU45L": (0, 3), "AU45R": (0, 3),
-        "AU46L": (0, 3), "AU46R": (0, 3), "eyeBlinkLeft": (0, 3), "eyeBlinkRight": (0, 3),
-        "eyelid_left": (0, 3), "eyelid_right": (0, 3), "incisivus": (0, 2), "jaw": (0, 8),
-        "jawOpen": (0, 8), "mouthClose": (8, 30), "mouthFunnel": (0, 9), "mouthPucker": (0, 2),
-        "mouthRollLower": (0, 4), "mouthRollUpper": (0, 8), "orbicularis_oris_close": (8, 30),
-        "orbicularis_oris_funnel": (0, 9), "orbicularis_oris_roll_lower": (0, 4),
-        "orbicularis_oris_roll_upper": (0, 8),
+        "AU18": (0, 2), "AU22": (0, 9), "AU26": (0, 4), "AU27": (0, 8), "AU28": (0, 2),
+        "AU43": (0, 6), "AU43L": (0, 3), "AU43R": (0, 3), "AU45": (0, 6), "AU45L": (0, 3),
+        "AU45R": (0, 3), "AU46L": (0, 3), "AU46R": (0, 3), "eyeBlinkLeft": (0, 3),
+        "eyeBlinkRight": (0, 3), "eyelid_left": (0, 3), "eyelid_right": (0, 3), "incisivus": (0, 2),
+        "jaw": (0, 8), "jawOpen": (0, 8), "mouthClose": (8, 30), "mouthFunnel": (0, 9),
+        "mouthPucker": (0, 2), "orbicularis_oris_close": (8, 30), "orbicularis_oris_funnel": (0, 9),
     },
     "ict": {
-        "AU18": (0, 2), "AU25": (0, 2), "AU26": (2, 16), "AU27": (30, 20), "fear": (0, 4),
-        "incisivus": (0, 2), "jaw": (30, 20), "jawForward": (0, 10), "jawLeft": (1, 15),
-        "jawOpen": (30, 20), "jawRight": (1, 15), "jaw_forward": (0, 10), "jaw_left": (1, 15),
-        "jaw_right": (1, 15), "mouthClose": (10, 48), "mouthPucker": (0, 2),
+        "AU25": (0, 2), "AU26": (2, 16), "AU27": (30, 20), "fear": (0, 4), "jaw": (30, 20),
+        "jawForward": (0, 10), "jawLeft": (1, 15), "jawOpen": (30, 20), "jawRight": (1, 15),
+        "jaw_forward": (0, 10), "jaw_left": (1, 15), "jaw_right": (1, 15), "mouthClose": (10, 48),
         "orbicularis_oris_close": (10, 48), "surprise": (0, 6),
     },
 }

@@ -32,6 +32,8 @@ from .landmarks import TYPICAL_EYE_DISTANCE, Similarity, check_landmarks, eye_di
 from .follow import follow_fields
 from .jaw_share import mouth_part_jaw_weights
 from .muscles import as_field, muscle_fields
+from .quality import skin_mask
+from .relax import relax_fields
 from .mouth_cover import cover_vertices, find_mouth_cover
 from .skinning import build_skeleton, lip_sides, lower_lip_side
 
@@ -230,6 +232,8 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
     share = mouth_part_jaw_weights(v, f, parts, eye_distance(landmarks))
     fields = fields + tuple(as_field(name, disp) for name, disp in follow_fields(
         v, landmarks, skeleton, drives, parts=parts, movable=movable, jaw_share=share).items())
+    # each field eased where, on this mesh, it folds or creases the skin at weight 1
+    fields, _ = relax_fields(v, f, fields, measured=skin_mask(parts, len(v)), movable=movable, regions=regions)
     if found is not None:
         from .parts import ride_on_skin, skin_regions
 

@@ -12,6 +12,9 @@ centre cannot make. They are the actions of the orbicularis oris' parts and its 
   red lip in over the teeth: toward the mouth line and back;
 - **orbicularis_oris_shrug_upper** (``mouthShrugUpper``): the upper lip pushed up as a whole
   (with the mentalis pushing from below);
+- **orbicularis_oris_shrug_lower** (``mouthShrugLower``): the lower lip pushed up as a whole,
+  the chin's skin below it carried up with it (the marginal orbicularis with the mentalis
+  pushing from below): both sides' press as one field, so it is smooth across the midline;
 - **depressor_labii_inferioris_*** (``mouthLowerDown*``, AU16): the lower lip drawn down and out;
 - **buccinator_*** (``mouthDimple*``, AU14): the corner drawn straight back against the teeth;
 - **cheek_puff** (``cheekPuff``): the cheeks blown out by air pressure (the buccinators
@@ -47,6 +50,7 @@ LIP_ACTIONS: tuple[str, ...] = (
     "orbicularis_oris_roll_upper",
     "orbicularis_oris_roll_lower",
     "orbicularis_oris_shrug_upper",
+    "orbicularis_oris_shrug_lower",
     "depressor_labii_inferioris_left",
     "depressor_labii_inferioris_right",
     "buccinator_left",
@@ -63,6 +67,11 @@ LIP_ACTIONS: tuple[str, ...] = (
 ROLL_SHARE = 0.5
 """A lip roll draws the red lip toward the mouth line by this share of each point's height
 above or below it."""
+PRESS = 0.097
+"""How far (eye distances) one side's press lifts the lower lip (``mouthPress*``)."""
+SHRUG_LOWER = 0.14
+"""How far (eye distances) the lower lip shrug lifts the lower lip and chin (``mouthShrugLower``:
+ICT's own lifts them 9-11 mm)."""
 
 
 def mouth_frame(lm: Mapping[str, np.ndarray]) -> tuple[np.ndarray, float, float, float]:
@@ -132,7 +141,9 @@ def lip_fields(v: np.ndarray, n: np.ndarray, lm: Mapping[str, np.ndarray], movab
     upper, lower = red * (1.0 - below), red * below
     # each point curls toward the mouth line by a share of its height above or below it, so
     # no skin overtakes the line or the lip's edge (a lift of a fixed height, reached at half
-    # the lip gap, folded the ICT head's lower lip over its own top), and back
+    # the lip gap, folded the ICT head's lower lip over its own top), and back (as far as the
+    # lip's own thickness: 0.17 eye distances back, as large as ICT's own rolls, took the ICT
+    # head's upper lip through its teeth)
     h = line_distance(v, lm)
     out["orbicularis_oris_roll_upper"] = (upper * np.minimum(ROLL_SHARE * h, 0.1 * d))[:, None] * -Y + upper[:, None] * (-0.11 * d * Z)
     out["orbicularis_oris_roll_lower"] = (lower * np.minimum(ROLL_SHARE * h, 0.16 * d))[:, None] * Y + lower[:, None] * (-0.10 * d * Z)
@@ -162,8 +173,16 @@ def lip_fields(v: np.ndarray, n: np.ndarray, lm: Mapping[str, np.ndarray], movab
         side = _smoother(sign * (v[:, 0] - mouth[0]) / (0.7 * half) + 0.5)
         press = _zone(v, lm["lower_lip"] + lateral * 0.7 * half - Y * 0.15 * d, 1.3 * half, 0.5 * d, 0.5 * d,
                       core=0.3) * mov
-        w = 0.097 * d * press * side * (0.15 + 0.85 * soft_below)
+        w = PRESS * d * press * side * (0.15 + 0.85 * soft_below)
         out[f"orbicularis_oris_press_{s}"] = w[:, None] * (np.array([0.0, 1.0, 0.55]) / np.hypot(1.0, 0.55))
+
+    # the lower lip shrugged: the lower lip, the corners and the chin below up and a little
+    # forward, as both sides pressed at once (one zone, smooth across the midline)
+    # (over a zone taller than a press's, 0.8 eye distances: the chin goes up with the lip; the
+    # upper lip takes 0.4 of it, so the lips' meeting line is not sheared)
+    shrug = _zone(v, lm["lower_lip"] - Y * 0.15 * d, 2.0 * half, 0.8 * d, 0.5 * d, core=0.3) * mov
+    w = SHRUG_LOWER * d * shrug * (0.4 + 0.6 * soft_below)
+    out["orbicularis_oris_shrug_lower"] = w[:, None] * (np.array([0.0, 1.0, 0.55]) / np.hypot(1.0, 0.55))
 
     # the cheeks blown out: the mouth's walls (skin and the socket inside alike) pushed away
     # from a vertical axis behind the mouth, the lips forward a little

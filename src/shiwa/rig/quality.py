@@ -51,6 +51,7 @@ __all__ = [
     "edge_bends",
     "crease_growth",
     "interior_edges",
+    "skin_mask",
     "skin_vertices",
     "wrinkle_line_vertices",
     "measure_deformation",
@@ -168,9 +169,15 @@ def crease_growth(rest, deformed, faces, edges=None) -> np.ndarray:
 # -- which parts of a rig count ----------------------------------------------------------------
 def skin_vertices(rig, *, non_skin: Iterable[str] = NON_SKIN_PARTS) -> np.ndarray:
     """(V,) bool, rig order: True where a vertex is in no part named by a ``non_skin`` prefix."""
-    skin = np.ones(len(rig.rest_vertices), dtype=bool)
+    return skin_mask(rig.parts, len(rig.rest_vertices), non_skin=non_skin)
+
+
+def skin_mask(parts: Mapping[str, np.ndarray], n: int, *, non_skin: Iterable[str] = NON_SKIN_PARTS) -> np.ndarray:
+    """(n,) bool: True where a vertex is in no part (name -> vertex indices) named by a
+    ``non_skin`` prefix."""
+    skin = np.ones(n, dtype=bool)
     prefixes = tuple(non_skin)
-    for name, idx in rig.parts.items():
+    for name, idx in parts.items():
         if name.startswith(prefixes):
             skin[np.asarray(idx, dtype=np.int64)] = False
     return skin

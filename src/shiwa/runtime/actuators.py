@@ -43,6 +43,7 @@ MUSCLES: tuple[str, ...] = (
     "orbicularis_oris_roll_upper",
     "orbicularis_oris_roll_lower",
     "orbicularis_oris_shrug_upper",
+    "orbicularis_oris_shrug_lower",
     "depressor_labii_inferioris_left",
     "depressor_labii_inferioris_right",
     "buccinator_left",

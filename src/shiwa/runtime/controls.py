@@ -194,7 +194,11 @@ def _sided(side: str) -> dict[str, _Map]:
         f"mouthPress{s}": {f"orbicularis_oris_press_{side}": 1.0},
         # the lower lip drawn down and out, the corner down a little with it
         f"mouthLowerDown{s}": {f"depressor_labii_inferioris_{side}": 1.0, f"depressor_anguli_oris_{side}": 0.35},
-        f"mouthUpperUp{s}": one("AU10"),
+        # the upper lip raised on that side (levator labii superioris), the whole upper lip
+        # lifting a little with it and the corner drawn up a touch (the zygomaticus), as
+        # ARKit's captures show it (levator alone: ICT's own reads it 0.67 as large, cosine 0.71)
+        f"mouthUpperUp{s}": {f"levator_labii_superioris_{side}": 0.8, "orbicularis_oris_shrug_upper": 0.4,
+                             f"zygomaticus_major_{side}": 0.2},
         f"browDown{s}": one("AU4"),
         f"browOuterUp{s}": one("AU2"),
         # the cheek raised toward the eye (the orbital orbicularis), the lower lid tightened and
@@ -230,9 +234,9 @@ _ARKIT: dict[str, _Map] = {
     "mouthPucker": {"incisivus": 1.0},
     "mouthRollLower": {"orbicularis_oris_roll_lower": 1.0},
     "mouthRollUpper": {"orbicularis_oris_roll_upper": 1.0},
-    # the lower lip pushed up as a whole: both sides pressed up (the marginal orbicularis) with
-    # the mentalis raising the chin's skin below
-    "mouthShrugLower": {"mentalis": 0.7, "orbicularis_oris_press_left": 1.0, "orbicularis_oris_press_right": 1.0},
+    # the lower lip pushed up as a whole, the chin's skin with it (the marginal orbicularis
+    # with the mentalis pushing from below; ``lips.SHRUG_LOWER``)
+    "mouthShrugLower": {"orbicularis_oris_shrug_lower": 1.0},
     "mouthShrugUpper": {"orbicularis_oris_shrug_upper": 1.0},
     "cheekPuff": {"cheek_puff": 1.0},
     "tongueOut": {"tongue_out": 1.0},

@@ -1,0 +1,120 @@
+"""Fields relaxed where a mesh folds or creases under them (shiwa.rig.relax): on hand-made
+sheets first, then on a real rig's fields."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from shiwa.rig.quality import measure_deformation
+from shiwa.rig.relax import Relaxed, relax_fields
+from shiwa.runtime.fields import MuscleField, WrinkleField
+
+
+def _sheet(n: int = 21, size: float = 1.0):
+    """A flat n x n grid on the XY plane, two triangles per cell, counter-clockwise from +Z."""
+    t = np.linspace(-size / 2, size / 2, n)
+    xx, yy = np.meshgrid(t, t)
+    v = np.c_[xx.ravel(), yy.ravel(), np.zeros(n * n)]
+    i = np.arange(n - 1)
+    a = (i[:, None] * n + i[None, :]).ravel()
+    f = np.concatenate([np.c_[a, a + 1, a + n + 1], np.c_[a, a + n + 1, a + n]])
+    return v, f
+
+
+def _field(name, disp):
+    idx = np.flatnonzero(np.linalg.norm(disp, axis=1) > 0)
+    return MuscleField(name, idx, disp[idx])
+
+
+def _ridge(v, height=0.15, width=0.15):
+    """Lifts the sheet along a band about x = 0: a ridge whose crest and feet bend the grid's
+    edges (spacing 0.05) by far more than 30 degrees."""
+    d = np.zeros_like(v)
+    d[:, 2] = height * np.clip(1.0 - np.abs(v[:, 0]) / width, 0.0, 1.0) * (np.abs(v[:, 1]) < 0.3)
+    return d
+
+
+def _faults(v, f, field):
+    d = np.zeros_like(v)
+    d[field.indices] = field.displacement
+    q = measure_deformation(v, v + d, f)
+    return q.folds, q.creases
+
+
+def test_a_field_that_creases_the_sheet_is_relaxed_clean_and_keeps_its_size():
+    v, f = _sheet()
+    field = _field("ridge", _ridge(v))
+    assert _faults(v, f, field)[1] > 0  # the premise: it creases
+    everywhere = np.ones(len(v), dtype=bool)
+    (out,), (rec,) = relax_fields(v, f, [field], measured=everywhere, movable=everywhere)
+    assert isinstance(rec, Relaxed) and rec.name == "ridge"
+    assert rec.before == _faults(v, f, field) and rec.after == (0, 0) == _faults(v, f, out)
+    assert rec.steps > 0 and 0.0 < rec.change < 1.0
+    # smoothed, not flattened: most of the ridge stays (smoothing only near the faults, it
+    # spreads the crest and the feet, and loses a little where it stops)
+    lift = lambda m: np.zeros(len(v)) if not len(m.indices) else np.bincount(m.indices, m.displacement[:, 2], len(v))
+    assert lift(out).sum() == pytest.approx(lift(field).sum(), rel=0.25)
+    assert lift(out).max() > 0.5 * lift(field).max()
+
+
+def test_a_clean_field_is_left_as_it_is_and_the_parts_do_not_move():
+    v, f = _sheet()
+    gentle = np.zeros_like(v)
+    gentle[:, 2] = 0.02 * np.exp(-((v[:, :2] ** 2).sum(axis=1)) / 0.1)
+    clean = _field("gentle", gentle)
+    sharp = _field("ridge", _ridge(v))
+    everywhere = np.ones(len(v), dtype=bool)
+    part = np.abs(v[:, 1]) < 0.1  # a strip across the ridge that fields may not move
+    out, report = relax_fields(v, f, [clean, sharp], measured=everywhere, movable=~part)
+    assert out[0] is clean and [r.name for r in report] == ["ridge"]
+    def dense(m):
+        d = np.zeros_like(v)
+        d[m.indices] = m.displacement
+        return d
+
+    np.testing.assert_allclose(dense(out[1])[part], dense(sharp)[part], rtol=0, atol=1e-12)
+    assert not np.array_equal(dense(out[1])[~part], dense(sharp)[~part])
+    # a step is kept only when it helps, so a field never comes out worse than it went in
+    assert sum(report[0].after) <= sum(report[0].before)
+
+
+def test_creases_inside_the_fields_own_wrinkle_region_do_not_count():
+    v, f = _sheet()
+    field = _field("ridge", _ridge(v))
+    k = np.flatnonzero(np.abs(v[:, 0]) < 0.2)
+    ones = np.ones(len(k))
+    region = WrinkleField("furrow", {"ridge": 1.0}, k, v=0.5 * ones, rest_offset=0 * ones,
+                          target_lo=1e-3 * ones, target_hi=1e-3 * ones, weight=ones,
+                          normal=np.tile([0.0, 0.0, 1.0], (len(k), 1)), shift=np.zeros((len(k), 3)))
+    everywhere = np.ones(len(v), dtype=bool)
+    (out,), report = relax_fields(v, f, [field], measured=everywhere, movable=everywhere, regions=[region])
+    assert out is field and report == ()
+    # a region some other actuator drives does not excuse it
+    other = WrinkleField("furrow", {"other": 1.0}, region.indices, v=region.v, rest_offset=region.rest_offset,
+                         target_lo=region.target_lo, target_hi=region.target_hi, weight=region.weight,
+                         normal=region.normal, shift=region.shift)
+    (out,), report = relax_fields(v, f, [field], measured=everywhere, movable=everywhere, regions=[other])
+    assert out is not field and report[0].after == (0, 0)
+
+
+def test_only_the_named_fields_are_relaxed():
+    v, f = _sheet()
+    field = _field("ridge", _ridge(v))
+    everywhere = np.ones(len(v), dtype=bool)
+    (out,), report = relax_fields(v, f, [field], measured=everywhere, movable=everywhere, only=["other"])
+    assert out is field and report == ()
+
+
+def test_the_built_in_heads_lip_fields_come_out_clean():
+    """The built-in head's coarse lips creased under the lip rolls and the funnel before its
+    fields were relaxed (tests/test_quality.py's list held them); now every one is clean,
+    and none changed past a share of its own peak."""
+    import shiwa
+    from shiwa.rig.quality import rig_quality
+
+    rig = shiwa.default_rig("low")
+    names = ("orbicularis_oris_roll_upper", "orbicularis_oris_roll_lower", "orbicularis_oris_funnel", "incisivus",
+             "orbicularis_oris_shrug_lower")
+    for r in rig_quality(rig, names).results:
+        assert (r.folds, r.creases) == (0, 0), r.control
