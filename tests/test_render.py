@@ -653,3 +653,21 @@ def test_a_head_with_eye_shells_renders_through_render_frames():
     for options in ({}, {"surface": None}):
         (image,) = render_frames(rig, [Frame({"surprise": 1.0})], size=(96, 96), **options)
         assert image.shape == (96, 96, 3) and image.std() > 5
+
+
+def test_shiwa_render_paint_draws_the_brows_darker_and_leaves_the_rest(egl, tmp_path):
+    """``--paint``: brows, lips and lash lines where the head has none (the built-in head has no
+    brows): the painted render is darker where they go, above the eyes, and the same elsewhere."""
+    from PIL import Image
+
+    from shiwa.cli import main
+
+    plain, painted = tmp_path / "plain.png", tmp_path / "painted.png"
+    assert main(["render", "--out", str(plain), "--size", "200", "--quality", "low"]) == 0
+    assert main(["render", "--out", str(painted), "--size", "200", "--quality", "low", "--paint"]) == 0
+    a, b = (np.asarray(Image.open(p)).astype(int).sum(axis=2) for p in (plain, painted))
+    darker = (a - b) > 30
+    assert darker.sum() > 100  # the brows, the lash lines: a few hundred pixels
+    rows = np.nonzero(darker.any(axis=1))[0]
+    assert rows.min() < 0.5 * a.shape[0]  # the brows sit in the upper half of the face
+    assert ((b - a) > 30).sum() < 0.1 * darker.sum()  # paint only darkens

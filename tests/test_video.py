@@ -209,6 +209,24 @@ def test_cli_animate_timeline_to_gif(tmp_path, monkeypatch, fake_rig):
     assert fake_rig.calls[3][0] == {"AU1": 0.3} and fake_rig.calls[3][2] == 1.0
 
 
+def test_cli_animate_passes_paint_to_the_frames(tmp_path, monkeypatch, fake_rig):
+    from shiwa.frame import Frame
+    from shiwa.render import cli
+
+    src = tmp_path / "t.json"
+    src.write_text("{}")
+    fake_modules(monkeypatch, timeline=(0.4, lambda t: Frame({"AU1": t})))
+    seen = []
+    real = cli.render_frames
+    # (recorded, then drawn unpainted: the stand-in rig has no landmarks to paint by)
+    monkeypatch.setattr(cli, "render_frames", lambda *a, **kw: seen.append(kw.pop("paint", None)) or real(*a, **kw))
+    for paint in (False, True):
+        args = animate_args(src, tmp_path / f"face{paint}.gif", fps=5.0)
+        args.paint = paint
+        assert cli.cli_animate(args) == 0
+    assert seen == [False, True]
+
+
 def test_cli_animate_capture_resampled_to_mp4(tmp_path, monkeypatch, fake_rig):
     import imageio.v2 as imageio
 

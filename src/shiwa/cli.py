@@ -20,6 +20,9 @@ def _rig_args(p: argparse.ArgumentParser) -> None:
 def _view_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--view", choices=("front", "three-quarter", "side"), default="front")
     p.add_argument("--size", default="768x768", help="WIDTHxHEIGHT or one number (default 768x768)")
+    p.add_argument("--paint", action="store_true",
+                   help="paint brows, lip colour and upper lash lines where the head has none (as a face tracker "
+                        "needs to find them: docs/track.md); off by default")
 
 
 def parser() -> argparse.ArgumentParser:

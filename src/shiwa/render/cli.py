@@ -263,7 +263,8 @@ def cli_render(args) -> int:
     rig = load_rig(getattr(args, "mesh", None), getattr(args, "landmarks", None), getattr(args, "quality", None))
     vertices, normals = rig.evaluate_with_normals(controls)
     image = render(vertices, rig.faces, normals, size=size, camera=rig_camera(rig, view=args.view, size=size),
-                   colors=rig_colors(rig), surface=getattr(rig, "surface", None), cull_back=True)
+                   colors=rig_colors(rig, paint=bool(getattr(args, "paint", False))), surface=getattr(rig, "surface", None),
+                   cull_back=True)
     save_png(image, out)
     print(out)
     return 0
@@ -286,6 +287,7 @@ def cli_animate(args) -> int:
     rate = frames.fps
     print(f"{len(frames):,} frames at {rate:g} fps: {len(frames) / rate:,.1f} s of video -> {out}")
     rig = load_rig(getattr(args, "mesh", None), getattr(args, "landmarks", None), getattr(args, "quality", None))
-    write_video(render_frames(rig, frames, view=args.view, size=size), out, fps=rate, n_frames=len(frames))
+    write_video(render_frames(rig, frames, view=args.view, size=size, paint=bool(getattr(args, "paint", False))), out,
+                fps=rate, n_frames=len(frames))
     print(out)
     return 0
