@@ -118,3 +118,46 @@ def test_the_built_in_heads_lip_fields_come_out_clean():
              "orbicularis_oris_shrug_lower")
     for r in rig_quality(rig, names).results:
         assert (r.folds, r.creases) == (0, 0), r.control
+
+
+def test_a_joints_weights_are_relaxed_where_its_turn_creases_and_other_joints_keep_theirs():
+    """A lid-like joint turning a strip of the sheet about an axis along it: its weight steps
+    from 1 to 0 across one row of edges, a crease; relaxed, the weight falls over a few rows
+    and the turn creases nothing, while a vertex another joint holds keeps its weights."""
+    from shiwa.rig.relax import relax_joint_weights
+    from shiwa.rig.quality import measure_deformation
+    from shiwa.runtime.fields import JointDrive, Skeleton, axis_angle_matrix
+
+    v, f = _sheet()
+    n = len(v)
+    names = ("head", "jaw", "lid_upper_left")
+    w = np.where(v[:, 1] > 0.1, 1.0, 0.0)
+    joints = np.zeros((n, 4), dtype=np.int64)
+    weights = np.zeros((n, 4))
+    joints[:, 1] = np.where(w > 0, 2, 0)
+    weights[:, 1] = w
+    other = np.flatnonzero(v[:, 1] < -0.35)[:5]  # a few vertices the jaw holds, far from the step
+    joints[other, 1], weights[other, 1] = 1, 0.5
+    weights[:, 0] = 1.0 - weights[:, 1]
+    pivots = np.array([[0.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.1, -0.05]])
+    sk = Skeleton(names, (-1, 0, 0), pivots, joints, weights)
+    drive = JointDrive("eyelid_left", "lid_upper_left", np.array([1.0, 0.0, 0.0]), 0.8)
+
+    def turned(s):
+        lw = np.where(s.joints[:, 1] == 2, s.weights[:, 1], 0.0)
+        chord = (v - pivots[2]) @ axis_angle_matrix(drive.axis, drive.angle).T + pivots[2] - v
+        return v + lw[:, None] * chord
+
+    before = measure_deformation(v, turned(sk), f)
+    assert before.creases > 0  # the premise
+    everywhere = np.ones(n, dtype=bool)
+    out, (rec,) = relax_joint_weights(v, f, sk, [drive], measured=everywhere, movable=everywhere,
+                                      joints=(("lid_upper_left",),))
+    after = measure_deformation(v, turned(out), f)
+    assert rec.name == "lid_upper_left" and rec.before == (before.folds, before.creases)
+    assert rec.after == (after.folds, after.creases) and after.creases < before.creases and after.folds == 0
+    np.testing.assert_allclose(out.weights.sum(axis=1), 1.0)
+    np.testing.assert_array_equal(out.joints[other], joints[other])
+    np.testing.assert_array_equal(out.weights[other], weights[other])
+    lid = np.where(out.joints[:, 1] == 2, out.weights[:, 1], 0.0)
+    assert lid[v[:, 1] > 0.3].min() > 0.9  # the strip still turns, fully away from the step

@@ -33,7 +33,7 @@ from .follow import follow_fields
 from .jaw_share import mouth_part_jaw_weights
 from .muscles import as_field, muscle_fields
 from .quality import skin_mask
-from .relax import relax_fields
+from .relax import relax_fields, relax_joint_weights
 from .mouth_cover import cover_vertices, find_mouth_cover
 from .skinning import build_skeleton, lip_sides, lower_lip_side
 
@@ -228,12 +228,15 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
         jaw_weight = None  # refined: the built-in weights no longer match the vertices
     skeleton, drives = build_skeleton(v, landmarks, parts=parts, eye_radius=eye_radius, jaw_weight=jaw_weight,
                                       faces=surface_faces, sides=sides)
+    # the jaw's and the lids' weights eased where, on this mesh, their turns fold or crease it
+    skin = skin_mask(parts, len(v))
+    skeleton, _ = relax_joint_weights(v, f, skeleton, drives, measured=skin, movable=movable, regions=regions)
     # the mouth's rigid parts on the skull or the jaw, spread over a seam joining the two
     share = mouth_part_jaw_weights(v, f, parts, eye_distance(landmarks))
     fields = fields + tuple(as_field(name, disp) for name, disp in follow_fields(
         v, landmarks, skeleton, drives, parts=parts, movable=movable, jaw_share=share).items())
     # each field eased where, on this mesh, it folds or creases the skin at weight 1
-    fields, _ = relax_fields(v, f, fields, measured=skin_mask(parts, len(v)), movable=movable, regions=regions)
+    fields, _ = relax_fields(v, f, fields, measured=skin, movable=movable, regions=regions)
     if found is not None:
         from .parts import ride_on_skin, skin_regions
 

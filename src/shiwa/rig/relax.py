@@ -21,6 +21,11 @@ the lips toward the midline sharpens the bend there however smooth it is), or af
 ``RELAX_STEPS``. So relaxing never makes a field worse on any head, and a field that is clean
 is left exactly as it was.
 
+The jaw's and the upper lids' skin weights are relaxed the same way (``relax_joint_weights``):
+a joint's full turn moves a vertex by its weight times the turn's chord, linear in the weight,
+so the weight is smoothed as a field is, a step kept only where it helps the joint's drives
+(the lid's closing and its raise) and hurts none of them.
+
 Only vertices that fields may move are smoothed (the parts that are not skin stay still; the
 sockets, the skin's own continuation inward, are smoothed with it), and the smoothing reaches
 at most ``RELAX_REACH`` rings beyond the field's own support.
@@ -33,10 +38,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..runtime.fields import MuscleField, WrinkleField
+from ..runtime.fields import JointDrive, MuscleField, Skeleton, WrinkleField
 from .quality import CREASE_LIMIT, _bends, _growth, _unit_face_normals, edge_bends, interior_edges
 
-__all__ = ["RELAX_RATE", "RELAX_RINGS", "RELAX_REACH", "RELAX_STEPS", "Relaxed", "relax_fields"]
+__all__ = ["RELAXED_JOINTS", "RELAX_RATE", "RELAX_RINGS", "RELAX_REACH", "RELAX_STEPS", "Relaxed", "relax_fields",
+           "relax_joint_weights"]
 
 RELAX_RATE = 0.5
 """How far each smoothing step moves a displacement toward its neighbours' mean."""
@@ -46,6 +52,9 @@ RELAX_REACH = 6
 """Rings beyond a field's support that smoothing may spread it."""
 RELAX_STEPS = 60
 """Steps at most per field."""
+RELAXED_JOINTS: tuple[tuple[str, ...], ...] = (("jaw",), ("lid_upper_left", "lid_upper_right"))
+"""The joints whose skin weights are relaxed, in groups relaxed together (the eyes turn their
+eyeballs only)."""
 _FOLD_COST = 10
 _MENDED = 0.98  # a step that clears no fault is kept if it takes this share off the excess
 _WIDER = 3  # a step that does not help is tried up to this many rings wider
@@ -127,44 +136,73 @@ def _faults(s: _Surface, disp: np.ndarray, faces: np.ndarray, edges: np.ndarray,
     return len(folded), len(creased), bad, excess
 
 
-def _relax_one(s: _Surface, field: MuscleField, movable: np.ndarray, lines: np.ndarray):
-    disp = np.zeros((s.n, 3))
-    disp[field.indices] = field.displacement
-    support = np.zeros(s.n, dtype=bool)
-    support[field.indices] = True
-    reach = s.grow(support, RELAX_REACH) & movable
+def _smooth(s: _Surface, state: np.ndarray, shapes, reach: np.ndarray, lines: tuple[np.ndarray, ...],
+            mirror: np.ndarray | None = None):
+    """The relaxing loop (see the module) on ``state``, a (V, 3) displacement or a (V,) skin
+    weight, whose deformations at weight 1 are ``shapes(state)`` (one displacement per drive,
+    ``lines`` the wrinkle lines of each): a step is kept when it leaves fewer faults over the
+    drives, or as many but less far past the limits, and none of them worse.
+
+    ``mirror`` (a (V,) scalar state only): each vertex's mirror partner or -1; the faults and
+    each step are made mirror-symmetric (a symmetric head keeps symmetric weights whatever
+    the rounding of its two sides' measures).
+
+    Returns (state, (folds, creases) before, after, steps kept)."""
     live = s.faces_of(s.grow(reach, 1))
     faces = np.flatnonzero(live)
     edges = np.flatnonzero((live[s.fa] | live[s.fb]) & s.edge_ok)
-    folds, creases, bad, excess = _faults(s, disp, faces, edges, lines)
-    before = (folds, creases)
-    kept = 0
-    start = disp.copy()
-    rings = RELAX_RINGS
+
+    def measure(x):
+        out = [_faults(s, d, faces, edges, ln) for d, ln in zip(shapes(x), lines)]
+        bad = np.zeros(s.n, dtype=bool)
+        for r in out:
+            bad |= r[2]
+        return [_FOLD_COST * r[0] + r[1] for r in out], sum(r[0] for r in out), sum(r[1] for r in out), bad, \
+            sum(r[3] for r in out)
+
+    costs, folds, creases, bad, excess = measure(state)
+    before, kept, rings = (folds, creases), 0, RELAX_RINGS
     for _ in range(RELAX_STEPS):
         if folds == 0 and creases == 0:
             break
-        trial = disp.copy()
-        region = np.flatnonzero(s.grow(bad, rings) & reach)
-        mean = (s.weights[region] @ disp) / s.total[region, None]
-        trial[region] += RELAX_RATE * (mean - disp[region])
-        f2, c2, bad2, e2 = _faults(s, trial, faces, edges, lines)
-        cost, cost2 = _FOLD_COST * folds + creases, _FOLD_COST * f2 + c2
-        if cost2 < cost or (cost2 == cost and e2 < _MENDED * excess):
-            disp, folds, creases, bad, excess = trial, f2, c2, bad2, e2
+        trial = state.copy()
+        grown = s.grow(bad, rings)
+        if mirror is not None:
+            paired = mirror >= 0
+            grown[paired] |= grown[mirror[paired]]
+        region = np.flatnonzero(grown & reach)
+        mean = (s.weights[region] @ state) / (s.total[region, None] if state.ndim == 2 else s.total[region])
+        trial[region] += RELAX_RATE * (mean - state[region])
+        if mirror is not None:
+            paired = (mirror >= 0) & reach & reach[np.maximum(mirror, 0)]
+            trial[paired] = 0.5 * (trial[paired] + trial[mirror[paired]])
+        c2, f2, k2, bad2, e2 = measure(trial)
+        better = sum(c2) < sum(costs) or (sum(c2) == sum(costs) and e2 < _MENDED * excess)
+        if better and all(a <= b for a, b in zip(c2, costs)):
+            state, costs, folds, creases, bad, excess = trial, c2, f2, k2, bad2, e2
             kept += 1
             rings = RELAX_RINGS
         elif rings < RELAX_RINGS + _WIDER:
             rings += 1
         else:
             break
+    return state, before, (folds, creases), kept
+
+
+def _relax_one(s: _Surface, field: MuscleField, movable: np.ndarray, lines: np.ndarray):
+    disp = np.zeros((s.n, 3))
+    disp[field.indices] = field.displacement
+    support = np.zeros(s.n, dtype=bool)
+    support[field.indices] = True
+    reach = s.grow(support, RELAX_REACH) & movable
+    out, before, after, kept = _smooth(s, disp, lambda d: (d,), reach, (lines,))
     if not kept:
         return field, Relaxed(field.name, before, before, 0, 0.0)
     peak = float(np.linalg.norm(field.displacement, axis=1).max()) if len(field.indices) else 0.0
-    change = float(np.linalg.norm(disp - start, axis=1).max()) / peak if peak > 0 else 0.0
+    change = float(np.linalg.norm(out - disp, axis=1).max()) / peak if peak > 0 else 0.0
     from .muscles import as_field
 
-    return as_field(field.name, disp), Relaxed(field.name, before, (folds, creases), kept, change)
+    return as_field(field.name, out), Relaxed(field.name, before, after, kept, change)
 
 
 def relax_fields(vertices, faces, fields: Iterable[MuscleField], *, measured: np.ndarray, movable: np.ndarray,
@@ -211,3 +249,85 @@ def _driven_lines(regions: tuple[WrinkleField, ...], actuator: str, n: int) -> n
             moved = np.linalg.norm(w.displacement(), axis=1) > 0.0
             out[w.indices[moved]] = True
     return out
+
+
+def relax_joint_weights(vertices, faces, skeleton: Skeleton, drives: Iterable[JointDrive], *, measured: np.ndarray,
+                        movable: np.ndarray, regions: Iterable[WrinkleField] = (),
+                        joints: Iterable[Iterable[str]] = RELAXED_JOINTS) -> tuple[Skeleton, tuple[Relaxed, ...]]:
+    """``skeleton`` with the skin weights of ``joints`` relaxed where their drives, each at
+    weight 1, fold or crease the skin (see the module): a joint's turn at full weight moves a
+    vertex by ``w * (R (p - pivot) + pivot - p)``, linear in its weight ``w``, so the weight is
+    smoothed as a field is, a step kept only where it helps the drives (the lid's closing and
+    its raise alike) and hurts none.
+
+    ``joints``: groups of joint names relaxed together (a left and a right lid as one, so a
+    mirror-symmetric head keeps mirror-symmetric weights: each step is averaged with its mirror
+    image where the mesh has one). Only vertices that follow the joint or no joint but the head
+    are smoothed (a vertex another joint holds keeps its weights), and only where fields may
+    move (``movable``)."""
+    from dataclasses import replace as _replace
+
+    from ..runtime.fields import axis_angle_matrix
+
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    regions = tuple(regions)
+    drives = tuple(drives)
+    mov = np.asarray(movable, dtype=bool)
+    s = None
+    partner = None
+    joint_ids, weights = skeleton.joints.copy(), skeleton.weights.copy()
+    report = []
+    for group in joints:
+        ids = [skeleton.index(n) for n in group if n in skeleton.names]
+        own = {j: np.where(joint_ids[:, 1] == j, weights[:, 1], 0.0) for j in ids}
+        ids = [j for j in ids if np.any(own[j] > 0) and any(d.joint == skeleton.names[j] and d.angle for d in drives)]
+        if not ids:
+            continue
+        if s is None:
+            s = _Surface(v, f, np.asarray(measured, dtype=bool))
+            partner = _mirror_partners(v)
+        # each joint's reach: near its own weights, on vertices no other joint holds
+        reach = {j: s.grow(own[j] > 0, RELAX_REACH) & ((joint_ids[:, 1] == j) | (weights[:, 1] == 0.0)) & mov for j in ids}
+        taken = np.zeros(s.n, dtype=int)
+        for j in ids:  # (the groups' joints lie apart; where two reaches meet, the first keeps it)
+            reach[j] &= taken == 0
+            taken[reach[j]] = j + 1
+        both = taken > 0
+        w = sum(np.where(reach[j], own[j], 0.0) for j in ids)
+        shapes, lines = [], []
+        for j in ids:
+            pivot = skeleton.pivots[j]
+            for d in drives:
+                if d.joint == skeleton.names[j] and d.angle:
+                    chord = (v - pivot) @ axis_angle_matrix(d.axis, d.angle).T + pivot - v
+                    shapes.append(np.where(reach[j][:, None], chord, 0.0))
+                    lines.append(_driven_lines(regions, d.actuator, len(v)))
+        out, before, after, kept = _smooth(s, w, lambda x: tuple(x[:, None] * c for c in shapes), both,
+                                           tuple(lines), mirror=partner)
+        name = "+".join(skeleton.names[j] for j in ids)
+        if before != (0, 0):
+            report.append(Relaxed(name, before, after, kept, float(np.abs(out - w).max())))
+        if kept:
+            out = np.clip(out, 0.0, 1.0)
+            for j in ids:
+                on = reach[j] & (out > 1e-6)
+                off = reach[j] & ~on & (joint_ids[:, 1] == j)
+                joint_ids[on, 1] = j
+                weights[on, 1] = out[on]
+                joint_ids[off, 1] = 0
+                weights[off, 1] = 0.0
+            weights[:, 0] = 1.0 - weights[:, 1]
+    if not any(r.steps for r in report):
+        return skeleton, tuple(report)
+    return _replace(skeleton, joints=joint_ids, weights=weights), tuple(report)
+
+
+def _mirror_partners(v: np.ndarray) -> np.ndarray:
+    """(V,) int: the vertex at each vertex's mirror image about x = 0 (within 1e-6 of the
+    mesh's size), else -1."""
+    from scipy.spatial import cKDTree
+
+    size = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0))) or 1.0
+    dist, j = cKDTree(v).query(v * np.array([-1.0, 1.0, 1.0]))
+    return np.where(dist < 1e-6 * size, j, -1)
