@@ -283,7 +283,10 @@ describe.skipIf(reason !== null)("the viewer in chromium (SwiftShader)", () => {
     await dropGlb(out, "canonical.glb", before + 1);
     const info = await hook(page).call((s) => s.info());
     expect(info.vertexCount).toBeGreaterThanOrEqual(468);
-    expect(info.muscles.length).toBe(47); // every actuators.MUSCLES field (48) but the tongue's (the canonical face has none)
+    // every actuators.MUSCLES field but the tongue's (the canonical face has none)
+    const python = existsSync(join(REPO, ".venv/bin/python")) ? join(REPO, ".venv/bin/python") : "python3";
+    const muscles = Number(execFileSync(python, ["-c", "from shiwa.runtime.actuators import MUSCLES; print(len(MUSCLES))"], { cwd: REPO }).toString().trim());
+    expect(info.muscles.length).toBe(muscles - 1);
     expect(info.regions.length).toBeGreaterThan(0);
     const rest = await snapshot(page);
     const raised = await show(FRONTALIS);
