@@ -173,6 +173,9 @@ def test_a_viewer_that_stops_reading_is_closed_and_skips_instead_of_queueing():
                 await asyncio.sleep(1 / 200)
             closed_after = time.monotonic() - start
             await until(lambda: good.frames and good.frames[-1][1] == n, 5)
+            # (the closed viewer leaves the room once its handler has finished closing it: on a
+            # loaded machine a moment after it is counted closed)
+            await until(lambda: len(room_state.viewers) <= 1, 10)
             result = (n, len(good.frames), room_state.closed_slow, len(room_state.viewers), room_state.stats.skipped, closed_after)
             stop.set()
             await task

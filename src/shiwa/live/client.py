@@ -129,10 +129,12 @@ class LiveSender:
         delay = 0.1
         while not self._closing:
             try:
-                async with connect(self.url, max_size=2**16, open_timeout=3, ping_interval=10) as ws:
+                async with connect(self.url, max_size=2**16, open_timeout=10, ping_interval=10) as ws:
                     await ws.send(self._schema_bytes)
                     try:  # the relay checks the token before anything else: a refusal comes before the pong
-                        await asyncio.wait_for(await ws.ping(), 3)
+                        # (10 s: a relay on a loaded machine can take seconds to answer, and a
+                        # timeout here is taken for a lost connection, not a refusal)
+                        await asyncio.wait_for(await ws.ping(), 10)
                     except ConnectionClosed as e:
                         err = _refusal(e)
                         if err is not None:
