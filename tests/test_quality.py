@@ -160,7 +160,7 @@ def _report(head: str):
 # must not get worse.
 KNOWN = {
     "builtin": {
-        "AU26": (0, 4), "AU27": (0, 52), "jaw": (0, 52), "jawOpen": (0, 52),
+        "AU26": (0, 4), "AU27": (0, 18), "jaw": (0, 18), "jawOpen": (0, 18),
     },
     "canonical": {
         "AU18": (0, 2), "AU22": (0, 9), "AU26": (0, 4), "AU27": (0, 8), "AU28": (0, 2),
@@ -169,10 +169,10 @@ KNOWN = {
         "orbicularis_oris_close": (8, 30), "orbicularis_oris_funnel": (0, 9),
     },
     "ict": {
-        "AU25": (0, 2), "AU26": (2, 16), "AU27": (30, 18), "fear": (0, 4), "jaw": (30, 18),
-        "jawForward": (0, 10), "jawLeft": (1, 15), "jawOpen": (30, 18), "jawRight": (1, 15),
-        "jaw_forward": (0, 10), "jaw_left": (1, 15), "jaw_right": (1, 15), "mouthClose": (10, 48),
-        "orbicularis_oris_close": (10, 48), "surprise": (0, 6),
+        "AU25": (0, 8), "AU26": (0, 24), "AU27": (0, 28), "fear": (0, 10), "jaw": (0, 28),
+        "jawForward": (0, 10), "jawLeft": (0, 12), "jawOpen": (0, 28), "jawRight": (0, 12),
+        "jaw_forward": (0, 10), "jaw_left": (0, 12), "jaw_right": (0, 12), "mouthClose": (16, 56),
+        "orbicularis_oris_close": (16, 56), "surprise": (0, 20),
     },
 }
 

@@ -124,7 +124,7 @@ def test_a_joints_weights_are_relaxed_where_its_turn_creases_and_other_joints_ke
     """A lid-like joint turning a strip of the sheet about an axis along it: its weight steps
     from 1 to 0 across one row of edges, a crease; relaxed, the weight falls over a few rows
     and the turn creases nothing, while a vertex another joint holds keeps its weights."""
-    from shiwa.rig.relax import relax_joint_weights
+    from shiwa.rig.relax import TURNS, relax_joint_weights
     from shiwa.rig.quality import measure_deformation
     from shiwa.runtime.fields import JointDrive, Skeleton, axis_angle_matrix
 
@@ -143,10 +143,14 @@ def test_a_joints_weights_are_relaxed_where_its_turn_creases_and_other_joints_ke
     sk = Skeleton(names, (-1, 0, 0), pivots, joints, weights)
     drive = JointDrive("eyelid_left", "lid_upper_left", np.array([1.0, 0.0, 0.0]), 0.8)
 
-    def turned(s):
+    def turned(s, share=1.0):
         lw = np.where(s.joints[:, 1] == 2, s.weights[:, 1], 0.0)
-        chord = (v - pivots[2]) @ axis_angle_matrix(drive.axis, drive.angle).T + pivots[2] - v
+        chord = (v - pivots[2]) @ axis_angle_matrix(drive.axis, share * drive.angle).T + pivots[2] - v
         return v + lw[:, None] * chord
+
+    def faults(s):  # over the turns the weights are measured at (TURNS: the full turn and half)
+        ms = [measure_deformation(v, turned(s, t), f) for t in TURNS]
+        return sum(m.folds for m in ms), sum(m.creases for m in ms)
 
     before = measure_deformation(v, turned(sk), f)
     assert before.creases > 0  # the premise
@@ -154,10 +158,45 @@ def test_a_joints_weights_are_relaxed_where_its_turn_creases_and_other_joints_ke
     out, (rec,) = relax_joint_weights(v, f, sk, [drive], measured=everywhere, movable=everywhere,
                                       joints=(("lid_upper_left",),))
     after = measure_deformation(v, turned(out), f)
-    assert rec.name == "lid_upper_left" and rec.before == (before.folds, before.creases)
-    assert rec.after == (after.folds, after.creases) and after.creases < before.creases and after.folds == 0
+    assert rec.name == "lid_upper_left" and rec.before == faults(sk)
+    assert rec.after == faults(out) and after.creases < before.creases and after.folds == 0
     np.testing.assert_allclose(out.weights.sum(axis=1), 1.0)
     np.testing.assert_array_equal(out.joints[other], joints[other])
     np.testing.assert_array_equal(out.weights[other], weights[other])
     lid = np.where(out.joints[:, 1] == 2, out.weights[:, 1], 0.0)
     assert lid[v[:, 1] > 0.3].min() > 0.9  # the strip still turns, fully away from the step
+
+
+@pytest.mark.parametrize("kind", ["field", "weights"])
+def test_unfolding_turns_no_face_over_and_changes_little(kind):
+    """Motion along the sheet that falls fast along itself overtakes the row ahead (faces
+    fold, however the fall is smoothed, when it is steep enough): unfolded, no face folds, each
+    keeps at least UNFOLD_MARGIN of its area, and vertices outside the reach do not change."""
+    from shiwa.rig.relax import UNFOLD_MARGIN, _Surface, _unfold
+
+    v, f = _sheet()
+    x = v[:, 0]
+    fall = np.clip((0.05 - x) / 0.1, 0.0, 1.0)  # 1 left of x = -0.05, 0 right of x = 0.05
+    push = np.array([0.3, 0.0, 0.0])  # along +x: the moving part runs into the still one
+    s = _Surface(v, f, np.ones(len(v), dtype=bool))
+    reach = np.abs(x) < 0.3
+    faces = np.arange(len(f))
+    if kind == "field":
+        state, chords = fall[:, None] * push, None
+        posed = lambda st: v + st  # noqa: E731
+    else:
+        state, chords = fall, (np.tile(push, (len(v), 1)),)
+        posed = lambda st: v + st[:, None] * push  # noqa: E731
+    before = measure_deformation(v, posed(state), f)
+    assert before.folds > 0  # the premise: a fall of 1 over 0.1 times a push of 0.3 overtakes
+    out = _unfold(s, state, chords, faces, reach, None)
+    after = measure_deformation(v, posed(out), f)
+    assert after.folds == 0
+    y = posed(out)
+    area = lambda p: np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]])[:, 2]  # noqa: E731
+    assert (area(y) >= UNFOLD_MARGIN * area(v) * 0.999).all()
+    np.testing.assert_array_equal(out[~reach], state[~reach])
+    if kind == "weights":
+        assert out.min() >= 0.0 and out.max() <= 1.0
+    # the motion is kept where it was not overtaking: the far left still moves fully
+    assert np.allclose(out[x < -0.35], state[x < -0.35])

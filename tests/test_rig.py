@@ -159,8 +159,19 @@ def test_jaw_leaves_the_neck_behind_it_and_the_nape_still(head):
     behind = rest[:, 2] < pivot[2] - 0.2 * d  # ears, the neck behind the jaw, the nape
     assert behind.sum() > 100
     np.testing.assert_array_equal(x[behind], rest[behind])
-    throat = rest[:, 1] < lm["chin"][1] - 0.8 * d
+    # the throat stays put from 1.4 d under the chin, or where the neck is cut shorter, from just
+    # above its lowest point (where a body would join it)
+    from shiwa.rig.skinning import NECK_BORDER
+
+    still = max(lm["chin"][1] - 1.4 * d, rest[:, 1].min() + NECK_BORDER * d)
+    throat = rest[:, 1] < still
+    assert throat.sum() > 50
     np.testing.assert_array_equal(x[throat], rest[throat])
+    # and above that the throat's skin goes back with the chin's underside a little, gradually
+    neck = (rest[:, 1] < lm["chin"][1] - 0.5 * d) & (rest[:, 1] > still) & (np.abs(rest[:, 0]) < 0.2 * d) \
+        & (rest[:, 2] > pivot[2])
+    assert neck.sum() > 5
+    assert np.all(x[neck, 2] <= rest[neck, 2] + 1e-12) and np.any(x[neck, 2] < rest[neck, 2] - 0.002)
     # and across the back of the ramus the motion grows gradually (no step between neighbours):
     # under 0.6 mm per mm (a weight step across the ramus gives about 2)
     moved = np.linalg.norm(x - rest, axis=1)

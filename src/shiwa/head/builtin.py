@@ -420,7 +420,10 @@ def _jaw_weight(v, n_skin, parts):
     w = hs._smoothstep((line - y) / 1.7)  # a wide band: the cheeks stretch as the jaw opens
     w *= hs._smoothstep((z - 0.0) / 1.2)  # behind the ramus the head stays still
     au = np.arctan2(np.abs(x), z)
-    w *= hs._smoothstep((y - hs._JAW_Y(au) + 1.0) / 1.5)  # the neck below the jaw line stays still
+    # the weight falls over the submental skin into the neck, from 4 cm above the jaw line to 6 cm
+    # below it (a fall over 1.5 cm kinked the skin where the chin's underside meets the neck as
+    # the open jaw turned it back); the chin itself, its front 1.9 cm, keeps the mandible's
+    w *= np.maximum(hs._smoothstep((y - hs._JAW_Y(au) + 6.0) / 10.0), hs._smoothstep((z - 7.0) / 1.5))
     lip_w = hs._smoothstep((hs.MOUTH_CORNER_X - np.abs(x)) / 0.8)
     lower = np.zeros(v.shape[0], bool)
     lower[parts["lips_lower"]] = True

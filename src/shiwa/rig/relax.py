@@ -41,7 +41,7 @@ import numpy as np
 from ..runtime.fields import JointDrive, MuscleField, Skeleton, WrinkleField
 from .quality import CREASE_LIMIT, _bends, _growth, _unit_face_normals, edge_bends, interior_edges
 
-__all__ = ["RELAXED_JOINTS", "RELAX_RATE", "RELAX_RINGS", "RELAX_REACH", "RELAX_STEPS", "Relaxed", "relax_fields",
+__all__ = ["NOT_UNFOLDED", "RELAXED_JOINTS", "RELAX_RATE", "RELAX_RINGS", "RELAX_REACH", "RELAX_STEPS", "Relaxed", "relax_fields",
            "relax_joint_weights"]
 
 RELAX_RATE = 0.5
@@ -55,6 +55,9 @@ RELAX_STEPS = 60
 RELAXED_JOINTS: tuple[tuple[str, ...], ...] = (("jaw",), ("lid_upper_left", "lid_upper_right"))
 """The joints whose skin weights are relaxed, in groups relaxed together (the eyes turn their
 eyeballs only)."""
+TURNS = (1.0, 0.5)
+"""The shares of each drive's full turn at which a joint's weights are measured (a step must
+help or keep every one: a jaw open half way folds and creases where the open jaw does not)."""
 _FOLD_COST = 10
 _MENDED = 0.98  # a step that clears no fault is kept if it takes this share off the excess
 _WIDER = 3  # a step that does not help is tried up to this many rings wider
@@ -137,7 +140,7 @@ def _faults(s: _Surface, disp: np.ndarray, faces: np.ndarray, edges: np.ndarray,
 
 
 def _smooth(s: _Surface, state: np.ndarray, shapes, reach: np.ndarray, lines: tuple[np.ndarray, ...],
-            mirror: np.ndarray | None = None):
+            mirror: np.ndarray | None = None, chords: tuple[np.ndarray, ...] | None = None, unfold: bool = True):
     """The relaxing loop (see the module) on ``state``, a (V, 3) displacement or a (V,) skin
     weight, whose deformations at weight 1 are ``shapes(state)`` (one displacement per drive,
     ``lines`` the wrinkle lines of each): a step is kept when it leaves fewer faults over the
@@ -146,6 +149,10 @@ def _smooth(s: _Surface, state: np.ndarray, shapes, reach: np.ndarray, lines: tu
     ``mirror`` (a (V,) scalar state only): each vertex's mirror partner or -1; the faults and
     each step are made mirror-symmetric (a symmetric head keeps symmetric weights whatever
     the rounding of its two sides' measures).
+
+    ``chords`` (a (V,) weight only): the (V, 3) displacement of each drive at weight 1, its
+    shape being the weight times it. Where smoothing helps no more and faces still fold, the
+    state is unfolded (``_unfold``), a step kept by the same rule.
 
     Returns (state, (folds, creases) before, after, steps kept)."""
     live = s.faces_of(s.grow(reach, 1))
@@ -160,26 +167,40 @@ def _smooth(s: _Surface, state: np.ndarray, shapes, reach: np.ndarray, lines: tu
         return [_FOLD_COST * r[0] + r[1] for r in out], sum(r[0] for r in out), sum(r[1] for r in out), bad, \
             sum(r[3] for r in out)
 
-    costs, folds, creases, bad, excess = measure(state)
-    before, kept, rings = (folds, creases), 0, RELAX_RINGS
-    for _ in range(RELAX_STEPS):
-        if folds == 0 and creases == 0:
-            break
+    def step(region):
         trial = state.copy()
-        grown = s.grow(bad, rings)
-        if mirror is not None:
-            paired = mirror >= 0
-            grown[paired] |= grown[mirror[paired]]
-        region = np.flatnonzero(grown & reach)
         mean = (s.weights[region] @ state) / (s.total[region, None] if state.ndim == 2 else s.total[region])
         trial[region] += RELAX_RATE * (mean - state[region])
         if mirror is not None:
             paired = (mirror >= 0) & reach & reach[np.maximum(mirror, 0)]
             trial[paired] = 0.5 * (trial[paired] + trial[mirror[paired]])
-        c2, f2, k2, bad2, e2 = measure(trial)
-        better = sum(c2) < sum(costs) or (sum(c2) == sum(costs) and e2 < _MENDED * excess)
-        if better and all(a <= b for a, b in zip(c2, costs)):
-            state, costs, folds, creases, bad, excess = trial, c2, f2, k2, bad2, e2
+        return trial
+
+    costs, folds, creases, bad, excess = measure(state)
+    before, kept, rings, unfolded = (folds, creases), 0, RELAX_RINGS, False
+    for _ in range(RELAX_STEPS):
+        if folds == 0 and creases == 0:
+            break
+        grown = s.grow(bad, rings)
+        if mirror is not None:
+            paired = mirror >= 0
+            grown[paired] |= grown[mirror[paired]]
+        region = np.flatnonzero(grown & reach)
+        # the faults together, then (where that does not help: smoothing one fault may undo
+        # what another needs, as a step where the lips part) each patch of them alone
+        tries = [step(part) for part in [region] + _patches(s, region, mirror)]
+        if rings == RELAX_RINGS + _WIDER and folds and unfold and (chords is not None or state.ndim == 2) and not unfolded:
+            tries.append(_unfold(s, state, chords, faces, reach, mirror))
+            unfolded = True
+        for trial in tries:
+            c2, f2, k2, bad2, e2 = result = measure(trial)
+            better = sum(c2) < sum(costs) or (sum(c2) == sum(costs) and e2 < _MENDED * excess)
+            if better and all(a <= b for a, b in zip(c2, costs)):
+                break
+        else:
+            result = None
+        if result is not None:
+            state, (costs, folds, creases, bad, excess) = trial, result
             kept += 1
             rings = RELAX_RINGS
         elif rings < RELAX_RINGS + _WIDER:
@@ -189,13 +210,96 @@ def _smooth(s: _Surface, state: np.ndarray, shapes, reach: np.ndarray, lines: tu
     return state, before, (folds, creases), kept
 
 
+UNFOLD_MARGIN = 0.2
+"""An unfolded face keeps at least this share of its area as seen along its rest normal."""
+UNFOLD_SWEEPS = 300
+"""Sweeps of ``_unfold`` at most."""
+NOT_UNFOLDED = frozenset({"orbicularis_oris_close"})
+"""Fields smoothed but never unfolded: the lips closed over the open jaw undo the jaw's motion of
+the lips, so alone, on a closed jaw, the lower lip goes through the upper one by design (as
+ARKit's and ICT's ``mouthClose`` do); unfolded there, it folds the faces the pair should not."""
+
+
+def _unfold(s: _Surface, state: np.ndarray, chords: tuple[np.ndarray, ...] | None, faces: np.ndarray,
+            reach: np.ndarray, mirror: np.ndarray | None) -> np.ndarray:
+    """``state`` changed as little as it takes for no face to fold: a (V, 3) displacement, or
+    (V,) joint weights whose shapes are the weight times each of ``chords``.
+
+    Smoothing cannot unfold every face: where the skin runs along the motion and the motion
+    falls fast along it (the mouth socket's crease at the corners, between a lower lip that
+    follows the jaw and an upper one that stays), a vertex overtakes its neighbour however
+    smooth the fall is; smoothing moves the fall, it does not make it less steep. But a face's
+    turn is nearly linear in the motion: for a face (a, b, c) with rest normal ``N`` (twice its
+    area) and posed corners ``a'``, ``b'``, ``c'``, ``N . n'`` has the gradient ``(b' - c') x N``
+    in ``a'`` (in turn for b, c), so ``u_a . ((b' - c') x N)`` in a weight moving ``a`` by
+    ``w_a u_a``. Each face whose ``N . n'`` is under ``UNFOLD_MARGIN |N|^2`` moves its corners along
+    that gradient just far enough (a Kaczmarz step; the faces' steps averaged per vertex), for
+    ``UNFOLD_SWEEPS`` sweeps at most; weights stay in [0, 1] and each sweep is made
+    mirror-symmetric where the mesh is; only ``reach`` vertices change."""
+    f = s.f[faces[s.face_ok[faces]]]
+    rest = np.cross(s.v[f[:, 1]] - s.v[f[:, 0]], s.v[f[:, 2]] - s.v[f[:, 0]])
+    floor = UNFOLD_MARGIN * np.einsum("ij,ij->i", rest, rest)
+    free = reach.astype(np.float64)
+    weights = state.ndim == 1
+    out = state.copy()
+    for _ in range(UNFOLD_SWEEPS):
+        acc, count = np.zeros(state.shape), np.zeros(s.n)
+        for u in (chords if weights else (None,)):
+            x = s.v + (out[:, None] * u if weights else out)
+            a, b, c = x[f[:, 0]], x[f[:, 1]], x[f[:, 2]]
+            short = np.einsum("ij,ij->i", rest, np.cross(b - a, c - a)) - floor
+            bad = short < 0.0
+            if not bad.any():
+                continue
+            fb, nb, ab, bb, cb = f[bad], rest[bad], a[bad], b[bad], c[bad]
+            grad = np.stack([np.cross(bb - cb, nb), np.cross(cb - ab, nb), np.cross(ab - bb, nb)], axis=1)
+            if weights:
+                grad = np.einsum("fkj,fkj->fk", u[fb], grad)
+            grad = grad * (free[fb] if weights else free[fb][:, :, None])
+            norm = (grad * grad).reshape(len(fb), -1).sum(axis=1)
+            ok = norm > 0.0
+            scale = np.where(ok, -short[bad] / np.where(ok, norm, 1.0), 0.0)
+            move = grad * (scale[:, None] if weights else scale[:, None, None])
+            np.add.at(acc, fb.ravel(), move.reshape(len(fb) * 3, *state.shape[1:]))
+            np.add.at(count, fb.ravel(), np.repeat(ok, 3) & free[fb].ravel().astype(bool))
+        if not count.any():
+            break
+        on = count > 0
+        step = acc[on] / (count[on] if weights else count[on, None])
+        out[on] = np.clip(out[on] + step, 0.0, 1.0) if weights else out[on] + step
+        if mirror is not None and weights:
+            paired = (mirror >= 0) & reach & reach[np.maximum(mirror, 0)]
+            out[paired] = 0.5 * (out[paired] + out[mirror[paired]])
+    return out
+
+
+def _patches(s: _Surface, region: np.ndarray, mirror: np.ndarray | None) -> list[np.ndarray]:
+    """``region`` (vertex indices) split into the patches the mesh connects (a vertex and its
+    mirror partner count as connected, so a patch and its mirror image are smoothed together),
+    or ``[]`` when it is one patch."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    graph = s.ring[region][:, region]
+    if mirror is not None:
+        pos = np.full(s.n, -1)
+        pos[region] = np.arange(len(region))
+        m = pos[np.maximum(mirror[region], 0)]
+        ok = (mirror[region] >= 0) & (m >= 0)
+        graph = graph + coo_matrix((np.ones(ok.sum()), (np.flatnonzero(ok), m[ok])), shape=graph.shape)
+    count, label = connected_components(graph, directed=False)
+    if count < 2:
+        return []
+    return [region[label == k] for k in range(count)]
+
+
 def _relax_one(s: _Surface, field: MuscleField, movable: np.ndarray, lines: np.ndarray):
     disp = np.zeros((s.n, 3))
     disp[field.indices] = field.displacement
     support = np.zeros(s.n, dtype=bool)
     support[field.indices] = True
     reach = s.grow(support, RELAX_REACH) & movable
-    out, before, after, kept = _smooth(s, disp, lambda d: (d,), reach, (lines,))
+    out, before, after, kept = _smooth(s, disp, lambda d: (d,), reach, (lines,), unfold=field.name not in NOT_UNFOLDED)
     if not kept:
         return field, Relaxed(field.name, before, before, 0, 0.0)
     peak = float(np.linalg.norm(field.displacement, axis=1).max()) if len(field.indices) else 0.0
@@ -300,11 +404,12 @@ def relax_joint_weights(vertices, faces, skeleton: Skeleton, drives: Iterable[Jo
             pivot = skeleton.pivots[j]
             for d in drives:
                 if d.joint == skeleton.names[j] and d.angle:
-                    chord = (v - pivot) @ axis_angle_matrix(d.axis, d.angle).T + pivot - v
-                    shapes.append(np.where(reach[j][:, None], chord, 0.0))
-                    lines.append(_driven_lines(regions, d.actuator, len(v)))
+                    for turn in TURNS:
+                        chord = (v - pivot) @ axis_angle_matrix(d.axis, turn * d.angle).T + pivot - v
+                        shapes.append(np.where(reach[j][:, None], chord, 0.0))
+                        lines.append(_driven_lines(regions, d.actuator, len(v)))
         out, before, after, kept = _smooth(s, w, lambda x: tuple(x[:, None] * c for c in shapes), both,
-                                           tuple(lines), mirror=partner)
+                                           tuple(lines), mirror=partner, chords=tuple(shapes))
         name = "+".join(skeleton.names[j] for j in ids)
         if before != (0, 0):
             report.append(Relaxed(name, before, after, kept, float(np.abs(out - w).max())))

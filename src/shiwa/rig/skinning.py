@@ -43,6 +43,8 @@ JAW_SMOOTHING = 0.15
 """Width (in eye distances) of the surface blur of the jaw's skin weights (``_surface_smoothing``)."""
 JAW_SMOOTHING_CHIN = 0.6
 """The same under the chin, below the mouth."""
+NECK_BORDER = 0.05
+"""How far (eye distances) above the mesh's lowest point the jaw's weight in the neck reaches zero."""
 _NOT_SMOOTHED = ("eyeball", "teeth", "tongue", "gums", "lash", "shell")
 LID_BELOW = 0.0
 """Where the covered-eye lid weight starts, below the line through the eye corners (in units of
@@ -261,11 +263,17 @@ def _jaw_region(v: np.ndarray, lm, piv, d: float) -> np.ndarray:
     the hinge follows the jaw (the ears, the neck behind the jaw, the nape, the back of the
     head): the factor is zero from ``0.2 d`` behind the hinge plane and rises smoothly to 1
     ``0.9 d`` in front of it, so the skin over the ramus shears over centimetres; and below the chin it fades
-    into the neck, reaching zero ``0.8 d`` under it (the throat stays put)."""
+    into the neck: full ``0.4 d`` under the chin, reaching zero ``1.4 d`` under it or just above the mesh's
+    lowest point, whichever is higher (so a neck cut short, where a body joins it, keeps its border still),
+    but never less than ``0.8 d`` under it (the throat below stays put). The open jaw turns the chin's
+    underside back into the neck; a neck whose weight fell within a few centimetres kinked there (the built-in
+    head's under-chin creased 52 edges, bending up to 100 degrees further), a long fall tilts the throat
+    instead."""
     hinge = piv["jaw"]
     behind = _smoothstep((v[:, 2] - (hinge[2] - 0.2 * d)) / (1.1 * d))
     chin_y = float(lm["chin"][1])
-    neck = _smoothstep((v[:, 1] - (chin_y - 0.8 * d)) / (0.5 * d))
+    zero = float(np.clip(v[:, 1].min() + NECK_BORDER * d, chin_y - 1.4 * d, chin_y - 0.8 * d))
+    neck = _smoothstep((v[:, 1] - zero) / max(0.5 * d, chin_y - 0.4 * d - zero))
     return behind * neck
 
 
