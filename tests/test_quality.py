@@ -160,7 +160,7 @@ def _report(head: str):
 # must not get worse.
 KNOWN = {
     "builtin": {
-        "AU26": (0, 4), "AU27": (0, 18), "jaw": (0, 18), "jawOpen": (0, 18),
+        "AU27": (0, 12), "jaw": (0, 12), "jawOpen": (0, 12),
     },
     "canonical": {
         "AU18": (0, 2), "AU22": (0, 9), "AU26": (0, 4), "AU27": (0, 8), "AU28": (0, 2),

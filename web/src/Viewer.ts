@@ -178,8 +178,9 @@ export class Viewer {
     this.invalidate();
   }
 
-  /** Look at the face from the front (+Z), framing the vertices the muscles move (the face;
-   * the whole mesh when there are none). */
+  /** Look at the face from the front (+Z), framing the vertices the muscles move (the face; not
+   * the jaw's slides, whose fields follow its weights into the neck; the whole mesh when there
+   * are none). */
   frameCamera(): void {
     const a = this.asset;
     if (a === null) return;
@@ -187,6 +188,8 @@ export class Viewer {
     _box.makeEmpty();
     const rest = a.rig.rest;
     for (const m of a.rig.muscles) {
+      // the face: where the muscles act (the jaw's slides follow its weights into the neck)
+      if (m.name.startsWith("jaw_")) continue;
       for (let i = 0; i < m.indices.length; i++) {
         const v = m.indices[i] as number;
         _box.expandByPoint(_v.set(rest[3 * v] as number, rest[3 * v + 1] as number, rest[3 * v + 2] as number));
