@@ -200,3 +200,38 @@ def test_unfolding_turns_no_face_over_and_changes_little(kind):
         assert out.min() >= 0.0 and out.max() <= 1.0
     # the motion is kept where it was not overtaking: the far left still moves fully
     assert np.allclose(out[x < -0.35], state[x < -0.35])
+
+
+def test_a_mix_of_clean_fields_that_creases_is_relaxed_through_one_of_them():
+    """Two low ridges, each clean alone (their crests bend 26 degrees), crease the sheet when
+    a control drives both (52 degrees): relaxed as a mix, the sum creases less, each field
+    alone stays clean, and a field no mix combines is left as it was."""
+    v, f = _sheet()
+
+    def ridge(height):  # across the whole sheet (no ends to crease)
+        d = np.zeros_like(v)
+        d[:, 2] = height * np.clip(1.0 - np.abs(v[:, 0]) / 0.15, 0.0, 1.0)
+        return d
+
+    a, b, c = _field("a", ridge(0.035)), _field("b", ridge(0.035)), _field("c", ridge(0.03))
+    everywhere = np.ones(len(v), dtype=bool)
+
+    def sum_faults(fields):
+        d = np.zeros_like(v)
+        for m in fields:
+            d[m.indices] += m.displacement
+        q = measure_deformation(v, v + d, f)
+        return q.folds, q.creases
+
+    assert _faults(v, f, a) == (0, 0) and sum_faults([a, b])[1] > 0  # the premise
+    out, report = relax_fields(v, f, [a, b, c], measured=everywhere, movable=everywhere,
+                               mixes={"both": {"a": 1.0, "b": 1.0}, "alone": {"c": 1.0}})
+    (rec,) = report
+    assert rec.name in ("both: a", "both: b") and rec.steps > 0
+    assert rec.before == sum_faults([a, b])  # the sum as the control drives it (each alone clean)
+    assert sum_faults(out[:2])[1] < sum_faults([a, b])[1]
+    assert _faults(v, f, out[0]) == (0, 0) and _faults(v, f, out[1]) == (0, 0)
+    assert out[2] is c
+    # without the mixes, nothing is done: each field alone is clean
+    same, none = relax_fields(v, f, [a, b, c], measured=everywhere, movable=everywhere)
+    assert none == () and all(x is y for x, y in zip(same, (a, b, c)))

@@ -25,6 +25,7 @@ from ..errors import MeshError, ShiwaError
 from ..materials import Surface
 from ..mesh import Mesh, load_mesh, vertex_normals
 from ..runtime.blocks import streaming_order
+from ..runtime.controls import CONTROL_MAP
 from ..runtime.face_rig import FaceRig
 from ..runtime.fields import MuscleField, RigRuntime, WrinkleField
 from ..runtime.stream import StreamEvaluator
@@ -236,7 +237,7 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
     fields = fields + tuple(as_field(name, disp) for name, disp in follow_fields(
         v, landmarks, skeleton, drives, parts=parts, movable=movable, jaw_share=share).items())
     # each field eased where, on this mesh, it folds or creases the skin at weight 1
-    fields, _ = relax_fields(v, f, fields, measured=skin, movable=movable, regions=regions)
+    fields, _ = relax_fields(v, f, fields, measured=skin, movable=movable, regions=regions, mixes=CONTROL_MAP)
     if found is not None:
         from .parts import ride_on_skin, skin_regions
 

@@ -26,6 +26,13 @@ a joint's full turn moves a vertex by its weight times the turn's chord, linear 
 so the weight is smoothed as a field is, a step kept only where it helps the joint's drives
 (the lid's closing and its raise) and hurts none of them.
 
+Where smoothing helps no more and faces still fold, the field (or the weights) is unfolded
+(``_unfold``: each folding face's corners moved along the gradient of its turned normal, just
+far enough), a step kept by the same rule. And the controls that drive two or more fields at
+once (``relax_fields(mixes=...)``) are measured as the sums they make; where a sum folds or
+creases, one of its fields is relaxed on it, kept only where that field alone and every mix it
+is in come out no worse.
+
 Only vertices that fields may move are smoothed (the parts that are not skin stay still; the
 sockets, the skin's own continuation inward, are smoothed with it), and the smoothing reaches
 at most ``RELAX_REACH`` rings beyond the field's own support.
@@ -311,6 +318,7 @@ def _relax_one(s: _Surface, field: MuscleField, movable: np.ndarray, lines: np.n
 
 def relax_fields(vertices, faces, fields: Iterable[MuscleField], *, measured: np.ndarray, movable: np.ndarray,
                  regions: Iterable[WrinkleField] = (), only: Iterable[str] | None = None,
+                 mixes: Mapping[str, Mapping[str, float]] | None = None,
                  ) -> tuple[tuple[MuscleField, ...], tuple[Relaxed, ...]]:
     """``fields`` with each one relaxed where, at weight 1, it folds or creases the skin (see
     the module).
@@ -318,10 +326,14 @@ def relax_fields(vertices, faces, fields: Iterable[MuscleField], *, measured: np
     vertices : (V, 3) rest, m; faces : (F, 3) int64; measured : (V,) bool, the skin (where
     folds and creases count); movable : (V,) bool, the vertices a field may move; regions:
     the rig's wrinkle regions (a field's creases inside those its own actuator drives do not
-    count); only: the names to relax (default all).
+    count); only: the names to relax (default all); mixes: control name -> {actuator: weight}
+    (``shiwa.runtime.controls.CONTROL_MAP``): then, each field done, every mix of two or more
+    of these fields and nothing else (both lip rolls at once) is measured as one, and where
+    the sum folds or creases the skin one of its fields is relaxed on it, a step kept only if
+    it leaves that field alone, and every mix it is in, no worse (``_relax_mixes``).
 
     Returns the fields (a field left as it was is the same object) and, per field relaxed
-    (one that folded or creased), a ``Relaxed`` record.
+    (one that folded or creased), a ``Relaxed`` record (a mix's named ``control: field``).
     """
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
@@ -341,13 +353,77 @@ def relax_fields(vertices, faces, fields: Iterable[MuscleField], *, measured: np
         out.append(new)
         if rec.before != (0, 0):
             report.append(rec)
+    if mixes:
+        if s is None:
+            s = _Surface(v, f, np.asarray(measured, dtype=bool))
+        report += _relax_mixes(s, out, mixes, np.asarray(movable, dtype=bool), regions, names)
     return tuple(out), tuple(report)
 
 
-def _driven_lines(regions: tuple[WrinkleField, ...], actuator: str, n: int) -> np.ndarray:
-    """(V,) bool: the vertices moved by the wrinkle regions ``actuator`` at 1 drives."""
+def _relax_mixes(s: _Surface, fields: list[MuscleField], mixes: Mapping[str, Mapping[str, float]],
+                 movable: np.ndarray, regions: tuple[WrinkleField, ...], names: set[str] | None) -> list[Relaxed]:
+    """In place on ``fields``: each mix of fields only (each actuator at most 1) that folds or
+    creases the skin, relaxed through one of its fields (the most weighted first), measured
+    alone and in every mix it is part of."""
+    at = {fd.name: k for k, fd in enumerate(fields)}
+    seen, combos = set(), []
+    for control, mix in sorted(mixes.items()):
+        mix = {a: min(1.0, float(c)) for a, c in mix.items() if c > 0.0}
+        key = tuple(sorted(mix.items()))
+        if len(mix) >= 2 and all(a in at for a in mix) and key not in seen:
+            seen.add(key)
+            combos.append((control, mix, _driven_lines(regions, mix, s.n)))
+    if not combos:
+        return []
+
+    def dense(name):
+        out = np.zeros((s.n, 3))
+        fd = fields[at[name]]
+        out[fd.indices] = fd.displacement
+        return out
+
+    def reach_of(mix):
+        support = np.zeros(s.n, dtype=bool)
+        for a in mix:
+            support[fields[at[a]].indices] = True
+        return s.grow(support, RELAX_REACH) & movable
+
+    report = []
+    for control, mix, lines in combos:
+        total = sum(c * dense(a) for a, c in mix.items())
+        live = s.faces_of(s.grow(reach_of(mix), 1))
+        edges = np.flatnonzero((live[s.fa] | live[s.fb]) & s.edge_ok)
+        folds, creases, _, _ = _faults(s, total, np.flatnonzero(live), edges, lines)
+        if not (folds or creases):
+            continue
+        for name in sorted(mix, key=lambda a: -mix[a]):
+            if names is not None and name not in names:
+                continue
+            # the field alone, and each mix it is in, with the rest of that mix as it is
+            uses = [(1.0, 0.0, _driven_lines(regions, {name: 1.0}, s.n), {name: 1.0})]
+            uses += [(m[name], sum(c * dense(a) for a, c in m.items() if a != name), ln, m)
+                     for _, m, ln in combos if name in m]
+            reach = np.zeros(s.n, dtype=bool)
+            for *_, m in uses:
+                reach |= reach_of(m)
+            state = dense(name)
+            new, before, after, kept = _smooth(s, state, lambda d, uses=uses: tuple(c * d + rest for c, rest, _, _ in uses),
+                                               reach, tuple(ln for _, _, ln, _ in uses), unfold=False)
+            if kept:
+                idx = np.flatnonzero(np.abs(new).sum(axis=1) > 0.0)
+                fields[at[name]] = MuscleField(name, idx, np.ascontiguousarray(new[idx]))
+                peak = float(np.linalg.norm(state, axis=1).max()) or 1.0
+                report.append(Relaxed(f"{control}: {name}", before, after, kept,
+                                      float(np.linalg.norm(new - state, axis=1).max()) / peak))
+                break
+    return report
+
+
+def _driven_lines(regions: tuple[WrinkleField, ...], actuator: str | Mapping[str, float], n: int) -> np.ndarray:
+    """(V,) bool: the vertices moved by the wrinkle regions ``actuator`` at 1 (or a mix of
+    actuators) drives."""
     out = np.zeros(n, dtype=bool)
-    act: Mapping[str, float] = {actuator: 1.0}
+    act: Mapping[str, float] = {actuator: 1.0} if isinstance(actuator, str) else actuator
     for w in regions:
         if w.activation(act) > 0.0:
             moved = np.linalg.norm(w.displacement(), axis=1) > 0.0
