@@ -237,7 +237,8 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
     fields = fields + tuple(as_field(name, disp) for name, disp in follow_fields(
         v, landmarks, skeleton, drives, parts=parts, movable=movable, jaw_share=share).items())
     # each field eased where, on this mesh, it folds or creases the skin at weight 1
-    fields, _ = relax_fields(v, f, fields, measured=skin, movable=movable, regions=regions, mixes=CONTROL_MAP)
+    fields, _ = relax_fields(v, f, fields, measured=skin, movable=movable, regions=regions, mixes=CONTROL_MAP,
+                             joints=(skeleton, drives))
     if found is not None:
         from .parts import ride_on_skin, skin_regions
 

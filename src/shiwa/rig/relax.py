@@ -195,12 +195,13 @@ def _smooth(s: _Surface, state: np.ndarray, shapes, reach: np.ndarray, lines: tu
         region = np.flatnonzero(grown & reach)
         # the faults together, then (where that does not help: smoothing one fault may undo
         # what another needs, as a step where the lips part) each patch of them alone
-        tries = [step(part) for part in [region] + _patches(s, region, mirror)]
+        tries = [lambda: step(region)]
+        tries += [lambda part=part: step(part) for part in _patches(s, region, mirror)]
         if rings == RELAX_RINGS + _WIDER and folds and unfold and (chords is not None or state.ndim == 2) and not unfolded:
-            tries.append(_unfold(s, state, chords, faces, reach, mirror))
+            tries.append(lambda: _unfold(s, state, chords, faces, reach, mirror))
             unfolded = True
-        for trial in tries:
-            c2, f2, k2, bad2, e2 = result = measure(trial)
+        for make in tries:  # each made only when the ones before it do not help
+            c2, f2, k2, bad2, e2 = result = measure(trial := make())
             better = sum(c2) < sum(costs) or (sum(c2) == sum(costs) and e2 < _MENDED * excess)
             if better and all(a <= b for a, b in zip(c2, costs)):
                 break
@@ -221,6 +222,8 @@ UNFOLD_MARGIN = 0.2
 """An unfolded face keeps at least this share of its area as seen along its rest normal."""
 UNFOLD_SWEEPS = 300
 """Sweeps of ``_unfold`` at most."""
+UNFOLD_RINGS = 8
+"""Rings round the faces under the margin that ``_unfold`` may change."""
 NOT_UNFOLDED = frozenset({"orbicularis_oris_close"})
 """Fields smoothed but never unfolded: the lips closed over the open jaw undo the jaw's motion of
 the lips, so alone, on a closed jaw, the lower lip goes through the upper one by design (as
@@ -242,12 +245,23 @@ def _unfold(s: _Surface, state: np.ndarray, chords: tuple[np.ndarray, ...] | Non
     ``w_a u_a``. Each face whose ``N . n'`` is under ``UNFOLD_MARGIN |N|^2`` moves its corners along
     that gradient just far enough (a Kaczmarz step; the faces' steps averaged per vertex), for
     ``UNFOLD_SWEEPS`` sweeps at most; weights stay in [0, 1] and each sweep is made
-    mirror-symmetric where the mesh is; only ``reach`` vertices change."""
+    mirror-symmetric where the mesh is; only ``reach`` vertices within ``UNFOLD_RINGS`` of a
+    face under the margin change."""
     f = s.f[faces[s.face_ok[faces]]]
     rest = np.cross(s.v[f[:, 1]] - s.v[f[:, 0]], s.v[f[:, 2]] - s.v[f[:, 0]])
     floor = UNFOLD_MARGIN * np.einsum("ij,ij->i", rest, rest)
-    free = reach.astype(np.float64)
     weights = state.ndim == 1
+    # only near the faces under the margin now: a step moves the corners of those alone, so
+    # it reaches one ring further a sweep at most, and the few sweeps it takes stay close
+    low = np.zeros(s.n, dtype=bool)
+    for u in (chords if weights else (None,)):
+        x = s.v + (state[:, None] * u if weights else state)
+        n1 = np.cross(x[f[:, 1]] - x[f[:, 0]], x[f[:, 2]] - x[f[:, 0]])
+        low[f[np.einsum("ij,ij->i", rest, n1) < floor].ravel()] = True
+    near = s.grow(low, UNFOLD_RINGS)
+    keep = near[f].all(axis=1)
+    f, rest, floor = f[keep], rest[keep], floor[keep]
+    free = (reach & near).astype(np.float64)
     out = state.copy()
     for _ in range(UNFOLD_SWEEPS):
         acc, count = np.zeros(state.shape), np.zeros(s.n)
@@ -319,6 +333,7 @@ def _relax_one(s: _Surface, field: MuscleField, movable: np.ndarray, lines: np.n
 def relax_fields(vertices, faces, fields: Iterable[MuscleField], *, measured: np.ndarray, movable: np.ndarray,
                  regions: Iterable[WrinkleField] = (), only: Iterable[str] | None = None,
                  mixes: Mapping[str, Mapping[str, float]] | None = None,
+                 joints: tuple[Skeleton, Iterable[JointDrive]] | None = None,
                  ) -> tuple[tuple[MuscleField, ...], tuple[Relaxed, ...]]:
     """``fields`` with each one relaxed where, at weight 1, it folds or creases the skin (see
     the module).
@@ -330,7 +345,10 @@ def relax_fields(vertices, faces, fields: Iterable[MuscleField], *, measured: np
     (``shiwa.runtime.controls.CONTROL_MAP``): then, each field done, every mix of two or more
     of these fields and nothing else (both lip rolls at once) is measured as one, and where
     the sum folds or creases the skin one of its fields is relaxed on it, a step kept only if
-    it leaves that field alone, and every mix it is in, no worse (``_relax_mixes``).
+    it leaves that field alone, and every mix it is in, no worse (``_relax_mixes``); joints:
+    the rig's (skeleton, drives), so that mixes with joint actuators count too (a blink is the
+    lid's turn and a little of the palpebral orbicularis), the turn added to the fields' sum as
+    it is (only fields are relaxed).
 
     Returns the fields (a field left as it was is the same object) and, per field relaxed
     (one that folded or creased), a ``Relaxed`` record (a mix's named ``control: field``).
@@ -356,52 +374,90 @@ def relax_fields(vertices, faces, fields: Iterable[MuscleField], *, measured: np
     if mixes:
         if s is None:
             s = _Surface(v, f, np.asarray(measured, dtype=bool))
-        report += _relax_mixes(s, out, mixes, np.asarray(movable, dtype=bool), regions, names)
+        report += _relax_mixes(s, out, mixes, np.asarray(movable, dtype=bool), regions, names, joints)
     return tuple(out), tuple(report)
 
 
 def _relax_mixes(s: _Surface, fields: list[MuscleField], mixes: Mapping[str, Mapping[str, float]],
-                 movable: np.ndarray, regions: tuple[WrinkleField, ...], names: set[str] | None) -> list[Relaxed]:
-    """In place on ``fields``: each mix of fields only (each actuator at most 1) that folds or
-    creases the skin, relaxed through one of its fields (the most weighted first), measured
-    alone and in every mix it is part of."""
+                 movable: np.ndarray, regions: tuple[WrinkleField, ...], names: set[str] | None,
+                 joints: tuple[Skeleton, Iterable[JointDrive]] | None = None) -> list[Relaxed]:
+    """In place on ``fields``: each mix of fields (and joint actuators, with ``joints``; each
+    actuator at most 1) that folds or creases the skin, relaxed through one of its fields (the
+    most weighted first), measured alone and in every mix it is part of."""
+    from ..runtime.fields import axis_angle_matrix
+
     at = {fd.name: k for k, fd in enumerate(fields)}
+    turns: dict[str, list[tuple[np.ndarray, JointDrive]]] = {}
+    if joints is not None:
+        skeleton, drives = joints
+        for d in drives:
+            if d.angle and d.joint in skeleton.names:
+                j = skeleton.index(d.joint)
+                turns.setdefault(d.actuator, []).append((np.where(skeleton.joints == j, skeleton.weights, 0.0).sum(axis=1), d))
+        pivots = {d.joint: skeleton.pivots[skeleton.index(d.joint)] for ds in turns.values() for _, d in ds}
     seen, combos = set(), []
     for control, mix in sorted(mixes.items()):
         mix = {a: min(1.0, float(c)) for a, c in mix.items() if c > 0.0}
         key = tuple(sorted(mix.items()))
-        if len(mix) >= 2 and all(a in at for a in mix) and key not in seen:
+        if len(mix) >= 2 and all(a in at or a in turns for a in mix) and any(a in at for a in mix) and key not in seen:
             seen.add(key)
             combos.append((control, mix, _driven_lines(regions, mix, s.n)))
     if not combos:
         return []
 
-    def dense(name):
+    cache: dict = {}
+    changed: dict[str, int] = {}  # how often each field has been relaxed here (keys the caches)
+
+    def dense(name, c=1.0):
+        key = (name, c, changed.get(name, 0))
+        if key not in cache:
+            cache[key] = _dense(name, c)
+        return cache[key]
+
+    def _dense(name, c):
         out = np.zeros((s.n, 3))
-        fd = fields[at[name]]
-        out[fd.indices] = fd.displacement
+        if name in at:
+            fd = fields[at[name]]
+            out[fd.indices] = c * fd.displacement
+        for w, d in turns.get(name, ()):  # the joint's turn at this share, on the rest shape
+            p = pivots[d.joint]
+            out += w[:, None] * ((s.v - p) @ axis_angle_matrix(d.axis, c * d.angle).T + p - s.v)
         return out
 
-    def reach_of(mix):
-        support = np.zeros(s.n, dtype=bool)
+    grown: dict = {}
+
+    def reach_of(mix):  # near the mix's fields (what relaxing a field cannot reach, it cannot mend)
+        out = np.zeros(s.n, dtype=bool)
         for a in mix:
-            support[fields[at[a]].indices] = True
-        return s.grow(support, RELAX_REACH) & movable
+            if a in at:
+                key = (a, changed.get(a, 0))
+                if key not in grown:
+                    support = np.zeros(s.n, dtype=bool)
+                    support[fields[at[a]].indices] = True
+                    grown[key] = s.grow(support, RELAX_REACH) & movable
+                out |= grown[key]
+        return out
 
     report = []
     for control, mix, lines in combos:
-        total = sum(c * dense(a) for a, c in mix.items())
+        total = sum(dense(a, c) for a, c in mix.items())
         live = s.faces_of(s.grow(reach_of(mix), 1))
         edges = np.flatnonzero((live[s.fa] | live[s.fb]) & s.edge_ok)
-        folds, creases, _, _ = _faults(s, total, np.flatnonzero(live), edges, lines)
+        folds, creases, bad, _ = _faults(s, total, np.flatnonzero(live), edges, lines)
         if not (folds or creases):
             continue
+        if any(a in turns for a in mix):  # what the joints' turns do alone no field mends
+            jf, jc, _, _ = _faults(s, sum(dense(a, c) for a, c in mix.items() if a in turns),
+                                   np.flatnonzero(live), edges, lines)
+            if _FOLD_COST * folds + creases <= _FOLD_COST * jf + jc:
+                continue
+        near = s.grow(bad, RELAX_RINGS + _WIDER)
         for name in sorted(mix, key=lambda a: -mix[a]):
-            if names is not None and name not in names:
+            if name not in at or (names is not None and name not in names) or not near[fields[at[name]].indices].any():
                 continue
             # the field alone, and each mix it is in, with the rest of that mix as it is
             uses = [(1.0, 0.0, _driven_lines(regions, {name: 1.0}, s.n), {name: 1.0})]
-            uses += [(m[name], sum(c * dense(a) for a, c in m.items() if a != name), ln, m)
+            uses += [(m[name], sum(dense(a, c) for a, c in m.items() if a != name), ln, m)
                      for _, m, ln in combos if name in m]
             reach = np.zeros(s.n, dtype=bool)
             for *_, m in uses:
@@ -412,6 +468,7 @@ def _relax_mixes(s: _Surface, fields: list[MuscleField], mixes: Mapping[str, Map
             if kept:
                 idx = np.flatnonzero(np.abs(new).sum(axis=1) > 0.0)
                 fields[at[name]] = MuscleField(name, idx, np.ascontiguousarray(new[idx]))
+                changed[name] = changed.get(name, 0) + 1
                 peak = float(np.linalg.norm(state, axis=1).max()) or 1.0
                 report.append(Relaxed(f"{control}: {name}", before, after, kept,
                                       float(np.linalg.norm(new - state, axis=1).max()) / peak))
