@@ -405,16 +405,9 @@ def _relax_mixes(s: _Surface, fields: list[MuscleField], mixes: Mapping[str, Map
     if not combos:
         return []
 
-    cache: dict = {}
-    changed: dict[str, int] = {}  # how often each field has been relaxed here (keys the caches)
+    changed: dict[str, int] = {}  # how often each field has been relaxed here (keys ``grown``)
 
-    def dense(name, c=1.0):
-        key = (name, c, changed.get(name, 0))
-        if key not in cache:
-            cache[key] = _dense(name, c)
-        return cache[key]
-
-    def _dense(name, c):
+    def dense(name, c=1.0):  # (made again each time: kept, a (V, 3) per actuator and share adds up)
         out = np.zeros((s.n, 3))
         if name in at:
             fd = fields[at[name]]
