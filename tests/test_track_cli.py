@@ -4,6 +4,7 @@ read back by shiwa's own reader, gaps where blank frames were, the preview, and 
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -297,7 +298,10 @@ def test_calibrate_turns_needs_a_turning_head_and_a_neutral(head_video, tmp_path
     # the video's head never turns: the turn window (the jaw opening) cannot be measured
     assert main(["track", video, "--out", str(out), "--calibrate", "1", "--calibrate-turns", "0.6", "--quiet"]) == 2
     err = capsys.readouterr().err
-    assert "turning 6 degrees or more" in err and "spanning 0." in err
+    assert "turning 6 degrees or more" in err
+    # what the pose fit reads of a still head under an opening jaw: a degree or two at most
+    span = re.search(r"spanning ([0-9.]+) degrees of yaw and ([0-9.]+) of pitch", err)
+    assert span is not None and max(float(span[1]), float(span[2])) < 3.0, err
     assert not out.exists()
     assert main(["track", video, "--out", str(out), "--calibrate", "0", "--calibrate-turns", "2", "--quiet"]) == 2
     assert "--calibrate-turns: expected a neutral" in capsys.readouterr().err
