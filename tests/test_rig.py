@@ -445,3 +445,26 @@ def test_bad_options_are_rejected(synth):
         rig.evaluate_with_normals({}, out=same, out_normals=same)
     buf = np.empty((n, 3))
     assert rig.evaluate({"AU12": 0.5}, out=buf) is buf
+
+
+def test_lip_sides_know_a_vertex_out_of_one_lips_reach():
+    """A strip of skin running down from the upper lip past the lower one: a vertex within
+    reach of the lower lip but farther than the reach from the upper one is the lower lip's
+    (known, side 1), not unknown; one out of both reaches stays unknown."""
+    from shiwa.rig.skinning import _lip_sides
+
+    ys = np.arange(0.0, -0.2, -0.002)  # a strip 2 mm wide, 20 cm long, down from the upper lip
+    v = np.concatenate([np.stack([np.zeros_like(ys), ys, np.zeros_like(ys)], axis=1),
+                        np.stack([np.full_like(ys, 0.002), ys, np.zeros_like(ys)], axis=1)])
+    n = len(ys)
+    faces = np.concatenate([[[i, i + n, i + 1], [i + 1, i + n, i + 1 + n]] for i in range(n - 1)])
+    lm = {"upper_lip": np.array([0.0, 0.0, 0.0]), "lower_lip": np.array([0.0, -0.01, 0.0])}
+    d = 0.06
+    side, known, trust = _lip_sides(v, faces, lm, d, 0.04 * d)
+    y = v[:, 1]
+    past_upper = (y < -d - 0.002) & (y > -0.01 - d + 0.002)  # beyond d of the upper lip only
+    assert past_upper.sum() >= 4
+    assert known[past_upper].all() and (side[past_upper] > 0.99).all()
+    assert (~known[y < -0.01 - d - 0.002]).all()
+    near_upper = y > -0.003
+    assert known[near_upper].all() and (side[near_upper] < 0.01).all()

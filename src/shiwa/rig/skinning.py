@@ -46,6 +46,8 @@ JAW_SMOOTHING_CHIN = 0.6
 LIP_RAMP = 0.5
 """The share of each half-lip, from the corner, over which a lip part's jaw weight is eased (the upper
 lip's up from 0, the lower lip's down from 1) to meet the other's at the corner."""
+LIP_BORDER = 0.1
+"""Eye distances past a lip part's border over which the lip's jaw weight meets the skin's."""
 NECK_BORDER = 0.05
 """How far (eye distances) above the mesh's lowest point the jaw's weight in the neck reaches zero."""
 _NOT_SMOOTHED = ("eyeball", "teeth", "tongue", "gums", "lash", "shell")
@@ -125,9 +127,13 @@ def _lip_sides(v: np.ndarray, faces: np.ndarray, lm, d: float, band: float) -> t
     used = np.unique(faces)
     seeds = [int(used[np.argmin(np.linalg.norm(v[used] - lm[k], axis=1))]) for k in ("upper_lip", "lower_lip")]
     dist = dijkstra(graph, directed=False, indices=seeds, limit=d)
-    known = np.isfinite(dist).all(axis=0)
+    # known where either lip is within reach: one out of reach is farther than d (the built-in
+    # high head's lower lip, between the corners, is 6.6 cm from the upper lip's landmark round
+    # the corners; taken for unknown, its middle went with the upper lip in the funnel)
+    known = np.isfinite(dist).any(axis=0)
     gap = np.zeros(n)
-    gap[known] = dist[0, known] - dist[1, known]
+    capped = np.minimum(dist[:, known], d)
+    gap[known] = capped[0] - capped[1]
     near = np.full(n, np.inf)
     near[known] = dist[:, known].min(axis=0)
     return _smoothstep(gap / band + 0.5), known, 1.0 - _smoothstep((near - 0.6 * d) / (0.4 * d))
@@ -232,6 +238,15 @@ def _surface_smoothing(w: np.ndarray, v: np.ndarray, faces: np.ndarray, keep: np
     rhs = m[fi] * w[fi] - A[fi][:, pi] @ w[pi]
     out[fi] = spsolve(A[fi][:, fi].tocsc(), rhs)
     return np.where(free, np.clip(out, 0.0, 1.0), w)
+
+
+def _part_spread(v: np.ndarray, idx: np.ndarray, width: float) -> np.ndarray:
+    """(V,) 1 on the part's vertices ``idx``, falling smoothly to 0 at ``width`` (m) from the
+    nearest of them."""
+    from scipy.spatial import cKDTree
+
+    dist, _ = cKDTree(v[idx]).query(v, distance_upper_bound=width)
+    return np.where(np.isfinite(dist), _smoothstep(1.0 - 2.0 * np.minimum(dist, width) / width), 0.0)
 
 
 def _mirror_mean(w: np.ndarray, v: np.ndarray, faces: np.ndarray, d: float) -> np.ndarray:
@@ -450,9 +465,18 @@ def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
     half = 0.5 * abs(float(cl[0] - cr[0]))
     lip = _smoothstep((half - np.abs(v[:, 0] - 0.5 * float(cl[0] + cr[0]))) / (LIP_RAMP * half))
     for name, lower in (("lips_upper", False), ("lips_lower", True)):
-        if name in parts:
+        if name in parts and len(parts[name]):
             idx = np.asarray(parts[name], dtype=np.int64)
-            jaw[idx] = np.maximum(jaw[idx], lip[idx]) if lower else np.minimum(jaw[idx], 1.0 - lip[idx])
+            target = np.maximum(jaw, lip) if lower else np.minimum(jaw, 1.0 - lip)
+            # past the part's border the override fades out over LIP_BORDER eye distances (a
+            # step there, 1 on the lip against 0.97 on the smoothed skin under it, folded the
+            # built-in high head's half-millimetre triangles along the lower lip's border)
+            share = _part_spread(v, idx, LIP_BORDER * d)
+            other_lip = parts.get("lips_lower" if not lower else "lips_upper")
+            if other_lip is not None:
+                share[np.asarray(other_lip, dtype=np.int64)] = 0.0
+            share[idx] = 1.0
+            jaw += share * (target - jaw)
     # kept to the jaw's region, whatever the source (a neck or nape vertex a mesh's weights or
     # parts give the jaw by mistake does not swing with the mouth), and graded smoothly behind
     # the ramus, where the rotation moves the skin most
