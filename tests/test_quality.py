@@ -165,8 +165,7 @@ KNOWN = {
         "AU27": (0, 14), "jaw": (0, 14), "jawOpen": (0, 14),
     },
     "builtin-high": {
-        "AU26": (0, 8), "AU27": (0, 26), "jaw": (0, 26), "jawOpen": (0, 26), "mouthClose": (0, 2),
-        "orbicularis_oris_close": (0, 2),
+        "mouthClose": (0, 2), "orbicularis_oris_close": (0, 2),
     },
     "canonical": {
         "AU18": (0, 2), "AU22": (0, 9), "AU26": (0, 4), "AU27": (0, 8), "incisivus": (0, 2),

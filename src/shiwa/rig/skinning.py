@@ -43,7 +43,7 @@ JAW_SMOOTHING = 0.15
 """Width (in eye distances) of the surface blur of the jaw's skin weights (``_surface_smoothing``)."""
 JAW_SMOOTHING_CHIN = 0.6
 """The same under the chin, below the mouth."""
-LIP_RAMP = 0.5
+LIP_RAMP = 1.0
 """The share of each half-lip, from the corner, over which a lip part's jaw weight is eased (the upper
 lip's up from 0, the lower lip's down from 1) to meet the other's at the corner."""
 LIP_BORDER = 0.1
@@ -458,9 +458,10 @@ def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
             jaw[np.asarray(parts[name], dtype=np.int64)] = value
     # the lips follow the jaw (lower) or stay (upper) fully in the middle, but toward the
     # corners, where upper and lower lip skin is one sheet, the weights meet smoothly (a step
-    # there folds the corner over as the mouth opens), over the outer half of each half-lip (over
-    # its outer 0.3 the lower lip's line kept its full weight where the smoothed lip below it had
-    # 0.84 and the line ran down into it: 8 creases on the built-in head's open jaw)
+    # there folds the corner over as the mouth opens), over the whole half-lip (over its outer
+    # 0.3 the lower lip's line kept its full weight where the smoothed lip below it had 0.84 and
+    # the line ran down into it: 8 creases on the built-in head's open jaw; over its outer half
+    # the lower lip's inner skin creased where the ease began, 26 edges on the "high" head)
     cl, cr = landmarks["mouth_left"], landmarks["mouth_right"]
     half = 0.5 * abs(float(cl[0] - cr[0]))
     lip = _smoothstep((half - np.abs(v[:, 0] - 0.5 * float(cl[0] + cr[0]))) / (LIP_RAMP * half))
