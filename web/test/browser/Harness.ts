@@ -91,7 +91,9 @@ export class Harness {
       if (m.type() === "error") errors.push(m.text());
     });
     page.on("pageerror", (e) => errors.push(e.message));
-    await page.goto(`${this.url}?${query}`);
+    // the page is ready when the rig is shown (below), not at its load event: with another page
+    // drawing under SwiftShader on two cores, the load event alone took over 30 s
+    await page.goto(`${this.url}?${query}`, { waitUntil: "domcontentloaded", timeout: 120_000 });
     await page.waitForFunction(() => {
       const s = (window as unknown as { shiwa?: { ready: boolean; error: string | null } }).shiwa;
       return s !== undefined && (s.ready || s.error !== null);

@@ -92,5 +92,5 @@ describe.skipIf(reason !== null)("the live link in chromium", () => {
     expect(await call(page, (s) => s.live?.text() ?? "")).toMatch(/^live \d+ fps/);
     await own.evaluate(() => (window as unknown as { shiwa: { live: { broadcast(on: boolean): void } } }).shiwa.live.broadcast(false));
     await own.close();
-  });
+  }, 240_000); // a second page opened while the first draws under SwiftShader: loading it can take minutes
 });
