@@ -671,3 +671,70 @@ def test_shiwa_render_paint_draws_the_brows_darker_and_leaves_the_rest(egl, tmp_
     rows = np.nonzero(darker.any(axis=1))[0]
     assert rows.min() < 0.5 * a.shape[0]  # the brows sit in the upper half of the face
     assert ((b - a) > 30).sum() < 0.1 * darker.sum()  # paint only darkens
+
+
+@pytest.mark.parametrize("backend", ["egl", "matplotlib"])
+def test_an_albedo_texture_in_memory_is_drawn_the_right_way_up(egl, backend):
+    """``render(..., texture=)``: an image over the UVs (rows from the top) in place of
+    per-vertex colours, on faces whose material no library defines."""
+    from shiwa.materials import Material
+
+    v, f = uv_sphere(40, 40)
+    # half the faces with no material, half with one no library defines (a name in the OBJ)
+    surface = _sphere_surface(v, f, [Material("skin")], face_material=np.arange(len(f)) % 2 - 1)
+    image = np.zeros((16, 16, 3))
+    image[:8] = (0.02, 0.6, 0.03)  # top rows: OBJ v > 0.5, the sphere's upper half
+    image[8:] = (0.6, 0.02, 0.03)
+    img = render(v, f, size=(96, 96), background=BG, surface=surface, texture=image, backend=backend).astype(int)
+    top, bottom = img[20:40, 38:58], img[58:76, 38:58]
+    assert top[..., 1].mean() > 2 * top[..., 0].mean()  # green above
+    assert bottom[..., 0].mean() > 2 * bottom[..., 1].mean()  # red below
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"texture": np.zeros((4, 4))}, r"shape \(H, W, 3\) or \(H, W, 4\)"),
+        ({"texture": np.full((4, 4, 3), 2.0)}, r"in \[0, 1\]"),
+        ({"texture": np.zeros((4, 4, 3)), "colors": np.zeros((1, 3))}, "colors or an albedo texture"),
+        ({"texture": np.zeros((4, 4, 3)), "surface": None}, "surface with UVs"),
+    ],
+)
+def test_a_bad_albedo_texture_is_refused(kwargs, match):
+    v, f = uv_sphere(10, 10)
+    kwargs = dict(kwargs)
+    kwargs.setdefault("surface", _sphere_surface(v, f, [], face_material=np.full(len(f), -1)))
+    if "colors" in kwargs:
+        kwargs["colors"] = np.zeros((len(v), 3))
+    with pytest.raises(ShiwaError, match=match):
+        render(v, f, size=(16, 16), **kwargs)
+
+
+def test_the_built_in_head_is_drawn_with_its_baked_albedo(egl, monkeypatch):
+    """Pictures of a rig in shiwa's part colours draw its baked albedo (the glTF export's base
+    colour), made once per rig; painted pictures, and ones without the rig's surface, keep
+    per-vertex colours."""
+    import shiwa
+    from shiwa.frame import Frame
+    from shiwa.render import cli
+    from shiwa.rig.albedo_texture import rig_albedo_map
+
+    rig = shiwa.default_rig("low")
+    tex = rig_albedo_map(rig)
+    assert tex is rig_albedo_map(rig) and tex.shape == (1024, 1024, 4) and tex.dtype == np.float32
+    assert 0.0 <= tex.min() and tex.max() <= 1.0
+    seen = []
+    real = offscreen.render
+    monkeypatch.setattr(offscreen, "render", lambda *a, **kw: seen.append(kw) or real(*a, **kw))
+    plain = next(cli.render_frames(rig, [Frame({})], size=(128, 128)))
+    painted = next(cli.render_frames(rig, [Frame({})], size=(128, 128), paint=True))
+    next(cli.render_frames(rig, [Frame({})], size=(128, 128), surface=None))
+    assert seen[0]["texture"] is tex and "colors" not in seen[0]
+    assert "texture" not in seen[1] and seen[1]["colors"].shape == (len(rig.rest_vertices), 3)
+    assert "texture" not in seen[2] and seen[2]["colors"] is not None
+    assert np.abs(plain.astype(int) - painted.astype(int)).max() > 40  # the paint shows
+    # the same colours either way: the baked and the per-vertex pictures differ only along
+    # the colour borders (the lips', the irises')
+    per_vertex = next(cli.render_frames(rig, [Frame({})], size=(128, 128), colors=cli.rig_colors(rig)))
+    differ = np.abs(plain.astype(int) - per_vertex.astype(int)).max(axis=2) > 30
+    assert 0 < differ.sum() < 0.01 * differ.size, differ.sum()

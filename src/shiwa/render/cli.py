@@ -111,15 +111,27 @@ def render_frames(rig, frames: Iterable, *, view: str = "front", size=(768, 768)
     """Render each ``Frame`` of ``frames`` on ``rig``, one image at a time (a generator: hand it
     to ``write_video`` and no more than one frame is held). The camera is fixed for the whole
     sequence, framed on the rig's rest head (``rig_camera``), so the picture does not breathe with the face.
-    ``options`` go to ``offscreen.render`` (background, light, material, backend; ``colors``
-    defaults to ``rig_colors(rig, paint=paint)``: eyes and lips coloured, and with ``paint``
-    brows, lips and lash lines painted where the head has none, as a face tracker needs)."""
+    ``options`` go to ``offscreen.render`` (background, light, material, backend). Unless
+    ``colors`` or ``texture`` are given, a rig with UVs in shiwa's part colours is drawn with
+    its baked albedo (``rig.albedo_texture.rig_albedo_map``, the glTF export's base colour),
+    else with ``rig_colors(rig, paint=paint)``: eyes and lips coloured, and with ``paint``
+    brows, lips and lash lines painted where the head has none, as a face tracker needs
+    (per vertex, so painted pictures keep the look the expression solver's basis was made on)."""
     from .offscreen import render
 
     cam = camera if camera is not None else rig_camera(rig, view=view, size=size)
-    if "colors" not in options:
-        options["colors"] = rig_colors(rig, paint=paint)
     options.setdefault("surface", getattr(rig, "surface", None))
+    if "colors" not in options and "texture" not in options:
+        from ..rig.albedo_texture import rig_albedo_map
+
+        # the parts' colours baked per texel (a smooth lip border); painted pictures (for a
+        # face tracker, and the solver's basis made from them) keep the per-vertex paint
+        own = options["surface"] is not None and options["surface"] is getattr(rig, "surface", None)
+        texture = rig_albedo_map(rig) if own and not paint else None
+        if texture is not None:
+            options["texture"] = texture
+        else:
+            options["colors"] = rig_colors(rig, paint=paint)
     options.setdefault("cull_back", True)  # a rig's mesh faces outward: its builder checks
     # with a surface the renderer draws the shells itself (blended, after the opaque faces);
     # without one they are left out, so they never cover the eyes as opaque skin

@@ -62,7 +62,7 @@ def _face_albedo_alpha(draw) -> tuple[np.ndarray, np.ndarray]:
         albedo[rows] *= np.asarray(g.base[:3])
         alpha[rows] = g.base[3]
         if g.texture is not None and draw.uv is not None:
-            tex = load_texture(g.texture)
+            tex = g.texture if isinstance(g.texture, np.ndarray) else load_texture(g.texture)
             h, w = tex.shape[:2]
             uv = draw.uv[f[rows]].mean(axis=1) % 1.0
             texel = tex[np.clip(((1.0 - uv[:, 1]) * h).astype(int), 0, h - 1), np.clip((uv[:, 0] * w).astype(int), 0, w - 1)]

@@ -116,6 +116,18 @@ def check_colors(colors, n_vertices: int) -> np.ndarray:
     return c
 
 
+def check_texture(texture) -> np.ndarray:
+    """An albedo texture as ``(S, S, 4)`` float32 RGBA in [0, 1] (alpha 1 where it has none)."""
+    t = np.asarray(texture, dtype=np.float32)
+    if t.ndim != 3 or t.shape[2] not in (3, 4) or t.shape[0] < 1 or t.shape[1] < 1:
+        raise ShiwaError(f"expected an albedo texture of shape (H, W, 3) or (H, W, 4), got {t.shape}")
+    if not np.isfinite(t).all() or t.min() < 0.0 or t.max() > 1.0:
+        raise ShiwaError("expected an albedo texture of finite linear values in [0, 1], got values outside")
+    if t.shape[2] == 3:
+        t = np.concatenate([t, np.ones(t.shape[:2] + (1,), dtype=np.float32)], axis=2)
+    return np.ascontiguousarray(t)
+
+
 def prepare(vertices, faces, normals=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Validate a mesh for rendering; compute unit vertex normals when not given."""
     v = check_vertices(vertices)
@@ -159,6 +171,7 @@ def render(
     backend: str | None = None,
     surface=None,
     detail=None,
+    texture=None,
 ) -> np.ndarray:
     """Render a triangle mesh to an ``(H, W, 3) uint8`` sRGB image.
 
@@ -188,6 +201,11 @@ def render(
     tangent frame of the UVs (from screen derivatives). GL only; the matplotlib fallback
     ignores it.
 
+    texture : optional ``(S, S, 3)`` (or ``4``) linear albedo over ``surface``'s UVs (rows
+    from the image's top; a rig's baked albedo, ``rig.albedo_texture.rig_albedo_map``), in
+    place of per-vertex ``colors`` on the faces whose material no library defines: a colour
+    border then runs through the triangles, not along their edges. Not with ``colors``.
+
     Pass the same ``camera`` for every frame of a video: framing from each frame's own box
     would make the picture breathe.
     """
@@ -205,10 +223,18 @@ def render(
     mat = SKIN if material is None else material
     if not isinstance(lighting, Lighting) or not isinstance(mat, Material):
         raise ShiwaError("expected light as a Lighting and material as a Material")
-    albedo = check_colors(colors, v.shape[0]) if colors is not None else np.asarray(mat.albedo, dtype=np.float64)
+    if texture is not None:
+        if colors is not None:
+            raise ShiwaError("expected colors or an albedo texture, got both")
+        texture = check_texture(texture)
+        if surface is None or surface.uv is None:
+            raise ShiwaError("expected a surface with UVs to place the albedo texture on, got none")
+        albedo = np.ones(3)
+    else:
+        albedo = check_colors(colors, v.shape[0]) if colors is not None else np.asarray(mat.albedo, dtype=np.float64)
     from .surface import draw_list
 
-    draw = draw_list(v, f, n, albedo, surface, colors_given=colors is not None)
+    draw = draw_list(v, f, n, albedo, surface, colors_given=colors is not None, albedo_map=texture)
     if detail is not None:
         detail = np.asarray(detail, dtype=np.float32)
         if detail.ndim != 3 or detail.shape[2] != 3 or detail.shape[0] != detail.shape[1] or not np.isfinite(detail).all():
@@ -358,9 +384,19 @@ class _GLRenderer:
         return self.framebuffers[key]
 
     def _texture(self, path):
-        """The texture of a file, uploaded once (again when the file changes)."""
+        """The texture of a file, uploaded once (again when the file changes), or of an
+        in-memory RGBA image (``check_texture``), uploaded again only for another image."""
         if path is None:
             return self.white
+        if isinstance(path, np.ndarray):
+            hit = self.textures.get("image")
+            if hit is None or hit[0] is not path:
+                if hit is not None:
+                    hit[1].release()
+                t = self.ctx.texture((path.shape[1], path.shape[0]), 4, path.tobytes(), dtype="f4")
+                t.build_mipmaps()
+                self.textures["image"] = hit = (path, t)
+            return hit[1]
         stamp = Path(path).stat().st_mtime_ns
         hit = self.textures.get(path)
         if hit is None or hit[0] != stamp:

@@ -6,7 +6,9 @@ base colour, texture and alpha.
 The albedo of a point is ``base.rgb * texture.rgb`` times the per-vertex albedo, where the
 per-vertex albedo is the caller's ``colors`` (or the skin material's colour) for materials no
 library defines, and white for the user's own materials (their ``Kd`` is their albedo) unless
-``colors`` were given outright. Alpha is ``base.a * texture.a``.
+``colors`` were given outright. Alpha is ``base.a * texture.a``. An albedo map (an image over
+the UVs, such as a rig's baked ``rig.albedo_texture``) is the texture of the faces whose
+material no library defines, in place of per-vertex colours.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ class DrawGroup:
     count: int
     base: tuple[float, float, float, float]  # linear RGBA
     own: bool  # the material's own albedo (white per-vertex albedo)
-    texture: Path | None
+    texture: Path | np.ndarray | None  # a file, or an (S, S, 3|4) linear image (an albedo map)
     blended: bool
 
 
@@ -47,9 +49,11 @@ class DrawList:
     groups: tuple[DrawGroup, ...]
 
 
-def draw_list(vertices, faces, normals, albedo, surface: Surface | None, *, colors_given: bool) -> DrawList:
+def draw_list(vertices, faces, normals, albedo, surface: Surface | None, *, colors_given: bool,
+              albedo_map: np.ndarray | None = None) -> DrawList:
     """The draw list of a validated mesh (``faces (F, 3)``) and its surface (over the same
-    faces, or None: one group of the default look)."""
+    faces, or None: one group of the default look). ``albedo_map``: the texture of the groups
+    whose material no library defines (needs the surface's UVs)."""
     if surface is None:
         return DrawList(vertices, normals, albedo, None, faces, (DrawGroup(0, len(faces), (1.0, 1.0, 1.0, 1.0), False, None, False),))
     if not isinstance(surface, Surface):
@@ -64,12 +68,13 @@ def draw_list(vertices, faces, normals, albedo, surface: Surface | None, *, colo
     rows, groups, start = [], [], 0
     for m, r in surface.material_groups():
         mat = None if m < 0 else surface.materials[m]
+        mapped = albedo_map if uv is not None else None
         if mat is None:
-            groups.append(DrawGroup(start, len(r), (1.0, 1.0, 1.0, 1.0), False, None, False))
+            groups.append(DrawGroup(start, len(r), (1.0, 1.0, 1.0, 1.0), False, mapped, False))
         else:
             base = mat.base_color if mat.defined else (1.0, 1.0, 1.0, mat.base_color[3])
-            groups.append(DrawGroup(start, len(r), base, mat.defined and not colors_given,
-                                    mat.texture if uv is not None else None, mat.blended))
+            texture = (mat.texture if mat.defined else mapped) if uv is not None else None
+            groups.append(DrawGroup(start, len(r), base, mat.defined and not colors_given, texture, mat.blended))
         rows.append(r)
         start += len(r)
     return DrawList(v, n, a, uv, faces[np.concatenate(rows)], tuple(groups))

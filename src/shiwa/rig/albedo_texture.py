@@ -10,9 +10,12 @@ own point (the iris a circle of ``IRIS_RADIUS`` about the eye's forward axis, as
 rule draws it, but sharp at the texture's resolution).
 
 Colours are linear RGB; ``srgb8`` encodes them for a PNG, which glTF reads as sRGB.
+``rig_albedo_map`` keeps one per rig for the offscreen renderer (``render(..., texture=)``).
 """
 
 from __future__ import annotations
+
+import weakref
 
 import numpy as np
 
@@ -20,7 +23,13 @@ from ..errors import ShiwaError
 from .albedo import IRIS_ALBEDO, IRIS_RADIUS, PUPIL_ALBEDO, PUPIL_RADIUS, SCLERA_ALBEDO, rig_albedo
 from .texels import fill_gaps, rasterize
 
-__all__ = ["albedo_texture", "srgb8"]
+__all__ = ["albedo_texture", "rig_albedo_map", "srgb8", "MAP_SIZE"]
+
+MAP_SIZE = 1024
+"""Texels per side of the albedo the renderer draws (``rig_albedo_map``): on the built-in
+head about 0.2 mm a texel over the lips, finer than a 768-pixel picture's pixel there."""
+
+_MAPS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def albedo_texture(rig, size: int, *, smoothing: int = 6) -> np.ndarray:
@@ -85,6 +94,24 @@ def albedo_texture(rig, size: int, *, smoothing: int = 6) -> np.ndarray:
     image = fill_gaps(image, cov)
     n = int(size)
     return image.reshape(n, 2, n, 2, 3).mean(axis=(1, 3))
+
+
+def rig_albedo_map(rig, size: int = MAP_SIZE) -> np.ndarray | None:
+    """The rig's albedo texture as the offscreen renderer takes it (``(size, size, 4)``
+    float32 linear RGBA, ``render(..., texture=)``), made once per rig and size (seconds on a
+    fine head) and kept while the rig lives; None for a rig drawn otherwise: one without UVs,
+    one that names no parts, or one whose surface has materials of its own (the user's look)."""
+    surface = getattr(rig, "surface", None)
+    if surface is None or surface.uv is None or any(m.defined for m in surface.materials):
+        return None
+    if not getattr(rig, "parts", None) or rig_albedo(rig) is None:
+        return None
+    per_rig = _MAPS.setdefault(rig, {})
+    if size not in per_rig:
+        rgb = albedo_texture(rig, int(size)).astype(np.float32)
+        alpha = np.ones(rgb.shape[:2] + (1,), dtype=np.float32)
+        per_rig[size] = np.ascontiguousarray(np.concatenate([np.clip(rgb, 0.0, 1.0), alpha], axis=2))
+    return per_rig[size]
 
 
 def _smoothed_membership(label, n_labels: int, faces, iterations: int) -> np.ndarray:
