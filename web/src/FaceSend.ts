@@ -26,7 +26,17 @@ export interface TrackSolver {
   calibrate(samples: readonly Float64Array[], width: number, height: number): void;
   /** after `calibrate`: the tracker's change of that shape as the head turns, from frames of
    * the resting face turning slowly (throws where it turned too little) */
-  calibrateTurns?(samples: readonly Float64Array[], width: number, height: number): { frames: number; rms: [number, number] };
+  calibrateTurns?(samples: readonly Float64Array[], width: number, height: number): TurnReading;
+}
+
+/** What a turn calibration took: its frames, the rms offset from the rest shape before and
+ * after the correction (metres), and (where the solver says) the (yaw, pitch, roll) range it
+ * covered, radians. */
+export interface TurnReading {
+  frames: number;
+  rms: [number, number];
+  low?: ArrayLike<number>;
+  high?: ArrayLike<number>;
 }
 
 export interface TrackSolution {
@@ -78,6 +88,8 @@ export interface FaceSendHook {
   calibrate(seconds?: number): Promise<number>;
   /** take the next `seconds` of tracked frames as the resting face turning (after `calibrate`) */
   calibrateTurns(seconds?: number): Promise<number>;
+  /** the turn calibration in force: its frames and the yaw and pitch it spanned (degrees), or null */
+  turns(): { frames: number; yawDeg: number; pitchDeg: number } | null;
 }
 
 const FPS_WINDOW = 1000;
@@ -107,6 +119,7 @@ export class FaceSend {
   private resting: Float64Array[] | null = null;
   private restingUntil = 0;
   private restingTurns = false;
+  private turnReading: TurnReading | null = null;
   private restingDone: ((n: number) => void) | null = null;
   private restingFailed: ((e: Error) => void) | null = null;
 
@@ -252,8 +265,13 @@ export class FaceSend {
     this.restingDone = null;
     this.restingFailed = null;
     try {
-      if (this.restingTurns) this.solver?.calibrateTurns?.(frames, this.video.videoWidth, this.video.videoHeight);
-      else this.solver?.calibrate(frames, this.video.videoWidth, this.video.videoHeight);
+      if (this.restingTurns) {
+        this.turnReading = null;
+        this.turnReading = this.solver?.calibrateTurns?.(frames, this.video.videoWidth, this.video.videoHeight) ?? null;
+      } else {
+        this.solver?.calibrate(frames, this.video.videoWidth, this.video.videoHeight);
+        this.turnReading = null; // a new rest shape ends the turn calibration made on the old one
+      }
     } catch (e: unknown) {
       failed?.(e instanceof Error ? e : new Error(String(e)));
       return;
@@ -332,7 +350,16 @@ export class FaceSend {
     const solver = this.solver === null ? " · no solver" : "";
     const sending = this.sender === null ? "" : ` · room ${this.sender.state}${this.sender.refusal !== null ? ` (${this.sender.refusal})` : ""}, ${st.sent} sent`;
     const gaze = this.tracker?.irisNote != null ? " · no gaze (no iris model)" : "";
-    return `${this.state === "tracking" ? "tracking" : "no face found"} · ${st.fps.toFixed(1)} fps · landmarks ${st.detectMs.toFixed(0)} ms${gaze}${solver}${sending}`;
+    const turns = this.turnReading !== null ? " · turns calibrated" : "";
+    return `${this.state === "tracking" ? "tracking" : "no face found"} · ${st.fps.toFixed(1)} fps · landmarks ${st.detectMs.toFixed(0)} ms${gaze}${solver}${turns}${sending}`;
+  }
+
+  /** The turn calibration in force, its spans in degrees (NaN where the solver gives no range). */
+  turns(): { frames: number; yawDeg: number; pitchDeg: number } | null {
+    const t = this.turnReading;
+    if (t === null) return null;
+    const span = (a: number) => (t.low !== undefined && t.high !== undefined ? (((t.high[a] as number) - (t.low[a] as number)) * 180) / Math.PI : NaN);
+    return { frames: t.frames, yawDeg: span(0), pitchDeg: span(1) };
   }
 
   hook(): FaceSendHook {
@@ -358,6 +385,7 @@ export class FaceSend {
       },
       calibrate: (seconds) => this.calibrate(seconds),
       calibrateTurns: (seconds) => this.calibrateTurns(seconds),
+      turns: () => this.turns(),
       sending: (on) => {
         if (this.sender === null) return;
         if (on) this.sender.start();
@@ -396,7 +424,14 @@ export class FaceSend {
     turn.addEventListener("click", () => {
       turn.disabled = true;
       say("send my face: turn your head slowly left and right, up and down, keeping your face at rest");
-      send.calibrateTurns(6).then((n) => say(`send my face: turn calibration from ${n} frames`), (e: unknown) => say(e instanceof Error ? e.message : String(e))).finally(() => (turn.disabled = false));
+      send.calibrateTurns(6).then(
+        (n) => {
+          const t = send.turns();
+          const spans = t !== null && Number.isFinite(t.yawDeg) ? ` (yaw ${t.yawDeg.toFixed(0)}°, pitch ${t.pitchDeg.toFixed(0)}°)` : "";
+          say(`send my face: turn calibration from ${n} frames${spans}`);
+        },
+        (e: unknown) => say(e instanceof Error ? e.message : String(e)),
+      ).finally(() => (turn.disabled = false));
     });
     status.append(line, rest, turn);
     if (show) document.body.appendChild(status);

@@ -7,6 +7,7 @@ open, and closes it again; the camera loops the file. The schedule (seconds, jaw
 printed as JSON on the last line, so the test knows what the face did.
 
     python face_video.py OUT.y4m [--fps 10] [--size 640x480]
+    python face_video.py OUT.y4m --turning   # the resting face, its head turning (``TURN``)
 """
 
 from __future__ import annotations
@@ -41,6 +42,18 @@ def gaze_at(t: float, period: float) -> float:
     return 1.0 if 0.15 <= u < 0.35 else 0.0
 
 
+TURN = {"yaw": 12.0, "pitch": 9.0, "yaw_period": 3.0, "pitch_period": 2.0, "period": 6.0}
+"""``--turning``: the resting face's head, yaw and pitch in degrees, each a sine of its period
+(s); the file loops after ``period`` seconds, a whole number of both."""
+
+
+def head_at(t: float) -> tuple[float, float, float]:
+    """(yaw, pitch, roll) radians of the turning head at ``t`` s."""
+    yaw = TURN["yaw"] * np.sin(2 * np.pi * t / TURN["yaw_period"])
+    pitch = TURN["pitch"] * np.sin(2 * np.pi * t / TURN["pitch_period"] + 0.7)
+    return (float(np.radians(yaw)), float(np.radians(pitch)), 0.0)
+
+
 def rgb_to_i420(rgb: np.ndarray) -> bytes:
     """(H, W, 3) uint8 RGB (H, W even) -> one I420 frame (BT.601, studio range), as y4m's C420
     expects: the Y plane, then U and V at half resolution."""
@@ -61,6 +74,8 @@ def main(argv=None) -> int:
     ap.add_argument("--fps", type=int, default=10)
     ap.add_argument("--size", default="640x480")
     ap.add_argument("--period", type=float, default=4.0, help="seconds of one close-open-close cycle")
+    ap.add_argument("--turning", action="store_true",
+                    help="the resting face with its head turning (TURN), in place of the jaw and the look")
     ap.add_argument("--landmarks", action="store_true",
                     help="also track the closed and the open face in Python (shiwa.track.tracker) and print their points")
     args = ap.parse_args(argv)
@@ -72,6 +87,16 @@ def main(argv=None) -> int:
     from shiwa.render.cli import load_rig, render_frames
 
     rig = load_rig()
+    if args.turning:
+        n = int(round(TURN["period"] * args.fps))
+        heads = [head_at(i / args.fps) for i in range(n)]
+        with open(args.out, "wb") as f:
+            f.write(f"YUV4MPEG2 W{w} H{h} F{args.fps}:1 Ip A1:1 C420\n".encode())
+            for img in render_frames(rig, [Frame({}, head=hd) for hd in heads], size=(w, h)):
+                f.write(b"FRAME\n")
+                f.write(rgb_to_i420(np.ascontiguousarray(np.asarray(img)[..., :3])))
+        print(json.dumps({"fps": args.fps, "frames": n, "turn": TURN}))
+        return 0
     n = int(round(args.period * args.fps))
     times = [i / args.fps for i in range(n)]
     jaw = [jaw_at(t, args.period) for t in times]

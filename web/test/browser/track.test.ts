@@ -237,6 +237,22 @@ describe.skipIf(reason !== null)("send my face in chromium (fake camera)", () =>
     expect(stats["sent"] ?? 0, "frames sent to the room").toBeGreaterThan(0);
   }, 120_000);
 
+  it("the turn button on a face that does not turn says what the calibration needs", async () => {
+    // the video's head holds still: 6 s of it span no turn, and the page says so (turns.test.ts
+    // calibrates a turning head)
+    await page.getByRole("button", { name: /turn my head slowly/ }).click();
+    const until = Date.now() + 90_000;
+    let text = "";
+    while (Date.now() < until) {
+      text = (await page.locator("#status").textContent()) ?? "";
+      if (/turn calibration: expected/.test(text) || /turn calibration from/.test(text)) break;
+      await page.waitForTimeout(250);
+    }
+    expect(text).toMatch(/turn calibration: expected at least 12 frames of the resting face with the head turning 6 degrees or more/);
+    expect(await call(page, (s) => (s.track as unknown as { turns(): unknown }).turns())).toBeNull();
+    expect(await page.getByRole("button", { name: /turn my head slowly/ }).isEnabled()).toBe(true);
+  }, 120_000);
+
   it("a viewer in the room plays the face the page sends", async (ctx) => {
     const { page: watcher } = await h.open(`panel=0&overlay=0&room=${room.room}&token=${room.viewer_token}`);
     // the watcher's drawing and the page's tracking share SwiftShader's two cores: the stream
