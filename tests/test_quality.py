@@ -165,7 +165,7 @@ KNOWN = {
         "AU27": (0, 14), "jaw": (0, 14), "jawOpen": (0, 14),
     },
     "builtin-high": {
-        "mouthClose": (0, 2), "orbicularis_oris_close": (0, 2),
+       
     },
     "canonical": {
         "AU18": (0, 2), "AU22": (0, 9), "AU26": (0, 4), "AU27": (0, 8), "incisivus": (0, 2),
@@ -175,8 +175,8 @@ KNOWN = {
     "ict": {
         "AU25": (0, 8), "AU26": (0, 24), "AU27": (0, 28), "fear": (0, 10), "jaw": (0, 28),
         "jawForward": (0, 10), "jawLeft": (0, 12), "jawOpen": (0, 28), "jawRight": (0, 12),
-        "jaw_forward": (0, 10), "jaw_left": (0, 12), "jaw_right": (0, 12), "mouthClose": (16, 56),
-        "orbicularis_oris_close": (16, 56), "surprise": (0, 20),
+        "jaw_forward": (0, 10), "jaw_left": (0, 12), "jaw_right": (0, 12), "mouthClose": (12, 56),
+        "orbicularis_oris_close": (12, 56), "surprise": (0, 20),
     },
 }
 

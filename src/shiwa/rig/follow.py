@@ -14,7 +14,8 @@ pivots, and are morph targets like the muscles' (exactly linear in their activat
   down by the same angle, so the lips meet over the open jaw. The jaw's own skin weight says
   which skin is the lower lip's (it parts the lips where the mesh parts them and meets smoothly
   at the corners), so the closing is as smooth as the opening; ``lip`` reaches the corners and
-  the skin below the lip, as the lower face rises with the lip, and the corners take 40% of it;
+  the skin below the lip, as the lower face rises with the lip, and the corners take 30% of it
+  (``CLOSE_CORNER``);
 - ``lid_follow_<up|down|in|out>_<side>`` (with ``eyeLook*``): the lids ride on the eyeball as it
   turns, the upper one more than the lower, and the skin around the eye with them, fading out
   toward the brow and the cheek: ``w(p) * (R(k * angle) - I)(p - eye centre)`` with the gaze's
@@ -43,6 +44,11 @@ JAW_SLIDE_DROP = 0.17
 articular eminence, so the mandible moves along (0, -0.17, 1)."""
 JAW_SLIDE_SIDE = 0.12
 """Lateral jaw excursion at ``jaw_left`` / ``jaw_right`` 1, in eye distances (about 8 mm)."""
+CLOSE_CORNER = 0.3
+"""The share of the lips' closing (``orbicularis_oris_close``) the mouth's corners take. At 0.4
+the closing alone (``mouthClose`` on a closed jaw, where the lower lip passes through the upper
+by design) bent the edges at the built-in "high" and "medium" heads' corner vertex 32-35
+degrees; at 0.3 neither creases, and the ICT head folds 12 faces there, not 16."""
 LID_FOLLOW = {"up": (0.5, 0.25), "down": (1.0, 0.45), "in": (0.35, 0.35), "out": (0.35, 0.35)}
 """Gaze direction -> (upper lid, lower lid) share of the eyeball's turn the lids follow."""
 
@@ -97,7 +103,7 @@ def follow_fields(v: np.ndarray, lm: Mapping[str, np.ndarray], skeleton: Skeleto
     e = np.sqrt((rel[:, 0] / (1.6 * half)) ** 2 + (rel[:, 1] / (0.7 * d)) ** 2)
     lip = _raised_cos((e - 0.25) / 0.75) * _raised_cos(np.clip(mouth[2] - v[:, 2], 0.0, None) / (0.6 * d))
     # the corners, where the lips' inner skin turns tightly into the mouth, take a share only
-    corner = 1.0 - 0.6 * _smoother((np.abs(rel[:, 0]) / half - 0.6) / 0.6)
+    corner = 1.0 - (1.0 - CLOSE_CORNER) * _smoother((np.abs(rel[:, 0]) / half - 0.6) / 0.6)
     close = (w_jaw * lip * corner * movable)[:, None] * ((v - hinge) @ back.T)
     upper = _raised_cos((e - 0.2) / 0.5) * (1.0 - w_jaw) * movable
     close -= (0.02 * d * upper)[:, None] * Y
