@@ -19,6 +19,21 @@ export function cannotRun(): string | null {
   return null;
 }
 
+/** The Python environment the tests render their camera videos with. */
+export const PYTHON = `${REPO}.venv/bin/python`;
+/** The face landmark model the "send my face" page loads, as `make web` builds it. */
+export const FACE_MODEL = `${REPO}src/shiwa/serve/static/track/face_landmarks_detector.tflite`;
+
+/** Why the "send my face" tests (a camera video rendered in Python, tracked by the page)
+ * cannot run here, or null when they can. */
+export function cannotTrack(): string | null {
+  const base = cannotRun();
+  if (base !== null) return base;
+  if (!existsSync(PYTHON)) return `no Python environment at ${PYTHON} (run: python3 -m uv sync --frozen --all-extras)`;
+  if (!existsSync(FACE_MODEL)) return `the face model is not built (${FACE_MODEL} missing): install the track extra and run \`make web\``;
+  return null;
+}
+
 export interface Image {
   width: number;
   height: number;

@@ -10,12 +10,12 @@
  */
 import { execFile } from "node:child_process";
 import { promisify } from "node:util";
-import { existsSync, mkdtempSync, writeFileSync } from "node:fs";
+import { mkdtempSync, writeFileSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join } from "node:path";
 import type { Page } from "playwright-core";
 import { afterAll, beforeAll, describe, expect, it } from "vitest";
-import { cannotRun, Harness, REPO } from "./Harness";
+import { cannotTrack, Harness, PYTHON, REPO } from "./Harness";
 
 interface TrackHookView {
   ready: boolean;
@@ -34,19 +34,9 @@ interface TrackHookView {
 }
 const call = <T>(page: Page, fn: (s: TrackHookView) => T) => page.evaluate(`(${fn.toString()})(window.shiwa)`) as Promise<T>;
 
-const PYTHON = `${REPO}.venv/bin/python`;
 const SHIWA = `${REPO}.venv/bin/shiwa`;
 process.env["SHIWA_SECRET"] ??= "browser-test-secret-0123456789";
-const MODEL = `${REPO}src/shiwa/serve/static/track/face_landmarks_detector.tflite`;
-
-function trackReason(): string | null {
-  const base = cannotRun();
-  if (base !== null) return base;
-  if (!existsSync(PYTHON)) return `no Python environment at ${PYTHON} (run: python3 -m uv sync --frozen --all-extras)`;
-  if (!existsSync(MODEL)) return `the face model is not built (${MODEL} missing): install the track extra and run \`make web\``;
-  return null;
-}
-const reason = trackReason();
+const reason = cannotTrack();
 
 interface Video {
   fps: number;

@@ -8,12 +8,12 @@
  */
 import { execFile } from "node:child_process";
 import { promisify } from "node:util";
-import { existsSync, mkdtempSync } from "node:fs";
+import { mkdtempSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join } from "node:path";
 import type { Page } from "playwright-core";
 import { afterAll, beforeAll, describe, expect, it } from "vitest";
-import { cannotRun, Harness, REPO } from "./Harness";
+import { cannotTrack, Harness, PYTHON, REPO } from "./Harness";
 
 interface TurnHookView {
   track: {
@@ -26,17 +26,7 @@ interface TurnHookView {
 }
 const call = <T>(page: Page, fn: (s: TurnHookView) => T) => page.evaluate(`(${fn.toString()})(window.shiwa)`) as Promise<T>;
 
-const PYTHON = `${REPO}.venv/bin/python`;
-const MODEL = `${REPO}src/shiwa/serve/static/track/face_landmarks_detector.tflite`;
-
-function reasonNotToRun(): string | null {
-  const base = cannotRun();
-  if (base !== null) return base;
-  if (!existsSync(PYTHON)) return `no Python environment at ${PYTHON} (run: python3 -m uv sync --frozen --all-extras)`;
-  if (!existsSync(MODEL)) return `the face model is not built (${MODEL} missing): install the track extra and run \`make web\``;
-  return null;
-}
-const reason = reasonNotToRun();
+const reason = cannotTrack();
 
 interface TurnVideo {
   fps: number;
