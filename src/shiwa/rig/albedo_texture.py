@@ -27,7 +27,9 @@ __all__ = ["albedo_texture", "rig_albedo_map", "srgb8", "MAP_SIZE"]
 
 MAP_SIZE = 1024
 """Texels per side of the albedo the renderer draws (``rig_albedo_map``): on the built-in
-head about 0.2 mm a texel over the lips, finer than a 768-pixel picture's pixel there."""
+head's layout about 0.4 mm a texel over the lips (0.45 mm over the whole head), so in a
+768-pixel picture of the whole head a texel spans about a pixel (drawn filtered: the lips'
+border is a soft curve there, and close-ups soften it more)."""
 
 _MAPS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
