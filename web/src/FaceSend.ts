@@ -27,6 +27,8 @@ export interface TrackSolver {
   /** after `calibrate`: the tracker's change of that shape as the head turns, from frames of
    * the resting face turning slowly (throws where it turned too little) */
   calibrateTurns?(samples: readonly Float64Array[], width: number, height: number): TurnReading;
+  /** the turn calibration in force (null before one, or after a new `calibrate`) */
+  readonly turns?: TurnReading | null;
 }
 
 /** What a turn calibration took: its frames, the rms offset from the rest shape before and
@@ -119,7 +121,6 @@ export class FaceSend {
   private resting: Float64Array[] | null = null;
   private restingUntil = 0;
   private restingTurns = false;
-  private turnReading: TurnReading | null = null;
   private restingDone: ((n: number) => void) | null = null;
   private restingFailed: ((e: Error) => void) | null = null;
 
@@ -265,13 +266,8 @@ export class FaceSend {
     this.restingDone = null;
     this.restingFailed = null;
     try {
-      if (this.restingTurns) {
-        this.turnReading = null;
-        this.turnReading = this.solver?.calibrateTurns?.(frames, this.video.videoWidth, this.video.videoHeight) ?? null;
-      } else {
-        this.solver?.calibrate(frames, this.video.videoWidth, this.video.videoHeight);
-        this.turnReading = null; // a new rest shape ends the turn calibration made on the old one
-      }
+      if (this.restingTurns) this.solver?.calibrateTurns?.(frames, this.video.videoWidth, this.video.videoHeight);
+      else this.solver?.calibrate(frames, this.video.videoWidth, this.video.videoHeight);
     } catch (e: unknown) {
       failed?.(e instanceof Error ? e : new Error(String(e)));
       return;
@@ -350,13 +346,14 @@ export class FaceSend {
     const solver = this.solver === null ? " · no solver" : "";
     const sending = this.sender === null ? "" : ` · room ${this.sender.state}${this.sender.refusal !== null ? ` (${this.sender.refusal})` : ""}, ${st.sent} sent`;
     const gaze = this.tracker?.irisNote != null ? " · no gaze (no iris model)" : "";
-    const turns = this.turnReading !== null ? " · turns calibrated" : "";
+    const turns = this.turns() !== null ? " · turns calibrated" : "";
     return `${this.state === "tracking" ? "tracking" : "no face found"} · ${st.fps.toFixed(1)} fps · landmarks ${st.detectMs.toFixed(0)} ms${gaze}${solver}${turns}${sending}`;
   }
 
-  /** The turn calibration in force, its spans in degrees (NaN where the solver gives no range). */
+  /** The solver's turn calibration in force, its spans in degrees (NaN where the solver gives
+   * no range); null without one (a new resting face ends the one made on the old). */
   turns(): { frames: number; yawDeg: number; pitchDeg: number } | null {
-    const t = this.turnReading;
+    const t = this.solver?.turns ?? null;
     if (t === null) return null;
     const span = (a: number) => (t.low !== undefined && t.high !== undefined ? (((t.high[a] as number) - (t.low[a] as number)) * 180) / Math.PI : NaN);
     return { frames: t.frames, yawDeg: span(0), pitchDeg: span(1) };
