@@ -61,7 +61,14 @@ to |x - middle| / half width = this and falls to nothing just past the corners: 
 its middle half dipped into a notch there as it closed, the skin above following it; one that
 falls from the very middle leaves the lashes near the corners behind (the ICT head's blink)."""
 LID_CLOSE_COVERED = 0.45
-"""Lid closure angle (rad) on meshes whose eyes are covered (no lid parts)."""
+"""Lid closure angle (rad) on meshes whose eyes are covered (no lid parts) and have no eyeball
+part under the lid (an eye that is a hole in the skin, as on the MediaPipe canonical face)."""
+LID_CLOSE_OVER_EYEBALL = 0.6
+"""Lid closure angle (rad) on meshes with no lid parts whose lid skin runs over an eyeball part
+(``eyeball_left`` / ``eyeball_right``). Measured on the ICT-FaceKit head, whose lid margins
+meet at 0.65 rad in the eye's middle: at 0.45 a slit of the eyeball stays bare at ``eyeBlink``
+1 (the blink's size 0.61 of ICT's own), at 0.6 the lid covers it (0.80) and no control creases
+the skin; at 0.65 the lid's fold creases 2 edges."""
 LID_RAISE = 0.2
 """Upper-lid raise (``levator_palpebrae_*`` at 1), radians about the eye centre (about 11
 degrees: the margin rises ~2.5 mm and bares more sclera above the iris)."""
@@ -344,7 +351,7 @@ def _closure_profile(v: np.ndarray, centre: np.ndarray, x_inner: float, x_outer:
 
 
 def _lid_weights(v: np.ndarray, lm, centre: np.ndarray, side: str, part: np.ndarray | None,
-                 margins=(None, None)) -> tuple[np.ndarray, float]:
+                 margins=(None, None), *, over_eyeball: bool = False) -> tuple[np.ndarray, float]:
     ei, eo = lm[f"eye_inner_{side}"], lm[f"eye_outer_{side}"]
     half = 0.5 * abs(eo[0] - ei[0])
     mid_x = 0.5 * (eo[0] + ei[0])
@@ -383,7 +390,7 @@ def _lid_weights(v: np.ndarray, lm, centre: np.ndarray, side: str, part: np.ndar
     above = 1.0 - _smoothstep((v[:, 1] - corner_y - 0.35 * h) / (0.4 * h))
     below = _smoothstep((v[:, 1] - corner_y) / (0.12 * ew) + LID_BELOW)
     front = _smoothstep(rel[:, 2] / (0.15 * ew))
-    return horizontal * above * below * front, LID_CLOSE_COVERED
+    return horizontal * above * below * front, (LID_CLOSE_OVER_EYEBALL if over_eyeball else LID_CLOSE_COVERED)
 
 
 def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
@@ -486,7 +493,8 @@ def build_skeleton(vertices: np.ndarray, landmarks: Mapping[str, np.ndarray], *,
     drives = [JointDrive("jaw", "jaw", np.array([1.0, 0.0, 0.0]), JAW_OPEN)]
     for s, sign in (("left", 1.0), ("right", -1.0)):
         lid, angle = _lid_weights(v, landmarks, piv[f"eye_{s}"], s, parts.get(f"lid_upper_{s}"),
-                                  (parts.get(f"lid_margin_upper_{s}"), parts.get(f"lid_margin_lower_{s}")))
+                                  (parts.get(f"lid_margin_upper_{s}"), parts.get(f"lid_margin_lower_{s}")),
+                                  over_eyeball=len(parts.get(f"eyeball_{s}", ())) > 0)
         col = JOINTS.index(f"lid_upper_{s}")
         other[:, col] = np.where(other.sum(axis=1) > 0, 0.0, lid)
         drives.append(JointDrive(f"eyelid_{s}", f"lid_upper_{s}", np.array([1.0, 0.0, 0.0]), angle))
