@@ -264,6 +264,44 @@ def test_ict_eyes_turn_about_their_fitted_centres(ict):
                                                     for s in ("left", "right")]))
 
 
+def _bare(rig, x, side):
+    """The share of the front half of an eyeball's vertices seen from straight ahead (+Z): no
+    skin triangle covers them in (x, y) in front of them (lashes and the eyes' shells are not
+    skin, so they do not hide it)."""
+    from shiwa.rig.quality import skin_vertices
+
+    p = x[np.unique(rig.parts[f"eyeball_{side}"])]
+    p = p[p[:, 2] > np.median(p[:, 2])]
+    f = rig.faces[skin_vertices(rig)[rig.faces].all(axis=1)]
+    t = x[f]
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    t = t[(t[:, :, 0].max(1) >= lo[0]) & (t[:, :, 0].min(1) <= hi[0]) & (t[:, :, 1].max(1) >= lo[1])
+          & (t[:, :, 1].min(1) <= hi[1]) & (t[:, :, 2].max(1) > lo[2])]
+    a, b, c = t[:, 0], t[:, 1], t[:, 2]
+    q = p[:, None, :]
+    area = (b[:, 1] - c[:, 1]) * (a[:, 0] - c[:, 0]) + (c[:, 0] - b[:, 0]) * (a[:, 1] - c[:, 1])
+    l1 = ((b[:, 1] - c[:, 1]) * (q[..., 0] - c[:, 0]) + (c[:, 0] - b[:, 0]) * (q[..., 1] - c[:, 1])) / area
+    l2 = ((c[:, 1] - a[:, 1]) * (q[..., 0] - c[:, 0]) + (a[:, 0] - c[:, 0]) * (q[..., 1] - c[:, 1])) / area
+    l3 = 1.0 - l1 - l2
+    z = l1 * a[:, 2] + l2 * b[:, 2] + l3 * c[:, 2]
+    covered = ((l1 >= 0) & (l2 >= 0) & (l3 >= 0) & (z > q[..., 2])).any(axis=1)
+    return float((~covered).mean())
+
+
+def test_ict_blink_covers_the_eyeball(ict):
+    """The ICT head's lids are skin over its eyeball parts: closed (eyeBlink at 1) they leave at
+    most a sliver of the eyeball bare at the outer corner (measured 4%; 13% when such lids
+    closed by 0.45 rad, as lids over no eyeball still do), against about 70% at rest."""
+    _, rig, _ = ict
+    for side in ("left", "right"):
+        name = f"eyeBlink{side.title()}"
+        at_rest = _bare(rig, rig.rest_vertices, side)
+        half = _bare(rig, rig.evaluate({name: 0.5}), side)
+        shut = _bare(rig, rig.evaluate({name: 1.0}), side)
+        assert at_rest > 0.6 and at_rest > half > shut, (side, at_rest, half, shut)
+        assert shut <= 0.06, (side, shut)
+
+
 def test_ict_lower_teeth_and_tongue_move_exactly_with_the_jaw(ict):
     from shiwa.rig.jaw_share import SEAM_REACH
     from shiwa.rig.landmarks import eye_distance
