@@ -67,8 +67,9 @@ LID_CLOSE_OVER_EYEBALL = 0.6
 """Lid closure angle (rad) on meshes with no lid parts whose lid skin runs over an eyeball part
 (``eyeball_left`` / ``eyeball_right``). Measured on the ICT-FaceKit head, whose lid margins
 meet at 0.65 rad in the eye's middle: at 0.45 a slit of the eyeball stays bare at ``eyeBlink``
-1 (the blink's size 0.61 of ICT's own), at 0.6 the lid covers it (0.80) and no control creases
-the skin; at 0.65 the lid's fold creases 2 edges."""
+1 (13% of its front bare; the blink's size 0.61 of ICT's own), at 0.6 all but a sliver at the
+outer corner is covered (4%; size 0.80) and no control creases the skin; at 0.65 the lid's fold
+creases 2 edges."""
 LID_RAISE = 0.2
 """Upper-lid raise (``levator_palpebrae_*`` at 1), radians about the eye centre (about 11
 degrees: the margin rises ~2.5 mm and bares more sclera above the iris)."""
