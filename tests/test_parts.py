@@ -265,33 +265,28 @@ def test_ict_eyes_turn_about_their_fitted_centres(ict):
 
 
 def _bare(rig, x, side):
-    """The share of the front half of an eyeball's vertices seen from straight ahead (+Z): no
-    skin triangle covers them in (x, y) in front of them (lashes and the eyes' shells are not
-    skin, so they do not hide it)."""
+    """The share of the front half of an eyeball's vertices a camera straight ahead sees: the
+    ray to each vertex meets no skin before it (lashes and the eyes' shells are not skin, so
+    they do not hide it)."""
+    from shiwa.render.camera import frame_mesh
     from shiwa.rig.quality import skin_vertices
+    from shiwa.track.cast import cast
 
     p = x[np.unique(rig.parts[f"eyeball_{side}"])]
     p = p[p[:, 2] > np.median(p[:, 2])]
-    f = rig.faces[skin_vertices(rig)[rig.faces].all(axis=1)]
-    t = x[f]
-    lo, hi = p.min(axis=0), p.max(axis=0)
-    t = t[(t[:, :, 0].max(1) >= lo[0]) & (t[:, :, 0].min(1) <= hi[0]) & (t[:, :, 1].max(1) >= lo[1])
-          & (t[:, :, 1].min(1) <= hi[1]) & (t[:, :, 2].max(1) > lo[2])]
-    a, b, c = t[:, 0], t[:, 1], t[:, 2]
-    q = p[:, None, :]
-    area = (b[:, 1] - c[:, 1]) * (a[:, 0] - c[:, 0]) + (c[:, 0] - b[:, 0]) * (a[:, 1] - c[:, 1])
-    l1 = ((b[:, 1] - c[:, 1]) * (q[..., 0] - c[:, 0]) + (c[:, 0] - b[:, 0]) * (q[..., 1] - c[:, 1])) / area
-    l2 = ((c[:, 1] - a[:, 1]) * (q[..., 0] - c[:, 0]) + (a[:, 0] - c[:, 0]) * (q[..., 1] - c[:, 1])) / area
-    l3 = 1.0 - l1 - l2
-    z = l1 * a[:, 2] + l2 * b[:, 2] + l3 * c[:, 2]
-    covered = ((l1 >= 0) & (l2 >= 0) & (l3 >= 0) & (z > q[..., 2])).any(axis=1)
-    return float((~covered).mean())
+    size = (512, 512)
+    camera = frame_mesh(rig.rest_vertices, view="front", size=size)
+    xy, depth = camera.project(p, size)
+    hits = cast(x, rig.faces, camera, xy, size, face_mask=skin_vertices(rig)[rig.faces].all(axis=1))
+    ahead = np.linalg.norm(p - camera.eye, axis=1)  # distance along each pixel's ray
+    return float((~(hits.hit & (hits.depth < ahead - 1e-6))).mean())
 
 
 def test_ict_blink_covers_the_eyeball(ict):
     """The ICT head's lids are skin over its eyeball parts: closed (eyeBlink at 1) they leave at
-    most a sliver of the eyeball bare at the outer corner (measured 4%; 13% when such lids
-    closed by 0.45 rad, as lids over no eyeball still do), against about 70% at rest."""
+    most a sliver of the eyeball bare to a camera ahead, at the outer corner (measured 4% of
+    the eyeball's front; 13% when such lids closed by 0.45 rad, as lids over no eyeball still
+    do), against about 70% at rest."""
     _, rig, _ = ict
     for side in ("left", "right"):
         name = f"eyeBlink{side.title()}"
