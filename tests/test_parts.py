@@ -276,7 +276,7 @@ def _bare(rig, x, side):
     p = p[p[:, 2] > np.median(p[:, 2])]
     size = (512, 512)
     camera = frame_mesh(rig.rest_vertices, view="front", size=size)
-    xy, depth = camera.project(p, size)
+    xy, _ = camera.project(p, size)
     hits = cast(x, rig.faces, camera, xy, size, face_mask=skin_vertices(rig)[rig.faces].all(axis=1))
     ahead = np.linalg.norm(p - camera.eye, axis=1)  # distance along each pixel's ray
     return float((~(hits.hit & (hits.depth < ahead - 1e-6))).mean())

@@ -62,7 +62,7 @@ its middle half dipped into a notch there as it closed, the skin above following
 falls from the very middle leaves the lashes near the corners behind (the ICT head's blink)."""
 LID_CLOSE_COVERED = 0.45
 """Lid closure angle (rad) on meshes whose eyes are covered (no lid parts) and have no eyeball
-part under the lid (an eye that is a hole in the skin, as on the MediaPipe canonical face)."""
+part under the lid (an eye of skin alone, as on the MediaPipe canonical face)."""
 LID_CLOSE_OVER_EYEBALL = 0.6
 """Lid closure angle (rad) on meshes with no lid parts whose lid skin runs over an eyeball part
 (``eyeball_left`` / ``eyeball_right``). Measured on the ICT-FaceKit head, whose lid margins
