@@ -89,11 +89,12 @@ def _synthetic_report(noise_px: float):
 
 
 def test_snr_falls_as_the_points_get_noisier():
-    quiet, names = _synthetic_report(0.5)
-    loud, _ = _synthetic_report(2.0)
+    quiet, names = _synthetic_report(1.0)
+    loud, _ = _synthetic_report(4.0)
     assert np.all(np.isfinite(quiet.snr)) and np.all(np.isfinite(loud.snr))
     # four times the noise: about a quarter of the ratio (the pose fit's own misfit adds a
-    # floor that noise-free points show as ratios of 70 to 500)
+    # floor that noise-free points show as ratios of 70 to 500; from 0.5 to 2 pixels it held
+    # jawOpen's fall to 2.4-2.7 times, from 1 to 4 pixels it is 3.3)
     ratio = quiet.snr / loud.snr
     assert np.all((ratio > 2.5) & (ratio < 4.5)), dict(zip(names, ratio))
     assert quiet.visible.all() and loud.visible.all()

@@ -168,9 +168,9 @@ KNOWN = {
        
     },
     "canonical": {
-        "AU18": (0, 2), "AU22": (0, 9), "AU26": (0, 4), "AU27": (0, 8), "incisivus": (0, 2),
-        "jaw": (0, 8), "jawOpen": (0, 8), "mouthClose": (8, 30), "mouthFunnel": (0, 9),
-        "mouthPucker": (0, 2), "orbicularis_oris_close": (8, 30), "orbicularis_oris_funnel": (0, 9),
+        "AU18": (0, 2), "AU22": (0, 6), "AU26": (0, 2), "AU27": (0, 8), "incisivus": (0, 2),
+        "jaw": (0, 8), "jawOpen": (0, 8), "mouthClose": (0, 20), "mouthFunnel": (0, 6),
+        "mouthPucker": (0, 2), "orbicularis_oris_close": (0, 20), "orbicularis_oris_funnel": (0, 6),
     },
     "ict": {
         "AU25": (0, 8), "AU26": (0, 24), "AU27": (0, 28), "fear": (0, 10), "jaw": (0, 28),

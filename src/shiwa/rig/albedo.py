@@ -88,6 +88,17 @@ def rig_albedo(rig, *, skin=SKIN_ALBEDO, paint: bool = False) -> np.ndarray | No
         for prefix, colour in FILE_PART_ALBEDO:
             if name.startswith(prefix):
                 albedo[np.asarray(idx)] = colour
+    cover = parts.get("mouth_cover")
+    if cover is not None and len(cover):
+        # the lips' inner edge, where the cover sheet meets them, between the lips' and the
+        # mouth's colours: across an open mouth the sheet then reads as the mouth's inside
+        faces = np.asarray(rig.faces)
+        on = np.zeros(len(rest), dtype=bool)
+        on[np.asarray(cover)] = True
+        rim = np.zeros(len(rest), dtype=bool)
+        rim[faces[on[faces].any(axis=1)].ravel()] = True
+        rim &= ~on
+        albedo[rim] = MOUTH_ALBEDO
     for side in ("left", "right"):
         idx = parts.get(f"eyeball_{side}")
         if idx is None or len(idx) == 0:

@@ -35,7 +35,7 @@ from .jaw_share import mouth_part_jaw_weights
 from .muscles import as_field, muscle_fields
 from .quality import skin_mask
 from .relax import relax_fields, relax_joint_weights
-from .mouth_cover import cover_vertices, find_mouth_cover
+from .mouth_cover import cover_vertices, find_mouth_cover, split_bare_cover
 from .skinning import build_skeleton, lip_sides, lower_lip_side
 
 __all__ = ["FaceRig", "build_rig", "default_rig", "assemble_rig", "QUALITY_SPACING"]
@@ -197,8 +197,17 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
     normals = vertex_normals(v, f)
     if spacing is not None and wrinkles:
         skin = None if found is None else ~found.not_skin
+        v0, f0 = v, f
         v, f, parent_map = _refine(v, f, normals, landmarks, spacing * scale, scale, skin=skin)
         if parent_map is not None:
+            if cover is not None and parent_map.face_origin is not None:
+                # the cover's faces, refined; those left with no inner point split at their centres
+                from .refine import surface_normals
+
+                cover = cover[parent_map.face_origin]
+                refined = np.ones(len(f0), dtype=bool) if skin is None else skin[f0].all(axis=1)
+                v, f, parent_map, cover = split_bare_cover(v, f, cover, parent_map, f0,
+                                                           surface_normals(v0, f0[refined]))
             normals = vertex_normals(v, f)
     input_surface = Surface(f) if surface is None else surface
     refined_surface = input_surface if parent_map is None else input_surface.refined(
@@ -217,9 +226,7 @@ def _assemble(vertices, faces, landmarks, *, transform, parts, eye_radius, spaci
     surface_faces = _surface_faces(f, found, len(v))
     sides = lip_sides(v, surface_faces, landmarks)  # shared by the fields and the skeleton
     side = lower_lip_side(v, landmarks, surface_faces, sides=sides)
-    if cover is not None:  # the cover's faces, refined: the vertices only they hold
-        if parent_map is not None and parent_map.face_origin is not None:
-            cover = cover[parent_map.face_origin]
+    if cover is not None:  # the vertices only the cover's faces hold
         if len(cover) == len(f):
             idx = cover_vertices(f, cover, len(v))
             if idx.size:

@@ -17,6 +17,12 @@ vertices that lie on cover triangles only (after refinement, the sheet's inner p
 ``mouth_cover``. That part is moved like skin, drawn in the mouth's colour, and left out of
 the clean-geometry measure (``quality.NON_SKIN_PARTS``). A lip vertex at the sheet's edge
 stays skin.
+
+Refinement splits only the sheet's triangles near the corners (the wrinkle areas reach them);
+those in the middle keep their three lip-edge corners and no inner point, so they were drawn
+in the lips' colour across an open mouth, and measured as skin: as the lips close over each
+other (``mouthClose`` on a closed jaw) they folded on the face. On a refined mesh, each such
+triangle is split at its centre (:func:`split_bare_cover`), and the new point is the cover's.
 """
 
 from __future__ import annotations
@@ -27,7 +33,7 @@ import numpy as np
 
 from ..errors import MeshError
 
-__all__ = ["find_mouth_cover", "cover_vertices"]
+__all__ = ["find_mouth_cover", "cover_vertices", "split_bare_cover"]
 
 
 def find_mouth_cover(vertices: np.ndarray, faces: np.ndarray, landmarks: Mapping[str, np.ndarray],
@@ -68,3 +74,62 @@ def cover_vertices(faces: np.ndarray, cover: np.ndarray, n_vertices: int) -> np.
     on_cover[f[cover].ravel()] = True
     off_cover[f[~cover].ravel()] = True
     return np.flatnonzero(on_cover & ~off_cover).astype(np.int64)
+
+
+def split_bare_cover(vertices: np.ndarray, faces: np.ndarray, cover: np.ndarray, parent_map,
+                     original_faces: np.ndarray, normals: np.ndarray):
+    """Each cover face none of whose corners the cover alone holds, split in three at its
+    centre; returns (vertices, faces, parent_map, cover) with the centres appended, each face
+    split replaced in place by its first third and the other two appended.
+
+    vertices : (V', 3), faces : (F', 3), a refined mesh; cover : (F',) bool, its cover faces
+    parent_map : its ``refine.ParentMap``, with ``face_origin``
+    original_faces : (F, 3), the faces ``face_origin`` indexes
+    normals : the original vertices' normals the refinement's patches used
+        (``refine.surface_normals``), so each centre lies on the refinement's own surface
+    """
+    from .refine import ParentMap, pn_points
+
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    f0 = np.asarray(original_faces, dtype=np.int64)
+    cover = np.asarray(cover, dtype=bool)
+    if cover.shape != (len(f),):
+        raise MeshError(f"expected cover as a ({len(f)},) bool mask, got shape {cover.shape}")
+    if parent_map.face_origin is None or len(parent_map.face_origin) != len(f):
+        raise MeshError(f"expected a parent map giving each of the {len(f)} faces its original face")
+    inner = np.zeros(len(v), dtype=bool)
+    inner[cover_vertices(f, cover, len(v))] = True
+    bare = np.flatnonzero(cover & ~inner[f].any(axis=1))
+    if not bare.size:
+        return v, f, parent_map, cover
+    # a centre's barycentric weights in the original face its face lies in: the mean of its
+    # corners' (each corner's parent triangle weighs only vertices of that face's closure)
+    home = f0[parent_map.face_origin[bare]]  # (k, 3) original vertices
+    weights = np.zeros((bare.size, 3))
+    for c in range(3):
+        corner = f[bare, c]
+        for j in range(3):
+            parent, w = parent_map.triangles[corner, j], parent_map.weights[corner, j]
+            match = home == parent[:, None]
+            if not np.all(match.any(axis=1) | (w == 0.0)):
+                raise MeshError("expected every corner of a cover face inside its original face")
+            # a parent triangle may name a vertex more than once (an original vertex: [i, i, i])
+            first = np.argmax(match, axis=1)
+            np.add.at(weights, (np.arange(bare.size), first), np.where(match.any(axis=1), w, 0.0) / 3.0)
+    if parent_map.smooth:
+        nrm = np.asarray(normals, dtype=np.float64)
+        centres = pn_points(v[: len(nrm)], nrm, home, weights)  # the original vertices come first
+    else:
+        centres = v[f[bare]].mean(axis=1)
+    n = len(v)
+    c = n + np.arange(bare.size)
+    a, b, d = f[bare, 0], f[bare, 1], f[bare, 2]
+    out = f.copy()
+    out[bare] = np.stack([a, b, c], axis=1)
+    new_faces = np.concatenate([np.stack([b, d, c], axis=1), np.stack([d, a, c], axis=1)])
+    origin = parent_map.face_origin[bare]
+    pm = ParentMap(np.concatenate([parent_map.triangles, home]), np.concatenate([parent_map.weights, weights]),
+                   parent_map.smooth, np.concatenate([parent_map.face_origin, origin, origin]))
+    return (np.concatenate([v, centres]), np.concatenate([out, new_faces]), pm,
+            np.concatenate([cover, np.ones(2 * bare.size, dtype=bool)]))
