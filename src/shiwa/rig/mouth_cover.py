@@ -112,11 +112,12 @@ def split_bare_cover(vertices: np.ndarray, faces: np.ndarray, cover: np.ndarray,
         for j in range(3):
             parent, w = parent_map.triangles[corner, j], parent_map.weights[corner, j]
             match = home == parent[:, None]
-            if not np.all(match.any(axis=1) | (w == 0.0)):
+            if not np.all(match.any(axis=1) | (np.abs(w) < 1e-9)):
                 raise MeshError("expected every corner of a cover face inside its original face")
             # a parent triangle may name a vertex more than once (an original vertex: [i, i, i])
             first = np.argmax(match, axis=1)
             np.add.at(weights, (np.arange(bare.size), first), np.where(match.any(axis=1), w, 0.0) / 3.0)
+    weights /= weights.sum(axis=1, keepdims=True)
     if parent_map.smooth:
         nrm = np.asarray(normals, dtype=np.float64)
         centres = pn_points(v[: len(nrm)], nrm, home, weights)  # the original vertices come first
