@@ -90,8 +90,8 @@ def rig_albedo(rig, *, skin=SKIN_ALBEDO, paint: bool = False) -> np.ndarray | No
                 albedo[np.asarray(idx)] = colour
     cover = parts.get("mouth_cover")
     if cover is not None and len(cover):
-        # the lips' inner edge, where the cover sheet meets them, between the lips' and the
-        # mouth's colours: across an open mouth the sheet then reads as the mouth's inside
+        # the lips' inner edge, where the cover sheet meets them, in the mouth's colour too:
+        # across an open mouth the sheet then reads as the mouth's inside
         faces = np.asarray(rig.faces)
         on = np.zeros(len(rest), dtype=bool)
         on[np.asarray(cover)] = True

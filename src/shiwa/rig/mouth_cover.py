@@ -105,10 +105,11 @@ def split_bare_cover(vertices: np.ndarray, faces: np.ndarray, cover: np.ndarray,
         return v, f, parent_map, cover
     # a centre's barycentric weights in the original face its face lies in: the mean of its
     # corners' (each corner's parent triangle weighs only vertices of that face's closure)
-    home = f0[parent_map.face_origin[bare]]  # (k, 3) original vertices
+    origin = parent_map.face_origin[bare]
+    home = f0[origin]  # (k, 3) original vertices
     weights = np.zeros((bare.size, 3))
-    for c in range(3):
-        corner = f[bare, c]
+    for k in range(3):
+        corner = f[bare, k]
         for j in range(3):
             parent, w = parent_map.triangles[corner, j], parent_map.weights[corner, j]
             match = home == parent[:, None]
@@ -129,7 +130,6 @@ def split_bare_cover(vertices: np.ndarray, faces: np.ndarray, cover: np.ndarray,
     out = f.copy()
     out[bare] = np.stack([a, b, c], axis=1)
     new_faces = np.concatenate([np.stack([b, d, c], axis=1), np.stack([d, a, c], axis=1)])
-    origin = parent_map.face_origin[bare]
     pm = ParentMap(np.concatenate([parent_map.triangles, home]), np.concatenate([parent_map.weights, weights]),
                    parent_map.smooth, np.concatenate([parent_map.face_origin, origin, origin]))
     return (np.concatenate([v, centres]), np.concatenate([out, new_faces]), pm,
