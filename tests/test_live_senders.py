@@ -356,3 +356,41 @@ def test_settle_raises_a_refusal_that_comes_after_the_stream_ended():
         quiet._task.cancel()
 
     asyncio.run(main())
+
+
+def test_a_refusal_that_closes_before_the_schema_goes_out_is_kept():
+    """On a loaded machine the relay's close (bad token) can arrive before the sender's first
+    message: the send of the schema then fails with the refusal, which must not be taken for a
+    lost connection and retried in silence."""
+    from shiwa.live.client import LiveError, LiveSender
+
+    class SlowSender(LiveSender):
+        async def _hello(self, ws):
+            await asyncio.sleep(0.3)  # the relay has closed by now
+            await super()._hello(ws)
+
+    with relay_thread() as (base, relay):
+        r = room(base)
+
+        async def main():
+            sender = SlowSender(r["sender_url"], "v1.s.forged", ["jawOpen"])
+            try:
+                with pytest.raises(LiveError, match="4401"):
+                    await sender.start(wait=5.0)
+            finally:
+                await sender.close()
+            return sender
+
+        sender = asyncio.run(main())
+    assert sender.connects == 0 and relay.refused
+
+
+def test_shiwa_send_to_no_relay_fails_and_says_so(tmp_path, capsys):
+    from shiwa.cli import main
+
+    csv = tmp_path / "take.csv"
+    csv.write_text("time,jawOpen\n" + "".join(f"{i / 30:.4f},0.5\n" for i in range(6)))
+    url = f"ws://127.0.0.1:{free_port()}/live/room"  # nothing listens there
+    assert main(["send", str(csv), "--url", url + "?token=secret", "--token", "t"]) == 2
+    err = capsys.readouterr().err
+    assert "never answered" in err and url in err and "secret" not in err

@@ -94,13 +94,13 @@ async def _send(args) -> int:
         sender = LiveSender(args.url, args.token, perf.names, head=perf.head is not None)
         await sender.start()
         print(f"shiwa send: {perf.label}: {len(perf.times)} frames, {len(perf.names)} names, {perf.duration:.2f} s"
-              f"{' (looping)' if args.loop else ''} -> {args.url}", file=sys.stderr, flush=True)
+              f"{' (looping)' if args.loop else ''} -> {_shown(args.url)}", file=sys.stderr, flush=True)
         try:
             n = await replay(perf, sender, loop=args.loop, speed=args.speed)
         finally:
             await sender.close()
         print(f"shiwa send: sent {sender.sent} of {n} frames ({sender.dropped} dropped while disconnected)", file=sys.stderr)
-        return 0
+        return _delivered(sender, args.url)
     if args.video is not None or args.camera is not None:
         return await _send_tracked(args)
     loop = asyncio.get_running_loop()
@@ -121,7 +121,7 @@ async def _send(args) -> int:
     except OSError as e:
         await sender.close()
         raise ShiwaError(f"expected to listen for {what} on UDP {args.bind}:{port}, but the system refused: {e.strerror or e}") from None
-    print(f"shiwa send: listening for {what} on UDP {args.bind}:{transport.get_extra_info('sockname')[1]} -> {args.url}", file=sys.stderr, flush=True)
+    print(f"shiwa send: listening for {what} on UDP {args.bind}:{transport.get_extra_info('sockname')[1]} -> {_shown(args.url)}", file=sys.stderr, flush=True)
     try:
         while True:
             for _ in range(20):  # a refusal ends the forwarding (LatestOnly keeps it): say why
@@ -132,6 +132,23 @@ async def _send(args) -> int:
     finally:
         transport.close()
         await sender.close()
+
+
+def _delivered(sender, url: str) -> int:
+    """0 once the stream reached the relay; a stream that never connected is an error, not a
+    quiet success (the relay was down, or the URL names no relay)."""
+    if sender.connects == 0:
+        from .client import LiveError
+
+        raise LiveError(f"expected the relay at {_shown(url)} to take the stream, but it never answered: nothing was sent")
+    return 0
+
+
+def _shown(url: str) -> str:
+    """The URL as logs show it: without its query, so a token given in it stays out of them."""
+    from urllib.parse import urlsplit
+
+    return urlsplit(url)._replace(query="").geturl()
 
 
 async def _send_tracked(args) -> int:
@@ -160,7 +177,7 @@ async def _send_tracked(args) -> int:
         solver = load_solver(fov)
         sender = LiveSender(args.url, args.token, ARKIT_BLENDSHAPES, head=True)
         await sender.start()
-        print(f"shiwa send: tracking {source.label} ({source.size[0]}x{source.size[1]}, {source.fps:g} fps) -> {args.url}",
+        print(f"shiwa send: tracking {source.label} ({source.size[0]}x{source.size[1]}, {source.fps:g} fps) -> {_shown(args.url)}",
               file=sys.stderr, flush=True)
         from ..track.send import send_tracked
 
@@ -172,7 +189,7 @@ async def _send_tracked(args) -> int:
             await sender.close()
     print(f"shiwa send: sent {sender.sent} faces of {counts['read']} frames ({counts['skipped']} skipped while tracking, "
           f"{counts['face_lost']} without a face, {sender.dropped} dropped while disconnected)", file=sys.stderr)
-    return 0
+    return _delivered(sender, args.url)
 
 
 async def _relay_vmc(args) -> int:

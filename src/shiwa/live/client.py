@@ -130,18 +130,7 @@ class LiveSender:
         while not self._closing:
             try:
                 async with connect(self.url, max_size=2**16, open_timeout=10, ping_interval=10) as ws:
-                    await ws.send(self._schema_bytes)
-                    try:  # the relay checks the token before anything else: a refusal comes before the pong
-                        # (10 s: a relay on a loaded machine can take seconds to answer, and a
-                        # timeout here is taken for a lost connection, not a refusal)
-                        await asyncio.wait_for(await ws.ping(), 10)
-                    except ConnectionClosed as e:
-                        err = _refusal(e)
-                        if err is not None:
-                            self.error = err
-                            self._up.set()
-                            return
-                        raise
+                    await self._hello(ws)
                     self._ws = ws
                     self.connects += 1
                     self._up.set()
@@ -149,21 +138,31 @@ class LiveSender:
                     with contextlib.suppress(ConnectionClosed):
                         async for _ in ws:  # the relay sends nothing to senders; this waits for the close
                             pass
-                    err = _refusal(ws.protocol.close_exc) if ws.protocol.close_exc is not None else None
-                    if err is not None:
-                        self.error = err
-                        self._up.set()
-                        return
+                    if ws.protocol.close_exc is not None:
+                        raise ws.protocol.close_exc
             except asyncio.CancelledError:
                 raise
-            except Exception:
-                pass
+            except Exception as e:
+                # the relay's refusal can surface anywhere: in the schema's send (its close came
+                # first on a loaded machine), in the ping, or after frames went out
+                err = _refusal(e)
+                if err is not None:
+                    self.error = err
+                    self._up.set()
+                    return
             finally:
                 self._ws = None
             if self._closing:
                 return
             await asyncio.sleep(delay * (0.5 + random.random()))
             delay = min(0.5, delay * 2)
+
+    async def _hello(self, ws) -> None:
+        """The schema, then a ping: the relay checks the token before anything else, so a
+        refusal comes before the pong. (10 s: a relay on a loaded machine can take seconds to
+        answer, and a timeout here is taken for a lost connection, not a refusal.)"""
+        await ws.send(self._schema_bytes)
+        await asyncio.wait_for(await ws.ping(), 10)
 
     @property
     def connected(self) -> bool:
