@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dgesdd as _dgesdd
 
 from ..errors import ShiwaError
 
@@ -100,22 +101,45 @@ def _det3(m: np.ndarray) -> float:
     return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
-def _weighted_similarity(src: np.ndarray, dst: np.ndarray, w: np.ndarray):
-    """Weighted Umeyama: ``dst ≈ s R src + t`` minimising ``sum w |.|^2``."""
-    wsum = w.sum()
-    ms = w @ src / wsum
-    md = w @ dst / wsum
-    a = src - ms
-    b = dst - md
-    cov = (b * w[:, None]).T @ a / wsum
-    u, sig, vt = np.linalg.svd(cov)
-    d = np.ones(3)
+def _moments(src: np.ndarray) -> np.ndarray:
+    """(N, 5) ``[src, 1, |src|^2]``: one product with it gives all the weighted sums a
+    similarity fit needs (``_weighted_similarity``)."""
+    return np.column_stack([src, np.ones(len(src)), np.einsum("ij,ij->i", src, src)])
+
+
+def _weighted_similarity(src: np.ndarray, dst: np.ndarray, w: np.ndarray, moments: np.ndarray | None = None):
+    """Weighted Umeyama: ``dst ≈ s R src + t`` minimising ``sum w |.|^2``.
+
+    The moments come as sums over the points (``cov = sum w dst src^T / W - md ms^T``), two
+    matrix products with ``moments`` (``_moments(src)``, computed once for a fit's rounds)
+    rather than centred copies: this runs several times per tracked frame."""
+    aug = _moments(src) if moments is None else moments
+    sw = w @ aug  # sum w src, W, sum w |src|^2
+    dw = (dst.T * w) @ aug[:, :4]  # sum w dst src^T | sum w dst
+    wsum = float(sw[3])
+    ms = sw[:3] / wsum
+    md = dw[:, 3] / wsum
+    cov = dw[:, :3] / wsum - np.outer(md, ms)
+    u, sig, vt, info = _dgesdd(cov)  # LAPACK directly: np.linalg.svd's checks cost more than a 3 x 3 SVD
+    if info != 0:
+        u, sig, vt = np.linalg.svd(cov)
     if _det3(u) * _det3(vt) < 0.0:
-        d[2] = -1.0
-    rot = (u * d) @ vt
-    var = float((w * (a * a).sum(axis=1)).sum() / wsum)
-    scale = float((sig * d).sum() / var)
+        u = u * (1.0, 1.0, -1.0)
+        sig = sig * (1.0, 1.0, -1.0)
+    rot = u @ vt
+    var = float(sw[4]) / wsum - float(ms @ ms)
+    scale = float(sig.sum()) / var
     return scale, rot, md - scale * rot @ ms
+
+
+def _median(x: np.ndarray) -> float:
+    """``np.median`` of a 1-D array, by partition (the same value, a fraction of the time)."""
+    n = len(x)
+    k = n // 2
+    if n % 2:
+        return float(np.partition(x, k)[k])
+    p = np.partition(x, (k - 1, k))
+    return 0.5 * float(p[k - 1] + p[k])
 
 
 def fit_similarity(rig: np.ndarray, camera: np.ndarray, prior: np.ndarray, *, iterations: int = 3,
@@ -145,10 +169,18 @@ def fit_similarity(rig: np.ndarray, camera: np.ndarray, prior: np.ndarray, *, it
         w[used] = fit.weights
         return PoseFit(fit.scale, fit.rotation, fit.translation, w, fit.inlier_fraction)
     w = prior.copy() if start is None or start.weights.sum() <= 0 else np.asarray(start.weights, dtype=np.float64)
-    s, rot, t = _weighted_similarity(rig, camera, w)
+    return _robust_similarity(rig, camera, prior, w, iterations, noise_floor)
+
+
+def _robust_similarity(rig: np.ndarray, camera: np.ndarray, prior: np.ndarray, w: np.ndarray, iterations: int,
+                       noise_floor: float) -> PoseFit:
+    """``fit_similarity``'s rounds on checked input, every ``prior`` positive, from weights ``w``."""
+    aug = _moments(rig)
+    s, rot, t = _weighted_similarity(rig, camera, w, aug)
     for _ in range(iterations):
-        res = np.linalg.norm(camera - (s * rig @ rot.T + t), axis=1)
-        sigma = 1.4826 * float(np.median(res))
+        e = camera - (s * rig @ rot.T + t)
+        res = np.sqrt(np.einsum("ij,ij->i", e, e))
+        sigma = 1.4826 * _median(res)
         floor = noise_floor * s  # exact data must neither divide by zero nor drop good points
         u = res / (TUKEY_C * max(sigma, floor))
         robust = np.where(u < 1.0, (1.0 - u * u) ** 2, 0.0)
@@ -156,7 +188,7 @@ def fit_similarity(rig: np.ndarray, camera: np.ndarray, prior: np.ndarray, *, it
         if w.sum() <= 1e-9 * prior.sum():
             w = prior.copy()
             break
-        s, rot, t = _weighted_similarity(rig, camera, w)
+        s, rot, t = _weighted_similarity(rig, camera, w, aug)
     if not (math.isfinite(s) and s > 0):
         raise ShiwaError(f"expected a positive finite face scale from the pose fit, got {s!r}")
     return PoseFit(s, rot, t, w, float(w.sum() / prior.sum()))
@@ -188,8 +220,10 @@ def pose_face(points: np.ndarray, image_size: tuple[int, int], template: np.ndar
     cam = camera_points(points)
     n = len(template)
     used = np.flatnonzero(prior > 0)
+    if len(used) == 0 or (prior < 0).any():
+        raise ShiwaError("expected non-negative pose weights with a positive sum, got none positive")
     tpl, pr = template[used], prior[used]
-    fit = fit_similarity(tpl, cam[used], pr, noise_floor=noise_floor, iterations=3 if fov_y is None else 2)
+    fit = _robust_similarity(tpl, cam[used], pr, pr.copy(), 3 if fov_y is None else 2, noise_floor)
     if len(cam) > n and eye_centers is None:
         raise ShiwaError("expected eye centres with iris points, got none")
     if fov_y is not None:
@@ -199,12 +233,13 @@ def pose_face(points: np.ndarray, image_size: tuple[int, int], template: np.ndar
             front = np.asarray(eye_centers) + (0.0, 0.0, eye_radius)
             model = np.concatenate([model, np.repeat(front, (len(cam) - n) // 2, axis=0)])
         centroid = pr @ tpl / pr.sum()
+        aug = _moments(tpl)
         seen = cam
         s, rot = fit.scale, fit.rotation
         for _ in range(PERSPECTIVE_ROUNDS):  # the scale and turn improve as the perspective goes
             depth = ((model - centroid) @ rot.T)[:, 2]
             cam = undo_perspective(seen, depth, scale=s, focal=focal, image_size=image_size)
-            s, rot, t = _weighted_similarity(tpl, cam[used], fit.weights)  # the robust weights kept
+            s, rot, t = _weighted_similarity(tpl, cam[used], fit.weights, aug)  # the robust weights kept
         fit = PoseFit(s, rot, t, fit.weights, fit.inlier_fraction)
     w = np.zeros(n)
     w[used] = fit.weights
@@ -216,18 +251,4 @@ def pose_face(points: np.ndarray, image_size: tuple[int, int], template: np.ndar
         z = (fit.scale * front @ fit.rotation.T + fit.translation)[:, 2]
         cam = cam.copy()
         cam[n:, 2] = np.repeat(z, (len(cam) - n) // 2)
-    return fit, fit.to_rig(cam)
-    focal = focal_pixels(image_size, fov_y)
-    model = template if expression is None else template + expression
-    if len(cam) > n:
-        if eye_centers is None:
-            raise ShiwaError("expected eye centres to undo the perspective of iris points, got none")
-        front = np.asarray(eye_centers) + (0.0, 0.0, eye_radius)
-        model = np.concatenate([model, np.repeat(front, (len(cam) - n) // 2, axis=0)])
-    centroid = prior @ template / prior.sum()
-    seen = cam
-    for _ in range(PERSPECTIVE_ROUNDS):  # the scale and turn improve as the perspective goes
-        depth = ((model - centroid) @ fit.rotation.T)[:, 2]
-        cam = undo_perspective(seen, depth, scale=fit.scale, focal=focal, image_size=image_size)
-        fit = fit_similarity(template, cam[:n], prior, noise_floor=noise_floor, start=fit, iterations=1)
     return fit, fit.to_rig(cam)

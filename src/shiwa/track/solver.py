@@ -48,6 +48,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dposv as _dposv
 
 from ..errors import ShiwaError
 from ..runtime.controls import ARKIT_BLENDSHAPES
@@ -91,6 +92,14 @@ class Solution:
     residual: float
 
 
+def _spd_solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a^-1 b`` for a symmetric positive definite ``a``: LAPACK's Cholesky solve called
+    directly (``np.linalg.solve``'s checks cost more than the solve at this size), with the
+    general solve where the Cholesky factor fails."""
+    _, x, info = _dposv(a, b)
+    return x if info == 0 else np.linalg.solve(a, b)
+
+
 def box_least_squares(h: np.ndarray, g: np.ndarray, x0: np.ndarray | None = None, *, max_iter: int | None = None) -> np.ndarray:
     """argmin ``1/2 x^T h x - g^T x`` over ``0 <= x <= 1`` (``h`` (K, K) symmetric positive
     definite, ``g`` (K,)), by a primal active-set method from ``x0`` (clipped; its values at 0
@@ -107,9 +116,8 @@ def box_least_squares(h: np.ndarray, g: np.ndarray, x0: np.ndarray | None = None
         free = ~(lo | hi)
         if free.any():
             f = np.flatnonzero(free)
-            hf = h[f]
-            rhs = g[f] - hf[:, hi].sum(axis=1)
-            xf = np.linalg.solve(hf[:, f], rhs)
+            hf = h.take(f, axis=0)
+            xf = _spd_solve(hf.take(f, axis=1), g.take(f) - hf @ hi)
             below = xf < 0.0
             above = xf > 1.0
             if below.any() or above.any():
@@ -191,6 +199,10 @@ class ExpressionSolver:
         self._gwg = self._gw @ self._gaze.T
         self._dg0 = dw0 @ self._gaze.T  # (K, 8): the gaze's lid motion seen through the data term
         self._dg1 = dw1 @ self._gaze.T
+        # the products each frame needs of its displacement r and of its solution, one matrix
+        # each: [D W; D_open W; G W] r, and [(1 - j) c, j c, gaze] [D; D_open; G]
+        self._project = np.concatenate([dw0, dw1, self._gw])
+        self._model = np.concatenate([self._d0, self._d1, self._gaze])
         self._gaze_index = {c: i for i, c in enumerate(basis.gaze_controls)}
         self._index = {c: i for i, c in enumerate(basis.controls)}
         self._pose_w = basis.pose_weights
@@ -354,7 +366,9 @@ class ExpressionSolver:
 
         # the lids' share of the gaze (gaze_displacements) is taken off the data before the solve
         prev = self._prev
-        g0r, g1r = self._dw0 @ r, self._dw1 @ r  # the data term's projections: all the solve needs of r
+        k = len(self._scale)
+        proj = self._project @ r  # the data term's projections: all the solve needs of r
+        g0r, g1r, gwr = proj[:k], proj[k : 2 * k], proj[2 * k :]
         # the gaze is read with the last frame's blink (a closing lid drags the tracked iris
         # down, so a shut eye keeps its gaze) and read again only if this frame's blink
         # crosses the threshold the other way
@@ -369,22 +383,19 @@ class ExpressionSolver:
                 c, j, h, g = self._controls(g0r - self._dg0 @ gaze, g1r - self._dg1 @ gaze, prev, start=c)
         self._prev_blink = now
         # |r - G^T gaze - B(j) c|^2_W without forming the misfit
-        gwr = self._gw @ r
         rr = float((r * self._w) @ r) - 2.0 * float(gaze @ gwr) + float(gaze @ self._gwg @ gaze)
         sq = max(0.0, rr - 2.0 * float(c @ g) + float(c @ h @ c))
         residual = math.sqrt(sq / (float(self._w.sum()) / 3.0))
         confidence = fit.inlier_fraction / (1.0 + (residual / RESIDUAL_SCALE) ** 2)
         self._prev = c
         if self._jaw is not None and self.relinearise:
-            model = ((1 - j) * c) @ self._d0 + (j * c) @ self._d1  # the jaw's own rows are equal
+            weights = np.concatenate([(1 - j) * c, j * c, gaze])  # the jaw's own rows are equal
         else:
-            model = c @ self._d0
-        self._prev_model = (model + gaze @ self._gaze).reshape(-1, 3) * self.basis.face_size
+            weights = np.concatenate([c, np.zeros_like(c), gaze])
+        self._prev_model = (weights @ self._model).reshape(-1, 3) * self.basis.face_size
         self._prev_gaze = gaze
 
         controls = dict.fromkeys(ARKIT_BLENDSHAPES, 0.0)
-        for n, v in zip(self.basis.controls, c.tolist()):
-            controls[n] = min(1.0, max(0.0, v))
-        for n, v in zip(self.basis.gaze_controls, gaze.tolist()):
-            controls[n] = v
+        controls.update(zip(self.basis.controls, np.clip(c, 0.0, 1.0).tolist()))
+        controls.update(zip(self.basis.gaze_controls, gaze.tolist()))
         return Solution(controls, head_angles(fit.rotation @ self._rest_rotation.T), float(min(1.0, max(0.0, confidence))), residual)
