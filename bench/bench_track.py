@@ -3,7 +3,8 @@
 Speed: frames of a rendered performance (the built-in head, 640 x 480) are tracked by
 ``FaceTracker`` (video mode, irises on) and solved by ``ExpressionSolver``; the figures are
 frames per second of track + solve, and the solver's own milliseconds per frame, against the
-targets (>= 30 fps, solver <= 2 ms). As this suite asks, the speed is also given as a ratio to
+targets (>= 30 fps, solver <= 2 ms; the solver's figure is the median of ``PASSES`` timed passes
+over the frames, this machine being shared and noisy). As this suite asks, the speed is also given as a ratio to
 a baseline run in the same process: one 1404 x 43 float64 matrix-vector product repeated 1000
 times (the size of the solver's data term), so a slower machine shows as a slower baseline.
 
@@ -34,6 +35,8 @@ ACCURACY_FPS = 10.0
 TURN_SECONDS = 20.0
 """The turn calibration's length: the resting face turning (``turn_sequence``) after its second
 at rest, rendered and tracked in the sequence's light."""
+PASSES = 7
+"""Timed passes of the solver over the speed sequence (and of the baseline); medians reported."""
 TARGET_FPS, TARGET_SOLVER_MS, TARGET_MAE, TARGET_CORR, TARGET_HEAD_DEG = 30.0, 2.0, 0.1, 0.9, 3.0
 
 
@@ -69,12 +72,16 @@ def speed(n_frames: int = 60) -> dict:
     found = [m for m in marks if m is not None]
     for m in found[:5]:
         solver.solve(m)
-    solver.reset()
-    t = time.perf_counter()
-    for _ in range(3):
+    # passes over the sequence, each timed: the median pass is the figure (this machine is
+    # shared and noisy: a mean over passes takes in whatever else ran meanwhile)
+    passes = []
+    for _ in range(PASSES):
+        solver.reset()
+        t = time.perf_counter()
         for m in found:
             solver.solve(m)
-    t_solve = (time.perf_counter() - t) / 3
+        passes.append(time.perf_counter() - t)
+    t_solve = float(np.median(passes))
     # the same with a turn calibration (a random one over 478 points: for the timing only)
     from shiwa.track.turns import TurnCorrection
 
@@ -82,25 +89,29 @@ def speed(n_frames: int = 60) -> dict:
     turned = ExpressionSolver()
     angles = rng.uniform(-0.3, 0.3, (40, 3))
     turned.turns = TurnCorrection.fit(angles, rng.normal(0.0, 1e-4, (40, 478, 3)))
-    t = time.perf_counter()
-    for _ in range(3):
+    passes_turned = []
+    for _ in range(PASSES):
+        turned.reset()
+        t = time.perf_counter()
         for m in found:
             turned.solve(m)
-    t_turned = (time.perf_counter() - t) / 3
+        passes_turned.append(time.perf_counter() - t)
+    t_turned = float(np.median(passes_turned))
     per_frame = (t_track + t_solve) / len(images)
-    base = _baseline_ms()
+    base = float(np.median([_baseline_ms() for _ in range(PASSES)]))
     out = {
         "frames": len(images), "found": len(found),
         "track_ms": 1e3 * t_track / len(images),
         "solver_ms": 1e3 * t_solve / max(1, len(found)),
+        "solver_ms_fastest_pass": 1e3 * min(passes) / max(1, len(found)),
         "solver_with_turns_ms": 1e3 * t_turned / max(1, len(found)),
         "fps": 1.0 / per_frame,
         "baseline_matvec_1000_ms": 1e3 * base,
         "solver_vs_baseline": t_solve / max(1, len(found)) / base,
         "targets": {"fps": f">= {TARGET_FPS}", "solver_ms": f"<= {TARGET_SOLVER_MS}"},
     }
-    print(f"track {out['track_ms']:.1f} ms/frame, solve {out['solver_ms']:.2f} ms/frame "
-          f"({out['solver_with_turns_ms']:.2f} with a turn calibration) -> {out['fps']:.1f} fps "
+    print(f"track {out['track_ms']:.1f} ms/frame, solve {out['solver_ms']:.2f} ms/frame (median of {PASSES} passes, "
+          f"fastest {out['solver_ms_fastest_pass']:.2f}; {out['solver_with_turns_ms']:.2f} with a turn calibration) -> {out['fps']:.1f} fps "
           f"(target >= {TARGET_FPS:.0f}); solver = {out['solver_vs_baseline']:.2f} x the baseline "
           f"({out['baseline_matvec_1000_ms']:.2f} ms for 1000 matvecs)", flush=True)
     return out

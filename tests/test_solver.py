@@ -251,6 +251,47 @@ def test_head_angles_invert_the_head_rotation(yaw, pitch, roll):
     np.testing.assert_allclose(got, (yaw, pitch, roll), atol=1e-9)
 
 
+def _umeyama_centred(src, dst, w):
+    """The weighted similarity the textbook way (centred copies, ``np.linalg.svd``): the
+    reference for the pose fit's moment form."""
+    ms, md = w @ src / w.sum(), w @ dst / w.sum()
+    a, b = src - ms, dst - md
+    u, sig, vt = np.linalg.svd((b * w[:, None]).T @ a / w.sum())
+    d = np.array([1.0, 1.0, np.sign(np.linalg.det(u) * np.linalg.det(vt))])
+    rot = (u * d) @ vt
+    scale = (sig * d).sum() / ((w * (a * a).sum(axis=1)).sum() / w.sum())
+    return scale, rot, md - scale * rot @ ms
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(4, 300), st.integers(0, 10_000), st.booleans())
+def test_pose_fits_moment_form_matches_the_centred_textbook_fit(n, seed, mirrored):
+    from shiwa.track.pose import _weighted_similarity
+
+    rng = np.random.default_rng(seed)
+    src = rng.normal(size=(n, 3)) * 0.05 + rng.normal(size=3) * 0.02  # metres, off the origin
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    if mirrored != (np.linalg.det(q) < 0):  # a mirror image has no rotation: the fit must still turn
+        q[:, 0] *= -1.0
+    dst = 2000.0 * src @ q.T + rng.uniform(-500, 500, 3) + rng.normal(size=(n, 3))  # pixels, noisy
+    w = rng.uniform(0.0, 1.0, n) + 1e-3
+    s, rot, t = _weighted_similarity(src, dst, w)
+    s_ref, rot_ref, t_ref = _umeyama_centred(src, dst, w)
+    assert np.linalg.det(rot) == pytest.approx(1.0, abs=1e-9)
+    assert s == pytest.approx(s_ref, rel=1e-7)
+    np.testing.assert_allclose(rot, rot_ref, atol=1e-7)
+    np.testing.assert_allclose(t, t_ref, atol=1e-6 * np.abs(t_ref).max())
+
+
+@given(st.lists(st.floats(-1e3, 1e3), min_size=1, max_size=60))
+def test_pose_median_is_numpys(values):
+    from shiwa.track.pose import _median
+
+    x = np.array(values)
+    assert _median(x) == pytest.approx(float(np.median(x)), abs=1e-12)
+    np.testing.assert_array_equal(x, np.array(values))  # the input is left as it was
+
+
 def test_robust_pose_ignores_a_moving_mouth(basis):
     rng = np.random.default_rng(1)
     rest = basis.neutral

@@ -89,7 +89,7 @@ def undo_perspective(camera: np.ndarray, depth: np.ndarray, *, scale: float, foc
     metres (from the fitted model). Depth (z) is left as it is.
     """
     z0 = focal / scale
-    factor = np.clip(1.0 - np.asarray(depth, dtype=np.float64) / z0, 0.2, 5.0)
+    factor = np.minimum(np.maximum(1.0 - np.asarray(depth, dtype=np.float64) / z0, 0.2), 5.0)
     centre = np.array([0.5 * image_size[0], -0.5 * image_size[1]])
     out = np.array(camera, dtype=np.float64)
     out[:, :2] = centre + (out[:, :2] - centre) * factor[:, None]
@@ -104,7 +104,11 @@ def _det3(m: np.ndarray) -> float:
 def _moments(src: np.ndarray) -> np.ndarray:
     """(N, 5) ``[src, 1, |src|^2]``: one product with it gives all the weighted sums a
     similarity fit needs (``_weighted_similarity``)."""
-    return np.column_stack([src, np.ones(len(src)), np.einsum("ij,ij->i", src, src)])
+    out = np.empty((len(src), 5))
+    out[:, :3] = src
+    out[:, 3] = 1.0
+    out[:, 4] = np.einsum("ij,ij->i", src, src)
+    return out
 
 
 def _weighted_similarity(src: np.ndarray, dst: np.ndarray, w: np.ndarray, moments: np.ndarray | None = None):
@@ -112,24 +116,26 @@ def _weighted_similarity(src: np.ndarray, dst: np.ndarray, w: np.ndarray, moment
 
     The moments come as sums over the points (``cov = sum w dst src^T / W - md ms^T``), two
     matrix products with ``moments`` (``_moments(src)``, computed once for a fit's rounds)
-    rather than centred copies: this runs several times per tracked frame."""
+    rather than centred copies, and the 3 x 3 algebra on Python floats: this runs several
+    times per tracked frame, where each small array operation costs more than its arithmetic."""
     aug = _moments(src) if moments is None else moments
-    sw = w @ aug  # sum w src, W, sum w |src|^2
-    dw = (dst.T * w) @ aug[:, :4]  # sum w dst src^T | sum w dst
-    wsum = float(sw[3])
-    ms = sw[:3] / wsum
-    md = dw[:, 3] / wsum
-    cov = dw[:, :3] / wsum - np.outer(md, ms)
+    s0, s1, s2, wsum, sq = (w @ aug).tolist()  # sum w src, W, sum w |src|^2
+    dw = ((dst.T * w) @ aug[:, :4]).tolist()  # sum w dst src^T | sum w dst
+    ms = (s0 / wsum, s1 / wsum, s2 / wsum)
+    md = [row[3] / wsum for row in dw]
+    cov = np.array([[dw[r][c] / wsum - md[r] * ms[c] for c in range(3)] for r in range(3)])
     u, sig, vt, info = _dgesdd(cov)  # LAPACK directly: np.linalg.svd's checks cost more than a 3 x 3 SVD
     if info != 0:
         u, sig, vt = np.linalg.svd(cov)
-    if _det3(u) * _det3(vt) < 0.0:
+    det = _det3(cov)  # the sign of det(u) det(vt), the singular values being >= 0
+    g0, g1, g2 = sig.tolist()
+    if det < 0.0 or (det == 0.0 and _det3(u) * _det3(vt) < 0.0):
         u = u * (1.0, 1.0, -1.0)
-        sig = sig * (1.0, 1.0, -1.0)
+        g2 = -g2
     rot = u @ vt
-    var = float(sw[4]) / wsum - float(ms @ ms)
-    scale = float(sig.sum()) / var
-    return scale, rot, md - scale * rot @ ms
+    var = sq / wsum - (ms[0] * ms[0] + ms[1] * ms[1] + ms[2] * ms[2])
+    scale = (g0 + g1 + g2) / var
+    return scale, rot, np.array(md) - scale * (rot @ ms)
 
 
 def _median(x: np.ndarray) -> float:
@@ -148,7 +154,7 @@ def fit_similarity(rig: np.ndarray, camera: np.ndarray, prior: np.ndarray, *, it
 
     prior : (N,) non-negative weights (how far each point is trusted to be rigid)
     iterations : reweighting rounds after the first weighted fit (Tukey's biweight on the
-        residuals, scaled by their weighted median absolute value)
+        residuals, scaled by their median)
     """
     rig = np.asarray(rig, dtype=np.float64)
     camera = np.asarray(camera, dtype=np.float64)
@@ -173,25 +179,26 @@ def fit_similarity(rig: np.ndarray, camera: np.ndarray, prior: np.ndarray, *, it
 
 
 def _robust_similarity(rig: np.ndarray, camera: np.ndarray, prior: np.ndarray, w: np.ndarray, iterations: int,
-                       noise_floor: float) -> PoseFit:
-    """``fit_similarity``'s rounds on checked input, every ``prior`` positive, from weights ``w``."""
-    aug = _moments(rig)
+                       noise_floor: float, aug: np.ndarray | None = None) -> PoseFit:
+    """``fit_similarity``'s rounds on checked input, every ``prior`` positive, from weights ``w``
+    (``aug``: ``_moments(rig)`` where the caller has it)."""
+    aug = _moments(rig) if aug is None else aug
     s, rot, t = _weighted_similarity(rig, camera, w, aug)
+    total = float(prior.sum())
     for _ in range(iterations):
-        e = camera - (s * rig @ rot.T + t)
+        e = camera - rig @ (s * rot.T) - t
         res = np.sqrt(np.einsum("ij,ij->i", e, e))
         sigma = 1.4826 * _median(res)
         floor = noise_floor * s  # exact data must neither divide by zero nor drop good points
         u = res / (TUKEY_C * max(sigma, floor))
-        robust = np.where(u < 1.0, (1.0 - u * u) ** 2, 0.0)
-        w = prior * robust
-        if w.sum() <= 1e-9 * prior.sum():
+        w = prior * np.square(np.maximum(1.0 - u * u, 0.0))  # Tukey's biweight: (1 - u^2)^2 inside, 0 beyond
+        if w.sum() <= 1e-9 * total:
             w = prior.copy()
             break
         s, rot, t = _weighted_similarity(rig, camera, w, aug)
     if not (math.isfinite(s) and s > 0):
         raise ShiwaError(f"expected a positive finite face scale from the pose fit, got {s!r}")
-    return PoseFit(s, rot, t, w, float(w.sum() / prior.sum()))
+    return PoseFit(s, rot, t, w, float(w.sum()) / total)
 
 
 def head_angles(rotation: np.ndarray) -> tuple[float, float, float]:
@@ -223,7 +230,8 @@ def pose_face(points: np.ndarray, image_size: tuple[int, int], template: np.ndar
     if len(used) == 0 or (prior < 0).any():
         raise ShiwaError("expected non-negative pose weights with a positive sum, got none positive")
     tpl, pr = template[used], prior[used]
-    fit = _robust_similarity(tpl, cam[used], pr, pr.copy(), 3 if fov_y is None else 2, noise_floor)
+    aug = _moments(tpl)
+    fit = _robust_similarity(tpl, cam[used], pr, pr.copy(), 3 if fov_y is None else 2, noise_floor, aug)
     if len(cam) > n and eye_centers is None:
         raise ShiwaError("expected eye centres with iris points, got none")
     if fov_y is not None:
@@ -233,13 +241,12 @@ def pose_face(points: np.ndarray, image_size: tuple[int, int], template: np.ndar
             front = np.asarray(eye_centers) + (0.0, 0.0, eye_radius)
             model = np.concatenate([model, np.repeat(front, (len(cam) - n) // 2, axis=0)])
         centroid = pr @ tpl / pr.sum()
-        aug = _moments(tpl)
         seen = cam
         s, rot = fit.scale, fit.rotation
         for _ in range(PERSPECTIVE_ROUNDS):  # the scale and turn improve as the perspective goes
             depth = ((model - centroid) @ rot.T)[:, 2]
             cam = undo_perspective(seen, depth, scale=s, focal=focal, image_size=image_size)
-            s, rot, t = _weighted_similarity(tpl, cam[used], fit.weights, aug)  # the robust weights kept
+            s, rot, t = _weighted_similarity(tpl, cam.take(used, axis=0), fit.weights, aug)  # the robust weights kept
         fit = PoseFit(s, rot, t, fit.weights, fit.inlier_fraction)
     w = np.zeros(n)
     w[used] = fit.weights

@@ -105,7 +105,7 @@ def box_least_squares(h: np.ndarray, g: np.ndarray, x0: np.ndarray | None = None
     definite, ``g`` (K,)), by a primal active-set method from ``x0`` (clipped; its values at 0
     or 1 start on the bounds). Exact at convergence (the KKT conditions hold to rounding)."""
     k = len(g)
-    x = np.zeros(k) if x0 is None else np.clip(np.asarray(x0, dtype=np.float64), 0.0, 1.0)
+    x = np.zeros(k) if x0 is None else np.minimum(np.maximum(np.asarray(x0, dtype=np.float64), 0.0), 1.0)
     lo = x <= 0.0
     hi = x >= 1.0
     x[lo] = 0.0
@@ -126,14 +126,15 @@ def box_least_squares(h: np.ndarray, g: np.ndarray, x0: np.ndarray | None = None
                 with np.errstate(divide="ignore", invalid="ignore"):
                     alpha = np.where(below, -x[f] / d, np.where(above, (1.0 - x[f]) / d, np.inf))
                 i = int(np.argmin(alpha))
-                a = float(np.clip(alpha[i], 0.0, 1.0))
+                a = min(1.0, max(0.0, float(alpha[i])))
                 x[f] += a * d
                 j = f[i]
                 if above[i]:
                     x[j], hi[j] = 1.0, True
                 else:
                     x[j], lo[j] = 0.0, True
-                np.clip(x, 0.0, 1.0, out=x)
+                np.maximum(x, 0.0, out=x)
+                np.minimum(x, 1.0, out=x)
                 continue
             x[f] = xf
         grad = h @ x - g
@@ -204,6 +205,7 @@ class ExpressionSolver:
         self._project = np.concatenate([dw0, dw1, self._gw])
         self._model = np.concatenate([self._d0, self._d1, self._gaze])
         self._gaze_index = {c: i for i, c in enumerate(basis.gaze_controls)}
+        self._iris_span = basis.eye_radius * np.array(basis.gaze_gains)  # (2,): an iris's offset per unit sine
         self._index = {c: i for i, c in enumerate(basis.controls)}
         self._pose_w = basis.pose_weights
         self._floor = POSE_NOISE * size
@@ -302,15 +304,15 @@ class ExpressionSolver:
 
     def _iris_offsets(self, rig_points: np.ndarray) -> np.ndarray:
         """(2, 2) each iris centre's (x, y) offset from its eye centre, rig frame, metres."""
-        centres = np.stack([rig_points[IRIS_RIGHT][0], rig_points[IRIS_LEFT][0]])
-        return centres[:, :2] - self.basis.eye_centers[:, :2]
+        centres = rig_points[[IRIS_RIGHT.start, IRIS_LEFT.start], :2]  # each iris's first point, its centre
+        return centres - self.basis.eye_centers[:, :2]
 
     def _gaze_values(self, rig_points: np.ndarray, blink: tuple[float, float]) -> np.ndarray:
         out = self._prev_gaze.copy()
         if len(rig_points) <= N_MESH:
             return np.zeros_like(out)
-        off = (self._iris_offsets(rig_points) - self._iris_rest) / (self.basis.eye_radius * np.array(self.basis.gaze_gains))
-        ang = np.arcsin(np.clip(off, -1.0, 1.0))  # (eye, (horizontal toward +X, vertical up))
+        off = (self._iris_offsets(rig_points) - self._iris_rest) / self._iris_span
+        ang = np.arcsin(np.minimum(np.maximum(off, -1.0), 1.0))  # (eye, (horizontal toward +X, vertical up))
         gh, gv = self.basis.gaze_angles
         for e, side in enumerate(("Right", "Left")):
             if blink[e] > BLINK_HOLDS_GAZE:
@@ -345,7 +347,7 @@ class ExpressionSolver:
             h = self._hessian(j)
             g = (1 - j) * g0 + j * g1 if relin else g0
             hp = h.copy()
-            hp[np.diag_indices_from(hp)] += diag
+            hp.flat[:: len(hp) + 1] += diag
             c = box_least_squares(hp, g + lin, x0)
             x0 = c
             if not relin or abs(float(c[self._jaw]) - j) < RELINEARISE_STEP:
