@@ -50,6 +50,20 @@ def _baseline_ms() -> float:
     return (time.perf_counter() - t)
 
 
+def _timed_passes(solver, found) -> list[float]:
+    """Seconds of each of ``PASSES`` passes of ``solver`` over the tracked frames ``found``,
+    each from a reset: the median pass is the figure (this machine is shared and noisy: a mean
+    over passes takes in whatever else ran meanwhile)."""
+    out = []
+    for _ in range(PASSES):
+        solver.reset()
+        t = time.perf_counter()
+        for m in found:
+            solver.solve(m)
+        out.append(time.perf_counter() - t)
+    return out
+
+
 def speed(n_frames: int = 60) -> dict:
     from shiwa.frame import Frame
     from shiwa.render.cli import load_rig, render_frames
@@ -72,15 +86,7 @@ def speed(n_frames: int = 60) -> dict:
     found = [m for m in marks if m is not None]
     for m in found[:5]:
         solver.solve(m)
-    # passes over the sequence, each timed: the median pass is the figure (this machine is
-    # shared and noisy: a mean over passes takes in whatever else ran meanwhile)
-    passes = []
-    for _ in range(PASSES):
-        solver.reset()
-        t = time.perf_counter()
-        for m in found:
-            solver.solve(m)
-        passes.append(time.perf_counter() - t)
+    passes = _timed_passes(solver, found)
     t_solve = float(np.median(passes))
     # the same with a turn calibration (a random one over 478 points: for the timing only)
     from shiwa.track.turns import TurnCorrection
@@ -89,14 +95,7 @@ def speed(n_frames: int = 60) -> dict:
     turned = ExpressionSolver()
     angles = rng.uniform(-0.3, 0.3, (40, 3))
     turned.turns = TurnCorrection.fit(angles, rng.normal(0.0, 1e-4, (40, 478, 3)))
-    passes_turned = []
-    for _ in range(PASSES):
-        turned.reset()
-        t = time.perf_counter()
-        for m in found:
-            turned.solve(m)
-        passes_turned.append(time.perf_counter() - t)
-    t_turned = float(np.median(passes_turned))
+    t_turned = float(np.median(_timed_passes(turned, found)))
     per_frame = (t_track + t_solve) / len(images)
     base = float(np.median([_baseline_ms() for _ in range(PASSES)]))
     out = {

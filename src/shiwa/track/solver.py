@@ -192,17 +192,16 @@ class ExpressionSolver:
         self._h01 = dw0 @ self._d1.T
         self._h01 = self._h01 + self._h01.T
         self._h11 = dw1 @ self._d1.T
-        self._dw0, self._dw1 = dw0, dw1
         self._scale = np.maximum(np.diag(self._h00), 1e-12)  # h_k
         self._jaw = basis.controls.index("jawOpen") if "jawOpen" in basis.controls else None
         self._gaze = basis.gaze_displacements.reshape(len(basis.gaze_controls), -1) / size
-        self._gw = self._gaze * self._w
-        self._gwg = self._gw @ self._gaze.T
+        gw = self._gaze * self._w
+        self._gwg = gw @ self._gaze.T
         self._dg0 = dw0 @ self._gaze.T  # (K, 8): the gaze's lid motion seen through the data term
         self._dg1 = dw1 @ self._gaze.T
         # the products each frame needs of its displacement r and of its solution, one matrix
         # each: [D W; D_open W; G W] r, and [(1 - j) c, j c, gaze] [D; D_open; G]
-        self._project = np.concatenate([dw0, dw1, self._gw])
+        self._project = np.concatenate([dw0, dw1, gw])
         self._model = np.concatenate([self._d0, self._d1, self._gaze])
         self._gaze_index = {c: i for i, c in enumerate(basis.gaze_controls)}
         self._iris_span = basis.eye_radius * np.array(basis.gaze_gains)  # (2,): an iris's offset per unit sine
