@@ -308,6 +308,71 @@ def test_robust_pose_ignores_a_moving_mouth(basis):
     np.testing.assert_allclose(camera_points(camera_points(cam)), cam)
 
 
+def _turning_face(basis, rig, n_frames=6):
+    """Tracked frames of a face turning and smiling a little more each frame, with noise."""
+    rng = np.random.default_rng(7)
+    frames = []
+    for i in range(n_frames):
+        t = i / (n_frames - 1)
+        pts = rig_points(rig, {"mouthSmileLeft": 0.5 * t, "jawOpen": 0.3 * t})
+        px = to_pixels(pts, head=(0.2 * t, -0.1 * t, 0.05 * t))
+        frames.append(FaceLandmarks(px + rng.normal(0.0, 0.3, px.shape), (640, 480)))
+    return frames
+
+
+def test_pose_from_the_last_frames_fit_agrees_with_a_fresh_one(rig, basis):
+    # a fit started from the last frame's (three weighted fits) lands where a fresh one (five) does
+    from shiwa.track.pose import pose_face
+
+    frames = _turning_face(basis, rig)
+    last = None
+    for f in frames:
+        kw = dict(eye_centers=basis.eye_centers, eye_radius=basis.eye_radius)
+        fresh, q_fresh = pose_face(f.points, f.image_size, basis.neutral, basis.pose_weights, **kw)
+        warm, q_warm = pose_face(f.points, f.image_size, basis.neutral, basis.pose_weights, start=last, **kw)
+        assert np.degrees(np.abs(np.subtract(head_angles(warm.rotation), head_angles(fresh.rotation)))).max() < 0.1
+        assert warm.scale == pytest.approx(fresh.scale, rel=2e-3)
+        assert np.abs(q_warm - q_fresh).max() < 0.02 * basis.face_size
+        assert warm.weights.shape == fresh.weights.shape and warm.inlier_fraction > 0.8
+        last = warm
+
+
+def test_pose_from_a_poor_last_fit_starts_afresh(rig, basis, monkeypatch):
+    import shiwa.track.pose as pose
+
+    f = _turning_face(basis, rig)[-1]
+    kw = dict(eye_centers=basis.eye_centers, eye_radius=basis.eye_radius)
+    fresh, q_fresh = pose.pose_face(f.points, f.image_size, basis.neutral, basis.pose_weights, **kw)
+    # a start far off (turned 40 degrees the other way, a fifth of the size) keeps little weight
+    wrong = pose.PoseFit(0.2 * fresh.scale, head_rotation_matrix(-0.7, 0.3, 0.0), fresh.translation,
+                         fresh.weights, fresh.inlier_fraction)
+    monkeypatch.setattr(pose, "WARM_MIN_INLIERS", 1.01)  # every warm fit falls short: all start afresh
+    again, q_again = pose.pose_face(f.points, f.image_size, basis.neutral, basis.pose_weights, start=wrong, **kw)
+    np.testing.assert_array_equal(again.rotation, fresh.rotation)
+    np.testing.assert_array_equal(q_again, q_fresh)
+    monkeypatch.setattr(pose, "WARM_MIN_INLIERS", 0.0)  # none does: the wrong start is followed
+    followed, _ = pose.pose_face(f.points, f.image_size, basis.neutral, basis.pose_weights, start=wrong, **kw)
+    assert not np.array_equal(followed.rotation, fresh.rotation)
+    # a start without weights (another mesh's, or none kept) is no start
+    empty = pose.PoseFit(fresh.scale, fresh.rotation, fresh.translation, np.zeros(3), 0.0)
+    same, _ = pose.pose_face(f.points, f.image_size, basis.neutral, basis.pose_weights, start=empty, **kw)
+    np.testing.assert_array_equal(same.rotation, fresh.rotation)
+
+
+def test_solver_starts_each_pose_from_the_last_frames_until_reset(rig, basis):
+    frames = _turning_face(basis, rig)
+    solver = ExpressionSolver(basis)
+    assert solver._prev_fit is None
+    for f in frames[:3]:
+        solver.solve(f)
+    assert solver._prev_fit is not None
+    solver.reset()  # a lost face: the next pose starts afresh, as the first did
+    assert solver._prev_fit is None
+    a = solver.solve(frames[3])
+    b = ExpressionSolver(basis).solve(frames[3])
+    assert a.head == pytest.approx(b.head, abs=1e-12)
+
+
 def test_basis_round_trips_through_json(basis):
     d = json.loads(json.dumps(basis.to_dict()))
     back = SolverBasis.from_dict(d)

@@ -48,6 +48,12 @@ export const RESIDUAL_SCALE = 0.02;
 export const RELINEARISE_STEP = 0.02;
 /** rounds of undoing the perspective and refitting the pose */
 export const PERSPECTIVE_ROUNDS = 2;
+/** reweighting rounds of a pose fit started from the last frame's (`shiwa.track.pose.WARM_ITERATIONS`) */
+export const WARM_ITERATIONS = 1;
+/** rounds of undoing the perspective after a pose fit started from the last frame's */
+export const WARM_PERSPECTIVE_ROUNDS = 1;
+/** a pose fit started from the last frame's that keeps less of the prior weight is done again from the prior */
+export const WARM_MIN_INLIERS = 0.5;
 /** above this eyeBlink the iris is hidden by the lid: that eye's gaze keeps its last value */
 export const BLINK_HOLDS_GAZE = 0.5;
 /** gaze values below this read as 0, above twice this as they are, a ramp between */
@@ -149,6 +155,8 @@ export class ExpressionSolver implements TrackSolver {
   /** the last frame's expression (468, 3) metres, for the points' depths */
   private readonly prevModel = new Float64Array(P);
   private hasPrevModel = false;
+  /** whether `fit` holds the last solved frame's pose (the next frame's fit starts from it) */
+  private hasPrevFit = false;
   private readonly model = new Float64Array(PI);
   /** gaze: the lids' follow per gaze control (8, 468*3) in face sizes, and its products */
   private readonly gz: Float64Array;
@@ -258,6 +266,7 @@ export class ExpressionSolver implements TrackSolver {
   reset(): void {
     this.hasPrev = false;
     this.hasPrevModel = false;
+    this.hasPrevFit = false;
     this.prevGaze.fill(0);
     this.prevBlink.fill(0);
   }
@@ -278,7 +287,7 @@ export class ExpressionSolver implements TrackSolver {
     let template = this.basis.neutral;
     for (let pass = 0; pass < 2; pass++) {
       samples.forEach((s, i) => {
-        this.posed(s, width, height, template, rigPoints[i] as Float64Array);
+        this.posed(s, width, height, template, rigPoints[i] as Float64Array, i > 0); // each from the one before
         (rotations[i] as Float64Array).set(this.fit.rotation);
       });
       const next = new Float64Array(P);
@@ -350,7 +359,7 @@ export class ExpressionSolver implements TrackSolver {
     const q = new Float64Array(PI);
     samples.forEach((s, i) => {
       const out = q.subarray(0, s.length);
-      this.posed(s, width, height, this.neutral, out);
+      this.posed(s, width, height, this.neutral, out, i > 0); // each from the one before
       this.relativeAngles(this.angles);
       for (let a = 0; a < 3; a++) {
         low[a] = Math.min(low[a] as number, this.angles[a] as number);
@@ -447,7 +456,7 @@ export class ExpressionSolver implements TrackSolver {
   /** The pose of tracked `points` against `template` (`this.fit`) and the points in the rig
    * frame (into `out`), as `shiwa.track.pose.pose_face` with the last frame's expression, less
    * the turn calibration's offset (`calibrateTurns`). */
-  private posed(points: Float64Array, width: number, height: number, template: Float64Array, out: Float64Array): void {
+  private posed(points: Float64Array, width: number, height: number, template: Float64Array, out: Float64Array, warm = false): void {
     const n = points.length / 3;
     const seen = this.seen.subarray(0, 3 * n);
     const cam = this.cam.subarray(0, 3 * n);
@@ -458,10 +467,20 @@ export class ExpressionSolver implements TrackSolver {
     }
     const prior = this.basis.poseWeights;
     const fovY = this.options.fovY;
-    const fit = this.fit.fit(template, seen, prior, this.floor, fovY > 0 ? 2 : 3);
+    const fit = this.fit;
+    if (warm) {
+      let ws = 0;
+      for (let i = 0; i < fit.n; i++) ws += fit.weights[i] as number;
+      warm = ws > 0;
+    }
     const basis = this.basis;
     const front = (e: number, a: number) => (basis.eyeCenters[3 * e + a] as number) + (a === 2 ? basis.eyeRadius : 0);
     if (!(fovY > 0)) {
+      if (warm) {
+        fit.fit(template, seen, prior, this.floor, WARM_ITERATIONS, fit.weights);
+        if (fit.inlierFraction < WARM_MIN_INLIERS) warm = false;
+      }
+      if (!warm) fit.fit(template, seen, prior, this.floor, 3);
       cam.set(seen);
       this.irisDepth(cam, n);
       fit.toRig(cam, out);
@@ -486,7 +505,8 @@ export class ExpressionSolver implements TrackSolver {
     for (let a = 0; a < 3; a++) c[a] = (c[a] as number) / pw;
     const cx = 0.5 * width;
     const cy = -0.5 * height;
-    for (let round = 0; round < PERSPECTIVE_ROUNDS; round++) {
+    // the tracked points as a weak-perspective camera would see them under the current pose
+    const undo = () => {
       const R = fit.rotation;
       const z0 = focal / fit.scale;
       for (let i = 0; i < n; i++) {
@@ -496,6 +516,15 @@ export class ExpressionSolver implements TrackSolver {
         cam[3 * i + 1] = cy + ((seen[3 * i + 1] as number) - cy) * f;
         cam[3 * i + 2] = seen[3 * i + 2] as number;
       }
+    };
+    if (warm) {
+      undo(); // with the last frame's pose
+      fit.fit(template, cam, prior, this.floor, WARM_ITERATIONS, fit.weights);
+      if (fit.inlierFraction < WARM_MIN_INLIERS) warm = false; // the face jumped: start afresh
+    }
+    if (!warm) fit.fit(template, seen, prior, this.floor, 2);
+    for (let round = 0; round < (warm ? WARM_PERSPECTIVE_ROUNDS : PERSPECTIVE_ROUNDS); round++) {
+      undo();
       fit.refit(template, cam, fit.weights); // the robust weights kept
     }
     this.irisDepth(cam, n);
@@ -564,7 +593,7 @@ export class ExpressionSolver implements TrackSolver {
     const n = points.length / 3;
     const basis = this.basis;
     const q = this.q.subarray(0, 3 * n);
-    this.posed(points, width, height, this.neutral, q);
+    this.posed(points, width, height, this.neutral, q, this.hasPrevFit);
     const size = basis.faceSize;
     const k = this.k;
     const ng = this.gaze.length;
@@ -643,6 +672,7 @@ export class ExpressionSolver implements TrackSolver {
     }
     for (let p = 0; p < P; p++) model[p] = (model[p] as number) * size;
     this.hasPrevModel = true;
+    this.hasPrevFit = true;
     this.prevGaze.set(gaze);
     for (let i = 0; i < k; i++) out.controls[i] = Math.min(1, Math.max(0, c[i] as number));
     for (let m = 0; m < ng; m++) out.controls[k + m] = gaze[m] as number;

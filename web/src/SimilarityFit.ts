@@ -87,8 +87,10 @@ export class SimilarityFit {
     this.sorted = new Float64Array(n);
   }
 
-  /** Fit `camera ≈ scale R rig + t` ((N, 3) flat arrays) with `prior` (N,) weights. */
-  fit(rig: Float64Array, camera: Float64Array, prior: Float64Array, noiseFloor = this.options.noiseFloor, iterations = this.options.iterations): this {
+  /** Fit `camera ≈ scale R rig + t` ((N, 3) flat arrays) with `prior` (N,) weights; the first
+   * weighted fit uses `start` (N,) where given (the last frame's robust weights, which may be
+   * this fit's own `weights`), else `prior`. */
+  fit(rig: Float64Array, camera: Float64Array, prior: Float64Array, noiseFloor = this.options.noiseFloor, iterations = this.options.iterations, start?: Float64Array): this {
     const n = this.n;
     let priorSum = 0;
     for (let i = 0; i < n; i++) {
@@ -98,7 +100,8 @@ export class SimilarityFit {
     }
     if (!(priorSum > 0)) throw new SimilarityFitError("expected pose weights with a positive sum, got none positive");
     const w = this.weights;
-    w.set(prior);
+    if (start === undefined) w.set(prior);
+    else if (start !== w) w.set(start.subarray(0, n));
     this.weighted(rig, camera, w);
     for (let it = 0; it < iterations; it++) {
       const res = this.residuals;

@@ -268,7 +268,7 @@ def solve_sequence(landmarks: Sequence, controls: np.ndarray, heads: np.ndarray,
             lost += 1
             solver.reset()
             continue
-        _, q = solver._posed(lm, solver._neutral)  # the displacement the solve sees, for the snr
+        _, q = solver._posed(lm, solver._neutral, solver._prev_fit)  # the displacement the solve sees, for the snr
         disp.append(((q[:N_MESH] - solver._neutral) / solver.basis.face_size).ravel())
         sol = solver.solve(lm)
         gaze.append(solver._prev_gaze.copy())

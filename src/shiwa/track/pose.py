@@ -36,6 +36,14 @@ DEFAULT_FOV_Y = 20.0
 (``shiwa.render.camera.DEFAULT_FOV_Y``). A webcam's is wider (40-60 degrees)."""
 PERSPECTIVE_ROUNDS = 2
 """Rounds of undoing the perspective and fitting the pose again."""
+WARM_ITERATIONS = 1
+"""Reweighting rounds of a pose fit started from the last frame's (``pose_face``'s ``start``)."""
+WARM_PERSPECTIVE_ROUNDS = 1
+"""Rounds of undoing the perspective after a pose fit started from the last frame's (whose own
+pose undid it once before the fit)."""
+WARM_MIN_INLIERS = 0.5
+"""A pose fit started from the last frame's that keeps less of the prior weight than this is
+done again from the prior weights."""
 TUKEY_C = 4.685
 """Tukey's biweight constant (95 % efficiency for Gaussian residuals), in robust scale units."""
 
@@ -214,7 +222,7 @@ def head_angles(rotation: np.ndarray) -> tuple[float, float, float]:
 
 def pose_face(points: np.ndarray, image_size: tuple[int, int], template: np.ndarray, prior: np.ndarray, *,
               fov_y: float | None = DEFAULT_FOV_Y, noise_floor: float = 1e-4, eye_centers: np.ndarray | None = None,
-              eye_radius: float = 0.0, expression: np.ndarray | None = None):
+              eye_radius: float = 0.0, expression: np.ndarray | None = None, start: PoseFit | None = None):
     """(PoseFit, (N, 3) the points in the rig frame) of tracked pixel ``points`` (468, or 478
     with irises) against the rest ``template`` (468, 3) metres.
 
@@ -223,6 +231,12 @@ def pose_face(points: np.ndarray, image_size: tuple[int, int], template: np.ndar
     posed template plus ``expression`` (468, 3) m, the irises' from ``eye_centers`` (2, 3)
     right then left, one ``eye_radius`` forward) and the pose fitted again, ``PERSPECTIVE_ROUNDS``
     times. The iris points' own depth is replaced by their eye front's under the fitted pose.
+
+    ``start``: the last frame's fit (a tracked face moves little between frames). The
+    perspective is then undone with its pose first, the robust fit starts from its weights with
+    ``WARM_ITERATIONS`` reweighting rounds, and ``WARM_PERSPECTIVE_ROUNDS`` rounds follow: three
+    weighted fits a frame instead of five (a fit that keeps under ``WARM_MIN_INLIERS`` of the
+    prior weight is done again from the prior weights).
     """
     cam = camera_points(points)
     n = len(template)
@@ -231,9 +245,10 @@ def pose_face(points: np.ndarray, image_size: tuple[int, int], template: np.ndar
         raise ShiwaError("expected non-negative pose weights with a positive sum, got none positive")
     tpl, pr = template[used], prior[used]
     aug = _moments(tpl)
-    fit = _robust_similarity(tpl, cam[used], pr, pr.copy(), 3 if fov_y is None else 2, noise_floor, aug)
     if len(cam) > n and eye_centers is None:
         raise ShiwaError("expected eye centres with iris points, got none")
+    warm = start is not None and len(start.weights) == n and float(start.weights.take(used).sum()) > 0.0
+    seen = cam
     if fov_y is not None:
         focal = focal_pixels(image_size, fov_y)
         model = template if expression is None else template + expression
@@ -241,11 +256,25 @@ def pose_face(points: np.ndarray, image_size: tuple[int, int], template: np.ndar
             front = np.asarray(eye_centers) + (0.0, 0.0, eye_radius)
             model = np.concatenate([model, np.repeat(front, (len(cam) - n) // 2, axis=0)])
         centroid = pr @ tpl / pr.sum()
-        seen = cam
+
+        def undone(scale, rotation):
+            depth = ((model - centroid) @ rotation.T)[:, 2]
+            return undo_perspective(seen, depth, scale=scale, focal=focal, image_size=image_size)
+
+    if warm:
+        if fov_y is not None:
+            cam = undone(start.scale, start.rotation)
+        fit = _robust_similarity(tpl, cam.take(used, axis=0), pr, start.weights.take(used), WARM_ITERATIONS,
+                                 noise_floor, aug)
+        if fit.inlier_fraction < WARM_MIN_INLIERS:  # the face jumped or the last pose was poor: start afresh
+            warm, cam = False, seen
+    if not warm:
+        fit = _robust_similarity(tpl, cam.take(used, axis=0), pr, pr.copy(), 3 if fov_y is None else 2, noise_floor,
+                                 aug)
+    if fov_y is not None:
         s, rot = fit.scale, fit.rotation
-        for _ in range(PERSPECTIVE_ROUNDS):  # the scale and turn improve as the perspective goes
-            depth = ((model - centroid) @ rot.T)[:, 2]
-            cam = undo_perspective(seen, depth, scale=s, focal=focal, image_size=image_size)
+        for _ in range(WARM_PERSPECTIVE_ROUNDS if warm else PERSPECTIVE_ROUNDS):  # the scale and turn improve
+            cam = undone(s, rot)
             s, rot, t = _weighted_similarity(tpl, cam.take(used, axis=0), fit.weights, aug)  # the robust weights kept
         fit = PoseFit(s, rot, t, fit.weights, fit.inlier_fraction)
     w = np.zeros(n)

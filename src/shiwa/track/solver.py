@@ -7,6 +7,7 @@ Per frame (``ExpressionSolver.solve``):
    points expressions move least and Tukey-reweighted so a moving mouth or brow loses its say;
    then the camera's perspective undone (a pinhole of ``fov_y`` degrees magnifies the near
    points, which a turned head would otherwise show as an expression) and the pose refitted;
+   after the first frame the fit starts from the last frame's (``pose_face``'s ``start``);
 2. the tracked points brought back into the rig frame, minus the rest points: the expression's
    displacement ``r`` (468 x 3, in units of the face size ``SolverBasis.face_size``);
 3. gaze from the iris points where present: each iris centre's offset from its rest place,
@@ -222,6 +223,7 @@ class ExpressionSolver:
         self._prev_model = None  # (468, 3) m: the last frame's expression, for its depths
         self._prev_gaze = np.zeros(len(self.basis.gaze_controls))
         self._prev_blink = (0.0, 0.0)
+        self._prev_fit = None  # the last frame's pose: the next frame's fit starts from it
 
     def calibrate(self, samples: Sequence[FaceLandmarks]) -> None:
         """Take the person's rest shape (and rest gaze) from ``samples``: frames of the resting
@@ -239,7 +241,11 @@ class ExpressionSolver:
         self.turns = None  # measured from the old rest shape
         template = self.basis.neutral
         for _ in range(2):  # pose onto the canonical face, then onto the first estimate
-            rig_pts = [(*self._posed(s, template), s) for s in samples]
+            rig_pts, last = [], None
+            for s in samples:  # each fit starts from the one before, as the solve's do
+                fit, q = self._posed(s, template, last)
+                rig_pts.append((fit, q, s))
+                last = fit
             template = np.median(np.stack([p[:N_MESH] for _, p, _ in rig_pts]), axis=0)
         self._neutral = template
         # the rest pose is the person's "looking ahead": head angles are read relative to it
@@ -265,8 +271,10 @@ class ExpressionSolver:
         angles, offsets = [], []
         iris = bool(samples) and all(s.has_iris for s in samples)
         rest = self._rest_points(iris)
-        for s in samples:
-            fit, q = self._posed(s, self._neutral)
+        last = None
+        for s in samples:  # each fit starts from the one before, as the solve's do
+            fit, q = self._posed(s, self._neutral, last)
+            last = fit
             angles.append(head_angles(fit.rotation @ self._rest_rotation.T))
             off = q[:len(rest)] - rest
             if iris:  # an iris's five points move as its centre (the gaze reads the centre only)
@@ -287,13 +295,14 @@ class ExpressionSolver:
         return np.concatenate([self._neutral, np.repeat(eyes[:1], 5, axis=0), np.repeat(eyes[1:], 5, axis=0)])
 
     # -- the solve ------------------------------------------------------------------------
-    def _posed(self, landmarks: FaceLandmarks, template: np.ndarray):
+    def _posed(self, landmarks: FaceLandmarks, template: np.ndarray, start=None):
         """(fit, (478 or 468, 3) points in the rig frame): ``pose.pose_face`` with the last
-        frame's expression for the points' depths, less the turn calibration's change of the
-        rest shape at the fitted head angles (where there is one)."""
+        frame's expression for the points' depths (and, given ``start``, from the last frame's
+        fit), less the turn calibration's change of the rest shape at the fitted head angles
+        (where there is one)."""
         fit, q = pose_face(landmarks.points, landmarks.image_size, template, self._pose_w, fov_y=self.fov_y,
                            noise_floor=self._floor, eye_centers=self.basis.eye_centers,
-                           eye_radius=self.basis.eye_radius, expression=self._prev_model)
+                           eye_radius=self.basis.eye_radius, expression=self._prev_model, start=start)
         if self.turns is not None:
             off = self.turns.offsets(head_angles(fit.rotation @ self._rest_rotation.T))
             n = min(len(off), len(q))
@@ -362,7 +371,7 @@ class ExpressionSolver:
         """The controls, head pose, confidence and residual of one tracked face."""
         if not isinstance(landmarks, FaceLandmarks):
             raise ShiwaError(f"expected FaceLandmarks, got {type(landmarks).__name__}")
-        fit, q = self._posed(landmarks, self._neutral)
+        fit, q = self._posed(landmarks, self._neutral, self._prev_fit)
         r = ((q[:N_MESH] - self._neutral) / self.basis.face_size).ravel()
 
         # the lids' share of the gaze (gaze_displacements) is taken off the data before the solve
@@ -395,6 +404,7 @@ class ExpressionSolver:
             weights = np.concatenate([c, np.zeros_like(c), gaze])
         self._prev_model = (weights @ self._model).reshape(-1, 3) * self.basis.face_size
         self._prev_gaze = gaze
+        self._prev_fit = fit
 
         controls = dict.fromkeys(ARKIT_BLENDSHAPES, 0.0)
         controls.update(zip(self.basis.controls, np.clip(c, 0.0, 1.0).tolist()))
