@@ -562,3 +562,21 @@ def test_the_builtin_head_has_teeth_and_a_tongue_that_follow_the_jaw():
         p = rest[rig.parts[name]]
         assert np.abs(p[:, 0]).max() < abs(lm["mouth_left"][0]) + 0.01
         assert p[:, 2].max() < lm["lower_lip"][2] and p[:, 1].min() > lm["chin"][1]
+
+
+def test_ict_eyes_show_their_iris_through_a_clear_cornea(ict):
+    # the sclera ball arches over the iris ball as the cornea: drawn opaque, the eye was white
+    from shiwa.render.cli import drawn_surface
+
+    mesh, rig, _ = ict
+    assert [m.name for m in rig.surface.materials] == list(mesh.materials)  # the exports keep the file's
+    for surface in (drawn_surface(rig),):
+        names = [m.name for m in surface.materials]
+        for side in ("Left", "Right"):
+            cornea = names.index(f"M_Sclera{side} cornea")
+            assert surface.materials[cornea].blended and surface.materials[cornea].role == "cornea"
+            n_cornea = (surface.face_material == cornea).sum()
+            n_ball = n_cornea + (surface.face_material == names.index(f"M_Sclera{side}")).sum()
+            assert 0.05 < n_cornea / n_ball < 0.5  # the front of the ball (ICT's mesh is denser there)
+            assert (surface.face_material == names.index(f"M_Iris{side} pupil")).any()
+            assert (surface.face_material == names.index(f"M_Iris{side}")).any()

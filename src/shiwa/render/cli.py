@@ -106,6 +106,18 @@ def rig_colors(rig, *, paint: bool = False) -> np.ndarray | None:
     return rig_albedo(rig, paint=paint)
 
 
+def drawn_surface(rig):
+    """The look a picture of ``rig`` draws: its surface (``rig.surface``, or None) with the eyes'
+    corneas clear, pupils dark and lash cards a veil where the file's materials leave them to textures
+    (``rig.eye_look``). Pictures only: the exports keep the file's own materials."""
+    surface = getattr(rig, "surface", None)
+    if surface is None:
+        return None
+    from ..rig.eye_look import with_cornea, with_lash_veil
+
+    return with_lash_veil(with_cornea(surface, rig.rest_vertices))
+
+
 def render_frames(rig, frames: Iterable, *, view: str = "front", size=(768, 768), camera: Camera | None = None,
                   paint: bool = False, **options) -> Iterator[np.ndarray]:
     """Render each ``Frame`` of ``frames`` on ``rig``, one image at a time (a generator: hand it
@@ -132,6 +144,8 @@ def render_frames(rig, frames: Iterable, *, view: str = "front", size=(768, 768)
             options["texture"] = texture
         else:
             options["colors"] = rig_colors(rig, paint=paint)
+    if options["surface"] is not None and options["surface"] is getattr(rig, "surface", None):
+        options["surface"] = drawn_surface(rig)  # the same faces and UVs: the albedo map still fits
     options.setdefault("cull_back", True)  # a rig's mesh faces outward: its builder checks
     # with a surface the renderer draws the shells itself (blended, after the opaque faces);
     # without one they are left out, so they never cover the eyes as opaque skin
@@ -275,7 +289,7 @@ def cli_render(args) -> int:
     rig = load_rig(getattr(args, "mesh", None), getattr(args, "landmarks", None), getattr(args, "quality", None))
     vertices, normals = rig.evaluate_with_normals(controls)
     image = render(vertices, rig.faces, normals, size=size, camera=rig_camera(rig, view=args.view, size=size),
-                   colors=rig_colors(rig, paint=bool(getattr(args, "paint", False))), surface=getattr(rig, "surface", None),
+                   colors=rig_colors(rig, paint=bool(getattr(args, "paint", False))), surface=drawn_surface(rig),
                    cull_back=True)
     save_png(image, out)
     print(out)
